@@ -1,0 +1,16 @@
+//! One file per subcommand: argument checks, progress output, calls into the library.
+
+pub mod bench;
+
+/// Prints an error as one line, `error: <what>`, with its causes joined by `: `.
+pub fn report_error(err: &anyhow::Error) {
+    let mut line = format!("error: {err}");
+    for cause in err.chain().skip(1) {
+        let cause = cause.to_string();
+        if !line.contains(&cause) {
+            line.push_str(": ");
+            line.push_str(&cause);
+        }
+    }
+    eprintln!("{line}");
+}

@@ -1,0 +1,30 @@
+//! The `sudav` command line: clap definitions only; each subcommand runs in `cli/`.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+
+/// Teach a small drone to fly through a forest from a pilot's demonstrations (DAgger).
+#[derive(Parser)]
+#[command(name = "sudav", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
+    Bench(cli::bench::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Bench(args) => cli::bench::run(args),
+    };
+    if let Err(err) = result {
+        cli::report_error(&err);
+        std::process::exit(1);
+    }
+}
