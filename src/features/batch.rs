@@ -1,0 +1,94 @@
+//! Many frames at once: rayon over frames, one workspace per worker, a row per frame.
+
+use super::{FeatureSpec, Workspace};
+use crate::error::{Error, Result};
+use crate::image::{load_spec_frame, GrayFrame};
+use indicatif::ProgressBar;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// A frames x features matrix of `f32`, row-major (one row per frame, in frame order).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FeatureMatrix {
+    /// Number of frames.
+    pub rows: usize,
+    /// Features per frame.
+    pub cols: usize,
+    /// Row-major values, `rows * cols`.
+    pub data: Vec<f32>,
+}
+
+impl FeatureMatrix {
+    /// Row `i` (the features of frame `i`).
+    pub fn row(&self, i: usize) -> &[f32] {
+        &self.data[i * self.cols..(i + 1) * self.cols]
+    }
+
+    /// Writes the matrix as a `rows x cols` `float32` `.npy` file (atomically).
+    pub fn save_npy(&self, path: &Path) -> Result<()> {
+        super::npy::write_f32_2d(path, self.rows, self.cols, &self.data)
+    }
+
+    /// Reads a matrix from a 2-D `float32` `.npy` file.
+    pub fn load_npy(path: &Path) -> Result<Self> {
+        let (rows, cols, data) = super::npy::read_f32_2d(path)?;
+        Ok(FeatureMatrix { rows, cols, data })
+    }
+}
+
+/// Rows per parallel task: enough that cloning a workspace per task costs little.
+fn rows_per_task(rows: usize) -> usize {
+    let threads = rayon::current_num_threads().max(1);
+    (rows / (threads * 4)).clamp(1, 64)
+}
+
+/// Runs `frame(i)` -> features for every row in parallel.
+fn extract_with<F>(rows: usize, spec: &FeatureSpec, progress: &ProgressBar, frame: F) -> Result<FeatureMatrix>
+where
+    F: Fn(usize, &mut Workspace, &mut [f32]) -> Result<()> + Sync,
+{
+    let proto = Workspace::new(spec)?;
+    let cols = spec.len();
+    let mut data = vec![0.0f32; rows * cols];
+    if rows > 0 {
+        let per = rows_per_task(rows);
+        data.par_chunks_mut(per * cols).enumerate().try_for_each(|(task, chunk)| {
+            let mut ws = proto.clone();
+            for (k, out) in chunk.chunks_mut(cols).enumerate() {
+                frame(task * per + k, &mut ws, out)?;
+                progress.inc(1);
+            }
+            Ok::<(), Error>(())
+        })?;
+    }
+    Ok(FeatureMatrix { rows, cols, data })
+}
+
+/// Features of in-memory frames (each of the spec's size), in parallel.
+///
+/// ```
+/// use sudav::features::{extract_frames, FeatureSpec};
+/// use sudav::image::GrayFrame;
+/// let frames = vec![GrayFrame::new(320, 240); 3];
+/// let m = extract_frames(&frames, &FeatureSpec::default(), &indicatif::ProgressBar::hidden()).unwrap();
+/// assert_eq!((m.rows, m.cols), (3, 2646));
+/// ```
+pub fn extract_frames(frames: &[GrayFrame], spec: &FeatureSpec, progress: &ProgressBar) -> Result<FeatureMatrix> {
+    extract_with(frames.len(), spec, progress, |i, ws, out| ws.extract(&frames[i], out))
+}
+
+/// Features of image files (any size or colour, converted per the spec), in parallel; an
+/// unreadable or empty file is an error naming it.
+///
+/// ```no_run
+/// use sudav::features::{extract_paths, FeatureSpec};
+/// let paths = vec![std::path::PathBuf::from("frame.png")];
+/// let m = extract_paths(&paths, &FeatureSpec::default(), &indicatif::ProgressBar::hidden()).unwrap();
+/// println!("{} x {}", m.rows, m.cols);
+/// ```
+pub fn extract_paths(paths: &[PathBuf], spec: &FeatureSpec, progress: &ProgressBar) -> Result<FeatureMatrix> {
+    extract_with(paths.len(), spec, progress, |i, ws, out| {
+        let frame = load_spec_frame(&paths[i], spec)?;
+        ws.extract(&frame, out)
+    })
+}

@@ -1,0 +1,85 @@
+//! The feature matrix of a session directory, cached beside it and keyed by the spec and the
+//! frames so that a changed spec or a changed frame recomputes it.
+
+use super::batch::{extract_paths, FeatureMatrix};
+use super::FeatureSpec;
+use crate::error::{Error, Result};
+use indicatif::ProgressBar;
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+
+/// The frame files of a session, `DIR/frames/NNNNNN.png`, in frame-number order.
+///
+/// Files whose stem is not a number are ignored; a missing `frames/` folder is an error.
+pub fn session_frame_paths(dir: &Path) -> Result<Vec<PathBuf>> {
+    let frames = dir.join("frames");
+    let entries = std::fs::read_dir(&frames).map_err(|e| Error::io(&frames, e))?;
+    let mut numbered = Vec::new();
+    for entry in entries {
+        let entry = entry.map_err(|e| Error::io(&frames, e))?;
+        let path = entry.path();
+        if path.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("png")) != Some(true) {
+            continue;
+        }
+        if let Some(n) = path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.parse::<u64>().ok()) {
+            numbered.push((n, path));
+        }
+    }
+    numbered.sort();
+    Ok(numbered.into_iter().map(|(_, p)| p).collect())
+}
+
+/// The cache key of a spec and a list of frames: sha256 over the spec JSON and each frame's
+/// name, size and modification time (hex, first 16 bytes).
+pub fn cache_key(spec: &FeatureSpec, paths: &[PathBuf]) -> Result<String> {
+    let mut h = Sha256::new();
+    let json = serde_json::to_string(spec).map_err(|e| Error::invalid("feature spec", e.to_string()))?;
+    h.update(b"sudav-features/1\n");
+    h.update(json.as_bytes());
+    for p in paths {
+        let meta = std::fs::metadata(p).map_err(|e| Error::io(p, e))?;
+        let mtime = meta
+            .modified()
+            .ok()
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        h.update(format!("\n{name}\t{}\t{mtime}", meta.len()).as_bytes());
+    }
+    let digest = h.finalize();
+    Ok(digest[..16].iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Where the cached matrix of a session lives for a key: `DIR/features/KEY.npy`.
+pub fn cache_path(dir: &Path, key: &str) -> PathBuf {
+    dir.join("features").join(format!("{key}.npy"))
+}
+
+/// The feature matrix of session `dir` (one row per frame, in frame order), read from the cache
+/// when it matches the spec and the frames, else computed in parallel and cached.
+///
+/// ```no_run
+/// use sudav::features::{cache::cached_features, FeatureSpec};
+/// let m = cached_features("session".as_ref(), &FeatureSpec::default(), &indicatif::ProgressBar::hidden()).unwrap();
+/// println!("{} frames", m.rows);
+/// ```
+pub fn cached_features(dir: &Path, spec: &FeatureSpec, progress: &ProgressBar) -> Result<FeatureMatrix> {
+    spec.validate()?;
+    let paths = session_frame_paths(dir)?;
+    let key = cache_key(spec, &paths)?;
+    let path = cache_path(dir, &key);
+    if path.exists() {
+        if let Ok(m) = FeatureMatrix::load_npy(&path) {
+            if m.rows == paths.len() && m.cols == spec.len() {
+                progress.inc(m.rows as u64);
+                return Ok(m);
+            }
+        }
+    }
+    let m = extract_paths(&paths, spec, progress)?;
+    let folder = dir.join("features");
+    std::fs::create_dir_all(&folder).map_err(|e| Error::io(&folder, e))?;
+    m.save_npy(&path)?;
+    Ok(m)
+}
