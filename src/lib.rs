@@ -10,5 +10,6 @@ pub mod error;
 pub mod features;
 pub mod flight;
 pub mod image;
+pub mod sim;
 
 pub use error::{Error, Result};

@@ -1,0 +1,98 @@
+//! The built-in forest simulator: a seeded forest ([`forest`]), a ray-casting camera
+//! ([`render`]), a kinematic vehicle with collision rules ([`vehicle`]), the oracle expert
+//! ([`expert`]), flight metrics ([`metrics`]) and a top-down plot ([`plot`]).
+//!
+//! Conventions: `x` along the forest, `y` across; headings from `+x`, positive towards `+y`, which
+//! is a clockwise (right) turn seen from above with `y` drawn downwards. A positive yaw command
+//! turns right; at heading 0 the camera's right-hand image side looks towards `+y`.
+
+pub mod expert;
+pub mod forest;
+pub mod metrics;
+pub mod plot;
+pub mod render;
+pub mod settings;
+mod texture;
+pub mod vehicle;
+
+use std::sync::Arc;
+use std::time::Instant;
+
+pub use expert::OracleExpert;
+pub use forest::{Appearance, Forest, Trunk};
+pub use metrics::{FlightMetrics, Totals};
+pub use render::Renderer;
+pub use settings::SimSettings;
+pub use vehicle::SimVehicle;
+
+use crate::flight::{self, Ending, Policy, Recorder, SimPose};
+use crate::image::GrayFrame;
+use crate::Result;
+
+/// A finished simulated flight: its metrics and the positions flown.
+#[derive(Clone, Debug)]
+pub struct Flight {
+    /// The flight's metrics.
+    pub metrics: FlightMetrics,
+    /// Positions, one per step, from the start.
+    pub path: Vec<(f64, f64)>,
+}
+
+impl Flight {
+    /// Where the flight failed (its last position), or `None` when it reached the end.
+    pub fn failure_point(&self) -> Option<(f64, f64)> {
+        match self.metrics.ending {
+            Some(Ending::ReachedEnd) | None => None,
+            Some(_) => self.path.last().copied(),
+        }
+    }
+}
+
+/// Flies `policy` through `forest` with the one flight loop, recording through `recorder`.
+/// With `render_frames` false the observations carry empty frames (for pose-only policies).
+pub fn fly(
+    forest: Arc<Forest>,
+    settings: &SimSettings,
+    policy: &mut dyn Policy,
+    recorder: &mut dyn Recorder,
+    render_frames: bool,
+) -> Result<Flight> {
+    let mut vehicle = SimVehicle::new(forest, settings)?;
+    vehicle.set_render_frames(render_frames);
+    flight::run(&mut vehicle, policy, recorder)?;
+    Ok(Flight { metrics: vehicle.metrics().clone(), path: vehicle.path().to_vec() })
+}
+
+/// Flies the oracle expert through the forest of `seed`.
+pub fn fly_expert(
+    seed: u64,
+    settings: &SimSettings,
+    recorder: &mut dyn Recorder,
+    render_frames: bool,
+) -> Result<(Arc<Forest>, Flight)> {
+    let forest = Arc::new(Forest::generate(seed, settings)?);
+    let mut expert = OracleExpert::new(forest.clone(), settings)?;
+    let flight = fly(forest.clone(), settings, &mut expert, recorder, render_frames)?;
+    Ok((forest, flight))
+}
+
+/// Single-threaded rendering speed, frames per second: renders `frames` default 320 x 240
+/// frames along a straight line through the forest of seed 0.
+pub fn bench_render_fps(frames: usize) -> Result<f64> {
+    let settings = SimSettings::default();
+    let forest = Forest::generate(0, &settings)?;
+    let mut renderer = Renderer::new(&settings.camera, settings.vehicle.altitude_m, &forest.appearance)?;
+    let mut frame = GrayFrame::new(settings.camera.width, settings.camera.height);
+    let frames = frames.max(1);
+    let start = Instant::now();
+    for i in 0..frames {
+        let pose = SimPose {
+            x_m: settings.forest.start_x_m + 0.1 * (i % 1500) as f64,
+            y_m: settings.forest.start_y_m + (i as f64 * 0.05).sin(),
+            heading_rad: (i as f64 * 0.03).sin() * 0.5,
+        };
+        renderer.render(&forest, &pose, &mut frame);
+        std::hint::black_box(&frame);
+    }
+    Ok(frames as f64 / start.elapsed().as_secs_f64())
+}

@@ -1,0 +1,408 @@
+//! The camera renderer: one ray per column (two with anti-aliasing) through the forest's grid,
+//! textured and shaded trunks, a textured ground plane and a sky gradient, with distance fog.
+//!
+//! All tables (textures, per-row ground depth and fog, per-column ray directions) are built in
+//! [`Renderer::new`]; [`Renderer::render`] allocates nothing.
+
+use super::forest::{Appearance, Forest};
+use super::settings::CameraSettings;
+use super::texture::{texture_rng, tileable_noise, to_gray, Mip};
+use crate::flight::SimPose;
+use crate::image::GrayFrame;
+use crate::{Error, Result};
+
+/// Bark texture columns around a trunk (a power of two).
+const BARK_U: usize = 128;
+/// Bark texture rows along the trunk (a power of two).
+const BARK_V: usize = 256;
+/// Bark texel height, metres.
+const BARK_TEXEL_M: f64 = 0.025;
+/// Fine ground texture side (a power of two) and texel size, metres.
+const FINE_N: usize = 256;
+const FINE_TEXEL_M: f64 = 0.03;
+/// Coarse ground texture side (a power of two) and texel size, metres.
+const COARSE_N: usize = 128;
+const COARSE_TEXEL_M: f64 = 0.5;
+/// Nearest depth used for shading (the camera inside a trunk after a collision).
+const MIN_DEPTH_M: f64 = 0.05;
+
+/// One ray's trunk span, ready to draw.
+#[derive(Clone, Copy, Debug, Default)]
+struct Span {
+    /// Rows `0..rows` show the trunk (0 = no trunk).
+    rows: usize,
+    /// Trunk index, or `usize::MAX`.
+    trunk: usize,
+    /// Offset of the bark column in the texture.
+    ubase: usize,
+    /// Bark row of row 0, 16.16 fixed point.
+    v0: u32,
+    /// Bark rows per image row, 16.16 fixed point (wrapping).
+    dv: u32,
+    /// Gain on the texel, 8.8 fixed point.
+    a: u32,
+    /// Fog term, 8.8 fixed point.
+    b: u32,
+    /// Depth of the hit, metres (infinite when nothing was hit).
+    depth: f32,
+}
+
+/// Per-row ground parameters (rows below the horizon).
+#[derive(Clone, Copy, Debug)]
+struct GroundRow {
+    depth: f64,
+    fine_level: usize,
+    coarse_level: usize,
+    a: u32,
+    b: u32,
+}
+
+/// A reusable renderer for one camera and one forest look.
+#[derive(Clone, Debug)]
+pub struct Renderer {
+    width: usize,
+    height: usize,
+    focal: f64,
+    cy: f64,
+    altitude: f64,
+    max_range: f64,
+    fog_half: f64,
+    fog_level: f32,
+    light: (f64, f64),
+    ambient: f32,
+    diffuse: f32,
+    antialias: bool,
+    /// Horizontal tangent of each sub-ray, and its cosine factor `1 / sqrt(1 + t^2)`.
+    ray_tan: Vec<f64>,
+    ray_cos: Vec<f64>,
+    /// First ground row.
+    horizon_row: usize,
+    sky: Vec<u8>,
+    ground: Vec<GroundRow>,
+    bark: Vec<u8>,
+    fine: Mip,
+    coarse: Mip,
+    spans: Vec<Span>,
+    coverage: Vec<f32>,
+    depth: Vec<f32>,
+    trunk: Vec<usize>,
+}
+
+impl Renderer {
+    /// A renderer for `camera` at `altitude_m` above the ground, drawing a forest of look `look`.
+    pub fn new(camera: &CameraSettings, altitude_m: f64, look: &Appearance) -> Result<Renderer> {
+        let (w, h) = (camera.width, camera.height);
+        if w == 0 || h == 0 || !(camera.hfov_deg > 0.0 && camera.hfov_deg < 180.0) {
+            return Err(Error::invalid("camera", format!("{w} x {h}, {} deg", camera.hfov_deg)));
+        }
+        if !(altitude_m.is_finite() && altitude_m > 0.0) {
+            return Err(Error::invalid("vehicle.altitude_m", format!("{altitude_m}")));
+        }
+        let focal = (w as f64 / 2.0) / (camera.hfov_deg.to_radians() / 2.0).tan();
+        let cx = w as f64 / 2.0;
+        let cy = h as f64 / 2.0;
+        let subs: &[f64] = if camera.antialias { &[0.25, 0.75] } else { &[0.5] };
+        let mut ray_tan = Vec::with_capacity(w * subs.len());
+        for c in 0..w {
+            for s in subs {
+                ray_tan.push((c as f64 + s - cx) / focal);
+            }
+        }
+        let ray_cos = ray_tan.iter().map(|t| 1.0 / (1.0 + t * t).sqrt()).collect();
+        let fog_half = camera.fog_half_m * look.fog_scale as f64;
+        let max_range = camera.max_range_m;
+        let fog_level = look.fog_level;
+
+        // Sky: a gradient from the top to the fog level at the horizon.
+        let horizon_row = (0..h).find(|&r| r as f64 + 0.5 > cy).unwrap_or(h);
+        let sky = (0..horizon_row)
+            .map(|r| {
+                let s = (r as f32 + 0.5) / (cy as f32).max(1.0);
+                let s = s.clamp(0.0, 1.0).powf(1.6);
+                (look.sky_top * (1.0 - s) + fog_level * s).round().clamp(0.0, 255.0) as u8
+            })
+            .collect();
+
+        // Textures.
+        let mut rng = texture_rng(look.texture_seed, 1);
+        let bark_noise = tileable_noise(
+            &mut rng,
+            BARK_V,
+            BARK_U,
+            &[(4, 16, 0.55), (8, 32, 0.35), (16, 64, 0.25), (64, 128, 0.15)],
+        );
+        // tileable_noise is row-major (u rows of v texels): bark[u * BARK_V + v].
+        let mut bark = to_gray(&bark_noise, look.bark_level, look.bark_contrast);
+        // Dark cracks: where the streak noise dips, darken.
+        for (px, &n) in bark.iter_mut().zip(&bark_noise) {
+            if n < -0.45 {
+                *px = (*px as f32 * 0.55) as u8;
+            }
+        }
+        let mut rng = texture_rng(look.texture_seed, 2);
+        let fine_noise = tileable_noise(
+            &mut rng,
+            FINE_N,
+            FINE_N,
+            &[(16, 16, 0.45), (32, 32, 0.35), (64, 64, 0.3), (128, 128, 0.2)],
+        );
+        let fine = Mip::new(to_gray(&fine_noise, look.ground_level, look.ground_contrast), FINE_N);
+        let mut rng = texture_rng(look.texture_seed, 3);
+        let coarse_noise =
+            tileable_noise(&mut rng, COARSE_N, COARSE_N, &[(4, 4, 0.5), (8, 8, 0.35), (32, 32, 0.2)]);
+        // Coarse: a multiplier around 1.0, stored as 128 = 1.0.
+        let coarse = Mip::new(to_gray(&coarse_noise, 128.0, 0.45), COARSE_N);
+
+        let fog_at = |z: f64| fog_factor(z, fog_half, max_range);
+        let ground = (horizon_row..h)
+            .map(|r| {
+                let below = r as f64 + 0.5 - cy;
+                let depth = focal * altitude_m / below;
+                let lateral = depth / focal;
+                let along = depth * depth / (focal * altitude_m);
+                let footprint = (lateral * along).sqrt();
+                let level = |texel: f64, max: usize| {
+                    let l = (footprint / texel).max(1.0).log2().floor();
+                    (l.max(0.0) as usize).min(max)
+                };
+                let fog = fog_at(depth);
+                GroundRow {
+                    depth,
+                    fine_level: level(FINE_TEXEL_M, fine.max_level()),
+                    coarse_level: level(COARSE_TEXEL_M, coarse.max_level()),
+                    a: ((1.0 - fog) * 256.0).round() as u32,
+                    b: (fog * fog_level as f64 * 256.0).round() as u32,
+                }
+            })
+            .collect();
+        let (ls, lc) = look.light_azimuth_rad.sin_cos();
+        let n = ray_tan.len();
+        Ok(Renderer {
+            width: w,
+            height: h,
+            focal,
+            cy,
+            altitude: altitude_m,
+            max_range,
+            fog_half,
+            fog_level,
+            light: (lc, ls),
+            ambient: look.ambient,
+            diffuse: look.diffuse,
+            antialias: camera.antialias,
+            ray_tan,
+            ray_cos,
+            horizon_row,
+            sky,
+            ground,
+            bark,
+            fine,
+            coarse,
+            spans: vec![Span::default(); n],
+            coverage: vec![0.0; w],
+            depth: vec![f32::INFINITY; w],
+            trunk: vec![usize::MAX; w],
+        })
+    }
+
+    /// The focal length in pixels, `(width / 2) / tan(hfov / 2)`.
+    pub fn focal_px(&self) -> f64 {
+        self.focal
+    }
+
+    /// Renders the view from `pose` in `forest` into `out` (resized if it is not the camera's size).
+    pub fn render(&mut self, forest: &Forest, pose: &SimPose, out: &mut GrayFrame) {
+        let (w, h) = (self.width, self.height);
+        if out.width != w || out.height != h || out.data.len() != w * h {
+            *out = GrayFrame::new(w, h);
+        }
+        let (sh, ch) = pose.heading_rad.sin_cos();
+        let fwd = (ch, sh);
+        let right = (-sh, ch);
+        self.cast(forest, pose, fwd, right);
+        self.draw_background(pose, fwd, right, &mut out.data);
+        self.draw_trunks(&mut out.data);
+    }
+
+    /// Fraction of each column covered by a trunk in the last frame (0, 0.5 or 1 with
+    /// anti-aliasing).
+    pub fn coverage(&self) -> &[f32] {
+        &self.coverage
+    }
+
+    /// Depth (distance along the camera axis) of the nearest trunk hit in each column of the last
+    /// frame, metres; infinite where no trunk was hit.
+    pub fn column_depth(&self) -> &[f32] {
+        &self.depth
+    }
+
+    /// Index of the nearest trunk hit in each column of the last frame (`usize::MAX`: none).
+    pub fn column_trunk(&self) -> &[usize] {
+        &self.trunk
+    }
+
+    fn cast(&mut self, forest: &Forest, pose: &SimPose, fwd: (f64, f64), right: (f64, f64)) {
+        let (ox, oy) = (pose.x_m, pose.y_m);
+        let inv_focal = 1.0 / self.focal;
+        for k in 0..self.ray_tan.len() {
+            let (t, cs) = (self.ray_tan[k], self.ray_cos[k]);
+            let dx = (fwd.0 + t * right.0) * cs;
+            let dy = (fwd.1 + t * right.1) * cs;
+            let mut span = Span { trunk: usize::MAX, depth: f32::INFINITY, ..Span::default() };
+            if let Some(hit) = forest.cast_ray(ox, oy, dx, dy, self.max_range / cs) {
+                let tr = &forest.trunks[hit.trunk];
+                let depth = (hit.t * cs).max(MIN_DEPTH_M);
+                if depth < self.max_range {
+                    let (px, py) = (ox + dx * hit.t, oy + dy * hit.t);
+                    let (nx, ny) = ((px - tr.x) / tr.r, (py - tr.y) / tr.r);
+                    let angle = ny.atan2(nx);
+                    let u = (angle / std::f64::consts::TAU * BARK_U as f64).rem_euclid(BARK_U as f64);
+                    let u = (u as usize + tr.phase as usize) % BARK_U;
+                    let lambert = (nx * self.light.0 + ny * self.light.1).max(0.0) as f32;
+                    let facing = (-(nx * dx + ny * dy)).clamp(0.0, 1.0) as f32;
+                    let shade = (self.ambient + self.diffuse * lambert) * (0.7 + 0.3 * facing) * tr.tone;
+                    let fog = fog_factor(depth, self.fog_half, self.max_range) as f32;
+                    let base_row = self.cy + self.focal * self.altitude / depth;
+                    let rows = (base_row - 0.5).ceil().clamp(0.0, self.height as f64) as usize;
+                    let rows_per_m = depth * inv_focal / BARK_TEXEL_M;
+                    // Height above ground of row 0's centre, in bark rows.
+                    let v0 = (self.altitude + (self.cy - 0.5) * depth * inv_focal) / BARK_TEXEL_M;
+                    let v0 = v0.rem_euclid(BARK_V as f64);
+                    span = Span {
+                        rows,
+                        trunk: hit.trunk,
+                        ubase: u * BARK_V,
+                        v0: (v0 * 65536.0) as u32,
+                        dv: ((-rows_per_m * 65536.0) as i64) as u32,
+                        a: (shade * (1.0 - fog) * 256.0).round() as u32,
+                        b: (fog * self.fog_level * 256.0).round() as u32,
+                        depth: depth as f32,
+                    };
+                }
+            }
+            self.spans[k] = span;
+        }
+        let subs = if self.antialias { 2 } else { 1 };
+        for c in 0..self.width {
+            let group = &self.spans[c * subs..(c + 1) * subs];
+            let hits = group.iter().filter(|s| s.rows > 0).count();
+            self.coverage[c] = hits as f32 / subs as f32;
+            let nearest = group.iter().min_by(|a, b| a.depth.total_cmp(&b.depth));
+            self.depth[c] = nearest.map_or(f32::INFINITY, |s| s.depth);
+            self.trunk[c] = nearest.map_or(usize::MAX, |s| s.trunk);
+        }
+    }
+
+    fn draw_background(&self, pose: &SimPose, fwd: (f64, f64), right: (f64, f64), data: &mut [u8]) {
+        let w = self.width;
+        for (r, &v) in self.sky.iter().enumerate() {
+            data[r * w..(r + 1) * w].fill(v);
+        }
+        let cx = w as f64 / 2.0;
+        let t0 = (0.5 - cx) / self.focal;
+        for (i, row) in self.ground.iter().enumerate() {
+            let r = self.horizon_row + i;
+            let z = row.depth;
+            // World point under column 0's centre, and the step per column.
+            let px = pose.x_m + z * (fwd.0 + t0 * right.0);
+            let py = pose.y_m + z * (fwd.1 + t0 * right.1);
+            let sx = z * right.0 / self.focal;
+            let sy = z * right.1 / self.focal;
+            let (fl, fn_, ftex) = level(&self.fine, row.fine_level);
+            let (cl, cn, ctex) = level(&self.coarse, row.coarse_level);
+            let fscale = 1.0 / (FINE_TEXEL_M * (1u32 << fl) as f64);
+            let cscale = 1.0 / (COARSE_TEXEL_M * (1u32 << cl) as f64);
+            let (mut fu, mut fv) = (fixed_wrap(px * fscale, fn_), fixed_wrap(py * fscale, fn_));
+            let (dfu, dfv) = (fixed_step(sx * fscale), fixed_step(sy * fscale));
+            let (mut cu, mut cv) = (fixed_wrap(px * cscale, cn), fixed_wrap(py * cscale, cn));
+            let (dcu, dcv) = (fixed_step(sx * cscale), fixed_step(sy * cscale));
+            let fmask = (fn_ - 1) as u32;
+            let cmask = (cn - 1) as u32;
+            let fshift = fn_.trailing_zeros();
+            let cshift = cn.trailing_zeros();
+            let (a, b) = (row.a, row.b);
+            let out = &mut data[r * w..(r + 1) * w];
+            for px in out.iter_mut() {
+                let fi = ((((fv >> 16) & fmask) << fshift) | ((fu >> 16) & fmask)) as usize;
+                let ci = ((((cv >> 16) & cmask) << cshift) | ((cu >> 16) & cmask)) as usize;
+                let g = ((ftex[fi] as u32 * ctex[ci] as u32) >> 7).min(255);
+                *px = ((g * a + b) >> 8).min(255) as u8;
+                fu = fu.wrapping_add(dfu);
+                fv = fv.wrapping_add(dfv);
+                cu = cu.wrapping_add(dcu);
+                cv = cv.wrapping_add(dcv);
+            }
+        }
+    }
+
+    fn draw_trunks(&self, data: &mut [u8]) {
+        let w = self.width;
+        if self.antialias {
+            for c in 0..w {
+                let (sa, sb) = (&self.spans[2 * c], &self.spans[2 * c + 1]);
+                if sa.rows == 0 && sb.rows == 0 {
+                    continue;
+                }
+                if sa.trunk == sb.trunk {
+                    draw_span(&self.bark, sa, data, c, w);
+                } else {
+                    let (mut va, mut vb) = (sa.v0, sb.v0);
+                    for r in 0..sa.rows.max(sb.rows) {
+                        let i = r * w + c;
+                        let bg = data[i] as u32;
+                        let pa = if r < sa.rows { texel(&self.bark, sa, va) } else { bg };
+                        let pb = if r < sb.rows { texel(&self.bark, sb, vb) } else { bg };
+                        data[i] = ((pa + pb + 1) >> 1) as u8;
+                        va = va.wrapping_add(sa.dv);
+                        vb = vb.wrapping_add(sb.dv);
+                    }
+                }
+            }
+        } else {
+            for c in 0..w {
+                let s = &self.spans[c];
+                if s.rows > 0 {
+                    draw_span(&self.bark, s, data, c, w);
+                }
+            }
+        }
+    }
+}
+
+/// The shaded, fogged bark value of span `s` at bark row `v` (16.16).
+#[inline]
+fn texel(bark: &[u8], s: &Span, v: u32) -> u32 {
+    let t = bark[s.ubase + ((v >> 16) as usize & (BARK_V - 1))] as u32;
+    ((t * s.a + s.b) >> 8).min(255)
+}
+
+#[inline]
+fn draw_span(bark: &[u8], s: &Span, data: &mut [u8], c: usize, w: usize) {
+    let mut v = s.v0;
+    for r in 0..s.rows {
+        data[r * w + c] = texel(bark, s, v) as u8;
+        v = v.wrapping_add(s.dv);
+    }
+}
+
+/// Level `l` of `mip`: its index, side and texels.
+fn level(mip: &Mip, l: usize) -> (usize, usize, &[u8]) {
+    (l, mip.n >> l, &mip.levels[l])
+}
+
+/// `v` texels wrapped into `[0, n)` as 16.16 fixed point.
+fn fixed_wrap(v: f64, n: usize) -> u32 {
+    (v.rem_euclid(n as f64) * 65536.0) as u32
+}
+
+/// A signed 16.16 step as a wrapping `u32` (two's complement).
+fn fixed_step(v: f64) -> u32 {
+    ((v * 65536.0).round() as i64) as u32
+}
+
+/// Fog amount at depth `z`: `1 - 2^(-z / half)`, rescaled to reach 1 at `max_range`.
+fn fog_factor(z: f64, half: f64, max_range: f64) -> f64 {
+    let f = 1.0 - (-z / half).exp2();
+    let at_max = 1.0 - (-max_range / half).exp2();
+    (f / at_max).clamp(0.0, 1.0)
+}

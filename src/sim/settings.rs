@@ -1,0 +1,262 @@
+//! Every number of the simulator: forest, vehicle, camera and expert, as one serde struct.
+
+use serde::{Deserialize, Serialize};
+
+/// All simulator settings; missing fields in a JSON file take the defaults of `simulator.md`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimSettings {
+    /// The forest: size, trunks, clearing, start pose.
+    pub forest: ForestSettings,
+    /// The vehicle: speed, control rate, turn rate, hull, limits.
+    pub vehicle: VehicleSettings,
+    /// The camera and the renderer.
+    pub camera: CameraSettings,
+    /// The oracle expert.
+    pub expert: ExpertSettings,
+    /// Randomise textures, light and trunk radii per forest (from the forest seed).
+    pub variation: bool,
+}
+
+/// The forest's size and contents.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ForestSettings {
+    /// Length along x, metres (the goal is at x = length).
+    pub length_m: f64,
+    /// Width along y, metres.
+    pub width_m: f64,
+    /// Number of trunks.
+    pub trunks: usize,
+    /// Smallest trunk radius, metres.
+    pub radius_min_m: f64,
+    /// Largest trunk radius, metres.
+    pub radius_max_m: f64,
+    /// Radius of the trunk-free clearing around the start, metres.
+    pub clearing_m: f64,
+    /// Start position along x, metres.
+    pub start_x_m: f64,
+    /// Start position across, metres.
+    pub start_y_m: f64,
+    /// Start heading, degrees (0 = +x, positive = clockwise from above, towards +y).
+    pub start_heading_deg: f64,
+    /// Cell size of the uniform spatial grid, metres.
+    pub grid_cell_m: f64,
+}
+
+/// The kinematic unicycle vehicle.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VehicleSettings {
+    /// Constant forward speed, m/s.
+    pub speed_mps: f64,
+    /// Control period, seconds (one frame and one command per step).
+    pub dt_s: f64,
+    /// Yaw rate at command 1.0, rad/s.
+    pub yaw_rate_max_radps: f64,
+    /// Radius of the vehicle's disc, metres.
+    pub radius_m: f64,
+    /// Flight altitude (camera height above ground), metres.
+    pub altitude_m: f64,
+    /// The flight times out after this many seconds.
+    pub timeout_s: f64,
+}
+
+/// The pinhole camera and the renderer's look.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraSettings {
+    /// Image width, pixels.
+    pub width: usize,
+    /// Image height, pixels.
+    pub height: usize,
+    /// Horizontal field of view, degrees.
+    pub hfov_deg: f64,
+    /// Trunks farther than this are not drawn (they are lost in the fog), metres.
+    pub max_range_m: f64,
+    /// Distance at which the fog hides half of a trunk's or the ground's contrast, metres.
+    pub fog_half_m: f64,
+    /// Anti-alias trunk edges with two rays per column.
+    pub antialias: bool,
+}
+
+/// The oracle expert's steering rule.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExpertSettings {
+    /// Free distance beyond which a direction counts as fully free, metres.
+    pub horizon_m: f64,
+    /// Safety margin added to trunk radius plus vehicle radius, metres.
+    pub margin_m: f64,
+    /// Candidate headings span +-this around the goal heading, degrees.
+    pub span_deg: f64,
+    /// Spacing of the candidate headings, degrees.
+    pub step_deg: f64,
+    /// Cost per radian of a candidate's distance from the goal heading (in horizon units).
+    pub goal_weight: f64,
+    /// Cost per radian of a candidate's distance from the current heading (smoothness).
+    pub turn_weight: f64,
+    /// Yaw command per radian of heading error (clamped to [-1, 1]).
+    pub gain_per_rad: f64,
+    /// Within this distance of a side edge the goal heading turns towards the middle, metres.
+    pub edge_zone_m: f64,
+    /// Goal heading towards the middle right at the edge, degrees.
+    pub edge_heading_deg: f64,
+}
+
+impl Default for SimSettings {
+    fn default() -> Self {
+        SimSettings {
+            forest: ForestSettings::default(),
+            vehicle: VehicleSettings::default(),
+            camera: CameraSettings::default(),
+            expert: ExpertSettings::default(),
+            variation: false,
+        }
+    }
+}
+
+impl Default for ForestSettings {
+    fn default() -> Self {
+        ForestSettings {
+            length_m: 200.0,
+            width_m: 100.0,
+            trunks: 1000,
+            radius_min_m: 0.10,
+            radius_max_m: 0.30,
+            clearing_m: 5.0,
+            start_x_m: 2.0,
+            start_y_m: 50.0,
+            start_heading_deg: 0.0,
+            grid_cell_m: 2.0,
+        }
+    }
+}
+
+impl Default for VehicleSettings {
+    fn default() -> Self {
+        VehicleSettings {
+            speed_mps: 1.5,
+            dt_s: 1.0 / 15.0,
+            yaw_rate_max_radps: 1.5,
+            radius_m: 0.30,
+            altitude_m: 1.5,
+            timeout_s: 600.0,
+        }
+    }
+}
+
+impl Default for CameraSettings {
+    fn default() -> Self {
+        CameraSettings {
+            width: 320,
+            height: 240,
+            hfov_deg: 92.0,
+            max_range_m: 60.0,
+            fog_half_m: 14.0,
+            antialias: true,
+        }
+    }
+}
+
+impl Default for ExpertSettings {
+    fn default() -> Self {
+        ExpertSettings {
+            horizon_m: 6.0,
+            margin_m: 0.30,
+            span_deg: 80.0,
+            step_deg: 2.0,
+            goal_weight: 0.5,
+            turn_weight: 0.15,
+            gain_per_rad: 2.0,
+            edge_zone_m: 12.0,
+            edge_heading_deg: 35.0,
+        }
+    }
+}
+
+impl SimSettings {
+    /// Checks that the numbers make sense; names the first field that does not.
+    pub fn validate(&self) -> crate::Result<()> {
+        let f = &self.forest;
+        let v = &self.vehicle;
+        let c = &self.camera;
+        let e = &self.expert;
+        let positive = [
+            ("forest.length_m", f.length_m),
+            ("forest.width_m", f.width_m),
+            ("forest.radius_min_m", f.radius_min_m),
+            ("forest.grid_cell_m", f.grid_cell_m),
+            ("vehicle.speed_mps", v.speed_mps),
+            ("vehicle.dt_s", v.dt_s),
+            ("vehicle.yaw_rate_max_radps", v.yaw_rate_max_radps),
+            ("vehicle.radius_m", v.radius_m),
+            ("vehicle.altitude_m", v.altitude_m),
+            ("vehicle.timeout_s", v.timeout_s),
+            ("camera.max_range_m", c.max_range_m),
+            ("camera.fog_half_m", c.fog_half_m),
+            ("expert.horizon_m", e.horizon_m),
+            ("expert.step_deg", e.step_deg),
+            ("expert.gain_per_rad", e.gain_per_rad),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(crate::Error::invalid(name, format!("must be a positive number, not {value}")));
+            }
+        }
+        let non_negative = [
+            ("forest.clearing_m", f.clearing_m),
+            ("expert.margin_m", e.margin_m),
+            ("expert.span_deg", e.span_deg),
+            ("expert.goal_weight", e.goal_weight),
+            ("expert.turn_weight", e.turn_weight),
+            ("expert.edge_zone_m", e.edge_zone_m),
+            ("expert.edge_heading_deg", e.edge_heading_deg),
+        ];
+        for (name, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(crate::Error::invalid(name, format!("must be a number >= 0, not {value}")));
+            }
+        }
+        if !(f.radius_max_m.is_finite() && f.radius_max_m >= f.radius_min_m) {
+            return Err(crate::Error::invalid(
+                "forest.radius_max_m",
+                format!("must be >= radius_min_m ({}), not {}", f.radius_min_m, f.radius_max_m),
+            ));
+        }
+        if f.radius_max_m > f.grid_cell_m {
+            return Err(crate::Error::invalid(
+                "forest.grid_cell_m",
+                format!("must be >= radius_max_m ({}), not {}", f.radius_max_m, f.grid_cell_m),
+            ));
+        }
+        for (name, value, limit) in [
+            ("forest.start_x_m", f.start_x_m, f.length_m),
+            ("forest.start_y_m", f.start_y_m, f.width_m),
+        ] {
+            if !(value.is_finite() && (0.0..=limit).contains(&value)) {
+                return Err(crate::Error::invalid(name, format!("must lie in 0..={limit}, not {value}")));
+            }
+        }
+        if !f.start_heading_deg.is_finite() {
+            return Err(crate::Error::invalid("forest.start_heading_deg", "must be finite"));
+        }
+        if !(16..=4096).contains(&c.width) || !(16..=4096).contains(&c.height) {
+            return Err(crate::Error::invalid(
+                "camera size",
+                format!("{} x {} must lie within 16..=4096 on each side", c.width, c.height),
+            ));
+        }
+        if !(c.hfov_deg.is_finite() && c.hfov_deg > 1.0 && c.hfov_deg < 170.0) {
+            return Err(crate::Error::invalid("camera.hfov_deg", format!("must lie in 1..170, not {}", c.hfov_deg)));
+        }
+        let cells = (f.length_m / f.grid_cell_m).ceil() * (f.width_m / f.grid_cell_m).ceil();
+        if cells > 4.0e6 {
+            return Err(crate::Error::invalid(
+                "forest.grid_cell_m",
+                format!("{} m gives {cells} grid cells, more than 4 million", f.grid_cell_m),
+            ));
+        }
+        Ok(())
+    }
+}
