@@ -1,0 +1,105 @@
+//! Timings for `sudav bench` and `benches/model.rs` on synthetic data shaped like the features.
+
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use serde_json::{Map, Value};
+
+use super::{FitOptions, KernelRidge, Model};
+use crate::Result;
+
+/// Feature dimension of the default spec.
+pub const D: usize = 2646;
+
+/// A unit-variance, zero-mean draw (uniform: the timings do not depend on the distribution).
+fn normal(rng: &mut impl Rng) -> f64 {
+    rng.gen_range(-1.0..1.0) * 3f64.sqrt()
+}
+
+/// Synthetic, structured data like `pyref/bench_krr.py`: rank-40 latent factors mapped to `d`
+/// features plus (uniform, unit-variance) noise, `y = tanh(...)` in (-1, 1). Row-major features and labels.
+pub fn synthetic(n: usize, d: usize, seed: u64) -> (Vec<f32>, Vec<f64>) {
+    const RANK: usize = 40;
+    let mut world = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
+    let load: Vec<f64> = (0..RANK * d).map(|_| normal(&mut world) / (RANK as f64).sqrt()).collect();
+    let beta: Vec<f64> = (0..RANK).map(|_| normal(&mut world) / (RANK as f64).sqrt()).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut x = vec![0.0f32; n * d];
+    let mut y = vec![0.0f64; n];
+    for i in 0..n {
+        let z: Vec<f64> = (0..RANK).map(|_| normal(&mut rng)).collect();
+        let row = &mut x[i * d..(i + 1) * d];
+        for (j, v) in row.iter_mut().enumerate() {
+            let s: f64 = (0..RANK).map(|k| z[k] * load[k * d + j]).sum();
+            *v = (s + 0.3 * normal(&mut rng)) as f32;
+        }
+        let lin: f64 = z.iter().zip(&beta).map(|(a, b)| a * b).sum();
+        y[i] = (1.5 * lin + 0.5 * z[0].sin() * z[1]).tanh();
+    }
+    (x, y)
+}
+
+/// Fixed gamma and lambda (what scikit-learn's `fit` does), seconds.
+pub fn fit_seconds(x: &[f32], y: &[f64], d: usize, threads: usize) -> Result<f64> {
+    let opts = FitOptions { threads, ..FitOptions::exact(1.0 / d as f64, 0.1) };
+    let t = Instant::now();
+    KernelRidge::fit(x, d, y, None, &opts)?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
+/// Default fit with the median heuristic and LOO selection of lambda, seconds.
+pub fn select_seconds(x: &[f32], y: &[f64], d: usize, threads: usize) -> Result<f64> {
+    let opts = FitOptions { threads, ..FitOptions::default() };
+    let t = Instant::now();
+    KernelRidge::fit(x, d, y, None, &opts)?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
+/// Update of an `n`-frame model with `m` frames, seconds (the model is fitted untimed first).
+pub fn update_seconds(x: &[f32], y: &[f64], d: usize, n: usize, threads: usize) -> Result<f64> {
+    let opts = FitOptions { threads, ..FitOptions::exact(1.0 / d as f64, 0.1) };
+    let (mut model, _) = KernelRidge::fit(&x[..n * d], d, &y[..n], None, &opts)?;
+    let t = Instant::now();
+    model.update_with(&x[n * d..], &y[n..], None, super::par_for(threads), None)?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
+/// Median milliseconds of [`Model::predict_one`] over `reps` calls on `queries` (row-major).
+pub fn predict_one_ms(model: &Model, queries: &[f32], reps: usize) -> f64 {
+    let d = model.dim();
+    let mut ws = model.workspace();
+    let nq = queries.len() / d;
+    let mut times = Vec::with_capacity(reps);
+    let mut sink = 0.0f32;
+    for r in 0..reps {
+        let q = &queries[(r % nq) * d..(r % nq + 1) * d];
+        let t = Instant::now();
+        sink += model.predict_one(q, &mut ws);
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    std::hint::black_box(sink);
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
+}
+
+/// All model figures of `sudav bench --json`: `fit_s_4000`, `select_s_4000`,
+/// `update_s_8000_500`, `predict_ms_5000` (and `refit_s_8500` for the update's ratio).
+/// `quick` shrinks every n by 4 for smoke tests (keys keep their names, with `_quick`).
+pub fn run(threads: usize, quick: bool) -> Result<Map<String, Value>> {
+    let s = if quick { 4 } else { 1 };
+    let tag = if quick { "_quick" } else { "" };
+    let mut out = Map::new();
+    let (x, y) = synthetic(8500 / s, D, 1);
+    let n4 = 4000 / s;
+    out.insert(format!("fit_s_4000{tag}"), fit_seconds(&x[..n4 * D], &y[..n4], D, threads)?.into());
+    out.insert(format!("select_s_4000{tag}"), select_seconds(&x[..n4 * D], &y[..n4], D, threads)?.into());
+    let n8 = 8000 / s;
+    let m = 500 / s;
+    out.insert(format!("update_s_8000_500{tag}"), update_seconds(&x[..(n8 + m) * D], &y[..n8 + m], D, n8, threads)?.into());
+    out.insert(format!("refit_s_8500{tag}"), fit_seconds(&x[..(n8 + m) * D], &y[..n8 + m], D, threads)?.into());
+    let n5 = 5000 / s;
+    let opts = FitOptions { threads, ..FitOptions::exact(1.0 / D as f64, 0.1) };
+    let (model, _) = KernelRidge::fit(&x[..n5 * D], D, &y[..n5], None, &FitOptions { standardize: true, ..opts })?;
+    out.insert(format!("predict_ms_5000{tag}"), predict_one_ms(&model, &x[n5 * D..(n5 + 200) * D], 200).into());
+    Ok(out)
+}

@@ -1,0 +1,276 @@
+//! The model directory: `model.json` (format `sudav-model/1`) beside numpy-readable arrays.
+//!
+//! | file | dtype, shape | content |
+//! |---|---|---|
+//! | `support.npy` | f32 `(n, d)` | support rows, already standardised with the scaler |
+//! | `alpha.npy` | f64 `(n,)` | dual coefficients |
+//! | `scaler.npy` | f64 `(2, d)` | row 0 mean, row 1 std (only when standardised) |
+//! | `chol.npy` | f64 `(n, n)`, Fortran order | lower Cholesky factor `L` of `K + lambda W^-1` (upper triangle unspecified), exact models only |
+//! | `labels.npy`, `weights.npy` | f64 `(n,)` | raw labels and weights of the support rows, exact models only |
+//!
+//! `f(x) = sum_i alpha_i exp(-gamma ||s(x) - support_i||^2) + label_mean`, clamped to [-1, 1]
+//! when `clamp`, where `s` is the scaler. The factor is stored so `train --update` extends it in
+//! `O(n^2 m)` instead of refactoring in `O(n^3)`; it costs `8 n^2` bytes on disk. Every file is
+//! written to a temporary name and renamed, `model.json` last.
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use npyz::WriterBuilder;
+use serde::{Deserialize, Serialize};
+
+use super::{ExactState, FitReport, Model, Provenance, Scaler};
+use crate::features::FeatureSpec;
+use crate::{Error, Result};
+
+/// The format string of `model.json`.
+pub const FORMAT: &str = "sudav-model/1";
+
+/// `model.json`.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelJson {
+    format: String,
+    kind: String,
+    feature_spec: Option<FeatureSpec>,
+    d: usize,
+    n_support: usize,
+    gamma: f64,
+    lambda: f64,
+    standardized: bool,
+    centered: bool,
+    label_mean: f64,
+    clamp: bool,
+    loo_rmse: Option<f64>,
+    sessions: Vec<String>,
+    dagger_iteration: Option<u32>,
+    fit: FitReport,
+    files: Files,
+    notes: String,
+}
+
+/// Names of the arrays.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Files {
+    support: String,
+    alpha: String,
+    scaler: Option<String>,
+    chol: Option<String>,
+    labels: Option<String>,
+    weights: Option<String>,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |e| Error::io(path, e)
+}
+
+fn tmp_name(path: &Path) -> PathBuf {
+    let name = path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
+}
+
+/// Writes an array of `shape` (C order, or Fortran order if `fortran`) atomically.
+fn write_npy<T: npyz::AutoSerialize + Copy>(path: &Path, shape: &[u64], data: &[T], fortran: bool) -> Result<()> {
+    let tmp = tmp_name(path);
+    {
+        let file = File::create(&tmp).map_err(io(&tmp))?;
+        let mut buf = BufWriter::with_capacity(1 << 20, file);
+        let order = if fortran { npyz::Order::Fortran } else { npyz::Order::C };
+        let mut w = npyz::WriteOptions::new()
+            .default_dtype()
+            .shape(shape)
+            .order(order)
+            .writer(&mut buf)
+            .begin_nd()
+            .map_err(io(&tmp))?;
+        w.extend(data.iter().copied()).map_err(io(&tmp))?;
+        w.finish().map_err(io(&tmp))?;
+        buf.flush().map_err(io(&tmp))?;
+        buf.get_ref().sync_all().map_err(io(&tmp))?;
+    }
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+/// Reads an array, checking its shape; Fortran-order 2-D arrays come back column-major.
+fn read_npy<T: npyz::Deserialize>(path: &Path, shape: &[u64]) -> Result<(Vec<T>, bool)> {
+    let file = File::open(path).map_err(io(path))?;
+    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file)).map_err(|e| Error::parse(path, 0, e.to_string()))?;
+    if npy.shape() != shape {
+        return Err(Error::parse(path, 0, format!("shape {:?}, expected {:?}", npy.shape(), shape)));
+    }
+    let fortran = npy.order() == npyz::Order::Fortran;
+    let v = npy.into_vec::<T>().map_err(|e| Error::parse(path, 0, e.to_string()))?;
+    Ok((v, fortran))
+}
+
+impl Model {
+    /// Writes the model directory `dir` (created if needed).
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let (n, d) = (self.n_support() as u64, self.d as u64);
+        write_npy(&dir.join("support.npy"), &[n, d], &self.support, false)?;
+        write_npy(&dir.join("alpha.npy"), &[n], &self.alpha, false)?;
+        if let Some(s) = &self.scaler {
+            let both: Vec<f64> = s.mean.iter().chain(&s.std).copied().collect();
+            write_npy(&dir.join("scaler.npy"), &[2, d], &both, false)?;
+        }
+        if let Some(e) = &self.exact {
+            write_npy(&dir.join("chol.npy"), &[n, n], &e.chol, true)?;
+            write_npy(&dir.join("labels.npy"), &[n], &e.labels, false)?;
+            write_npy(&dir.join("weights.npy"), &[n], &e.weights, false)?;
+        }
+        let exact = self.exact.is_some();
+        let some = |b: bool, s: &str| b.then(|| s.to_string());
+        let json = ModelJson {
+            format: FORMAT.into(),
+            kind: if exact { "exact".into() } else { "nystroem".into() },
+            feature_spec: self.spec.clone(),
+            d: self.d,
+            n_support: self.n_support(),
+            gamma: self.gamma,
+            lambda: self.lambda,
+            standardized: self.scaler.is_some(),
+            centered: self.center,
+            label_mean: self.label_mean,
+            clamp: self.clamp,
+            loo_rmse: self.report.loo_rmse,
+            sessions: self.provenance.sessions.clone(),
+            dagger_iteration: self.provenance.dagger_iteration,
+            fit: self.report.clone(),
+            files: Files {
+                support: "support.npy".into(),
+                alpha: "alpha.npy".into(),
+                scaler: some(self.scaler.is_some(), "scaler.npy"),
+                chol: some(exact, "chol.npy"),
+                labels: some(exact, "labels.npy"),
+                weights: some(exact, "weights.npy"),
+            },
+            notes: "f(x) = sum_i alpha_i exp(-gamma ||(x - mean)/std - support_i||^2) + label_mean, clamped to [-1, 1] if clamp; \
+                    support.npy is standardised already; chol.npy (Fortran order) is the lower Cholesky factor of K + lambda W^-1 \
+                    (W = weights), stored so that `sudav train --update` adds frames in O(n^2 m)"
+                .into(),
+        };
+        let path = dir.join("model.json");
+        let tmp = tmp_name(&path);
+        let text = serde_json::to_string_pretty(&json).map_err(|e| Error::invalid("model.json", e.to_string()))?;
+        std::fs::write(&tmp, text + "\n").map_err(io(&tmp))?;
+        std::fs::rename(&tmp, &path).map_err(io(&path))
+    }
+
+    /// Reads a model directory, checking the format version and every array's shape.
+    pub fn load(dir: &Path) -> Result<Model> {
+        let path = dir.join("model.json");
+        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::parse(&path, e.line(), e.to_string()))?;
+        let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
+        if format != FORMAT {
+            return Err(Error::parse(&path, 0, format!("format {format:?}, this sudav reads {FORMAT:?}")));
+        }
+        let j: ModelJson = serde_json::from_value(value).map_err(|e| Error::parse(&path, 0, e.to_string()))?;
+        if let Some(s) = &j.feature_spec {
+            if s.len() != j.d {
+                return Err(Error::parse(&path, 0, format!("d = {} but the feature spec makes {}", j.d, s.len())));
+            }
+        }
+        if !(j.gamma.is_finite() && j.gamma > 0.0 && j.lambda.is_finite() && j.lambda >= 0.0 && j.label_mean.is_finite()) {
+            return Err(Error::parse(&path, 0, format!("gamma {}, lambda {}, label_mean {}", j.gamma, j.lambda, j.label_mean)));
+        }
+        let (n, d) = (j.n_support as u64, j.d as u64);
+        let file = |name: &str| dir.join(name);
+        let (support, _) = read_npy::<f32>(&file(&j.files.support), &[n, d])?;
+        let (alpha, _) = read_npy::<f64>(&file(&j.files.alpha), &[n])?;
+        if support.iter().any(|v| !v.is_finite()) || alpha.iter().any(|v| !v.is_finite()) {
+            return Err(Error::parse(file(&j.files.support), 0, "non-finite values in support or alpha"));
+        }
+        let scaler = match (&j.files.scaler, j.standardized) {
+            (Some(name), true) => {
+                let (v, _) = read_npy::<f64>(&file(name), &[2, d])?;
+                let (mean, std) = v.split_at(j.d);
+                if std.iter().any(|s| !(s.is_finite() && *s > 0.0)) || mean.iter().any(|m| !m.is_finite()) {
+                    return Err(Error::parse(file(name), 0, "scaler std must be finite and > 0"));
+                }
+                Some(Scaler { mean: mean.to_vec(), std: std.to_vec() })
+            }
+            (None, false) => None,
+            _ => return Err(Error::parse(&path, 0, "standardized and files.scaler disagree")),
+        };
+        let exact = match (&j.files.chol, &j.files.labels, &j.files.weights) {
+            (Some(c), Some(l), Some(w)) => {
+                let (chol, fortran) = read_npy::<f64>(&file(c), &[n, n])?;
+                if !fortran {
+                    return Err(Error::parse(file(c), 0, "expected a Fortran-order (column-major) factor"));
+                }
+                let (labels, _) = read_npy::<f64>(&file(l), &[n])?;
+                let (weights, _) = read_npy::<f64>(&file(w), &[n])?;
+                Some(ExactState { chol, labels, weights })
+            }
+            (None, None, None) => None,
+            _ => return Err(Error::parse(&path, 0, "files.chol, files.labels and files.weights must be all present or all absent")),
+        };
+        let norms = support.chunks_exact(j.d.max(1)).map(|r| r.iter().map(|&v| f64::from(v) * f64::from(v)).sum()).collect();
+        Ok(Model {
+            d: j.d,
+            spec: j.feature_spec,
+            gamma: j.gamma,
+            lambda: j.lambda,
+            scaler,
+            label_mean: j.label_mean,
+            center: j.centered,
+            clamp: j.clamp,
+            support,
+            norms,
+            alpha,
+            exact,
+            provenance: Provenance { sessions: j.sessions, dagger_iteration: j.dagger_iteration },
+            report: j.fit,
+        })
+    }
+}
+
+/// Reads a 2-D f32 feature matrix `(n, d)` from a `.npy` file (f32 or f64, C or Fortran order),
+/// returned row-major with `d`.
+pub fn read_feature_matrix(path: &Path) -> Result<(Vec<f32>, usize)> {
+    let file = File::open(path).map_err(io(path))?;
+    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file)).map_err(|e| Error::parse(path, 0, e.to_string()))?;
+    let shape = npy.shape().to_vec();
+    if shape.len() != 2 {
+        return Err(Error::parse(path, 0, format!("shape {shape:?}, expected (frames, features)")));
+    }
+    let (n, d) = (shape[0] as usize, shape[1] as usize);
+    let fortran = npy.order() == npyz::Order::Fortran;
+    let v: Vec<f32> = match npy.dtype() {
+        npyz::DType::Plain(t) if t.to_string().ends_with("f8") => {
+            npy.into_vec::<f64>().map_err(|e| Error::parse(path, 0, e.to_string()))?.into_iter().map(|x| x as f32).collect()
+        }
+        _ => npy.into_vec::<f32>().map_err(|e| Error::parse(path, 0, e.to_string()))?,
+    };
+    let v = if fortran {
+        let mut r = vec![0.0f32; n * d];
+        for j in 0..d {
+            for i in 0..n {
+                r[i * d + j] = v[j * n + i];
+            }
+        }
+        r
+    } else {
+        v
+    };
+    Ok((v, d))
+}
+
+/// Reads a 1-D vector of f64 (from f32 or f64) from a `.npy` file.
+pub fn read_vector(path: &Path) -> Result<Vec<f64>> {
+    let file = File::open(path).map_err(io(path))?;
+    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file)).map_err(|e| Error::parse(path, 0, e.to_string()))?;
+    if npy.shape().len() != 1 {
+        return Err(Error::parse(path, 0, format!("shape {:?}, expected a vector", npy.shape())));
+    }
+    match npy.dtype() {
+        npyz::DType::Plain(t) if t.to_string().ends_with("f4") => {
+            Ok(npy.into_vec::<f32>().map_err(|e| Error::parse(path, 0, e.to_string()))?.into_iter().map(f64::from).collect())
+        }
+        _ => npy.into_vec::<f64>().map_err(|e| Error::parse(path, 0, e.to_string())),
+    }
+}

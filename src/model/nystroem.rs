@@ -1,0 +1,188 @@
+//! Nystroem fit with `M` landmark frames `z_j`: `f(x) = sum_j beta_j k(z_j, x) + mean`, with
+//! `beta` minimising `sum_i w_i (y_i - f(x_i))^2 + lambda beta^T K_mm beta`, i.e.
+//! `(K_mn W K_nm + lambda K_mm) beta = K_mn W y`. `K_nm` is built and consumed in blocks of
+//! rows (one GEMM and one SYRK per block), so memory is `O(M^2 + block M)`, never `n x n`, and
+//! time `O(n M (d + M))`. With `M = n` (all frames) it is the exact fit.
+//!
+//! Unless given, gamma is the median heuristic over all frames and lambda is chosen by exact
+//! leave-one-out on the landmark frames alone.
+
+use std::time::Instant;
+
+use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{self, BlockStructure};
+use faer::{Accum, MatMut, MatRef};
+use rand::seq::index::sample;
+use rand::SeedableRng;
+
+use super::fit::{check_memory, chol_in_place, chol_solve};
+use super::kernel::{rbf_block, rbf_gram_lower, sq_norms, widen, Rows};
+use super::{gamma_candidates, loo, scaler_for, weighted_mean, FitOptions, FitReport, Model, Provenance};
+use crate::{Error, Result};
+
+/// Training frames per block of `K_nm`.
+const BLOCK: usize = 1024;
+
+/// Fits with `m` landmarks (clamped to `n`) drawn at random (seeded) from the frames, in order.
+/// `w` are validated weights.
+pub fn fit(x: &[f32], d: usize, y: &[f64], w: &[f64], opts: &FitOptions, m: usize, t0: Instant) -> Result<(Model, FitReport)> {
+    let n = y.len();
+    let m = m.clamp(1, n);
+    let par = opts.par();
+    let mm = (m as u64) * (m as u64) * 8;
+    let need = 3 * mm + (BLOCK as u64) * (m as u64 + d as u64) * 8 + (m as u64) * (d as u64) * 12;
+    check_memory(need, opts.memory_available, n, "the Nystroem fit")?;
+    let scaler = scaler_for(x, d, opts);
+    let mut idx: Vec<usize> = if m == n {
+        (0..n).collect()
+    } else {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0x1a2d);
+        sample(&mut rng, n, m).into_vec()
+    };
+    idx.sort_unstable();
+    let raw_z: Vec<f32> = idx.iter().flat_map(|&i| x[i * d..(i + 1) * d].iter().copied()).collect();
+    let support = match &scaler {
+        Some(s) => s.transform_rows(&raw_z),
+        None => raw_z,
+    };
+    let z64 = widen(&support);
+    let zn = sq_norms(&z64, d);
+    let zrows = Rows { data: &z64, d, norms: &zn };
+    let label_mean = if opts.center { weighted_mean(y, w) } else { 0.0 };
+    let yc: Vec<f64> = y.iter().map(|v| v - label_mean).collect();
+
+    // gamma (median heuristic over a sample of all frames, standardised) and lambda.
+    let mut report = FitReport { n, d, landmarks: Some(m), ..FitReport::default() };
+    let gammas = if opts.gamma.is_some() {
+        report.gamma_source = "given".into();
+        gamma_candidates(&[], d, opts)?.0
+    } else {
+        let sample_rows: Vec<usize> = {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
+            let mut s = sample(&mut rng, n, n.min(2000)).into_vec();
+            s.sort_unstable();
+            s
+        };
+        let raw: Vec<f32> = sample_rows.iter().flat_map(|&i| x[i * d..(i + 1) * d].iter().copied()).collect();
+        let st = match &scaler {
+            Some(s) => s.transform_rows(&raw),
+            None => raw,
+        };
+        report.gamma_source = "median".into();
+        gamma_candidates(&st, d, opts)?.0
+    };
+    let (gamma, lambda_req) = match opts.lambda {
+        Some(l) if gammas.len() == 1 => {
+            report.lambda_source = "given".into();
+            (gammas[0], l)
+        }
+        _ => {
+            let lambdas = opts.lambda.map_or_else(|| opts.lambda_grid.clone(), |l| vec![l]);
+            let zy: Vec<f64> = idx.iter().map(|&i| yc[i]).collect();
+            let zw: Vec<f64> = idx.iter().map(|&i| w[i]).collect();
+            let (best, table) = loo::select(&zrows, &gammas, &lambdas, &zw, &zy, par)?;
+            report.loo_rmse = Some(best.rmse);
+            report.loo_table = table;
+            report.lambda_source = if opts.lambda.is_some() { "given".into() } else { "loo on landmarks".into() };
+            if gammas.len() > 1 {
+                report.gamma_source = "loo on landmarks".into();
+            }
+            (best.gamma, best.lambda)
+        }
+    };
+
+    // A = lambda K_mm + sum_blocks Kb^T W Kb, b = sum_blocks Kb^T W y (lower triangles).
+    let mut a = vec![0.0; m * m];
+    rbf_gram_lower(&zrows, gamma, &mut a, par);
+    a.iter_mut().for_each(|v| *v *= lambda_req);
+    let mut b = vec![0.0; m];
+    let mut kb = vec![0.0; BLOCK.min(n) * m];
+    for start in (0..n).step_by(BLOCK) {
+        let c = BLOCK.min(n - start);
+        let raw = &x[start * d..(start + c) * d];
+        let st = match &scaler {
+            Some(s) => s.transform_rows(raw),
+            None => raw.to_vec(),
+        };
+        let q64 = widen(&st);
+        let qn = sq_norms(&q64, d);
+        let qrows = Rows { data: &q64, d, norms: &qn };
+        let kc = &mut kb[..c * m];
+        rbf_block(&qrows, &zrows, gamma, kc, par);
+        let wy: Vec<f64> = (0..c).map(|i| w[start + i] * yc[start + i]).collect();
+        matmul(
+            MatMut::from_column_major_slice_mut(&mut b, m, 1),
+            Accum::Add,
+            MatRef::from_column_major_slice(kc, c, m).transpose(),
+            MatRef::from_column_major_slice(&wy, c, 1),
+            1.0,
+            par,
+        );
+        if w.iter().skip(start).take(c).any(|v| *v != 1.0) {
+            for j in 0..m {
+                for i in 0..c {
+                    kc[j * c + i] *= w[start + i].sqrt();
+                }
+            }
+        }
+        let km = MatRef::from_column_major_slice(kc, c, m);
+        triangular::matmul(
+            MatMut::from_column_major_slice_mut(&mut a, m, m),
+            BlockStructure::TriangularLower,
+            Accum::Add,
+            km.transpose(),
+            BlockStructure::Rectangular,
+            km,
+            BlockStructure::Rectangular,
+            1.0,
+            par,
+        );
+    }
+    drop(kb);
+
+    // Cholesky, adding a growing jitter if A is numerically singular.
+    let mut lam = lambda_req;
+    let scale: f64 = (0..m).map(|i| a[i * m + i]).sum::<f64>() / m as f64;
+    let mut jitter = 0.0;
+    let mut beta = None;
+    for k in 0..10 {
+        let mut f = a.clone();
+        for i in 0..m {
+            f[i * m + i] += jitter;
+        }
+        if chol_in_place(&mut f, m, par).is_ok() {
+            let mut sol = b.clone();
+            chol_solve(&f, m, m, &mut sol, par);
+            if sol.iter().all(|v| v.is_finite()) {
+                beta = Some(sol);
+                break;
+            }
+        }
+        jitter = scale * 1e-12 * 10f64.powi(k);
+        lam = lambda_req + jitter;
+    }
+    let beta = beta.ok_or_else(|| {
+        Error::invalid("lambda", format!("the Nystroem system stays singular (lambda = {lambda_req:e}, gamma = {gamma:e}); raise --lambda"))
+    })?;
+    report.gamma = gamma;
+    report.lambda = lam;
+    report.lambda_requested = lambda_req;
+    report.seconds = t0.elapsed().as_secs_f64();
+    let model = Model {
+        d,
+        spec: opts.spec.clone(),
+        gamma,
+        lambda: lam,
+        scaler,
+        label_mean,
+        center: opts.center,
+        clamp: opts.clamp,
+        support,
+        norms: zn.clone(),
+        alpha: beta,
+        exact: None,
+        provenance: Provenance::default(),
+        report: report.clone(),
+    };
+    Ok((model, report))
+}

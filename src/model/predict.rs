@@ -1,0 +1,130 @@
+//! Prediction: one frame without allocation (f32 GEMV over the support rows, then `exp`), or
+//! batches in f64 (one GEMM per block of frames).
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+use super::kernel::{rbf_block, sq_norms, widen, Rows};
+use super::Model;
+use crate::{Error, Result};
+
+/// Reusable buffers for [`Model::predict_one`]: make one per thread with [`Model::workspace`].
+#[derive(Clone, Debug)]
+pub struct PredictWorkspace {
+    q: Vec<f32>,
+    dots: Vec<f32>,
+}
+
+/// Frames per block in batch prediction.
+const BLOCK: usize = 512;
+
+impl Model {
+    /// Buffers sized for this model.
+    pub fn workspace(&self) -> PredictWorkspace {
+        PredictWorkspace { q: vec![0.0; self.d], dots: vec![0.0; self.n_support()] }
+    }
+
+    /// Yaw in `[-1, 1]` for one frame's raw features (length [`Model::dim`]); allocates nothing.
+    ///
+    /// Single-threaded: an `f32` GEMV of the support rows with the standardised frame, then
+    /// `sum_i alpha_i exp(-gamma d_i^2)` in f64. Agrees with [`Model::predict_batch`] (all f64)
+    /// to about 1e-5. Returns 0 (fly straight) if the features have the wrong length or are
+    /// not finite; [`Model::try_predict_one`] reports those instead.
+    pub fn predict_one(&self, features: &[f32], ws: &mut PredictWorkspace) -> f32 {
+        self.try_predict_one(features, ws).unwrap_or(0.0)
+    }
+
+    /// [`Model::predict_one`] that says why it cannot predict.
+    pub fn try_predict_one(&self, features: &[f32], ws: &mut PredictWorkspace) -> Result<f32> {
+        let (n, d) = (self.n_support(), self.d);
+        if features.len() != d {
+            return Err(Error::invalid("features", format!("{} values, model expects {d}", features.len())));
+        }
+        if ws.q.len() != d || ws.dots.len() != n {
+            *ws = self.workspace();
+        }
+        match &self.scaler {
+            Some(s) => s.transform_into(features, &mut ws.q),
+            None => ws.q.copy_from_slice(features),
+        }
+        let qn: f64 = ws.q.iter().map(|&v| f64::from(v) * f64::from(v)).sum();
+        if !qn.is_finite() {
+            return Err(Error::invalid("features", "not finite"));
+        }
+        matmul(
+            MatMut::from_column_major_slice_mut(&mut ws.dots, n, 1),
+            Accum::Replace,
+            MatRef::from_row_major_slice(&self.support, n, d),
+            MatRef::from_column_major_slice(&ws.q, d, 1),
+            1.0f32,
+            Par::Seq,
+        );
+        let g = self.gamma;
+        let mut acc = 0.0f64;
+        for ((&dot, &ni), &a) in ws.dots.iter().zip(&self.norms).zip(&self.alpha) {
+            let d2 = (ni + qn - 2.0 * f64::from(dot)).max(0.0);
+            acc += a * (-g * d2).exp();
+        }
+        Ok(self.finish(acc + self.label_mean) as f32)
+    }
+
+    /// Clamps to `[-1, 1]` when the model does.
+    fn finish(&self, v: f64) -> f64 {
+        if self.clamp {
+            v.clamp(-1.0, 1.0)
+        } else {
+            v
+        }
+    }
+
+    /// Yaw for many frames (row-major `m x d` raw features), clamped when the model clamps.
+    pub fn predict_batch(&self, x: &[f32]) -> Result<Vec<f32>> {
+        Ok(self.raw_batch(x)?.into_iter().map(|v| self.finish(v) as f32).collect())
+    }
+
+    /// Unclamped `f(x)` in f64 for many frames (what scikit-learn's `predict` returns).
+    pub fn raw_batch(&self, x: &[f32]) -> Result<Vec<f64>> {
+        let d = self.d;
+        if x.len() % d != 0 {
+            return Err(Error::invalid("features", format!("{} values is not a whole number of {d}-feature frames", x.len())));
+        }
+        if let Some(p) = x.iter().position(|v| !v.is_finite()) {
+            return Err(Error::invalid("features", format!("frame {} feature {} is {}", p / d, p % d, x[p])));
+        }
+        let q = match &self.scaler {
+            Some(s) => s.transform_rows(x),
+            None => x.to_vec(),
+        };
+        self.raw_from_standardised(&widen(&q))
+    }
+
+    /// Unclamped predictions for standardised rows already widened to f64.
+    pub(crate) fn raw_from_standardised(&self, q: &[f64]) -> Result<Vec<f64>> {
+        let (n, d) = (self.n_support(), self.d);
+        let m = q.len() / d;
+        let s64 = widen(&self.support);
+        let sn = sq_norms(&s64, d);
+        let srows = Rows { data: &s64, d, norms: &sn };
+        let mut out = vec![0.0; m];
+        let mut k = vec![0.0; BLOCK.min(m.max(1)) * n];
+        let par = Par::rayon(0);
+        for (b, ob) in out.chunks_mut(BLOCK).enumerate() {
+            let c = ob.len();
+            let qb = &q[b * BLOCK * d..(b * BLOCK + c) * d];
+            let qnb = sq_norms(qb, d);
+            let qrows = Rows { data: qb, d, norms: &qnb };
+            let kb = &mut k[..c * n];
+            rbf_block(&qrows, &srows, self.gamma, kb, par);
+            matmul(
+                MatMut::from_column_major_slice_mut(ob, c, 1),
+                Accum::Replace,
+                MatRef::from_column_major_slice(kb, c, n),
+                MatRef::from_column_major_slice(&self.alpha, n, 1),
+                1.0,
+                par,
+            );
+            ob.iter_mut().for_each(|v| *v += self.label_mean);
+        }
+        Ok(out)
+    }
+}
