@@ -10,6 +10,7 @@ pub mod error;
 pub mod features;
 pub mod flight;
 pub mod image;
+pub mod model;
 pub mod sim;
 
 pub use error::{Error, Result};
