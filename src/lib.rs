@@ -10,7 +10,9 @@ pub mod error;
 pub mod features;
 pub mod flight;
 pub mod image;
+pub mod dagger;
 pub mod model;
+pub mod policy;
 pub mod sim;
 
 pub use error::{Error, Result};

@@ -16,12 +16,15 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
+    /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame.
+    Dagger(cli::dagger::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Dagger(args) => cli::dagger::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

@@ -60,11 +60,10 @@ pub fn learning_curve_svg(report: &DaggerReport, forest_length_m: f64) -> String
         LEFT + pw / 2.0,
         H - 12.0
     );
-    let series = [
-        ("#1f77b4", "success rate", |r: &super::report::IterationReport, _l: f64| r.success_rate),
-        ("#d62728", "mean distance", |r: &super::report::IterationReport, l: f64| {
-            r.mean_distance_m / l
-        }),
+    type Value = fn(&super::report::IterationReport, f64) -> f64;
+    let series: [(&str, &str, Value); 2] = [
+        ("#1f77b4", "success rate", |r, _l| r.success_rate),
+        ("#d62728", "mean distance", |r, l| r.mean_distance_m / l),
     ];
     for (k, (colour, name, value)) in series.iter().enumerate() {
         let points: Vec<String> = report

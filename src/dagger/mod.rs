@@ -1,0 +1,319 @@
+//! The DAgger loop, unattended, in the simulator with the oracle expert as labeller.
+//!
+//! Iteration 0 is behaviour cloning: the expert flies the training forests and its commands are
+//! the labels. Each further iteration lets the current model fly the same training forests (to
+//! the end or to its failure), the expert relabels every visited frame from the state at that
+//! frame, the frames join all earlier ones, and the model is refitted. Every model is evaluated on
+//! held-out forests whose seeds are never used for training.
+
+pub mod plot;
+pub mod report;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::features::{FeatureSpec, Workspace};
+use crate::flight::{Observation, Recorder};
+use crate::model::{FitOptions, FitReport, KernelRidge, Model};
+use crate::policy::{HeadingHold, ModelPolicy};
+use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings};
+use crate::{Error, Result};
+
+pub use report::{DaggerReport, IterationReport};
+
+/// Held-out forests use seeds from `seed + EVAL_SEED_OFFSET`, far from any training seed.
+pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
+
+/// Everything the loop needs to know.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DaggerOptions {
+    /// DAgger iterations after behaviour cloning (iteration 0).
+    pub iterations: usize,
+    /// Training forests flown each iteration (seeds `seed ..`).
+    pub train_forests: usize,
+    /// Held-out forests each model is evaluated on (seeds `seed + EVAL_SEED_OFFSET ..`).
+    pub eval_forests: usize,
+    /// The first seed.
+    pub seed: u64,
+    /// Keep every k-th visited frame for training (neighbouring frames at 15 Hz are near copies).
+    pub keep_every: usize,
+    /// Nystroem landmarks of each model (bounds its per-frame cost); `None`: exact fit.
+    pub landmarks: Option<usize>,
+    /// Simulator settings (forest, vehicle, camera, expert, variation).
+    pub sim: SimSettings,
+    /// Feature spec of every model.
+    pub spec: FeatureSpec,
+    /// Threads (0: all cores).
+    pub threads: usize,
+    /// Heading hold added to every model's command (the model learns the rest); `None`: the
+    /// model learns the expert's whole command from the image alone.
+    pub hold: Option<HeadingHold>,
+    /// Fixed ridge; `None`: leave-one-out selection.
+    pub lambda: Option<f64>,
+    /// Multiple of the median-heuristic kernel width.
+    pub gamma_scale: f64,
+}
+
+impl Default for DaggerOptions {
+    fn default() -> Self {
+        DaggerOptions {
+            iterations: 5,
+            train_forests: 4,
+            eval_forests: 20,
+            seed: 0,
+            keep_every: 3,
+            landmarks: Some(1000),
+            sim: SimSettings::default(),
+            spec: FeatureSpec::default(),
+            threads: 0,
+            hold: Some(HeadingHold { gain_per_rad: 2.0, goal_rad: 0.0 }),
+            lambda: None,
+            gamma_scale: 1.0,
+        }
+    }
+}
+
+/// What the loop tells its caller as it goes (the CLI prints it; nothing here prints).
+pub enum Event<'a> {
+    /// A phase of an iteration started.
+    Phase {
+        /// The iteration.
+        iteration: usize,
+        /// What it is doing.
+        what: &'a str,
+    },
+    /// An iteration finished.
+    Iteration(&'a IterationReport),
+}
+
+/// The labelled frames aggregated so far: row-major features, expert labels.
+#[derive(Default)]
+struct Dataset {
+    x: Vec<f32>,
+    y: Vec<f64>,
+}
+
+/// Collects the frames of one training flight: features of every k-th frame and the expert's
+/// label for it, computed from the state at that frame.
+struct Collector {
+    expert: OracleExpert,
+    features: Workspace,
+    buffer: Vec<f32>,
+    keep_every: usize,
+    hold: Option<HeadingHold>,
+    x: Vec<f32>,
+    y: Vec<f64>,
+}
+
+impl Recorder for Collector {
+    fn record(&mut self, obs: &Observation, _yaw: f32) -> Result<()> {
+        if obs.index % self.keep_every != 0 {
+            return Ok(());
+        }
+        let pose = obs
+            .pose
+            .ok_or_else(|| Error::invalid("observation", "a simulator frame without its pose"))?;
+        self.features.extract(&obs.frame, &mut self.buffer)?;
+        self.x.extend_from_slice(&self.buffer);
+        let hold = self.hold.map_or(0.0, |h| h.command(pose.heading_rad));
+        self.y.push(f64::from(self.expert.command_at(&pose) - hold));
+        Ok(())
+    }
+}
+
+/// One finished training flight with the frames it contributed.
+pub struct TrainFlight {
+    /// The flight.
+    pub flight: Flight,
+    /// Features of the kept frames, row-major.
+    pub x: Vec<f32>,
+    /// The expert's labels of the kept frames.
+    pub y: Vec<f64>,
+}
+
+/// The settings of the forest of `seed`, with variation applied by the simulator.
+fn forest_for(seed: u64, settings: &SimSettings) -> Result<Arc<Forest>> {
+    Ok(Arc::new(Forest::generate(seed, settings)?))
+}
+
+/// Flies one training forest with the expert (`model` is `None`) or a model, collecting frames.
+pub fn train_flight(seed: u64, model: Option<&Arc<Model>>, opts: &DaggerOptions) -> Result<TrainFlight> {
+    let forest = forest_for(seed, &opts.sim)?;
+    let mut collector = Collector {
+        expert: OracleExpert::new(forest.clone(), &opts.sim)?,
+        features: Workspace::new(&opts.spec)?,
+        buffer: vec![0.0; opts.spec.len()],
+        keep_every: opts.keep_every.max(1),
+        hold: opts.hold,
+        x: Vec::new(),
+        y: Vec::new(),
+    };
+    let flight = match model {
+        None => {
+            let mut expert = OracleExpert::new(forest.clone(), &opts.sim)?;
+            sim::fly(forest, &opts.sim, &mut expert, &mut collector, true)?
+        }
+        Some(model) => {
+            let mut pilot = ModelPolicy::with_spec(model.clone(), &opts.spec)?.with_hold(opts.hold);
+            sim::fly(forest, &opts.sim, &mut pilot, &mut collector, true)?
+        }
+    };
+    Ok(TrainFlight { flight, x: collector.x, y: collector.y })
+}
+
+/// Flies a model through one held-out forest.
+fn eval_flight(seed: u64, model: &Arc<Model>, opts: &DaggerOptions) -> Result<(Arc<Forest>, Flight)> {
+    let forest = forest_for(seed, &opts.sim)?;
+    let mut pilot = ModelPolicy::with_spec(model.clone(), &opts.spec)?.with_hold(opts.hold);
+    let flight = sim::fly(forest.clone(), &opts.sim, &mut pilot, &mut crate::flight::NoRecorder, true)?;
+    Ok((forest, flight))
+}
+
+/// Fits a model on everything aggregated so far.
+fn fit(data: &Dataset, opts: &DaggerOptions, iteration: usize) -> Result<(Model, FitReport)> {
+    let d = opts.spec.len();
+    let fit_opts = FitOptions {
+        spec: Some(opts.spec.clone()),
+        landmarks: opts.landmarks,
+        threads: opts.threads,
+        seed: opts.seed.wrapping_add(iteration as u64),
+        lambda: opts.lambda,
+        gamma_multiples: vec![opts.gamma_scale],
+        clamp: opts.hold.is_none(),
+        ..FitOptions::default()
+    };
+    let (mut model, report) = KernelRidge::fit(&data.x, d, &data.y, None, &fit_opts)?;
+    model.provenance.dagger_iteration = Some(iteration as u32);
+    Ok((model, report))
+}
+
+/// The held-out evaluation of one model.
+struct Evaluation {
+    flights: Vec<(Arc<Forest>, Flight)>,
+}
+
+impl Evaluation {
+    fn success_rate(&self) -> f64 {
+        let ok = self.flights.iter().filter(|(_, f)| f.metrics.success).count();
+        ok as f64 / self.flights.len().max(1) as f64
+    }
+
+    fn mean_distance(&self) -> f64 {
+        let total: f64 = self.flights.iter().map(|(_, f)| f.metrics.distance_x_m).sum();
+        total / self.flights.len().max(1) as f64
+    }
+
+    fn collisions(&self) -> usize {
+        self.flights.iter().map(|(_, f)| f.metrics.collisions).sum()
+    }
+
+    fn distance_between_collisions(&self) -> f64 {
+        let total: f64 = self.flights.iter().map(|(_, f)| f.metrics.path_m).sum();
+        total / self.collisions().max(1) as f64
+    }
+}
+
+fn evaluate(model: &Arc<Model>, opts: &DaggerOptions) -> Result<Evaluation> {
+    let seeds: Vec<u64> =
+        (0..opts.eval_forests as u64).map(|j| opts.seed + EVAL_SEED_OFFSET + j).collect();
+    let flights = seeds
+        .par_iter()
+        .map(|&s| eval_flight(s, model, opts))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Evaluation { flights })
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)
+        .map_err(|e| Error::invalid("report", e.to_string()))?;
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, text + "\n").map_err(|e| Error::io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// Runs the loop, writing models, `report.json` and plots under `out`; `on_event` hears progress.
+pub fn run(opts: &DaggerOptions, out: &Path, on_event: &mut dyn FnMut(Event)) -> Result<DaggerReport> {
+    opts.sim.validate()?;
+    opts.spec.validate()?;
+    if opts.train_forests == 0 || opts.eval_forests == 0 {
+        return Err(Error::invalid("forests", "need at least one training and one held-out forest"));
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    write_json(&out.join("options.json"), opts)?;
+    let start = Instant::now();
+    let mut report = DaggerReport {
+        format: "sudav-dagger-report/1".into(),
+        seed: opts.seed,
+        train_forests: opts.train_forests,
+        eval_forests: opts.eval_forests,
+        variation: opts.sim.variation,
+        iterations: Vec::new(),
+        total_seconds: 0.0,
+    };
+    let train_seeds: Vec<u64> = (0..opts.train_forests as u64).map(|i| opts.seed + i).collect();
+    let mut data = Dataset::default();
+    let mut model: Option<Arc<Model>> = None;
+    let mut last_eval = None;
+    for iteration in 0..=opts.iterations {
+        let t0 = Instant::now();
+        let what = if iteration == 0 { "expert flies the training forests" } else { "model flies the training forests" };
+        on_event(Event::Phase { iteration, what });
+        let flights = train_seeds
+            .par_iter()
+            .map(|&s| train_flight(s, model.as_ref(), opts))
+            .collect::<Result<Vec<_>>>()?;
+        let train_ok = flights.iter().filter(|f| f.flight.metrics.success).count();
+        for f in &flights {
+            data.x.extend_from_slice(&f.x);
+            data.y.extend_from_slice(&f.y);
+        }
+        on_event(Event::Phase { iteration, what: "fitting" });
+        let (fitted, fit_report) = fit(&data, opts, iteration)?;
+        let iter_dir = out.join(format!("iter-{iteration}"));
+        fitted.save(&iter_dir.join("model"))?;
+        let fitted = Arc::new(fitted);
+        on_event(Event::Phase { iteration, what: "evaluating on held-out forests" });
+        let eval = evaluate(&fitted, opts)?;
+        let row = IterationReport {
+            iteration,
+            frames: data.y.len() * opts.keep_every.max(1),
+            train_frames: data.y.len(),
+            loo_error: fit_report.loo_rmse.unwrap_or(f64::NAN),
+            gamma: fitted.gamma(),
+            lambda: fitted.lambda(),
+            success_rate: eval.success_rate(),
+            mean_distance_m: eval.mean_distance(),
+            mean_distance_between_collisions_m: eval.distance_between_collisions(),
+            collisions: eval.collisions(),
+            train_success_rate: train_ok as f64 / flights.len().max(1) as f64,
+            seconds: t0.elapsed().as_secs_f64(),
+        };
+        on_event(Event::Iteration(&row));
+        report.iterations.push(row);
+        report.total_seconds = start.elapsed().as_secs_f64();
+        write_json(&out.join("report.json"), &report)?;
+        write_plots(&report, &eval, out, opts)?;
+        model = Some(fitted);
+        last_eval = Some(eval);
+    }
+    let _ = last_eval;
+    Ok(report)
+}
+
+/// Writes the learning curve and the top-down paths of the latest evaluation.
+fn write_plots(report: &DaggerReport, eval: &Evaluation, out: &Path, opts: &DaggerOptions) -> Result<()> {
+    let svg = plot::learning_curve_svg(report, opts.sim.forest.length_m - opts.sim.forest.start_x_m);
+    let path = out.join("learning-curve.svg");
+    std::fs::write(&path, svg).map_err(|e| Error::io(&path, e))?;
+    let dir: PathBuf = out.join("paths");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    for (forest, flight) in &eval.flights {
+        let png = dir.join(format!("forest-{}.png", flight.metrics.seed));
+        sim::plot::write_png(&png, forest, &flight.path, flight.failure_point())?;
+    }
+    Ok(())
+}
