@@ -10,5 +10,6 @@ pub mod error;
 pub mod features;
 pub mod flight;
 pub mod image;
+pub mod session;
 
 pub use error::{Error, Result};

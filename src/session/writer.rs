@@ -1,0 +1,280 @@
+//! [`SessionWriter`]: records a flight as a session directory, crash-safe against a killed process.
+
+use super::labels::{LabelWriter, LABEL_FILE_START};
+use super::meta::{SessionMeta, Source, FORMAT};
+use super::{frame_path_in, is_valid_token, FLOWN_FILE, FLOWN_HEADER, FLOWN_HEADER_SIM};
+use super::{FRAMES_DIR, LABELS_FILE, META_FILE};
+use crate::flight::{Ending, Observation, Recorder};
+use crate::image::GrayFrame;
+use crate::{Error, Result};
+use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+use image::{ExtendedColorType, ImageEncoder};
+use std::fmt::Write as _;
+use std::fs::{self, File, OpenOptions};
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Writes a session: one PNG and one `flown.csv` row per frame, and `session.json`.
+///
+/// Order per frame: the PNG is written as `frames/NNNNNN.png.tmp` and renamed to its name, then
+/// its `flown.csv` row is appended in one write (and, when the pilot is a demonstrator, its label
+/// to `labels.csv`). A row therefore exists only for a complete frame.
+pub struct SessionWriter {
+    dir: PathBuf,
+    meta: SessionMeta,
+    flown: File,
+    labels: Option<LabelWriter>,
+    sim_columns: bool,
+    row_source: String,
+    frames: usize,
+    png: Vec<u8>,
+    line: String,
+}
+
+impl SessionWriter {
+    /// Creates the session in `dir` (made if missing). An existing session there is an error
+    /// unless `overwrite` is set, which removes only the session's own files first.
+    ///
+    /// When `meta.pilot` is a demonstrator (a person or the expert), each flown command is also
+    /// appended to `labels.csv` as that frame's label, labelled by the pilot's token.
+    pub fn create(dir: impl AsRef<Path>, meta: SessionMeta, overwrite: bool) -> Result<Self> {
+        let dir = dir.as_ref().to_path_buf();
+        if meta.format != FORMAT {
+            return Err(Error::invalid(
+                "session format",
+                format!("`{}`, expected `{FORMAT}`", meta.format),
+            ));
+        }
+        if meta.camera.width == 0 || meta.camera.height == 0 {
+            return Err(Error::invalid(
+                "camera",
+                "width and height must be positive",
+            ));
+        }
+        fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        let frames_dir = dir.join(FRAMES_DIR);
+        let occupied = [META_FILE, FLOWN_FILE, LABELS_FILE]
+            .iter()
+            .any(|f| dir.join(f).exists())
+            || dir_has_entries(&frames_dir)?;
+        if occupied {
+            if !overwrite {
+                return Err(Error::invalid(
+                    "output directory",
+                    format!(
+                        "{} already holds a session (overwrite it explicitly)",
+                        dir.display()
+                    ),
+                ));
+            }
+            remove_session_files(&dir)?;
+        }
+        fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
+
+        let sim_columns = meta.source == Source::Sim;
+        let header = if sim_columns {
+            FLOWN_HEADER_SIM
+        } else {
+            FLOWN_HEADER
+        };
+        let flown_path = dir.join(FLOWN_FILE);
+        write_atomic(&flown_path, format!("{header}\n").as_bytes())?;
+        write_atomic(&dir.join(LABELS_FILE), LABEL_FILE_START.as_bytes())?;
+        let flown = OpenOptions::new()
+            .append(true)
+            .open(&flown_path)
+            .map_err(|e| Error::io(&flown_path, e))?;
+        let labels = if meta.pilot.is_demonstrator() {
+            Some(LabelWriter::open(&dir)?)
+        } else {
+            None
+        };
+        let row_source = meta.pilot.token().to_string();
+        write_meta(&dir, &meta)?;
+        Ok(SessionWriter {
+            dir,
+            meta,
+            flown,
+            labels,
+            sim_columns,
+            row_source,
+            frames: 0,
+            png: Vec::new(),
+            line: String::new(),
+        })
+    }
+
+    /// The session directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The description written to `session.json`.
+    pub fn meta(&self) -> &SessionMeta {
+        &self.meta
+    }
+
+    /// Frames written so far (the next frame's number).
+    pub fn frames_written(&self) -> usize {
+        self.frames
+    }
+
+    /// Sets the `source` column of the following rows (default: the pilot's token), e.g. when a
+    /// DAgger mixture hands control between model and expert.
+    pub fn set_row_source(&mut self, source: &str) -> Result<()> {
+        if !is_valid_token(source) {
+            return Err(Error::invalid(
+                "row source",
+                format!("`{source}` (no commas, quotes or blanks)"),
+            ));
+        }
+        self.row_source = source.to_string();
+        Ok(())
+    }
+
+    /// Writes one frame and the command flown for it; returns the frame's number.
+    ///
+    /// `collided` is the simulator's contact flag at this frame (ignored for other sources).
+    pub fn write(&mut self, obs: &Observation, yaw_flown: f32, collided: bool) -> Result<usize> {
+        let frame = &obs.frame;
+        let cam = self.meta.camera;
+        if frame.width != cam.width
+            || frame.height != cam.height
+            || frame.data.len() != cam.width * cam.height
+        {
+            return Err(Error::invalid(
+                "frame",
+                format!(
+                    "{}x{} does not match the session camera {}x{}",
+                    frame.width, frame.height, cam.width, cam.height
+                ),
+            ));
+        }
+        if !yaw_flown.is_finite() || !(-1.0..=1.0).contains(&yaw_flown) {
+            return Err(Error::invalid(
+                "yaw command",
+                format!("{yaw_flown} is outside [-1, 1]"),
+            ));
+        }
+        if !obs.t_s.is_finite() {
+            return Err(Error::invalid("frame time", format!("{}", obs.t_s)));
+        }
+        let i = self.frames;
+        self.line.clear();
+        // Writing to a String cannot fail.
+        let _ = write!(self.line, "{i},{},{yaw_flown},{}", obs.t_s, self.row_source);
+        if self.sim_columns {
+            let Some(p) = obs.pose else {
+                return Err(Error::invalid(
+                    "observation",
+                    "a simulator session needs the pose of every frame",
+                ));
+            };
+            let _ = write!(
+                self.line,
+                ",{},{},{},{}",
+                p.x_m,
+                p.y_m,
+                p.heading_rad,
+                u8::from(collided)
+            );
+        }
+        self.line.push('\n');
+
+        let path = frame_path_in(&self.dir, i);
+        encode_png(frame, &mut self.png).map_err(|reason| Error::Image {
+            path: path.clone(),
+            reason,
+        })?;
+        write_atomic(&path, &self.png)?;
+        let flown_path = self.dir.join(FLOWN_FILE);
+        self.flown
+            .write_all(self.line.as_bytes())
+            .map_err(|e| Error::io(&flown_path, e))?;
+        self.flown.flush().map_err(|e| Error::io(&flown_path, e))?;
+        if let Some(labels) = &mut self.labels {
+            labels.append(i, yaw_flown, &self.row_source)?;
+        }
+        self.frames += 1;
+        Ok(i)
+    }
+
+    /// Records how the flight ended in `session.json` and syncs the files to disk.
+    pub fn finish(&mut self, ending: Option<Ending>) -> Result<()> {
+        self.meta.ending = ending;
+        let flown_path = self.dir.join(FLOWN_FILE);
+        self.flown
+            .sync_all()
+            .map_err(|e| Error::io(&flown_path, e))?;
+        if let Some(labels) = &mut self.labels {
+            labels.sync()?;
+        }
+        write_meta(&self.dir, &self.meta)
+    }
+}
+
+impl Recorder for SessionWriter {
+    /// Writes the frame with `collided = false` (the loop stops at a collision; `finish` records it).
+    fn record(&mut self, obs: &Observation, yaw: f32) -> Result<()> {
+        self.write(obs, yaw, false).map(|_| ())
+    }
+}
+
+/// Encodes an 8-bit gray PNG into `out` (cleared first).
+fn encode_png(frame: &GrayFrame, out: &mut Vec<u8>) -> std::result::Result<(), String> {
+    out.clear();
+    let enc = PngEncoder::new_with_quality(&mut *out, CompressionType::Fast, FilterType::Adaptive);
+    enc.write_image(
+        &frame.data,
+        frame.width as u32,
+        frame.height as u32,
+        ExtendedColorType::L8,
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// Writes `session.json` atomically.
+pub(crate) fn write_meta(dir: &Path, meta: &SessionMeta) -> Result<()> {
+    let path = dir.join(META_FILE);
+    let mut text = serde_json::to_string_pretty(meta)
+        .map_err(|e| Error::invalid("session.json", e.to_string()))?;
+    text.push('\n');
+    write_atomic(&path, text.as_bytes())
+}
+
+/// Writes `bytes` to `path.tmp` and renames it to `path`, so `path` is never half-written.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, e))?;
+    fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+fn dir_has_entries(dir: &Path) -> Result<bool> {
+    match fs::read_dir(dir) {
+        Ok(mut it) => Ok(it.next().is_some()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+        Err(e) => Err(Error::io(dir, e)),
+    }
+}
+
+/// Removes a session's own files (and their temporaries) from `dir`, nothing else.
+fn remove_session_files(dir: &Path) -> Result<()> {
+    for name in [META_FILE, FLOWN_FILE, LABELS_FILE] {
+        for suffix in ["", ".tmp"] {
+            let p = dir.join(format!("{name}{suffix}"));
+            match fs::remove_file(&p) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(Error::io(&p, e)),
+            }
+        }
+    }
+    let frames = dir.join(FRAMES_DIR);
+    match fs::remove_dir_all(&frames) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(Error::io(&frames, e)),
+    }
+}
