@@ -10,8 +10,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut opts = DaggerOptions::default();
     opts.hold = (hold > 0.0).then_some(sudav::policy::HeadingHold { gain_per_rad: hold, goal_rad: 0.0 });
     let d = opts.spec.len();
-    let train: Vec<_> = (0..4u64).into_par_iter().map(|s| train_flight(s, None, &opts)).collect::<Result<_, _>>()?;
-    let test: Vec<_> = (100..102u64).into_par_iter().map(|s| train_flight(s, None, &opts)).collect::<Result<_, _>>()?;
+    let train: Vec<_> = (0..4u64).into_par_iter().map(|s| train_flight(s, None, &opts, &std::env::temp_dir().join(format!("study-{s}")), 0)).collect::<Result<_, _>>()?;
+    let test: Vec<_> = (100..102u64).into_par_iter().map(|s| train_flight(s, None, &opts, &std::env::temp_dir().join(format!("study-{s}")), 0)).collect::<Result<_, _>>()?;
     let (mut x, mut y) = (Vec::new(), Vec::new());
     for f in &train { x.extend_from_slice(&f.x); y.extend_from_slice(&f.y); }
     let (mut xt, mut yt) = (Vec::new(), Vec::new());

@@ -12,9 +12,13 @@ pub struct Args {
     /// Run in the built-in forest simulator (the only vehicle DAgger runs unattended in).
     #[arg(long, required = true)]
     pub sim: bool,
-    /// DAgger iterations after behaviour cloning (iteration 0).
-    #[arg(long, default_value_t = 5)]
-    pub iterations: usize,
+    /// Continue the run in this directory from its last finished iteration (its saved options
+    /// are used; only --iterations may change them).
+    #[arg(long, value_name = "DIR", conflicts_with = "output")]
+    pub resume: Option<PathBuf>,
+    /// DAgger iterations after behaviour cloning (iteration 0) [default: 5].
+    #[arg(long)]
+    pub iterations: Option<usize>,
     /// Training forests flown each iteration (seeds SEED, SEED+1, ...).
     #[arg(long, default_value_t = 4)]
     pub train_forests: usize,
@@ -43,12 +47,17 @@ pub struct Args {
     /// Multiple of the median-heuristic kernel width gamma.
     #[arg(long, default_value_t = 1.0)]
     pub gamma_scale: f64,
+    /// Simulator settings as JSON (forest, vehicle, camera, expert; missing fields keep their
+    /// defaults), e.g. `{"expert": {"margin_m": 0.4}}`.
+    #[arg(long, value_name = "FILE")]
+    pub sim_settings: Option<PathBuf>,
     /// Threads (default: all cores).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Output directory: models, report.json, learning-curve.svg, paths/.
-    #[arg(short, long, default_value = "dagger-out")]
-    pub output: PathBuf,
+    /// Output directory: sessions and models per iteration, report.json, learning-curve.svg,
+    /// paths/ [default: dagger-out].
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
     /// Print the report as one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -57,7 +66,7 @@ pub struct Args {
 /// Runs the loop and prints the per-iteration table (or the JSON report).
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut opts = DaggerOptions {
-        iterations: args.iterations,
+        iterations: args.iterations.unwrap_or(5),
         train_forests: args.train_forests,
         eval_forests: args.eval_forests,
         seed: args.seed,
@@ -70,7 +79,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         gamma_scale: args.gamma_scale,
         ..DaggerOptions::default()
     };
-    opts.sim.variation = args.variation;
+    if let Some(path) = &args.sim_settings {
+        let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+        opts.sim = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not valid simulator settings", path.display()))?;
+    }
+    opts.sim.variation |= args.variation;
     if args.threads > 0 {
         rayon::ThreadPoolBuilder::new().num_threads(args.threads).build_global().ok();
     }
@@ -90,14 +104,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
     };
-    let report = dagger::run(&opts, &args.output, &mut on_event)
-        .with_context(|| format!("dagger run in {}", args.output.display()))?;
+    let (out, report) = match &args.resume {
+        Some(dir) => (dir.clone(), dagger::resume(dir, args.iterations, &mut on_event)),
+        None => {
+            let out = args.output.clone().unwrap_or_else(|| PathBuf::from("dagger-out"));
+            let report = dagger::run(&opts, &out, &mut on_event);
+            (out, report)
+        }
+    };
+    let report = report.with_context(|| format!("dagger run in {}", out.display()))?;
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
             "wrote {}/report.json, learning-curve.svg and paths/ ({:.0} s)",
-            args.output.display(),
+            out.display(),
             report.total_seconds
         );
     }

@@ -20,6 +20,7 @@ use crate::features::{FeatureSpec, Workspace};
 use crate::flight::{Observation, Recorder};
 use crate::model::{FitOptions, FitReport, KernelRidge, Model};
 use crate::policy::{HeadingHold, ModelPolicy};
+use crate::session::{Camera, LabelWriter, Pilot, Session, SessionMeta, SessionWriter, Source};
 use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings};
 use crate::{Error, Result};
 
@@ -95,12 +96,16 @@ pub enum Event<'a> {
 struct Dataset {
     x: Vec<f32>,
     y: Vec<f64>,
+    /// Frames visited by all training flights (every one labelled; only some kept).
+    visited: usize,
 }
 
 /// Collects the frames of one training flight: features of every k-th frame and the expert's
 /// label for it, computed from the state at that frame.
 struct Collector {
     expert: OracleExpert,
+    session: SessionWriter,
+    relabels: Option<LabelWriter>,
     features: Workspace,
     buffer: Vec<f32>,
     keep_every: usize,
@@ -110,19 +115,28 @@ struct Collector {
 }
 
 impl Recorder for Collector {
-    fn record(&mut self, obs: &Observation, _yaw: f32) -> Result<()> {
-        if obs.index % self.keep_every != 0 {
-            return Ok(());
-        }
+    fn record(&mut self, obs: &Observation, yaw: f32) -> Result<()> {
         let pose = obs
             .pose
             .ok_or_else(|| Error::invalid("observation", "a simulator frame without its pose"))?;
+        let frame = self.session.write(obs, yaw, false)?;
+        let label = self.expert.command_at(&pose);
+        if let Some(relabels) = &mut self.relabels {
+            relabels.append(frame, label, "expert")?;
+        }
+        if obs.index % self.keep_every != 0 {
+            return Ok(());
+        }
         self.features.extract(&obs.frame, &mut self.buffer)?;
         self.x.extend_from_slice(&self.buffer);
-        let hold = self.hold.map_or(0.0, |h| h.command(pose.heading_rad));
-        self.y.push(f64::from(self.expert.command_at(&pose) - hold));
+        self.y.push(training_target(label, pose.heading_rad, self.hold));
         Ok(())
     }
+}
+
+/// The model's training target for an expert label at `heading`: the label less the hold.
+fn training_target(label: f32, heading: f64, hold: Option<HeadingHold>) -> f64 {
+    f64::from(label) - hold.map_or(0.0, |h| f64::from(h.command(heading)))
 }
 
 /// One finished training flight with the frames it contributed.
@@ -141,9 +155,38 @@ fn forest_for(seed: u64, settings: &SimSettings) -> Result<Arc<Forest>> {
 }
 
 /// Flies one training forest with the expert (`model` is `None`) or a model, collecting frames.
-pub fn train_flight(seed: u64, model: Option<&Arc<Model>>, opts: &DaggerOptions) -> Result<TrainFlight> {
+/// Flies one training forest with the expert (`model` is `None`) or a model, saving the flight
+/// as a session in `dir` (the expert's label for every frame in labels.csv) and collecting the
+/// kept frames.
+pub fn train_flight(
+    seed: u64,
+    model: Option<&Arc<Model>>,
+    opts: &DaggerOptions,
+    dir: &Path,
+    iteration: usize,
+) -> Result<TrainFlight> {
     let forest = forest_for(seed, &opts.sim)?;
+    let pilot = match model {
+        None => Pilot::Expert,
+        Some(_) => Pilot::Model { path: format!("../iter-{}/model", iteration.saturating_sub(1)) },
+    };
+    let camera = Camera {
+        width: opts.sim.camera.width,
+        height: opts.sim.camera.height,
+        hfov_deg: opts.sim.camera.hfov_deg,
+    };
+    let mut meta = SessionMeta::new(Source::Sim, camera, pilot);
+    meta.seed = Some(seed);
+    meta.dagger_iteration = Some(iteration as u32);
+    meta.vehicle = serde_json::to_value(&opts.sim).map_err(|e| Error::invalid("settings", e.to_string()))?;
+    let session = SessionWriter::create(dir, meta, true)?;
+    let relabels = match model {
+        None => None,
+        Some(_) => Some(LabelWriter::open(dir)?),
+    };
     let mut collector = Collector {
+        session,
+        relabels,
         expert: OracleExpert::new(forest.clone(), &opts.sim)?,
         features: Workspace::new(&opts.spec)?,
         buffer: vec![0.0; opts.spec.len()],
@@ -162,6 +205,10 @@ pub fn train_flight(seed: u64, model: Option<&Arc<Model>>, opts: &DaggerOptions)
             sim::fly(forest, &opts.sim, &mut pilot, &mut collector, true)?
         }
     };
+    collector.session.finish(flight.metrics.ending)?;
+    if let Some(relabels) = &mut collector.relabels {
+        relabels.sync()?;
+    }
     Ok(TrainFlight { flight, x: collector.x, y: collector.y })
 }
 
@@ -243,10 +290,9 @@ pub fn run(opts: &DaggerOptions, out: &Path, on_event: &mut dyn FnMut(Event)) ->
         return Err(Error::invalid("forests", "need at least one training and one held-out forest"));
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    write_json(&out.join("options.json"), opts)?;
-    let start = Instant::now();
-    let mut report = DaggerReport {
-        format: "sudav-dagger-report/1".into(),
+    write_json(&out.join(OPTIONS_FILE), opts)?;
+    let report = DaggerReport {
+        format: REPORT_FORMAT.into(),
         seed: opts.seed,
         train_forests: opts.train_forests,
         eval_forests: opts.eval_forests,
@@ -254,33 +300,100 @@ pub fn run(opts: &DaggerOptions, out: &Path, on_event: &mut dyn FnMut(Event)) ->
         iterations: Vec::new(),
         total_seconds: 0.0,
     };
-    let train_seeds: Vec<u64> = (0..opts.train_forests as u64).map(|i| opts.seed + i).collect();
+    iterate(opts, out, report, Dataset::default(), None, on_event)
+}
+
+/// Continues an interrupted (or finished) run in `out` up to `iterations` (default: the run's
+/// own), rebuilding the aggregated frames from its saved sessions.
+pub fn resume(out: &Path, iterations: Option<usize>, on_event: &mut dyn FnMut(Event)) -> Result<DaggerReport> {
+    let mut opts: DaggerOptions = read_json(&out.join(OPTIONS_FILE))?;
+    let report: DaggerReport = read_json(&out.join(REPORT_FILE))?;
+    if let Some(n) = iterations {
+        opts.iterations = n;
+        write_json(&out.join(OPTIONS_FILE), &opts)?;
+    }
+    let done = report.iterations.len();
+    if done == 0 {
+        return run(&opts, out, on_event);
+    }
+    on_event(Event::Phase { iteration: done - 1, what: "reloading the saved sessions" });
     let mut data = Dataset::default();
-    let mut model: Option<Arc<Model>> = None;
-    let mut last_eval = None;
-    for iteration in 0..=opts.iterations {
+    let mut ws = Workspace::new(&opts.spec)?;
+    let mut buffer = vec![0.0; opts.spec.len()];
+    for k in 0..done {
+        for seed in train_seeds(&opts) {
+            let session = Session::open(out.join(format!("iter-{k}")).join(format!("train-{seed}")))?;
+            data.visited += session.frame_count();
+            for (i, row) in session.flown().iter().enumerate() {
+                if i % opts.keep_every.max(1) != 0 {
+                    continue;
+                }
+                let (Some(label), Some(pose)) = (session.labels().get(&i), row.pose) else {
+                    continue;
+                };
+                ws.extract(&session.load_frame(i)?, &mut buffer)?;
+                data.x.extend_from_slice(&buffer);
+                data.y.push(training_target(label.yaw, pose.heading_rad, opts.hold));
+            }
+        }
+    }
+    let model = Model::load(&out.join(format!("iter-{}", done - 1)).join("model"))?;
+    iterate(&opts, out, report, data, Some(Arc::new(model)), on_event)
+}
+
+const OPTIONS_FILE: &str = "options.json";
+const REPORT_FILE: &str = "report.json";
+const REPORT_FORMAT: &str = "sudav-dagger-report/1";
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::parse(path, e.line(), e.to_string()))
+}
+
+fn train_seeds(opts: &DaggerOptions) -> Vec<u64> {
+    (0..opts.train_forests as u64).map(|i| opts.seed + i).collect()
+}
+
+/// The iterations from `report.iterations.len()` to `opts.iterations`.
+fn iterate(
+    opts: &DaggerOptions,
+    out: &Path,
+    mut report: DaggerReport,
+    mut data: Dataset,
+    mut model: Option<Arc<Model>>,
+    on_event: &mut dyn FnMut(Event),
+) -> Result<DaggerReport> {
+    let start = Instant::now();
+    let earlier = report.total_seconds;
+    let train_seeds = train_seeds(opts);
+    for iteration in report.iterations.len()..=opts.iterations {
         let t0 = Instant::now();
         let what = if iteration == 0 { "expert flies the training forests" } else { "model flies the training forests" };
         on_event(Event::Phase { iteration, what });
+        let iter_dir = out.join(format!("iter-{iteration}"));
         let flights = train_seeds
             .par_iter()
-            .map(|&s| train_flight(s, model.as_ref(), opts))
+            .map(|&s| {
+                let dir = iter_dir.join(format!("train-{s}"));
+                train_flight(s, model.as_ref(), opts, &dir, iteration)
+            })
             .collect::<Result<Vec<_>>>()?;
         let train_ok = flights.iter().filter(|f| f.flight.metrics.success).count();
+        let visited: usize = flights.iter().map(|f| f.flight.metrics.frames).sum();
         for f in &flights {
             data.x.extend_from_slice(&f.x);
             data.y.extend_from_slice(&f.y);
         }
+        data.visited += visited;
         on_event(Event::Phase { iteration, what: "fitting" });
         let (fitted, fit_report) = fit(&data, opts, iteration)?;
-        let iter_dir = out.join(format!("iter-{iteration}"));
         fitted.save(&iter_dir.join("model"))?;
         let fitted = Arc::new(fitted);
         on_event(Event::Phase { iteration, what: "evaluating on held-out forests" });
         let eval = evaluate(&fitted, opts)?;
         let row = IterationReport {
             iteration,
-            frames: data.y.len() * opts.keep_every.max(1),
+            frames: data.visited,
             train_frames: data.y.len(),
             loo_error: fit_report.loo_rmse.unwrap_or(f64::NAN),
             gamma: fitted.gamma(),
@@ -294,13 +407,11 @@ pub fn run(opts: &DaggerOptions, out: &Path, on_event: &mut dyn FnMut(Event)) ->
         };
         on_event(Event::Iteration(&row));
         report.iterations.push(row);
-        report.total_seconds = start.elapsed().as_secs_f64();
-        write_json(&out.join("report.json"), &report)?;
+        report.total_seconds = earlier + start.elapsed().as_secs_f64();
+        write_json(&out.join(REPORT_FILE), &report)?;
         write_plots(&report, &eval, out, opts)?;
         model = Some(fitted);
-        last_eval = Some(eval);
     }
-    let _ = last_eval;
     Ok(report)
 }
 

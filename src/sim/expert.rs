@@ -95,7 +95,8 @@ impl OracleExpert {
             let theta = goal + off;
             let free = self.free_distance(pose.x_m, pose.y_m, theta, horizon);
             let turn = wrap_angle(theta - heading).abs();
-            let cost = -free / horizon + goal_w * off.abs() + turn_w * turn;
+            let side = if off < 0.0 { e.side_bias } else { 0.0 };
+            let cost = -free / horizon + goal_w * off.abs() + turn_w * turn + side;
             if cost < best.0 - 1e-12 {
                 best = (cost, theta);
             }

@@ -102,6 +102,10 @@ pub struct ExpertSettings {
     pub edge_zone_m: f64,
     /// Goal heading towards the middle right at the edge, degrees.
     pub edge_heading_deg: f64,
+    /// Cost added to candidate headings left of the goal: a trunk near the centre is then passed
+    /// on the right unless the left is clearly freer, so the expert's choice (and the label a
+    /// model must learn) does not flip sides on small offsets.
+    pub side_bias: f64,
 }
 
 impl Default for SimSettings {
@@ -171,6 +175,7 @@ impl Default for ExpertSettings {
             gain_per_rad: 2.0,
             edge_zone_m: 12.0,
             edge_heading_deg: 35.0,
+            side_bias: 0.0,
         }
     }
 }
