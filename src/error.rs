@@ -51,16 +51,26 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 impl Error {
     /// An [`Error::Io`] for `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), source }
+        Error::Io {
+            path: path.into(),
+            source,
+        }
     }
 
     /// An [`Error::Parse`] at `path:line`.
     pub fn parse(path: impl Into<PathBuf>, line: usize, reason: impl Into<String>) -> Self {
-        Error::Parse { path: path.into(), line, reason: reason.into() }
+        Error::Parse {
+            path: path.into(),
+            line,
+            reason: reason.into(),
+        }
     }
 
     /// An [`Error::Invalid`] for `what`.
     pub fn invalid(what: impl Into<String>, reason: impl Into<String>) -> Self {
-        Error::Invalid { what: what.into(), reason: reason.into() }
+        Error::Invalid {
+            what: what.into(),
+            reason: reason.into(),
+        }
     }
 }

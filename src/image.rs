@@ -14,7 +14,11 @@ pub struct GrayFrame {
 impl GrayFrame {
     /// A black frame of the given size.
     pub fn new(width: usize, height: usize) -> Self {
-        GrayFrame { width, height, data: vec![0; width * height] }
+        GrayFrame {
+            width,
+            height,
+            data: vec![0; width * height],
+        }
     }
 
     /// The pixel at column `x`, row `y`.

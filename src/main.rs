@@ -16,12 +16,15 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
+    /// Fly a vehicle with a policy (today: the simulator with its oracle expert) and report metrics.
+    Fly(cli::fly::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Fly(args) => cli::fly::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

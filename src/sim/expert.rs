@@ -21,8 +21,12 @@ pub struct OracleExpert {
     settings: SimSettings,
     /// Workspace: `(x, y, grown radius)` of the trunks near the vehicle.
     near: Vec<(f64, f64, f64)>,
+    /// Workspace: squared distance below which each gathered trunk blocks a path.
+    limit2: Vec<f64>,
     /// Candidate heading offsets from the goal heading, radians.
     offsets: Vec<f64>,
+    /// The largest trunk radius of the forest.
+    max_r: f64,
 }
 
 impl OracleExpert {
@@ -33,8 +37,18 @@ impl OracleExpert {
         let k = (e.span_deg / e.step_deg).floor() as i64;
         // Nearest the goal first, right before left: ties go to the candidate nearer the goal.
         let order = (0..=k).flat_map(|i| if i == 0 { vec![0] } else { vec![i, -i] });
-        let offsets = order.map(|i| (i as f64 * e.step_deg).to_radians()).collect();
-        Ok(OracleExpert { forest, settings: settings.clone(), near: Vec::new(), offsets })
+        let offsets = order
+            .map(|i| (i as f64 * e.step_deg).to_radians())
+            .collect();
+        let max_r = forest.trunks.iter().map(|t| t.r).fold(0.0, f64::max);
+        Ok(OracleExpert {
+            forest,
+            settings: settings.clone(),
+            near: Vec::new(),
+            limit2: Vec::new(),
+            offsets,
+            max_r,
+        })
     }
 
     /// The goal heading at `pose`: `+x`, turned towards the middle within the edge zones.
@@ -55,25 +69,30 @@ impl OracleExpert {
         }
     }
 
-    /// The free distance along heading `theta` from `(x, y)` against the gathered trunks.
-    fn free_distance(&self, x: f64, y: f64, theta: f64, horizon: f64) -> f64 {
-        let (dy, dx) = theta.sin_cos();
-        let mut free = horizon;
-        for &(cx, cy, r) in &self.near {
-            let (px, py) = (cx - x, cy - y);
-            let s = px * dx + py * dy;
-            if s <= 0.0 {
-                continue;
+    /// How far the vehicle flies, steering towards heading `theta` with this expert's own turn
+    /// law and the vehicle's turn-rate limit, before its grown disc touches a gathered trunk
+    /// (clipped at `horizon`). A trunk already inside its grown radius counts only once the
+    /// vehicle comes closer to it than it starts.
+    fn free_distance(&self, pose: &SimPose, theta: f64, horizon: f64) -> f64 {
+        let v = &self.settings.vehicle;
+        let gain = self.settings.expert.gain_per_rad;
+        let step = self.settings.expert.rollout_step_m;
+        let turn = v.yaw_rate_max_radps * step / v.speed_mps;
+        let (mut x, mut y, mut h) = (pose.x_m, pose.y_m, pose.heading_rad);
+        let steps = (horizon / step).ceil() as usize;
+        for i in 1..=steps {
+            let u = (gain * wrap_angle(theta - h)).clamp(-1.0, 1.0);
+            h += u * turn;
+            x += step * h.cos();
+            y += step * h.sin();
+            for (&(cx, cy, _), &lim2) in self.near.iter().zip(&self.limit2) {
+                let d2 = (cx - x) * (cx - x) + (cy - y) * (cy - y);
+                if d2 < lim2 {
+                    return ((i - 1) as f64 * step).min(horizon);
+                }
             }
-            let e2 = px * px + py * py - s * s;
-            let r2 = r * r;
-            if e2 >= r2 {
-                continue;
-            }
-            let d = (s - (r2 - e2).sqrt()).max(0.0);
-            free = free.min(d);
         }
-        free
+        horizon
     }
 
     /// The expert's yaw command in `[-1, 1]` at `pose`.
@@ -81,19 +100,31 @@ impl OracleExpert {
         let e = &self.settings.expert;
         let grow = self.settings.vehicle.radius_m + e.margin_m;
         let horizon = e.horizon_m;
-        let max_r = self.forest.trunks.iter().map(|t| t.r).fold(0.0, f64::max);
-        let reach = horizon + grow + max_r;
+        let reach = horizon + grow + self.max_r;
         let mut near = std::mem::take(&mut self.near);
         near.clear();
-        self.forest.for_each_near(pose.x_m, pose.y_m, reach, |_, t| near.push((t.x, t.y, t.r + grow)));
+        self.forest
+            .for_each_near(pose.x_m, pose.y_m, reach, |_, t| {
+                near.push((t.x, t.y, t.r + grow))
+            });
         self.near = near;
+        let inner = self.settings.vehicle.radius_m;
+        let (x, y) = (pose.x_m, pose.y_m);
+        self.limit2.clear();
+        for &(cx, cy, r) in &self.near {
+            let d = (cx - x).hypot(cy - y);
+            // Grown radius, or just inside the current distance when already that close (but
+            // never below the true contact distance).
+            let lim = r.min((d - 0.02).max(r - grow + inner));
+            self.limit2.push(lim * lim);
+        }
         let goal = self.goal_heading(pose);
         let heading = pose.heading_rad;
         let (goal_w, turn_w) = (e.goal_weight, e.turn_weight);
         let mut best = (f64::INFINITY, 0.0f64);
         for &off in &self.offsets {
             let theta = goal + off;
-            let free = self.free_distance(pose.x_m, pose.y_m, theta, horizon);
+            let free = self.free_distance(pose, theta, horizon);
             let turn = wrap_angle(theta - heading).abs();
             let cost = -free / horizon + goal_w * off.abs() + turn_w * turn;
             if cost < best.0 - 1e-12 {
@@ -108,7 +139,10 @@ impl OracleExpert {
 impl Policy for OracleExpert {
     fn yaw(&mut self, obs: &Observation) -> Result<f32> {
         let pose = obs.pose.ok_or_else(|| {
-            Error::invalid(format!("frame {}", obs.index), "the oracle expert needs the simulator's pose")
+            Error::invalid(
+                format!("frame {}", obs.index),
+                "the oracle expert needs the simulator's pose",
+            )
         })?;
         Ok(self.command_at(&pose))
     }

@@ -102,6 +102,8 @@ pub struct ExpertSettings {
     pub edge_zone_m: f64,
     /// Goal heading towards the middle right at the edge, degrees.
     pub edge_heading_deg: f64,
+    /// Path step of the expert's look-ahead roll-outs, metres.
+    pub rollout_step_m: f64,
 }
 
 impl Default for SimSettings {
@@ -162,15 +164,16 @@ impl Default for CameraSettings {
 impl Default for ExpertSettings {
     fn default() -> Self {
         ExpertSettings {
-            horizon_m: 6.0,
+            horizon_m: 10.0,
             margin_m: 0.30,
-            span_deg: 80.0,
-            step_deg: 2.0,
-            goal_weight: 0.5,
-            turn_weight: 0.15,
+            span_deg: 75.0,
+            step_deg: 3.0,
+            goal_weight: 0.2,
+            turn_weight: 0.1,
             gain_per_rad: 2.0,
             edge_zone_m: 12.0,
             edge_heading_deg: 35.0,
+            rollout_step_m: 0.2,
         }
     }
 }
@@ -198,10 +201,14 @@ impl SimSettings {
             ("expert.horizon_m", e.horizon_m),
             ("expert.step_deg", e.step_deg),
             ("expert.gain_per_rad", e.gain_per_rad),
+            ("expert.rollout_step_m", e.rollout_step_m),
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {
-                return Err(crate::Error::invalid(name, format!("must be a positive number, not {value}")));
+                return Err(crate::Error::invalid(
+                    name,
+                    format!("must be a positive number, not {value}"),
+                ));
             }
         }
         let non_negative = [
@@ -215,19 +222,28 @@ impl SimSettings {
         ];
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
-                return Err(crate::Error::invalid(name, format!("must be a number >= 0, not {value}")));
+                return Err(crate::Error::invalid(
+                    name,
+                    format!("must be a number >= 0, not {value}"),
+                ));
             }
         }
         if !(f.radius_max_m.is_finite() && f.radius_max_m >= f.radius_min_m) {
             return Err(crate::Error::invalid(
                 "forest.radius_max_m",
-                format!("must be >= radius_min_m ({}), not {}", f.radius_min_m, f.radius_max_m),
+                format!(
+                    "must be >= radius_min_m ({}), not {}",
+                    f.radius_min_m, f.radius_max_m
+                ),
             ));
         }
         if f.radius_max_m > f.grid_cell_m {
             return Err(crate::Error::invalid(
                 "forest.grid_cell_m",
-                format!("must be >= radius_max_m ({}), not {}", f.radius_max_m, f.grid_cell_m),
+                format!(
+                    "must be >= radius_max_m ({}), not {}",
+                    f.radius_max_m, f.grid_cell_m
+                ),
             ));
         }
         for (name, value, limit) in [
@@ -235,26 +251,41 @@ impl SimSettings {
             ("forest.start_y_m", f.start_y_m, f.width_m),
         ] {
             if !(value.is_finite() && (0.0..=limit).contains(&value)) {
-                return Err(crate::Error::invalid(name, format!("must lie in 0..={limit}, not {value}")));
+                return Err(crate::Error::invalid(
+                    name,
+                    format!("must lie in 0..={limit}, not {value}"),
+                ));
             }
         }
         if !f.start_heading_deg.is_finite() {
-            return Err(crate::Error::invalid("forest.start_heading_deg", "must be finite"));
+            return Err(crate::Error::invalid(
+                "forest.start_heading_deg",
+                "must be finite",
+            ));
         }
         if !(16..=4096).contains(&c.width) || !(16..=4096).contains(&c.height) {
             return Err(crate::Error::invalid(
                 "camera size",
-                format!("{} x {} must lie within 16..=4096 on each side", c.width, c.height),
+                format!(
+                    "{} x {} must lie within 16..=4096 on each side",
+                    c.width, c.height
+                ),
             ));
         }
         if !(c.hfov_deg.is_finite() && c.hfov_deg > 1.0 && c.hfov_deg < 170.0) {
-            return Err(crate::Error::invalid("camera.hfov_deg", format!("must lie in 1..170, not {}", c.hfov_deg)));
+            return Err(crate::Error::invalid(
+                "camera.hfov_deg",
+                format!("must lie in 1..170, not {}", c.hfov_deg),
+            ));
         }
         let cells = (f.length_m / f.grid_cell_m).ceil() * (f.width_m / f.grid_cell_m).ceil();
         if cells > 4.0e6 {
             return Err(crate::Error::invalid(
                 "forest.grid_cell_m",
-                format!("{} m gives {cells} grid cells, more than 4 million", f.grid_cell_m),
+                format!(
+                    "{} m gives {cells} grid cells, more than 4 million",
+                    f.grid_cell_m
+                ),
             ));
         }
         Ok(())

@@ -1,0 +1,224 @@
+//! `sudav fly`: flies a vehicle with a policy and reports the flight metrics.
+//!
+//! Today: the built-in simulator (`--sim`) with the oracle expert (`--expert`) over one or many
+//! forests; vehicles and policies are selected by the two argument groups below.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{bail, Context};
+use rayon::prelude::*;
+
+use sudav::flight::NoRecorder;
+use sudav::sim::metrics::ending_name;
+use sudav::sim::{self, plot, FlightMetrics, Forest, OracleExpert, SimSettings, Totals};
+
+/// Arguments of `sudav fly`.
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub vehicle: VehicleArgs,
+    #[command(flatten)]
+    pub policy: PolicyArgs,
+    /// Seed of the first forest; forest i of --forests uses seed SEED + i.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Number of forests to fly (seeds SEED, SEED + 1, ...), in parallel.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub forests: u64,
+    /// Randomise textures, light and trunk radii per forest (drawn from each forest's seed).
+    #[arg(long)]
+    pub variation: bool,
+    /// Simulator settings as JSON (fields of SimSettings; missing fields keep their defaults).
+    #[arg(long, value_name = "FILE")]
+    pub sim_settings: Option<PathBuf>,
+    /// Number of trunks per forest (overrides the settings file).
+    #[arg(long, value_name = "N")]
+    pub trunks: Option<usize>,
+    /// Forward speed in m/s (overrides the settings file).
+    #[arg(long, value_name = "M_PER_S")]
+    pub speed: Option<f64>,
+    /// Do not render camera frames (faster; only for policies that steer from the simulator's
+    /// pose, such as --expert; not with -o).
+    #[arg(long, conflicts_with = "output")]
+    pub no_frames: bool,
+    /// Directory to save each flight in: DIR/forest-SEED/ with metrics.json and a top-down
+    /// plot.png (trunks, flown path, red cross where it failed).
+    #[arg(short = 'o', long, value_name = "DIR")]
+    pub output: Option<PathBuf>,
+    /// Print the totals (and every flight's metrics under "flights") as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Threads for flying forests in parallel (default: all cores).
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+}
+
+/// What flies (exactly one).
+#[derive(clap::Args)]
+#[group(required = true, multiple = false)]
+pub struct VehicleArgs {
+    /// Fly the built-in forest simulator.
+    #[arg(long)]
+    pub sim: bool,
+}
+
+/// Who steers (exactly one).
+#[derive(clap::Args)]
+#[group(required = true, multiple = false)]
+pub struct PolicyArgs {
+    /// The simulator's oracle expert (knows the trunks; needs --sim).
+    #[arg(long)]
+    pub expert: bool,
+}
+
+/// Runs `sudav fly`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if !args.vehicle.sim {
+        bail!("no vehicle selected: pass --sim");
+    }
+    if !args.policy.expert {
+        bail!("no policy selected: pass --expert");
+    }
+    let settings = load_settings(&args)?;
+    let seeds: Vec<u64> = (0..args.forests)
+        .map(|i| args.seed.wrapping_add(i))
+        .collect();
+    if let Some(dir) = &args.output {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let progress = indicatif::ProgressBar::new(seeds.len() as u64);
+    progress.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} forests {elapsed} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let fly_one = |seed: u64| -> anyhow::Result<FlightMetrics> {
+        let forest = Arc::new(Forest::generate(seed, &settings)?);
+        let mut expert = OracleExpert::new(forest.clone(), &settings)?;
+        let flight = sim::fly(
+            forest.clone(),
+            &settings,
+            &mut expert,
+            &mut NoRecorder,
+            !args.no_frames,
+        )
+        .with_context(|| format!("forest {seed}"))?;
+        if let Some(dir) = &args.output {
+            save_flight(dir, &forest, &flight)?;
+        }
+        progress.inc(1);
+        Ok(flight.metrics)
+    };
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = args.threads {
+        builder = builder.num_threads(n.max(1));
+    }
+    let pool = builder.build().context("cannot start the thread pool")?;
+    let flights: Vec<FlightMetrics> = pool.install(|| {
+        seeds
+            .par_iter()
+            .map(|&s| fly_one(s))
+            .collect::<anyhow::Result<_>>()
+    })?;
+    progress.finish_and_clear();
+    let totals = Totals::of(&flights);
+    if args.json {
+        let mut value = serde_json::to_value(&totals)?;
+        if let serde_json::Value::Object(map) = &mut value {
+            map.insert("first_seed".into(), args.seed.into());
+            map.insert("variation".into(), settings.variation.into());
+            map.insert("flights".into(), serde_json::to_value(&flights)?);
+        }
+        println!("{}", serde_json::to_string(&value)?);
+    } else {
+        print_table(&flights, &totals);
+    }
+    Ok(())
+}
+
+/// The settings from the file (if any) and the flags.
+fn load_settings(args: &Args) -> anyhow::Result<SimSettings> {
+    let mut settings = match &args.sim_settings {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            serde_json::from_str::<SimSettings>(&text).map_err(|e| {
+                anyhow::anyhow!(
+                    "{}:{}: invalid simulator settings: {e}",
+                    path.display(),
+                    e.line()
+                )
+            })?
+        }
+        None => SimSettings::default(),
+    };
+    if args.variation {
+        settings.variation = true;
+    }
+    if let Some(n) = args.trunks {
+        settings.forest.trunks = n;
+    }
+    if let Some(v) = args.speed {
+        settings.vehicle.speed_mps = v;
+    }
+    settings.validate()?;
+    Ok(settings)
+}
+
+/// Writes `DIR/forest-SEED/{metrics.json, plot.png}`.
+fn save_flight(dir: &Path, forest: &Forest, flight: &sim::Flight) -> anyhow::Result<()> {
+    let sub = dir.join(format!("forest-{:06}", flight.metrics.seed));
+    std::fs::create_dir_all(&sub).with_context(|| format!("cannot create {}", sub.display()))?;
+    plot::write_png(
+        &sub.join("plot.png"),
+        forest,
+        &flight.path,
+        flight.failure_point(),
+    )?;
+    let json = serde_json::to_string_pretty(&flight.metrics)?;
+    let tmp = sub.join("metrics.json.tmp");
+    std::fs::write(&tmp, json + "\n").with_context(|| format!("cannot write {}", tmp.display()))?;
+    let dst = sub.join("metrics.json");
+    std::fs::rename(&tmp, &dst).with_context(|| format!("cannot write {}", dst.display()))?;
+    Ok(())
+}
+
+fn print_table(flights: &[FlightMetrics], totals: &Totals) {
+    println!(
+        "{:>8}  {:>7}  {:>12}  {:<12}  {:>13}  {:>8}  {:>8}  {:>8}",
+        "seed", "success", "distance_x_m", "ending", "min_clear_m", "mean_yaw", "frames", "wall_s"
+    );
+    for m in flights {
+        println!(
+            "{:>8}  {:>7}  {:>12.1}  {:<12}  {:>13.3}  {:>8.3}  {:>8}  {:>8.2}",
+            m.seed,
+            if m.success { "yes" } else { "no" },
+            m.distance_x_m,
+            ending_name(m.ending),
+            m.min_clearance_m,
+            m.mean_abs_yaw,
+            m.frames,
+            m.wall_time_s
+        );
+    }
+    println!(
+        "total: {} forests, {} reached the end ({:.1} %), mean distance {:.1} m, {} collisions, \
+         {} left the forest, {} timeouts, min clearance {:.3} m, {} frames, {:.1} s",
+        totals.forests,
+        totals.successes,
+        100.0 * totals.success_rate,
+        totals.mean_distance_m,
+        totals.collisions,
+        totals.left_forest,
+        totals.timeouts,
+        totals.min_clearance_m,
+        totals.frames,
+        totals.wall_time_s
+    );
+    if !totals.failed_seeds.is_empty() {
+        let seeds: Vec<String> = totals.failed_seeds.iter().map(|s| s.to_string()).collect();
+        println!("failed seeds: {}", seeds.join(" "));
+    }
+}

@@ -1,0 +1,110 @@
+//! Oracle expert tests: a wall with a gap, mirror symmetry, determinism, label from pose only.
+
+use std::sync::Arc;
+
+use sudav::flight::{Ending, NoRecorder, Observation, Policy, SimPose};
+use sudav::image::GrayFrame;
+use sudav::sim::{self, Forest, OracleExpert, SimSettings, Trunk};
+
+#[test]
+fn expert_flies_through_the_gap_in_a_wall() {
+    let mut s = SimSettings::default();
+    s.forest.length_m = 30.0;
+    // A wall of trunks across x = 15 from y = 35 to 65, with a 2.6 m gap centred on y = 54.
+    let trunks: Vec<Trunk> = (0..=60)
+        .map(|i| Trunk::new(15.0, 35.0 + 0.5 * i as f64, 0.2))
+        .filter(|t| (t.y - 54.0).abs() > 1.3)
+        .collect();
+    let forest = Arc::new(Forest::from_trunks(trunks, &s).unwrap());
+    let mut expert = OracleExpert::new(forest.clone(), &s).unwrap();
+    let flight = sim::fly(forest, &s, &mut expert, &mut NoRecorder, false).unwrap();
+    assert_eq!(
+        flight.metrics.ending,
+        Some(Ending::ReachedEnd),
+        "{:?}",
+        flight.metrics
+    );
+    let crossing = flight.path.iter().find(|p| p.0 >= 15.0).unwrap();
+    assert!(
+        (crossing.1 - 54.0).abs() < 1.3,
+        "crossed the wall at y = {}",
+        crossing.1
+    );
+    // Smooth, not bang-bang: the flight is not all full-deflection commands.
+    assert!(flight.metrics.mean_abs_yaw < 0.5);
+}
+
+#[test]
+fn mirrored_forest_mirrored_command() {
+    let s = SimSettings::default();
+    let forest = Arc::new(Forest::generate(7, &s).unwrap());
+    let mirror = Arc::new(forest.mirrored_y());
+    let mut a = OracleExpert::new(forest.clone(), &s).unwrap();
+    let mut b = OracleExpert::new(mirror, &s).unwrap();
+    let mut nonzero = 0;
+    for k in 0..200 {
+        let p = SimPose {
+            x_m: 5.0 + k as f64 * 0.93,
+            y_m: 3.0 + (k * 37 % 94) as f64,
+            heading_rad: ((k * 13 % 21) as f64 - 10.0) * 0.08,
+        };
+        if forest.nearest_surface(p.x_m, p.y_m, 0.7).is_some() {
+            continue;
+        }
+        let q = SimPose {
+            y_m: 100.0 - p.y_m,
+            heading_rad: -p.heading_rad,
+            ..p
+        };
+        let (ua, ub) = (a.command_at(&p), b.command_at(&q));
+        assert!((ua + ub).abs() < 1e-3, "pose {p:?}: {ua} vs mirrored {ub}");
+        if ua.abs() > 0.05 {
+            nonzero += 1;
+        }
+    }
+    assert!(nonzero > 10, "only {nonzero} poses steered");
+}
+
+#[test]
+fn label_depends_on_the_pose_only() {
+    let s = SimSettings::default();
+    let forest = Arc::new(Forest::generate(8, &s).unwrap());
+    let mut expert = OracleExpert::new(forest, &s).unwrap();
+    let obs = |index, pose| Observation {
+        index,
+        t_s: 0.0,
+        frame: GrayFrame::new(0, 0),
+        pose: Some(pose),
+    };
+    let p = SimPose {
+        x_m: 60.0,
+        y_m: 41.0,
+        heading_rad: 0.3,
+    };
+    let first = expert.yaw(&obs(0, p)).unwrap();
+    for k in 0..20 {
+        let other = SimPose {
+            x_m: 10.0 + k as f64,
+            y_m: 20.0 + 3.0 * k as f64,
+            heading_rad: -0.5,
+        };
+        expert.yaw(&obs(k + 1, other)).unwrap();
+    }
+    assert_eq!(first, expert.yaw(&obs(99, p)).unwrap());
+    assert!(expert
+        .yaw(&Observation {
+            pose: None,
+            ..obs(3, p)
+        })
+        .is_err());
+}
+
+#[test]
+fn expert_flight_is_deterministic_and_reaches_the_end() {
+    let s = SimSettings::default();
+    let (_, a) = sim::fly_expert(21, &s, &mut NoRecorder, false).unwrap();
+    let (_, b) = sim::fly_expert(21, &s, &mut NoRecorder, false).unwrap();
+    assert_eq!(a.path, b.path);
+    assert_eq!(a.metrics.ending, Some(Ending::ReachedEnd));
+    assert!(a.metrics.min_clearance_m > 0.0);
+}
