@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 /// All simulator settings; missing fields in a JSON file take the defaults of `simulator.md`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimSettings {
     /// The forest: size, trunks, clearing, start pose.
@@ -104,18 +104,6 @@ pub struct ExpertSettings {
     pub edge_heading_deg: f64,
     /// Path step of the expert's look-ahead roll-outs, metres.
     pub rollout_step_m: f64,
-}
-
-impl Default for SimSettings {
-    fn default() -> Self {
-        SimSettings {
-            forest: ForestSettings::default(),
-            vehicle: VehicleSettings::default(),
-            camera: CameraSettings::default(),
-            expert: ExpertSettings::default(),
-            variation: false,
-        }
-    }
 }
 
 impl Default for ForestSettings {
