@@ -18,6 +18,8 @@ enum Command {
     Bench(cli::bench::Args),
     /// Fly a vehicle with a policy (today: the simulator with its oracle expert) and report metrics.
     Fly(cli::fly::Args),
+    /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame.
+    Dagger(cli::dagger::Args),
 }
 
 fn main() {
@@ -25,6 +27,7 @@ fn main() {
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
         Command::Fly(args) => cli::fly::run(args),
+        Command::Dagger(args) => cli::dagger::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

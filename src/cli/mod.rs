@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod fly;
+pub mod dagger;
 
 /// Prints an error as one line, `error: <what>`, with its causes joined by `: `.
 pub fn report_error(err: &anyhow::Error) {
