@@ -18,7 +18,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .get(1)
         .filter(|a| !a.starts_with("--"))
         .map_or(Ok(0), |s| s.parse())?;
-    let settings = SimSettings { variation: args.iter().any(|a| a == "--variation"), ..SimSettings::default() };
+    let settings = SimSettings {
+        variation: args.iter().any(|a| a == "--variation"),
+        ..SimSettings::default()
+    };
     std::fs::create_dir_all(&dir)?;
     let forest = Arc::new(Forest::generate(seed, &settings)?);
     let mut vehicle = SimVehicle::new(forest.clone(), &settings)?;

@@ -64,15 +64,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         keep_every: args.keep_every.max(1),
         landmarks: (args.landmarks > 0).then_some(args.landmarks),
         threads: args.threads,
-        hold: (args.hold_gain > 0.0)
-            .then_some(sudav::policy::HeadingHold { gain_per_rad: args.hold_gain, goal_rad: 0.0 }),
+        hold: (args.hold_gain > 0.0).then_some(sudav::policy::HeadingHold {
+            gain_per_rad: args.hold_gain,
+            goal_rad: 0.0,
+        }),
         lambda: args.lambda,
         gamma_scale: args.gamma_scale,
         ..DaggerOptions::default()
     };
     opts.sim.variation = args.variation;
     if args.threads > 0 {
-        rayon::ThreadPoolBuilder::new().num_threads(args.threads).build_global().ok();
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(args.threads)
+            .build_global()
+            .ok();
     }
     let json = args.json;
     if !json {

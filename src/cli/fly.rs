@@ -9,7 +9,8 @@ use std::sync::Arc;
 use anyhow::{bail, Context};
 use rayon::prelude::*;
 
-use sudav::flight::NoRecorder;
+use sudav::flight::{NoRecorder, Recorder};
+use sudav::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
 use sudav::sim::metrics::ending_name;
 use sudav::sim::{self, plot, FlightMetrics, Forest, OracleExpert, SimSettings, Totals};
 
@@ -42,10 +43,14 @@ pub struct Args {
     /// pose, such as --expert; not with -o).
     #[arg(long, conflicts_with = "output")]
     pub no_frames: bool,
-    /// Directory to save each flight in: DIR/forest-SEED/ with metrics.json and a top-down
-    /// plot.png (trunks, flown path, red cross where it failed).
+    /// Directory to save the flights in: each as a session DIR/forest-SEED/ (session.json,
+    /// frames/, flown.csv, labels.csv) with the flight's metrics.json and a top-down plot.png
+    /// (trunks, flown path, red cross where it failed) beside the session files.
     #[arg(short = 'o', long, value_name = "DIR")]
     pub output: Option<PathBuf>,
+    /// Replace sessions that already exist in DIR (otherwise an existing session is an error).
+    #[arg(long, requires = "output")]
+    pub overwrite: bool,
     /// Print the totals (and every flight's metrics under "flights") as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -97,16 +102,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let fly_one = |seed: u64| -> anyhow::Result<FlightMetrics> {
         let forest = Arc::new(Forest::generate(seed, &settings)?);
         let mut expert = OracleExpert::new(forest.clone(), &settings)?;
+        let mut writer = match &args.output {
+            Some(dir) => Some(session_writer(dir, seed, &settings, args.overwrite)?),
+            None => None,
+        };
+        let recorder: &mut dyn Recorder = match &mut writer {
+            Some(w) => w,
+            None => &mut NoRecorder,
+        };
         let flight = sim::fly(
             forest.clone(),
             &settings,
             &mut expert,
-            &mut NoRecorder,
+            recorder,
             !args.no_frames,
         )
         .with_context(|| format!("forest {seed}"))?;
-        if let Some(dir) = &args.output {
-            save_flight(dir, &forest, &flight)?;
+        if let Some(w) = &mut writer {
+            w.finish(flight.metrics.ending)?;
+            save_flight(w.dir(), &forest, &flight)?;
         }
         progress.inc(1);
         Ok(flight.metrics)
@@ -167,10 +181,28 @@ fn load_settings(args: &Args) -> anyhow::Result<SimSettings> {
     Ok(settings)
 }
 
-/// Writes `DIR/forest-SEED/{metrics.json, plot.png}`.
-fn save_flight(dir: &Path, forest: &Forest, flight: &sim::Flight) -> anyhow::Result<()> {
-    let sub = dir.join(format!("forest-{:06}", flight.metrics.seed));
-    std::fs::create_dir_all(&sub).with_context(|| format!("cannot create {}", sub.display()))?;
+/// The session writer of the flight in the forest of `seed`: `DIR/forest-SEED/`.
+fn session_writer(
+    dir: &Path,
+    seed: u64,
+    settings: &SimSettings,
+    overwrite: bool,
+) -> anyhow::Result<SessionWriter> {
+    let c = &settings.camera;
+    let camera = Camera {
+        width: c.width,
+        height: c.height,
+        hfov_deg: c.hfov_deg,
+    };
+    let mut meta = SessionMeta::new(Source::Sim, camera, Pilot::Expert);
+    meta.seed = Some(seed);
+    meta.vehicle = serde_json::to_value(settings)?;
+    let sub = dir.join(format!("forest-{seed:06}"));
+    Ok(SessionWriter::create(&sub, meta, overwrite)?)
+}
+
+/// Writes `metrics.json` and `plot.png` into the session directory `sub`.
+fn save_flight(sub: &Path, forest: &Forest, flight: &sim::Flight) -> anyhow::Result<()> {
     plot::write_png(
         &sub.join("plot.png"),
         forest,

@@ -70,7 +70,10 @@ impl Default for DaggerOptions {
             sim: SimSettings::default(),
             spec: FeatureSpec::default(),
             threads: 0,
-            hold: Some(HeadingHold { gain_per_rad: 2.0, goal_rad: 0.0 }),
+            hold: Some(HeadingHold {
+                gain_per_rad: 2.0,
+                goal_rad: 0.0,
+            }),
             lambda: None,
             gamma_scale: 1.0,
         }
@@ -141,7 +144,11 @@ fn forest_for(seed: u64, settings: &SimSettings) -> Result<Arc<Forest>> {
 }
 
 /// Flies one training forest with the expert (`model` is `None`) or a model, collecting frames.
-pub fn train_flight(seed: u64, model: Option<&Arc<Model>>, opts: &DaggerOptions) -> Result<TrainFlight> {
+pub fn train_flight(
+    seed: u64,
+    model: Option<&Arc<Model>>,
+    opts: &DaggerOptions,
+) -> Result<TrainFlight> {
     let forest = forest_for(seed, &opts.sim)?;
     let mut collector = Collector {
         expert: OracleExpert::new(forest.clone(), &opts.sim)?,
@@ -162,14 +169,28 @@ pub fn train_flight(seed: u64, model: Option<&Arc<Model>>, opts: &DaggerOptions)
             sim::fly(forest, &opts.sim, &mut pilot, &mut collector, true)?
         }
     };
-    Ok(TrainFlight { flight, x: collector.x, y: collector.y })
+    Ok(TrainFlight {
+        flight,
+        x: collector.x,
+        y: collector.y,
+    })
 }
 
 /// Flies a model through one held-out forest.
-fn eval_flight(seed: u64, model: &Arc<Model>, opts: &DaggerOptions) -> Result<(Arc<Forest>, Flight)> {
+fn eval_flight(
+    seed: u64,
+    model: &Arc<Model>,
+    opts: &DaggerOptions,
+) -> Result<(Arc<Forest>, Flight)> {
     let forest = forest_for(seed, &opts.sim)?;
     let mut pilot = ModelPolicy::with_spec(model.clone(), &opts.spec)?.with_hold(opts.hold);
-    let flight = sim::fly(forest.clone(), &opts.sim, &mut pilot, &mut crate::flight::NoRecorder, true)?;
+    let flight = sim::fly(
+        forest.clone(),
+        &opts.sim,
+        &mut pilot,
+        &mut crate::flight::NoRecorder,
+        true,
+    )?;
     Ok((forest, flight))
 }
 
@@ -198,12 +219,20 @@ struct Evaluation {
 
 impl Evaluation {
     fn success_rate(&self) -> f64 {
-        let ok = self.flights.iter().filter(|(_, f)| f.metrics.success).count();
+        let ok = self
+            .flights
+            .iter()
+            .filter(|(_, f)| f.metrics.success)
+            .count();
         ok as f64 / self.flights.len().max(1) as f64
     }
 
     fn mean_distance(&self) -> f64 {
-        let total: f64 = self.flights.iter().map(|(_, f)| f.metrics.distance_x_m).sum();
+        let total: f64 = self
+            .flights
+            .iter()
+            .map(|(_, f)| f.metrics.distance_x_m)
+            .sum();
         total / self.flights.len().max(1) as f64
     }
 
@@ -218,8 +247,9 @@ impl Evaluation {
 }
 
 fn evaluate(model: &Arc<Model>, opts: &DaggerOptions) -> Result<Evaluation> {
-    let seeds: Vec<u64> =
-        (0..opts.eval_forests as u64).map(|j| opts.seed + EVAL_SEED_OFFSET + j).collect();
+    let seeds: Vec<u64> = (0..opts.eval_forests as u64)
+        .map(|j| opts.seed + EVAL_SEED_OFFSET + j)
+        .collect();
     let flights = seeds
         .par_iter()
         .map(|&s| eval_flight(s, model, opts))
@@ -228,19 +258,26 @@ fn evaluate(model: &Arc<Model>, opts: &DaggerOptions) -> Result<Evaluation> {
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)
-        .map_err(|e| Error::invalid("report", e.to_string()))?;
+    let text =
+        serde_json::to_string_pretty(value).map_err(|e| Error::invalid("report", e.to_string()))?;
     let tmp = path.with_extension("json.tmp");
     std::fs::write(&tmp, text + "\n").map_err(|e| Error::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
 /// Runs the loop, writing models, `report.json` and plots under `out`; `on_event` hears progress.
-pub fn run(opts: &DaggerOptions, out: &Path, on_event: &mut dyn FnMut(Event)) -> Result<DaggerReport> {
+pub fn run(
+    opts: &DaggerOptions,
+    out: &Path,
+    on_event: &mut dyn FnMut(Event),
+) -> Result<DaggerReport> {
     opts.sim.validate()?;
     opts.spec.validate()?;
     if opts.train_forests == 0 || opts.eval_forests == 0 {
-        return Err(Error::invalid("forests", "need at least one training and one held-out forest"));
+        return Err(Error::invalid(
+            "forests",
+            "need at least one training and one held-out forest",
+        ));
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     write_json(&out.join("options.json"), opts)?;
@@ -254,13 +291,19 @@ pub fn run(opts: &DaggerOptions, out: &Path, on_event: &mut dyn FnMut(Event)) ->
         iterations: Vec::new(),
         total_seconds: 0.0,
     };
-    let train_seeds: Vec<u64> = (0..opts.train_forests as u64).map(|i| opts.seed + i).collect();
+    let train_seeds: Vec<u64> = (0..opts.train_forests as u64)
+        .map(|i| opts.seed + i)
+        .collect();
     let mut data = Dataset::default();
     let mut model: Option<Arc<Model>> = None;
     let mut last_eval = None;
     for iteration in 0..=opts.iterations {
         let t0 = Instant::now();
-        let what = if iteration == 0 { "expert flies the training forests" } else { "model flies the training forests" };
+        let what = if iteration == 0 {
+            "expert flies the training forests"
+        } else {
+            "model flies the training forests"
+        };
         on_event(Event::Phase { iteration, what });
         let flights = train_seeds
             .par_iter()
@@ -271,12 +314,18 @@ pub fn run(opts: &DaggerOptions, out: &Path, on_event: &mut dyn FnMut(Event)) ->
             data.x.extend_from_slice(&f.x);
             data.y.extend_from_slice(&f.y);
         }
-        on_event(Event::Phase { iteration, what: "fitting" });
+        on_event(Event::Phase {
+            iteration,
+            what: "fitting",
+        });
         let (fitted, fit_report) = fit(&data, opts, iteration)?;
         let iter_dir = out.join(format!("iter-{iteration}"));
         fitted.save(&iter_dir.join("model"))?;
         let fitted = Arc::new(fitted);
-        on_event(Event::Phase { iteration, what: "evaluating on held-out forests" });
+        on_event(Event::Phase {
+            iteration,
+            what: "evaluating on held-out forests",
+        });
         let eval = evaluate(&fitted, opts)?;
         let row = IterationReport {
             iteration,
@@ -305,8 +354,14 @@ pub fn run(opts: &DaggerOptions, out: &Path, on_event: &mut dyn FnMut(Event)) ->
 }
 
 /// Writes the learning curve and the top-down paths of the latest evaluation.
-fn write_plots(report: &DaggerReport, eval: &Evaluation, out: &Path, opts: &DaggerOptions) -> Result<()> {
-    let svg = plot::learning_curve_svg(report, opts.sim.forest.length_m - opts.sim.forest.start_x_m);
+fn write_plots(
+    report: &DaggerReport,
+    eval: &Evaluation,
+    out: &Path,
+    opts: &DaggerOptions,
+) -> Result<()> {
+    let svg =
+        plot::learning_curve_svg(report, opts.sim.forest.length_m - opts.sim.forest.start_x_m);
     let path = out.join("learning-curve.svg");
     std::fs::write(&path, svg).map_err(|e| Error::io(&path, e))?;
     let dir: PathBuf = out.join("paths");

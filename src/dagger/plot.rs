@@ -79,7 +79,10 @@ pub fn learning_curve_svg(report: &DaggerReport, forest_length_m: f64) -> String
         );
         for p in &points {
             let (x, y) = p.split_once(',').unwrap_or(("0", "0"));
-            let _ = writeln!(s, "<circle cx=\"{x}\" cy=\"{y}\" r=\"4\" fill=\"{colour}\"/>");
+            let _ = writeln!(
+                s,
+                "<circle cx=\"{x}\" cy=\"{y}\" r=\"4\" fill=\"{colour}\"/>"
+            );
         }
         let ly = TOP + 14.0 + 16.0 * k as f64;
         let _ = writeln!(

@@ -21,10 +21,9 @@ pub struct ModelPolicy {
 impl ModelPolicy {
     /// A pilot for `model`; fails when the model records no feature spec.
     pub fn new(model: Arc<Model>) -> Result<ModelPolicy> {
-        let spec = model
-            .spec()
-            .cloned()
-            .ok_or_else(|| Error::invalid("model", "it records no feature spec, so it cannot fly"))?;
+        let spec = model.spec().cloned().ok_or_else(|| {
+            Error::invalid("model", "it records no feature spec, so it cannot fly")
+        })?;
         Self::with_spec(model, &spec)
     }
 
@@ -33,7 +32,13 @@ impl ModelPolicy {
         model.check_spec(spec)?;
         let features = Workspace::new(spec)?;
         let predict = model.workspace();
-        Ok(ModelPolicy { buffer: vec![0.0; spec.len()], model, hold: None, features, predict })
+        Ok(ModelPolicy {
+            buffer: vec![0.0; spec.len()],
+            model,
+            hold: None,
+            features,
+            predict,
+        })
     }
 
     /// Adds a heading hold: the command becomes `clamp(model + hold(heading))`, for models

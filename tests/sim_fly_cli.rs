@@ -1,0 +1,121 @@
+//! End-to-end tests of `sudav fly --sim --expert`: JSON totals, sessions and plots on disk.
+
+use std::process::Command;
+
+use sudav::session::Session;
+
+fn sudav() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_sudav"))
+}
+
+fn short_forest_settings(dir: &std::path::Path) -> std::path::PathBuf {
+    let path = dir.join("sim.json");
+    std::fs::write(&path, r#"{"forest": {"length_m": 20.0, "trunks": 100}}"#).unwrap();
+    path
+}
+
+#[test]
+fn json_totals_have_the_documented_keys() {
+    let tmp = tempfile::tempdir().unwrap();
+    let settings = short_forest_settings(tmp.path());
+    let out = sudav()
+        .args([
+            "fly",
+            "--sim",
+            "--expert",
+            "--seed",
+            "5",
+            "--forests",
+            "3",
+            "--json",
+            "--sim-settings",
+        ])
+        .arg(&settings)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["forests"], 3);
+    assert_eq!(v["success_rate"], 1.0);
+    assert_eq!(v["collisions"], 0);
+    assert!(v["mean_distance_m"].as_f64().unwrap() >= 18.0);
+    let flights = v["flights"].as_array().unwrap();
+    let seeds: Vec<u64> = flights
+        .iter()
+        .map(|f| f["seed"].as_u64().unwrap())
+        .collect();
+    assert_eq!(seeds, [5, 6, 7]);
+}
+
+#[test]
+fn output_dir_holds_a_session_and_a_plot_per_forest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let settings = short_forest_settings(tmp.path());
+    let dir = tmp.path().join("out");
+    let run = |extra: &[&str]| {
+        sudav()
+            .args([
+                "fly",
+                "--sim",
+                "--expert",
+                "--seed",
+                "1",
+                "--forests",
+                "2",
+                "-o",
+            ])
+            .arg(&dir)
+            .arg("--sim-settings")
+            .arg(&settings)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = run(&[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for seed in [1, 2] {
+        let sub = dir.join(format!("forest-{seed:06}"));
+        assert!(sub.join("plot.png").is_file());
+        let metrics: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(sub.join("metrics.json")).unwrap())
+                .unwrap();
+        assert_eq!(metrics["success"], true);
+        let frames = metrics["frames"].as_u64().unwrap() as usize;
+        let session = Session::open(&sub).unwrap();
+        assert!(session.warnings.is_empty(), "{:?}", session.warnings);
+        assert_eq!(session.meta.seed, Some(seed));
+        assert_eq!(session.frame_count(), frames);
+        assert_eq!(session.labels().len(), frames);
+    }
+    // A second run does not silently replace the sessions; --overwrite does.
+    assert!(!run(&[]).status.success());
+    assert!(run(&["--overwrite"]).status.success());
+}
+
+#[test]
+fn bad_settings_file_is_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("bad.json");
+    std::fs::write(&path, "{\"forest\": {\"trunks\": \"many\"}}").unwrap();
+    let out = sudav()
+        .args(["fly", "--sim", "--expert", "--sim-settings"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.starts_with("error: ") && err.contains("bad.json:1"),
+        "{err}"
+    );
+    let out = sudav().args(["fly", "--expert"]).output().unwrap();
+    assert!(!out.status.success());
+}
