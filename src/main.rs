@@ -16,6 +16,8 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
+    /// Fly a vehicle with a policy (today: the simulator with its oracle expert) and report metrics.
+    Fly(cli::fly::Args),
     /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame.
     Dagger(cli::dagger::Args),
 }
@@ -24,6 +26,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Fly(args) => cli::fly::run(args),
         Command::Dagger(args) => cli::dagger::run(args),
     };
     if let Err(err) = result {
