@@ -16,12 +16,15 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
+    /// Connect to an AR.Drone 2.0 (or `sudav emulate`) and report battery, state, navdata and video.
+    Check(cli::check::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Check(args) => cli::check::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

@@ -261,7 +261,7 @@ impl H264Encoder {
         let config = EncoderConfig::new()
             .bitrate(BitRate::from_bps(bitrate_bps))
             .max_frame_rate(FrameRate::from_hz(fps))
-            .rate_control_mode(RateControlMode::Bitrate)
+            .rate_control_mode(RateControlMode::Bufferbased)
             .skip_frames(false)
             .intra_frame_period(IntraFramePeriod::from_num_frames(idr_every));
         let encoder = Encoder::with_api_config(OpenH264API::from_source(), config)

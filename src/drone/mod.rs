@@ -2,9 +2,12 @@
 //! encoding, and the client that flies the drone safely (see `docs/ardrone2-protocol.md`).
 
 pub mod at;
+pub mod client;
 pub mod h264;
 pub mod navdata;
 pub mod pave;
+pub mod safety;
+pub mod vehicle;
 
 /// Default drone address (the drone is the Wi-Fi access point).
 pub const DEFAULT_ADDRESS: &str = "192.168.1.1";

@@ -1,0 +1,930 @@
+//! The AR.Drone 2.0 client: an AT sender thread (every 30 ms, REF + PCMD + queued commands), a
+//! navdata thread (wake-up, demo-mode handshake, latest state, counted warnings) and a video
+//! thread (TCP, PaVE, H.264, newest frame wins, reconnect), with the safety rules of
+//! [`super::safety`] applied on every period. Dropping a [`Drone`] lands it.
+
+use super::at::{AtCommand, AtSequencer, CTRL_ACK};
+use super::h264::H264Decoder;
+use super::navdata::{self, ctrl, state, Navdata, NavdataError};
+use super::pave::PaveReader;
+use super::safety::{self, HoverReason, Inputs, LandReason, Limits, Motion};
+use crate::image::GrayFrame;
+use crate::{Error, Result};
+use std::collections::VecDeque;
+use std::io::Read;
+use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpStream, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// Where the drone is and how the client behaves.
+#[derive(Clone, Debug)]
+pub struct DroneConfig {
+    /// The drone's address (192.168.1.1 on its own Wi-Fi; 127.0.0.1 for the emulator).
+    pub address: IpAddr,
+    /// UDP port of AT commands.
+    pub at_port: u16,
+    /// UDP port of navdata.
+    pub navdata_port: u16,
+    /// TCP port of video.
+    pub video_port: u16,
+    /// Period of the AT sender (30 ms).
+    pub at_period: Duration,
+    /// Safety limits.
+    pub limits: Limits,
+    /// Size of the gray frames handed out (320 x 240).
+    pub frame_size: (usize, usize),
+    /// Connect to the video stream.
+    pub video: bool,
+    /// How long to wait for the drone to reach the air, then land.
+    pub takeoff_timeout: Duration,
+    /// How long landing (and the landing on drop) keeps commanding before giving up.
+    pub land_timeout: Duration,
+}
+
+impl Default for DroneConfig {
+    fn default() -> Self {
+        DroneConfig {
+            address: IpAddr::V4(Ipv4Addr::new(192, 168, 1, 1)),
+            at_port: super::AT_PORT,
+            navdata_port: super::NAVDATA_PORT,
+            video_port: super::VIDEO_PORT,
+            at_period: Duration::from_millis(30),
+            limits: Limits::default(),
+            frame_size: (320, 240),
+            video: true,
+            takeoff_timeout: Duration::from_secs(10),
+            land_timeout: Duration::from_secs(10),
+        }
+    }
+}
+
+/// One decoded camera frame with its timing.
+#[derive(Clone, Debug)]
+pub struct VideoFrame {
+    /// The gray frame at [`DroneConfig::frame_size`].
+    pub gray: GrayFrame,
+    /// PaVE frame number.
+    pub frame_number: u32,
+    /// PaVE timestamp, ms.
+    pub timestamp_ms: u32,
+    /// Displayed size from the PaVE header (width, height).
+    pub display: (usize, usize),
+    /// When the last byte of the frame's record arrived on the socket.
+    pub arrived: Instant,
+    /// When decoding and scaling finished.
+    pub decoded: Instant,
+    /// Counter of published frames, from 1.
+    pub serial: u64,
+}
+
+/// Running latency statistics.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Latency {
+    /// Samples.
+    pub count: u64,
+    /// Sum, seconds.
+    pub sum_s: f64,
+    /// Largest, seconds.
+    pub max_s: f64,
+}
+
+impl Latency {
+    /// Adds one sample.
+    pub fn add(&mut self, d: Duration) {
+        let s = d.as_secs_f64();
+        self.count += 1;
+        self.sum_s += s;
+        self.max_s = self.max_s.max(s);
+    }
+
+    /// Mean, seconds (0 without samples).
+    pub fn mean_s(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            self.sum_s / self.count as f64
+        }
+    }
+}
+
+/// Counted navdata warnings (malformed or rejected packets).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct NavdataWarnings {
+    /// Too short, or options running past the end / no checksum.
+    pub truncated: u64,
+    /// Wrong magic.
+    pub bad_magic: u64,
+    /// Checksum mismatch.
+    pub bad_checksum: u64,
+    /// Option size below 4 or a known option of the wrong size.
+    pub bad_option: u64,
+    /// From an address other than the drone's navdata port.
+    pub foreign_source: u64,
+    /// Sequence not greater than the last one.
+    pub stale_sequence: u64,
+    /// Config handshakes that timed out.
+    pub config_timeouts: u64,
+}
+
+impl NavdataWarnings {
+    /// All warnings together.
+    pub fn total(&self) -> u64 {
+        self.truncated
+            + self.bad_magic
+            + self.bad_checksum
+            + self.bad_option
+            + self.foreign_source
+            + self.stale_sequence
+            + self.config_timeouts
+    }
+}
+
+/// Video statistics.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct VideoStats {
+    /// TCP connections made.
+    pub connections: u64,
+    /// PaVE records read.
+    pub records: u64,
+    /// Pictures decoded.
+    pub decoded: u64,
+    /// Frames published (stale ones are dropped before scaling).
+    pub published: u64,
+    /// Decoded pictures replaced by a newer one before publication.
+    pub dropped_stale: u64,
+    /// Bytes skipped while resynchronising on `PaVE`.
+    pub skipped_bytes: u64,
+    /// Decoding errors.
+    pub decode_errors: u64,
+    /// Record arrival -> decoded frame.
+    pub decode_latency: Latency,
+    /// Displayed size of the last record.
+    pub display: (usize, usize),
+}
+
+/// A snapshot of what the client knows.
+#[derive(Clone, Debug, Default)]
+pub struct Status {
+    /// Latest valid navdata.
+    pub navdata: Option<Navdata>,
+    /// Valid navdata packets received.
+    pub navdata_packets: u64,
+    /// Time since the last valid navdata.
+    pub navdata_age: Option<Duration>,
+    /// The demo-mode handshake has completed.
+    pub configured: bool,
+    /// Navdata warnings.
+    pub warnings: NavdataWarnings,
+    /// Video statistics.
+    pub video: VideoStats,
+    /// Time since the last published frame.
+    pub video_age: Option<Duration>,
+    /// AT datagrams sent.
+    pub at_datagrams: u64,
+    /// Next AT sequence number.
+    pub at_next_seq: u32,
+    /// Frame arrival on the socket -> the PCMD it caused leaving the AT socket.
+    pub frame_to_pcmd: Latency,
+    /// Whether the client wants the drone in the air.
+    pub want_air: bool,
+    /// The last landing the safety rules started, if any.
+    pub safety_landing: Option<LandReason>,
+    /// Why the last PCMD was a hover, if it was.
+    pub hover: Option<HoverReason>,
+    /// Wake-ups sent.
+    pub wakeups: u64,
+}
+
+impl Status {
+    /// The latest major control state.
+    pub fn major(&self) -> Option<u16> {
+        self.navdata
+            .as_ref()
+            .and_then(|n| n.demo)
+            .map(|d| d.major())
+    }
+
+    /// The latest state bits (0 without navdata).
+    pub fn state(&self) -> u32 {
+        self.navdata.as_ref().map_or(0, |n| n.header.state)
+    }
+
+    /// Whether navdata says the drone is landed (bit 0 clear and, with demo, major LANDED).
+    pub fn landed(&self) -> bool {
+        match &self.navdata {
+            None => false,
+            Some(n) => {
+                n.header.state & state::FLY == 0
+                    && n.demo.is_none_or(|d| {
+                        matches!(d.major(), ctrl::LANDED | ctrl::DEFAULT | ctrl::INIT)
+                    })
+            }
+        }
+    }
+}
+
+#[derive(Default)]
+struct Inner {
+    // Pilot wishes.
+    want_air: bool,
+    motion: Option<Motion>,
+    needs_video: bool,
+    motion_cause: Option<Instant>,
+    emergency_from: Option<(bool, Instant)>,
+    queue: VecDeque<AtCommand>,
+    interrupted: bool,
+    // Link state.
+    navdata: Option<Navdata>,
+    navdata_at: Option<Instant>,
+    navdata_packets: u64,
+    configured: bool,
+    warnings: NavdataWarnings,
+    wakeups: u64,
+    video: VideoStats,
+    frame: Option<VideoFrame>,
+    frame_at: Option<Instant>,
+    serial: u64,
+    // Sender state.
+    at_datagrams: u64,
+    at_next_seq: u32,
+    frame_to_pcmd: Latency,
+    safety_landing: Option<LandReason>,
+    hover: Option<HoverReason>,
+    stop: bool,
+}
+
+struct Shared {
+    inner: Mutex<Inner>,
+    frames: Condvar,
+    config: DroneConfig,
+}
+
+impl Shared {
+    fn lock(&self) -> MutexGuard<'_, Inner> {
+        // A panicking thread must not stop the others from landing: ignore poisoning.
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Asks every drone of this process to land now (what Ctrl-C, SIGTERM and a panic do); the AT
+/// threads see it within one period. It stays set: nothing takes off again in this process.
+pub fn request_interrupt() {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+/// Whether an interrupt (Ctrl-C, SIGTERM, panic) has been requested in this process.
+pub fn interrupt_requested() -> bool {
+    INTERRUPTED.load(Ordering::SeqCst)
+}
+
+extern "C" fn on_signal(_sig: libc::c_int) {
+    // Only an atomic store: async-signal-safe. The AT thread polls it every period.
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+/// Installs the Ctrl-C / SIGTERM handler and a panic hook that make every live drone land.
+/// Idempotent; called by [`Drone::connect`].
+pub fn install_safety_hooks() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+        // SAFETY: installing a handler that only stores to an atomic.
+        unsafe {
+            libc::signal(libc::SIGINT, handler);
+            libc::signal(libc::SIGTERM, handler);
+        }
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            request_interrupt();
+            previous(info);
+        }));
+    });
+}
+
+/// A connected drone. Commands go through the AT thread; drop lands it.
+pub struct Drone {
+    shared: Arc<Shared>,
+    threads: Vec<JoinHandle<()>>,
+}
+
+fn bind_for(addr: IpAddr) -> Result<UdpSocket> {
+    let local: SocketAddr = if addr.is_loopback() {
+        (Ipv4Addr::LOCALHOST, 0).into()
+    } else {
+        (Ipv4Addr::UNSPECIFIED, 0).into()
+    };
+    UdpSocket::bind(local)
+        .map_err(|e| Error::Link(format!("cannot bind a UDP socket ({local}): {e}")))
+}
+
+impl Drone {
+    /// Opens the sockets and starts the AT, navdata and video threads.
+    pub fn connect(config: DroneConfig) -> Result<Drone> {
+        install_safety_hooks();
+        let at = bind_for(config.address)?;
+        let nav = bind_for(config.address)?;
+        let shared = Arc::new(Shared {
+            inner: Mutex::new(Inner {
+                at_next_seq: 1,
+                ..Inner::default()
+            }),
+            frames: Condvar::new(),
+            config: config.clone(),
+        });
+        // Start-up: CTRL 5 before the config handshake (§4.2).
+        shared.lock().queue.push_back(AtCommand::Ctrl {
+            mode: CTRL_ACK,
+            arg: 0,
+        });
+        let mut threads = Vec::new();
+        let spawn = |name: &str, f: Box<dyn FnOnce() + Send>| {
+            std::thread::Builder::new()
+                .name(name.to_string())
+                .spawn(f)
+                .map_err(|e| Error::Link(format!("cannot start the {name} thread: {e}")))
+        };
+        let s = Arc::clone(&shared);
+        threads.push(spawn("drone-at", Box::new(move || at_loop(&s, at)))?);
+        let s = Arc::clone(&shared);
+        threads.push(spawn(
+            "drone-navdata",
+            Box::new(move || navdata_loop(&s, nav)),
+        )?);
+        if config.video {
+            let s = Arc::clone(&shared);
+            threads.push(spawn("drone-video", Box::new(move || video_loop(&s)))?);
+        }
+        Ok(Drone { shared, threads })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &DroneConfig {
+        &self.shared.config
+    }
+
+    /// A snapshot of the link and drone state.
+    pub fn status(&self) -> Status {
+        let g = self.shared.lock();
+        let now = Instant::now();
+        Status {
+            navdata: g.navdata.clone(),
+            navdata_packets: g.navdata_packets,
+            navdata_age: g.navdata_at.map(|t| now.duration_since(t)),
+            configured: g.configured,
+            warnings: g.warnings,
+            video: g.video,
+            video_age: g.frame_at.map(|t| now.duration_since(t)),
+            at_datagrams: g.at_datagrams,
+            at_next_seq: g.at_next_seq,
+            frame_to_pcmd: g.frame_to_pcmd,
+            want_air: g.want_air,
+            safety_landing: g.safety_landing,
+            hover: g.hover,
+            wakeups: g.wakeups,
+        }
+    }
+
+    /// Waits until demo navdata with a valid checksum has arrived.
+    pub fn wait_navdata(&self, timeout: Duration) -> Result<Status> {
+        let end = Instant::now() + timeout;
+        loop {
+            let st = self.status();
+            if st.navdata.as_ref().is_some_and(|n| n.demo.is_some()) {
+                return Ok(st);
+            }
+            if Instant::now() >= end {
+                let c = &self.shared.config;
+                let why = if st.navdata_packets > 0 {
+                    "navdata arrives but never in demo mode (config handshake failed)"
+                } else {
+                    "no navdata"
+                };
+                return Err(Error::Link(format!(
+                    "{why} from {}:{} within {:.1} s ({} warnings)",
+                    c.address,
+                    c.navdata_port,
+                    timeout.as_secs_f64(),
+                    st.warnings.total()
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// Waits for a frame newer than `after` (a [`VideoFrame::serial`], 0 for any).
+    pub fn next_frame(&self, after: u64, timeout: Duration) -> Option<VideoFrame> {
+        let end = Instant::now() + timeout;
+        let mut g = self.shared.lock();
+        loop {
+            if let Some(f) = g.frame.as_ref().filter(|f| f.serial > after) {
+                return Some(f.clone());
+            }
+            let now = Instant::now();
+            if now >= end || g.stop {
+                return None;
+            }
+            g = match self.shared.frames.wait_timeout(g, end - now) {
+                Ok((g, _)) => g,
+                Err(e) => e.into_inner().0,
+            };
+        }
+    }
+
+    /// Queues a one-shot command for the next AT datagram.
+    pub fn send(&self, cmd: AtCommand) {
+        self.shared.lock().queue.push_back(cmd);
+    }
+
+    /// Sets the movement wish (None = hover); `caused_by` is the arrival time of the frame it
+    /// answers, for the frame -> PCMD latency.
+    pub fn set_motion(&self, motion: Option<Motion>, caused_by: Option<Instant>) {
+        let mut g = self.shared.lock();
+        g.motion = motion;
+        g.motion_cause = caused_by;
+    }
+
+    /// Whether motion needs live video (hover when video is silent).
+    pub fn set_needs_video(&self, needs: bool) {
+        self.shared.lock().needs_video = needs;
+    }
+
+    /// Takes off: checks the drone is landed, not in emergency and charged, sends FTRIM on the
+    /// ground, then REF take-off until navdata says FLYING or HOVERING; lands on timeout.
+    pub fn takeoff(&self) -> Result<()> {
+        let st = self.wait_navdata(Duration::from_secs(3))?;
+        let s = st.state();
+        let limits = self.shared.config.limits;
+        let battery = st
+            .navdata
+            .as_ref()
+            .and_then(|n| n.demo)
+            .map_or(0, |d| d.battery_percent);
+        if s & state::EMERGENCY != 0 {
+            return Err(Error::Link(
+                "refusing take-off: the drone is in emergency (state bit 31)".into(),
+            ));
+        }
+        if s & state::VBAT_LOW != 0 || battery < limits.min_battery_percent {
+            return Err(Error::Link(format!(
+                "refusing take-off: battery low ({battery} %, minimum {} %)",
+                limits.min_battery_percent
+            )));
+        }
+        if s & state::FLY == 0 {
+            for _ in 0..10 {
+                self.send(AtCommand::Ftrim);
+                std::thread::sleep(self.shared.config.at_period);
+            }
+        }
+        {
+            let mut g = self.shared.lock();
+            g.interrupted = false;
+            g.safety_landing = None;
+            g.motion = None;
+            g.want_air = true;
+        }
+        let end = Instant::now() + self.shared.config.takeoff_timeout;
+        loop {
+            let st = self.status();
+            if let Some(reason) = st.safety_landing {
+                return Err(Error::Link(format!(
+                    "take-off aborted, landing: {reason:?}"
+                )));
+            }
+            if st.state() & state::FLY != 0 && safety::is_airborne_steady(st.major()) {
+                return Ok(());
+            }
+            if Instant::now() >= end {
+                self.shared.lock().want_air = false;
+                return Err(Error::Link(format!(
+                    "take-off timed out after {:.0} s (control state {}); landing",
+                    self.shared.config.takeoff_timeout.as_secs_f64(),
+                    st.major().map_or("none", ctrl::name)
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// Lands: hover PCMD and REF land every period until navdata says LANDED, or the timeout.
+    pub fn land(&self) -> Result<()> {
+        {
+            let mut g = self.shared.lock();
+            g.want_air = false;
+            g.motion = None;
+        }
+        self.wait_landed(self.shared.config.land_timeout)
+    }
+
+    fn wait_landed(&self, timeout: Duration) -> Result<()> {
+        let end = Instant::now() + timeout;
+        loop {
+            let st = self.status();
+            if st.landed()
+                && st
+                    .navdata_age
+                    .is_some_and(|a| a < Duration::from_millis(500))
+            {
+                return Ok(());
+            }
+            if Instant::now() >= end {
+                return Err(Error::Link(format!(
+                    "the drone did not report LANDED within {:.0} s",
+                    timeout.as_secs_f64()
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// Emergency cut-off: REF with bit 8 until state bit 31 changes. Motors stop at once.
+    pub fn emergency(&self) {
+        let mut g = self.shared.lock();
+        let was = g
+            .navdata
+            .as_ref()
+            .is_some_and(|n| n.header.state & state::EMERGENCY != 0);
+        g.emergency_from = Some((was, Instant::now()));
+        g.want_air = false;
+        g.motion = None;
+    }
+
+    /// Asks this drone to land now (as Ctrl-C would); returns at once.
+    pub fn interrupt(&self) {
+        self.shared.lock().interrupted = true;
+    }
+
+    /// Lands if needed, then stops the threads.
+    pub fn shutdown(mut self) -> Result<()> {
+        let r = self.finish();
+        self.threads.clear();
+        r
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        let result = {
+            let st = self.status();
+            let flying = st.want_air || st.state() & state::FLY != 0;
+            if flying {
+                self.land()
+            } else {
+                Ok(())
+            }
+        };
+        self.shared.lock().stop = true;
+        self.shared.frames.notify_all();
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+        result
+    }
+}
+
+impl Drop for Drone {
+    fn drop(&mut self) {
+        if !self.threads.is_empty() {
+            let _ = self.finish();
+        }
+    }
+}
+
+fn at_loop(shared: &Shared, socket: UdpSocket) {
+    let c = &shared.config;
+    let dest = SocketAddr::new(c.address, c.at_port);
+    let mut seq = AtSequencer::new();
+    let mut next = Instant::now();
+    let mut cmds = Vec::with_capacity(8);
+    loop {
+        let now = Instant::now();
+        let cause;
+        {
+            let mut g = shared.lock();
+            if g.stop {
+                return;
+            }
+            if INTERRUPTED.load(Ordering::SeqCst) {
+                g.interrupted = true;
+            }
+            let nav_state = g.navdata.as_ref().map_or(0, |n| n.header.state);
+            let emergency = match g.emergency_from {
+                Some((was, since)) => {
+                    let now_bit = nav_state & state::EMERGENCY != 0;
+                    if (g.navdata_at.is_some_and(|t| t > since) && now_bit != was)
+                        || now.duration_since(since) > Duration::from_secs(3)
+                    {
+                        g.emergency_from = None;
+                        false
+                    } else {
+                        true
+                    }
+                }
+                None => false,
+            };
+            let demo = g.navdata.as_ref().and_then(|n| n.demo);
+            let inputs = Inputs {
+                want_air: g.want_air,
+                motion: g.motion,
+                needs_video: g.needs_video,
+                navdata_age: g.navdata_at.map(|t| now.duration_since(t)),
+                video_age: g.frame_at.map(|t| now.duration_since(t)),
+                state: nav_state,
+                major: demo.map(|d| d.major()),
+                battery: demo.map(|d| d.battery_percent),
+                interrupted: g.interrupted,
+                emergency,
+            };
+            let d = safety::decide(&inputs, &c.limits);
+            if let Some(reason) = d.land {
+                g.want_air = false;
+                g.motion = None;
+                g.safety_landing = Some(reason);
+            }
+            g.hover = d.hover;
+            cmds.clear();
+            cmds.push(AtCommand::Ref { input: d.ref_input });
+            let progressive = d.hover.is_none();
+            cmds.push(d.pcmd);
+            cmds.extend(g.queue.drain(..));
+            if nav_state & state::COM_WATCHDOG != 0 {
+                cmds.push(AtCommand::Comwdg);
+            }
+            cause = if progressive {
+                g.motion_cause.take()
+            } else {
+                None
+            };
+        }
+        let grams = seq.pack(&cmds);
+        let mut sent = 0;
+        for g in &grams {
+            if socket.send_to(g, dest).is_ok() {
+                sent += 1;
+            }
+        }
+        {
+            let mut g = shared.lock();
+            g.at_datagrams += sent;
+            g.at_next_seq = seq.next_seq();
+            if let Some(t) = cause {
+                g.frame_to_pcmd.add(Instant::now().duration_since(t));
+            }
+        }
+        next += c.at_period;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else {
+            next = now;
+        }
+    }
+}
+
+/// Demo-mode handshake of §4.2: clear ACK, CONFIG, wait ACK, clear ACK.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Handshake {
+    Idle,
+    ClearBefore(Instant),
+    WaitAck(Instant),
+    ClearAfter(Instant),
+    Done,
+}
+
+fn navdata_loop(shared: &Shared, socket: UdpSocket) {
+    let c = &shared.config;
+    let drone = SocketAddr::new(c.address, c.navdata_port);
+    let _ = socket.set_read_timeout(Some(Duration::from_millis(20)));
+    let mut buf = vec![0u8; navdata::MAX_PACKET];
+    let mut last_wakeup: Option<Instant> = None;
+    let mut last_valid: Option<Instant> = None;
+    let mut last_seq: Option<u32> = None;
+    let mut hs = Handshake::Idle;
+    let mut last_ctrl = Instant::now();
+    loop {
+        if shared.lock().stop {
+            return;
+        }
+        let now = Instant::now();
+        let silent = last_valid.is_none_or(|t| now.duration_since(t) > Duration::from_millis(100));
+        if silent && last_wakeup.is_none_or(|t| now.duration_since(t) >= Duration::from_millis(100))
+        {
+            let _ = socket.send_to(&[1, 0, 0, 0], drone);
+            last_wakeup = Some(now);
+            shared.lock().wakeups += 1;
+        }
+        let (n, from) = match socket.recv_from(&mut buf) {
+            Ok(r) => r,
+            Err(_) => continue,
+        };
+        if from != drone {
+            shared.lock().warnings.foreign_source += 1;
+            continue;
+        }
+        let nav = match navdata::parse(&buf[..n]) {
+            Ok(nav) => nav,
+            Err(e) => {
+                let mut g = shared.lock();
+                let w = &mut g.warnings;
+                match e {
+                    NavdataError::Truncated { .. }
+                    | NavdataError::OptionPastEnd { .. }
+                    | NavdataError::NoChecksum => w.truncated += 1,
+                    NavdataError::BadMagic(_) => w.bad_magic += 1,
+                    NavdataError::BadChecksum { .. } => w.bad_checksum += 1,
+                    NavdataError::OptionTooSmall { .. } | NavdataError::OptionSize { .. } => {
+                        w.bad_option += 1
+                    }
+                }
+                continue;
+            }
+        };
+        let now = Instant::now();
+        let s = nav.header.state;
+        // Reset the expected sequence after a timeout or when the com watchdog is set (§5.1).
+        let reset = s & state::COM_WATCHDOG != 0
+            || last_valid.is_none_or(|t| now.duration_since(t) > c.limits.navdata_hover_after);
+        if !reset && last_seq.is_some_and(|q| nav.header.sequence <= q) {
+            shared.lock().warnings.stale_sequence += 1;
+            continue;
+        }
+        last_seq = Some(nav.header.sequence);
+        last_valid = Some(now);
+        let ack = s & state::COMMAND != 0;
+        let needs_config = s & state::NAVDATA_BOOTSTRAP != 0 || s & state::NAVDATA_DEMO == 0;
+        let mut queue = Vec::new();
+        let resend = now.duration_since(last_ctrl) >= Duration::from_millis(50);
+        hs = match hs {
+            Handshake::Idle | Handshake::Done if needs_config => Handshake::ClearBefore(now),
+            Handshake::ClearBefore(t) => {
+                if !ack {
+                    if let Ok(cmd) = AtCommand::config("general:navdata_demo", "TRUE") {
+                        queue.push(cmd);
+                    }
+                    Handshake::WaitAck(now)
+                } else {
+                    if resend {
+                        queue.push(AtCommand::Ctrl {
+                            mode: CTRL_ACK,
+                            arg: 0,
+                        });
+                    }
+                    Handshake::ClearBefore(t)
+                }
+            }
+            Handshake::WaitAck(t) => {
+                if ack {
+                    queue.push(AtCommand::Ctrl {
+                        mode: CTRL_ACK,
+                        arg: 0,
+                    });
+                    Handshake::ClearAfter(now)
+                } else if now.duration_since(t) > Duration::from_millis(500) {
+                    shared.lock().warnings.config_timeouts += 1;
+                    Handshake::ClearBefore(now)
+                } else {
+                    Handshake::WaitAck(t)
+                }
+            }
+            Handshake::ClearAfter(t) => {
+                if !ack {
+                    Handshake::Done
+                } else {
+                    if resend {
+                        queue.push(AtCommand::Ctrl {
+                            mode: CTRL_ACK,
+                            arg: 0,
+                        });
+                    }
+                    if now.duration_since(t) > Duration::from_millis(500) {
+                        shared.lock().warnings.config_timeouts += 1;
+                        Handshake::ClearBefore(now)
+                    } else {
+                        Handshake::ClearAfter(t)
+                    }
+                }
+            }
+            other => other,
+        };
+        if hs == Handshake::Idle && !needs_config {
+            hs = Handshake::Done;
+        }
+        if !queue.is_empty() {
+            last_ctrl = now;
+        }
+        let mut g = shared.lock();
+        g.queue.extend(queue);
+        g.configured = hs == Handshake::Done;
+        g.navdata = Some(nav);
+        g.navdata_at = Some(now);
+        g.navdata_packets += 1;
+    }
+}
+
+fn video_loop(shared: &Shared) {
+    let c = &shared.config;
+    let addr = SocketAddr::new(c.address, c.video_port);
+    let mut buf = vec![0u8; 64 * 1024];
+    let (fw, fh) = c.frame_size;
+    loop {
+        if shared.lock().stop {
+            return;
+        }
+        let Ok(mut stream) = TcpStream::connect_timeout(&addr, Duration::from_secs(1)) else {
+            std::thread::sleep(Duration::from_millis(300));
+            continue;
+        };
+        let _ = stream.set_read_timeout(Some(Duration::from_millis(100)));
+        let _ = stream.set_nodelay(true);
+        let Ok(mut decoder) = H264Decoder::new() else {
+            std::thread::sleep(Duration::from_secs(1));
+            continue;
+        };
+        shared.lock().video.connections += 1;
+        let mut reader = PaveReader::new();
+        let mut last_data = Instant::now();
+        let mut skipped_before = 0;
+        loop {
+            if shared.lock().stop {
+                return;
+            }
+            match stream.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => {
+                    let arrived = Instant::now();
+                    last_data = arrived;
+                    reader.push(&buf[..n]);
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    // NAD: 1 s without data is a failure; reconnect.
+                    if last_data.elapsed() > Duration::from_secs(1) {
+                        break;
+                    }
+                    continue;
+                }
+                Err(_) => break,
+            }
+            let arrived = last_data;
+            // Decode every complete record (P frames need their references), publish the newest.
+            let mut newest = None;
+            let mut records = 0;
+            let mut decoded = 0;
+            let mut errors = 0;
+            while let Some((h, payload)) = reader.next_record() {
+                records += 1;
+                let display = (usize::from(h.display_width), usize::from(h.display_height));
+                match decoder.decode(&payload, h.is_idr(), display) {
+                    Ok(true) => {
+                        decoded += 1;
+                        newest = Some((h, display));
+                    }
+                    Ok(false) => {}
+                    Err(_) => errors += 1,
+                }
+            }
+            let skipped = reader.skipped_bytes();
+            let published = newest.map(|(h, display)| {
+                let mut gray = GrayFrame::new(fw, fh);
+                decoder.gray_into(&mut gray);
+                VideoFrame {
+                    gray,
+                    frame_number: h.frame_number,
+                    timestamp_ms: h.timestamp_ms,
+                    display,
+                    arrived,
+                    decoded: Instant::now(),
+                    serial: 0,
+                }
+            });
+            let mut g = shared.lock();
+            let v = &mut g.video;
+            v.records += records;
+            v.decoded += decoded;
+            v.decode_errors += errors;
+            v.skipped_bytes += skipped - skipped_before;
+            skipped_before = skipped;
+            if decoded > 1 {
+                v.dropped_stale += decoded - 1;
+            }
+            if let Some(mut f) = published {
+                v.published += 1;
+                v.display = f.display;
+                v.decode_latency.add(f.decoded.duration_since(f.arrived));
+                g.serial += 1;
+                f.serial = g.serial;
+                g.frame_at = Some(f.decoded);
+                g.frame = Some(f);
+                drop(g);
+                shared.frames.notify_all();
+            }
+        }
+        std::thread::sleep(Duration::from_millis(300));
+    }
+}

@@ -1,0 +1,318 @@
+//! The AR.Drone 2.0 as a [`crate::flight::Vehicle`]: observe waits for the newest decoded frame,
+//! command flies forward at a constant pitch with the policy's yaw; q / Esc / Ctrl-C land and
+//! the emergency key cuts the motors.
+
+use super::client::{interrupt_requested, Drone, DroneConfig, Status, VideoFrame};
+use super::navdata::state;
+use super::safety::Motion;
+use crate::flight::{Ending, Observation, Step, Vehicle};
+use crate::{Error, Result};
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// How the drone vehicle flies.
+#[derive(Clone, Debug)]
+pub struct DroneSettings {
+    /// The connection.
+    pub config: DroneConfig,
+    /// Forward pitch magnitude in (0, 1] (sent as negative PCMD pitch).
+    pub forward_pitch: f32,
+    /// Altitude to climb to after take-off, metres (0 = stay at take-off height).
+    pub altitude_m: f32,
+    /// Longest wait for a frame before the flight ends as `LinkLost`.
+    pub frame_timeout: Duration,
+    /// Read q / Esc / Ctrl-C / `!` from the terminal (crossterm, raw mode set by the caller).
+    pub read_keys: bool,
+}
+
+impl Default for DroneSettings {
+    fn default() -> Self {
+        DroneSettings {
+            config: DroneConfig::default(),
+            forward_pitch: 0.1,
+            altitude_m: 1.0,
+            frame_timeout: Duration::from_secs(5),
+            read_keys: false,
+        }
+    }
+}
+
+/// What a key asks of the drone.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KeyAction {
+    /// q, Esc or Ctrl-C: land and end the flight.
+    Land,
+    /// `!`: emergency cut-off (motors stop at once).
+    Emergency,
+}
+
+/// The safety meaning of a terminal key, if any.
+pub fn key_action(key: &crossterm::event::KeyEvent) -> Option<KeyAction> {
+    use crossterm::event::{KeyCode, KeyModifiers};
+    match key.code {
+        KeyCode::Char('q') | KeyCode::Esc => Some(KeyAction::Land),
+        KeyCode::Char('c') if key.modifiers.contains(KeyModifiers::CONTROL) => {
+            Some(KeyAction::Land)
+        }
+        KeyCode::Char('!') => Some(KeyAction::Emergency),
+        _ => None,
+    }
+}
+
+const NONE: u8 = 0;
+const LAND: u8 = 1;
+const EMERGENCY: u8 = 2;
+
+/// A handle other threads (a pilot reading keys or a joystick) use to land or cut the drone.
+#[derive(Clone, Debug, Default)]
+pub struct StopHandle(Arc<AtomicU8>);
+
+impl StopHandle {
+    /// Requests a landing; the flight ends at the next command.
+    pub fn land(&self) {
+        let _ = self
+            .0
+            .compare_exchange(NONE, LAND, Ordering::SeqCst, Ordering::SeqCst);
+    }
+
+    /// Requests the emergency cut-off.
+    pub fn emergency(&self) {
+        self.0.store(EMERGENCY, Ordering::SeqCst);
+    }
+
+    /// Applies a key's safety action; returns whether the key had one.
+    pub fn key(&self, key: &crossterm::event::KeyEvent) -> bool {
+        match key_action(key) {
+            Some(KeyAction::Land) => self.land(),
+            Some(KeyAction::Emergency) => self.emergency(),
+            None => return false,
+        }
+        true
+    }
+
+    fn get(&self) -> u8 {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// The drone as a flight-loop vehicle.
+pub struct DroneVehicle {
+    drone: Drone,
+    settings: DroneSettings,
+    stop: StopHandle,
+    start: Instant,
+    index: usize,
+    last_serial: u64,
+    last_frame: Option<VideoFrame>,
+    forward: bool,
+    ending: Option<Ending>,
+}
+
+impl DroneVehicle {
+    /// Connects and waits for demo navdata (does not take off).
+    pub fn connect(settings: DroneSettings) -> Result<Self> {
+        let drone = Drone::connect(settings.config.clone())?;
+        drone.wait_navdata(Duration::from_secs(5))?;
+        Ok(DroneVehicle {
+            drone,
+            settings,
+            stop: StopHandle::default(),
+            start: Instant::now(),
+            index: 0,
+            last_serial: 0,
+            last_frame: None,
+            forward: true,
+            ending: None,
+        })
+    }
+
+    /// The underlying client.
+    pub fn drone(&self) -> &Drone {
+        &self.drone
+    }
+
+    /// A snapshot of the link and drone state (navdata for the session).
+    pub fn status(&self) -> Status {
+        self.drone.status()
+    }
+
+    /// The handle that lands or cuts the drone from another thread.
+    pub fn stop_handle(&self) -> StopHandle {
+        self.stop.clone()
+    }
+
+    /// The last frame handed out (for its arrival and decode timestamps).
+    pub fn last_frame(&self) -> Option<&VideoFrame> {
+        self.last_frame.as_ref()
+    }
+
+    /// Flat trim, take-off, then climb to [`DroneSettings::altitude_m`]; the flight clock starts.
+    pub fn takeoff(&mut self) -> Result<()> {
+        self.drone.takeoff()?;
+        let target_mm = (self.settings.altitude_m * 1000.0) as i32;
+        if target_mm > 0 {
+            let end = Instant::now() + Duration::from_secs(15);
+            loop {
+                self.check_stop()?;
+                let st = self.drone.status();
+                let alt = st
+                    .navdata
+                    .as_ref()
+                    .and_then(|n| n.demo)
+                    .map_or(0, |d| d.altitude_mm);
+                if alt >= target_mm - 100 || Instant::now() >= end || st.safety_landing.is_some() {
+                    break;
+                }
+                self.drone.set_needs_video(false);
+                self.drone.set_motion(
+                    Some(Motion {
+                        gaz: 0.5,
+                        ..Motion::default()
+                    }),
+                    None,
+                );
+                std::thread::sleep(Duration::from_millis(30));
+            }
+            self.drone.set_motion(None, None);
+        }
+        if let Some(reason) = self.drone.status().safety_landing {
+            return Err(Error::Link(format!("landing during the climb: {reason:?}")));
+        }
+        self.start = Instant::now();
+        Ok(())
+    }
+
+    /// Starts or stops forward flight (the yaw still steers).
+    pub fn set_forward(&mut self, forward: bool) {
+        self.forward = forward;
+    }
+
+    /// Lands and waits for LANDED.
+    pub fn land(&mut self) -> Result<()> {
+        self.drone.land()
+    }
+
+    fn poll_keys(&self) {
+        if !self.settings.read_keys {
+            return;
+        }
+        use crossterm::event::{poll, read, Event};
+        while let Ok(true) = poll(Duration::ZERO) {
+            if let Ok(Event::Key(k)) = read() {
+                self.stop.key(&k);
+            }
+        }
+    }
+
+    fn check_stop(&mut self) -> Result<()> {
+        self.poll_keys();
+        match self.stop.get() {
+            EMERGENCY => {
+                self.drone.emergency();
+                Err(Error::Link("emergency cut-off requested".into()))
+            }
+            LAND => {
+                self.drone.interrupt();
+                Err(Error::Link("landing requested".into()))
+            }
+            _ if interrupt_requested() => Err(Error::Link("interrupted".into())),
+            _ => Ok(()),
+        }
+    }
+
+    /// Why the flight must end now, if it must.
+    fn must_end(&mut self) -> Option<Ending> {
+        if let Some(e) = self.ending {
+            return Some(e);
+        }
+        let ending = if self.check_stop().is_err() {
+            Some(Ending::Stopped)
+        } else {
+            let st = self.drone.status();
+            if st.state() & state::EMERGENCY != 0 {
+                Some(Ending::Collision)
+            } else if st.safety_landing.is_some() || !st.want_air {
+                Some(Ending::LinkLost)
+            } else {
+                None
+            }
+        };
+        if ending.is_some() {
+            self.drone.set_motion(None, None);
+            self.ending = ending;
+        }
+        ending
+    }
+}
+
+impl Vehicle for DroneVehicle {
+    fn observe(&mut self) -> Result<Observation> {
+        let poll = Duration::from_millis(50);
+        let end = Instant::now() + self.settings.frame_timeout;
+        loop {
+            if self.must_end().is_some() {
+                // Hand back the last frame so the loop reaches command(), which ends the flight.
+                if let Some(f) = &self.last_frame {
+                    return Ok(self.observation(f.clone()));
+                }
+                return Err(Error::Link(
+                    "the flight ended before the first video frame".into(),
+                ));
+            }
+            if let Some(f) = self.drone.next_frame(self.last_serial, poll) {
+                self.last_serial = f.serial;
+                self.last_frame = Some(f.clone());
+                return Ok(self.observation(f));
+            }
+            if Instant::now() >= end {
+                self.ending = Some(Ending::LinkLost);
+                self.drone.set_motion(None, None);
+                let secs = self.settings.frame_timeout.as_secs_f64();
+                match &self.last_frame {
+                    Some(f) => return Ok(self.observation(f.clone())),
+                    None => return Err(Error::Link(format!("no video frame within {secs:.1} s"))),
+                }
+            }
+        }
+    }
+
+    fn command(&mut self, yaw: f32) -> Result<Step> {
+        if let Some(ending) = self.must_end() {
+            self.drone.land()?;
+            return Ok(Step::Done(ending));
+        }
+        let pitch = if self.forward {
+            -self.settings.forward_pitch.abs()
+        } else {
+            0.0
+        };
+        let cause = self.last_frame.as_ref().map(|f| f.arrived);
+        self.drone.set_needs_video(true);
+        self.drone.set_motion(
+            Some(Motion {
+                pitch,
+                yaw: yaw.clamp(-1.0, 1.0),
+                ..Motion::default()
+            }),
+            cause,
+        );
+        Ok(Step::Continue)
+    }
+}
+
+impl DroneVehicle {
+    fn observation(&mut self, f: VideoFrame) -> Observation {
+        let obs = Observation {
+            index: self.index,
+            t_s: f
+                .arrived
+                .saturating_duration_since(self.start)
+                .as_secs_f64(),
+            frame: f.gray,
+            pose: None,
+        };
+        self.index += 1;
+        obs
+    }
+}
