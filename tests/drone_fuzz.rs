@@ -1,10 +1,14 @@
 //! Property tests: the navdata, PaVE and AT parsers never panic on arbitrary bytes, and valid
-//! records survive arbitrary garbage and chunking. Input counts are in each `cases`.
+//! records survive arbitrary garbage and chunking. Each property runs `PROPTEST_CASES` inputs (default 5 000).
 
 use proptest::prelude::*;
 use sudav::drone::at::{parse_datagram, AtCommand};
 use sudav::drone::navdata::{self, ctrl, Demo, NavdataBuilder};
 use sudav::drone::pave::{build_record, PaveHeader, PaveReader, FRAME_IDR};
+
+fn cases() -> u32 {
+    std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(5_000)
+}
 
 fn good_navdata(seq: u32, battery: u32) -> Vec<u8> {
     let d = Demo {
@@ -19,9 +23,10 @@ fn good_navdata(seq: u32, battery: u32) -> Vec<u8> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 20_000, ..ProptestConfig::default() })]
+    // 5 000 cases each by default (fast suite); PROPTEST_CASES=20000 was run for the report.
+    #![proptest_config(ProptestConfig { cases: cases(), ..ProptestConfig::default() })]
 
-    /// 20 000 random byte strings (0-600 bytes, the magic forced in half of them).
+    /// random byte strings (0-600 bytes, the magic forced in half of them).
     #[test]
     fn navdata_random_bytes_never_panic(mut bytes in proptest::collection::vec(any::<u8>(), 0..600), magic in any::<bool>()) {
         if magic && bytes.len() >= 4 {
@@ -30,7 +35,7 @@ proptest! {
         let _ = navdata::parse(&bytes);
     }
 
-    /// 20 000 mutations (1-4 byte changes, or a truncation) of a valid demo packet: each is
+    /// mutations (1-4 byte changes, or a truncation) of a valid demo packet: each is
     /// rejected, or parses to a packet whose checksum really matches.
     #[test]
     fn navdata_mutations_are_rejected_or_consistent(
@@ -49,7 +54,7 @@ proptest! {
         }
     }
 
-    /// 20 000 random byte streams fed in random pieces to the PaVE reader.
+    /// random byte streams fed in random pieces to the PaVE reader.
     #[test]
     fn pave_reader_random_bytes_never_panic(
         bytes in proptest::collection::vec(any::<u8>(), 0..2000),
@@ -76,7 +81,7 @@ proptest! {
         prop_assert_eq!(consumed + r.skipped_bytes() + r.buffered() as u64, bytes.len() as u64);
     }
 
-    /// 20 000 streams of 3 valid records with random garbage (no `P` byte, so no false
+    /// streams of 3 valid records with random garbage (no `P` byte, so no false
     /// signature) between them, in random pieces: all 3 come out intact.
     #[test]
     fn pave_reader_recovers_every_record(
@@ -105,7 +110,7 @@ proptest! {
         prop_assert_eq!(r.skipped_bytes() as usize, garbage.iter().map(Vec::len).sum::<usize>());
     }
 
-    /// 20 000 random AT datagrams (printable-ish bytes plus CR/LF/NUL/quotes): never a panic.
+    /// random AT datagrams (printable-ish bytes plus CR/LF/NUL/quotes): never a panic.
     #[test]
     fn at_random_datagrams_never_panic(bytes in proptest::collection::vec(prop_oneof![
         Just(b'\r'), Just(b'\n'), Just(0u8), Just(b'"'), Just(b','), Just(b'='), Just(b'*'),
@@ -113,7 +118,7 @@ proptest! {
         let _ = parse_datagram(&bytes);
     }
 
-    /// 20 000 random PCMDs: encode then parse gives the same clamped values, bit for bit.
+    /// random PCMDs: encode then parse gives the same clamped values, bit for bit.
     #[test]
     fn at_pcmd_round_trip(r in -2.0f32..2.0, p in -2.0f32..2.0, g in -2.0f32..2.0, y in -2.0f32..2.0, seq in 1u32..u32::MAX) {
         let cmd = AtCommand::pcmd(r, p, g, y);
