@@ -9,7 +9,14 @@ fn check(fake_ports: (u16, u16, u16), seconds: &str) -> std::process::Output {
     let (at, nav, video) = fake_ports;
     Command::new(env!("CARGO_BIN_EXE_sudav"))
         .args(["check", "--drone", "127.0.0.1", "--seconds", seconds])
-        .args(["--at-port", &at.to_string(), "--navdata-port", &nav.to_string(), "--video-port", &video.to_string()])
+        .args([
+            "--at-port",
+            &at.to_string(),
+            "--navdata-port",
+            &nav.to_string(),
+            "--video-port",
+            &video.to_string(),
+        ])
         .output()
         .unwrap()
 }
@@ -19,11 +26,18 @@ fn check_reports_battery_state_navdata_and_video() {
     let fake = Fake::start(true);
     let out = check((fake.at_port, fake.navdata_port, fake.video_port), "1.5");
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(stdout.contains("battery: 87 %"), "{stdout}");
     assert!(stdout.contains("control state: LANDED"), "{stdout}");
     assert!(stdout.contains("NAVDATA_DEMO"), "{stdout}");
-    assert!(stdout.contains("video: 640x360 shown, 320x240 gray frames"), "{stdout}");
+    assert!(
+        stdout.contains("video: 640x360 shown, 320x240 gray frames"),
+        "{stdout}"
+    );
     assert!(stdout.contains("decode latency mean"), "{stdout}");
     assert!(stdout.trim_end().ends_with("ok"));
 }
@@ -32,7 +46,11 @@ fn check_reports_battery_state_navdata_and_video() {
 fn check_fails_naming_video_when_only_video_is_missing() {
     let fake = Fake::start(false);
     // The fake has no video thread: its video port is bound but never accepts; use a closed one.
-    let closed = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let closed = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
     let out = check((fake.at_port, fake.navdata_port, closed), "1");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());

@@ -7,7 +7,10 @@ use sudav::drone::navdata::{self, ctrl, Demo, NavdataBuilder};
 use sudav::drone::pave::{build_record, PaveHeader, PaveReader, FRAME_IDR};
 
 fn cases() -> u32 {
-    std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(5_000)
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(5_000)
 }
 
 fn good_navdata(seq: u32, battery: u32) -> Vec<u8> {

@@ -143,3 +143,25 @@ fn garbage_payloads_are_errors_or_skips_not_panics() {
         .collect();
     let _ = dec.decode(&junk, true, (640, 360));
 }
+
+#[test]
+fn area_resize_matches_the_crate_image_conversion() {
+    // The drone path scales in-process without allocating; it must agree with the conversion
+    // every other frame source uses (OpenCV INTER_AREA in crate::image).
+    let mut src = GrayFrame::new(W, H);
+    let mut x = 12345u32;
+    for p in src.data.iter_mut() {
+        x = x.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+        *p = (x >> 24) as u8;
+    }
+    let want = sudav::image::convert(&src, 320, 240).unwrap();
+    let mut got = GrayFrame::new(320, 240);
+    AreaResize::default().resize(&src.data, W, H, W, &mut got);
+    let max = want
+        .data
+        .iter()
+        .zip(&got.data)
+        .map(|(&a, &b)| (i32::from(a) - i32::from(b)).abs())
+        .max();
+    assert!(max <= Some(1), "max difference {max:?}");
+}

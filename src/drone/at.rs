@@ -658,7 +658,7 @@ mod tests {
             ))
         );
         assert!(matches!(
-            parse_command("AT*CONFIG=1,\"a,\"b"),
+            parse_command("AT*CONFIG=1,\"a,b"),
             Err(AtError::UnterminatedString(_))
         ));
     }
