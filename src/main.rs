@@ -20,6 +20,8 @@ enum Command {
     Fly(cli::fly::Args),
     /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame.
     Dagger(cli::dagger::Args),
+    /// Connect to an AR.Drone 2.0 (or `sudav emulate`) and report battery, state, navdata and video.
+    Check(cli::check::Args),
 }
 
 fn main() {
@@ -28,6 +30,7 @@ fn main() {
         Command::Bench(args) => cli::bench::run(args),
         Command::Fly(args) => cli::fly::run(args),
         Command::Dagger(args) => cli::dagger::run(args),
+        Command::Check(args) => cli::check::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod dagger;
 pub mod fly;
+pub mod check;
 
 /// Prints an error as one line, `error: <what>`, with its causes joined by `: `.
 pub fn report_error(err: &anyhow::Error) {
