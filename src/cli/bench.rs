@@ -1,4 +1,12 @@
 //! `sudav bench`: times the hot paths on built-in inputs and prints a table or one JSON object.
+//!
+//! Each section (features now; renderer and model as they land) is one function that adds its
+//! figures to the JSON map and its rows to the table.
+
+use anyhow::Context;
+use serde_json::{Map, Value};
+use std::time::Instant;
+use sudav::features::{extract_frames, synth, FeatureSpec, Family, Workspace};
 
 /// Arguments of `sudav bench`.
 #[derive(clap::Args)]
@@ -11,8 +19,135 @@ pub struct Args {
     pub threads: Option<usize>,
 }
 
+/// One table row: figure, value, unit.
+pub struct Row {
+    /// What was measured.
+    pub name: String,
+    /// The figure.
+    pub value: f64,
+    /// Its unit.
+    pub unit: &'static str,
+}
+
+/// Collected figures of all sections.
+#[derive(Default)]
+pub struct Report {
+    /// The JSON object (`--json`).
+    pub json: Map<String, Value>,
+    /// The table rows.
+    pub rows: Vec<Row>,
+}
+
+impl Report {
+    /// Adds one figure under JSON key `key`, shown in the table as `name`.
+    pub fn add(&mut self, key: &str, name: &str, value: f64, unit: &'static str) {
+        self.json.insert(key.to_string(), Value::from(value));
+        self.rows.push(Row { name: name.to_string(), value, unit });
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        0.0
+    } else {
+        v[v.len() / 2]
+    }
+}
+
+/// CPU time of the calling thread, seconds.
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid timespec to write to; the clock id is a constant the OS knows.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return 0.0;
+    }
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Median wall-clock and thread-CPU milliseconds per frame of `f` over `passes` passes.
+fn time_per_frame<F: FnMut(usize) -> anyhow::Result<()>>(frames: usize, passes: usize, mut f: F) -> anyhow::Result<(f64, f64)> {
+    let mut wall = Vec::with_capacity(frames * passes);
+    let mut cpu = Vec::with_capacity(frames * passes);
+    for _ in 0..passes {
+        for i in 0..frames {
+            let c = thread_cpu_s();
+            let t = Instant::now();
+            f(i)?;
+            wall.push(t.elapsed().as_secs_f64() * 1e3);
+            cpu.push((thread_cpu_s() - c) * 1e3);
+        }
+    }
+    if std::env::var_os("SUDAV_BENCH_MIN").is_some() {
+        let m = wall.iter().copied().fold(f64::INFINITY, f64::min);
+        eprintln!("min {m:.3}");
+    }
+    Ok((median(wall), median(cpu)))
+}
+
+/// The feature extractor: per family, total (single thread), and batch throughput.
+pub fn features_section(threads: usize, report: &mut Report) -> anyhow::Result<()> {
+    let spec = FeatureSpec::default();
+    let frames = synth::forest_frames(16, spec.width, spec.height, 2024);
+    let mut ws = Workspace::new(&spec)?;
+    let mut out = vec![0.0f32; spec.len()];
+    // Warm up caches and the branch predictor.
+    for f in &frames {
+        ws.extract(f, &mut out)?;
+    }
+    let passes = 8;
+    let mut family = |fam: Family| {
+        time_per_frame(frames.len(), passes, |i| Ok(ws.extract_family(&frames[i], fam, &mut out)?))
+    };
+    let (tensor, _) = family(Family::Tensor)?;
+    let (radon, _) = family(Family::Radon)?;
+    let (laws, _) = family(Family::Laws)?;
+    let (total, total_cpu) = time_per_frame(frames.len(), passes, |i| Ok(ws.extract(&frames[i], &mut out)?))?;
+    report.add("tensor_ms", "structure tensor", tensor, "ms/frame");
+    report.add("radon_ms", "radon", radon, "ms/frame");
+    report.add("laws_ms", "laws", laws, "ms/frame");
+    report.add("features_ms", "features total (1 thread, median)", total, "ms/frame");
+    report.add("features_cpu_ms", "features total, thread CPU time (median)", total_cpu, "ms/frame");
+
+    let batch: Vec<_> = (0..8).flat_map(|_| frames.iter().cloned()).collect();
+    let hidden = indicatif::ProgressBar::hidden();
+    let throughput = |pool: &rayon::ThreadPool| -> anyhow::Result<f64> {
+        pool.install(|| extract_frames(&batch, &spec, &hidden))?; // warm-up
+        let mut rates = Vec::new();
+        for _ in 0..3 {
+            let t = Instant::now();
+            pool.install(|| extract_frames(&batch, &spec, &hidden))?;
+            rates.push(batch.len() as f64 / t.elapsed().as_secs_f64());
+        }
+        Ok(median(rates))
+    };
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().context("thread pool")?;
+    let many = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("thread pool")?;
+    let fps_1t = throughput(&one)?;
+    let fps_mt = throughput(&many)?;
+    report.add("features_fps_1t", "features batch, 1 thread", fps_1t, "frames/s");
+    report.add("features_fps_mt", &format!("features batch, {threads} threads"), fps_mt, "frames/s");
+    report.add("features_threads", "threads for the batch figure", threads as f64, "");
+    Ok(())
+}
+
 /// Runs the benchmarks.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let _ = args;
-    anyhow::bail!("no benchmarks yet")
+    let threads = match args.threads {
+        Some(0) => anyhow::bail!("invalid --threads: 0 (need at least 1)"),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+    };
+    let mut report = Report::default();
+    features_section(threads, &mut report)?;
+    if args.json {
+        println!("{}", Value::Object(report.json));
+    } else {
+        let width = report.rows.iter().map(|r| r.name.len()).max().unwrap_or(0);
+        for r in &report.rows {
+            println!("{:<width$}  {:>10.3} {}", r.name, r.value, r.unit);
+        }
+    }
+    Ok(())
 }

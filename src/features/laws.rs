@@ -13,7 +13,7 @@ pub const MASK_NAMES: [&str; MASKS] = ["L3L3", "L3E3", "L3S3", "E3L3", "E3E3", "
 pub struct LawsStage {
     width: usize,
     height: usize,
-    /// Horizontal L3, E3, S3 responses of every padded row, `(height + 2) * width` each.
+    /// Horizontal L3, E3, S3 responses of the last three padded rows (a ring), `3 * width` each.
     hrow: [Vec<f32>; 3],
     /// Per-column sums of `|response|` over the current cell row, one per mask.
     colacc: Vec<Vec<f32>>,
@@ -24,7 +24,7 @@ pub struct LawsStage {
 impl LawsStage {
     /// Buffers for `width x height` frames with `cells` cells.
     pub fn new(width: usize, height: usize, cells: usize) -> Self {
-        let plane = || vec![0.0f32; width * (height + 2)];
+        let plane = || vec![0.0f32; width * 3];
         LawsStage {
             width,
             height,
@@ -45,40 +45,52 @@ impl LawsStage {
         }
     }
 
+    /// Horizontal L3, E3, S3 responses of padded row `py`, into ring slot `py % 3`.
+    #[inline(always)]
+    fn hrow_at(&mut self, pad: &[f32], py: usize) {
+        let w = self.width;
+        let pw = w + 2;
+        let slot = py % 3;
+        let src = &pad[py * pw..(py + 1) * pw];
+        let [hl, he, hs] = &mut self.hrow;
+        let (hl, he, hs) = (&mut hl[slot * w..(slot + 1) * w], &mut he[slot * w..(slot + 1) * w], &mut hs[slot * w..(slot + 1) * w]);
+        let (s0, s1, s2) = (&src[..w], &src[1..w + 1], &src[2..w + 2]);
+        for x in 0..w {
+            let (a, b, c) = (s0[x], s1[x], s2[x]);
+            let ac = a + c;
+            let b2 = b + b;
+            hl[x] = ac + b2;
+            he[x] = c - a;
+            hs[x] = b2 - ac;
+        }
+    }
+
     /// Computes the family from the reflect-101 padded (by 1) image `pad` into
     /// `out[w * stride + offset + m]`.
     #[inline(always)]
     pub fn run(&mut self, pad: &[f32], windows: &Windows, out: &mut [f32], stride: usize, offset: usize) {
         let (w, h) = (self.width, self.height);
-        let pw = w + 2;
-        for py in 0..h + 2 {
-            let src = &pad[py * pw..(py + 1) * pw];
-            let [hl, he, hs] = &mut self.hrow;
-            let (hl, he, hs) = (&mut hl[py * w..(py + 1) * w], &mut he[py * w..(py + 1) * w], &mut hs[py * w..(py + 1) * w]);
-            for x in 0..w {
-                let (a, b, c) = (src[x], src[x + 1], src[x + 2]);
-                let ac = a + c;
-                let b2 = b + b;
-                hl[x] = ac + b2;
-                he[x] = c - a;
-                hs[x] = b2 - ac;
-            }
+        for py in 0..2 {
+            self.hrow_at(pad, py);
         }
         self.cells.fill(0.0);
         for acc in &mut self.colacc {
             acc.fill(0.0);
         }
         for y in 0..h {
+            self.hrow_at(pad, y + 2);
+            let (su, sm, sd) = (y % 3, (y + 1) % 3, (y + 2) % 3);
             for (hi, plane) in self.hrow.iter().enumerate() {
-                let up = &plane[y * w..(y + 1) * w];
-                let mid = &plane[(y + 1) * w..(y + 2) * w];
-                let down = &plane[(y + 2) * w..(y + 3) * w];
+                let up = &plane[su * w..(su + 1) * w];
+                let mid = &plane[sm * w..(sm + 1) * w];
+                let down = &plane[sd * w..(sd + 1) * w];
                 let [al, ae, as_] = [hi, 3 + hi, 6 + hi];
                 let (head, tail) = self.colacc.split_at_mut(ae);
                 let accl = &mut head[al];
                 let (acce, rest) = tail.split_at_mut(as_ - ae);
                 let acce = &mut acce[0];
                 let accs = &mut rest[0];
+                let (accl, acce, accs) = (&mut accl[..w], &mut acce[..w], &mut accs[..w]);
                 for x in 0..w {
                     let (u, m, d) = (up[x], mid[x], down[x]);
                     let ud = u + d;

@@ -6,6 +6,7 @@ pub mod cache;
 pub mod laws;
 pub mod npy;
 pub mod radon;
+pub mod synth;
 pub mod tensor;
 pub mod windows;
 pub mod workspace;

@@ -7,6 +7,9 @@ use std::f32::consts::{FRAC_PI_2, PI};
 /// Bin coordinates this close to a bin edge are recomputed exactly in `f64`.
 const EDGE_EPS: f32 = 1e-3;
 
+/// Flag bit of a pixel whose bin coordinate is within [`EDGE_EPS`] of a bin edge.
+const NEAR_EDGE: u32 = 1 << 31;
+
 /// Buffers of the structure-tensor family.
 #[derive(Clone, Debug)]
 pub struct TensorStage {
@@ -14,7 +17,8 @@ pub struct TensorStage {
     height: usize,
     bins: usize,
     radius: usize,
-    /// Horizontally box-summed `Ix^2`, `Ix Iy`, `Iy^2`, each `width * height`.
+    /// Horizontally box-summed `Ix^2`, `Ix Iy`, `Iy^2` of the last `2 radius + 1` rows (a ring
+    /// indexed by row modulo its size), each `width * (2 radius + 1)`.
     hsum: [Vec<f32>; 3],
     /// One row of products, padded by `radius` on both sides.
     prow: [Vec<f32>; 3],
@@ -22,10 +26,34 @@ pub struct TensorStage {
     jrow: [Vec<f32>; 3],
     /// Larger eigenvalue of one row.
     l1: Vec<f32>,
-    /// Fractional bin coordinate of one row.
-    tbin: Vec<f32>,
-    /// Per-cell histograms, `cells * bins`.
+    /// Histogram index (interleave lane, cell column, bin) of each pixel of one row, with
+    /// [`NEAR_EDGE`] set when the bin must be recomputed exactly.
+    code: Vec<u32>,
+    /// Histogram offset of each column: interleave lane and cell column.
+    col_off: Vec<u32>,
+    /// Four interleaved per-cell histograms, each `cells * bins`.
     hist: Vec<f64>,
+    /// Length of one of the four histograms.
+    hist_lane: usize,
+}
+
+/// `dst[x] = sum over k < n of src(k)[x]`, fused for the default 7-wide box.
+#[inline(always)]
+fn box_sum<'a, F: Fn(usize) -> &'a [f32]>(dst: &mut [f32], src: F, n: usize) {
+    let w = dst.len();
+    if n == 7 {
+        let (a, b, c, d, e, f, g) = (&src(0)[..w], &src(1)[..w], &src(2)[..w], &src(3)[..w], &src(4)[..w], &src(5)[..w], &src(6)[..w]);
+        for x in 0..w {
+            dst[x] = ((a[x] + b[x]) + (c[x] + d[x])) + ((e[x] + f[x]) + g[x]);
+        }
+        return;
+    }
+    dst.copy_from_slice(&src(0)[..w]);
+    for k in 1..n {
+        for (d, s) in dst.iter_mut().zip(&src(k)[..w]) {
+            *d += *s;
+        }
+    }
 }
 
 /// `atan2(y, x)` in `(-pi, pi]` to within about 1e-5 rad, branch-free so that loops vectorise.
@@ -71,9 +99,10 @@ fn reflect(i: isize, n: usize) -> usize {
 
 impl TensorStage {
     /// Buffers for `width x height` frames, `bins` orientation bins, a `neighbourhood`-wide box.
-    pub fn new(width: usize, height: usize, bins: usize, neighbourhood: usize, cells: usize) -> Self {
+    pub fn new(width: usize, height: usize, bins: usize, neighbourhood: usize, windows: &Windows) -> Self {
+        let cells = windows.cells();
         let radius = neighbourhood / 2;
-        let plane = || vec![0.0f32; width * height];
+        let plane = || vec![0.0f32; width * (2 * radius + 1)];
         let prow = || vec![0.0f32; width + 2 * radius];
         let row = || vec![0.0f32; width];
         TensorStage {
@@ -85,8 +114,41 @@ impl TensorStage {
             prow: [prow(), prow(), prow()],
             jrow: [row(), row(), row()],
             l1: row(),
-            tbin: row(),
-            hist: vec![0.0; cells * bins],
+            code: vec![0; width],
+            hist: vec![0.0; 4 * cells * bins],
+            hist_lane: cells * bins,
+            col_off: (0..width).map(|x| ((x & 3) * cells * bins + windows.col_cell[x] * bins) as u32).collect(),
+        }
+    }
+
+    /// Gradients, products and their horizontal box sums of frame row `y`, into ring slot
+    /// `y % (2 radius + 1)`.
+    #[inline(always)]
+    fn hbox_row(&mut self, pad: &[f32], y: usize) {
+        let (w, r) = (self.width, self.radius);
+        let pw = w + 2;
+        let slot = y % (2 * r + 1);
+        let up = &pad[y * pw..(y + 1) * pw];
+        let mid = &pad[(y + 1) * pw..(y + 2) * pw];
+        let down = &pad[(y + 2) * pw..(y + 3) * pw];
+        let (u0, u1, u2) = (&up[..w], &up[1..w + 1], &up[2..w + 2]);
+        let (m0, m2) = (&mid[..w], &mid[2..w + 2]);
+        let (d0, d1, d2) = (&down[..w], &down[1..w + 1], &down[2..w + 2]);
+        let [pxx, pxy, pyy] = &mut self.prow;
+        let (pxx, pxy, pyy) = (&mut pxx[r..r + w], &mut pxy[r..r + w], &mut pyy[r..r + w]);
+        for x in 0..w {
+            let ix = (u2[x] - u0[x]) + 2.0 * (m2[x] - m0[x]) + (d2[x] - d0[x]);
+            let iy = (d0[x] + 2.0 * d1[x] + d2[x]) - (u0[x] + 2.0 * u1[x] + u2[x]);
+            pxx[x] = ix * ix;
+            pxy[x] = ix * iy;
+            pyy[x] = iy * iy;
+        }
+        for (prow, hs) in self.prow.iter_mut().zip(self.hsum.iter_mut()) {
+            for k in 1..=r {
+                prow[r - k] = prow[r + reflect(-(k as isize), w)];
+                prow[r + w - 1 + k] = prow[r + reflect((w - 1 + k) as isize, w)];
+            }
+            box_sum(&mut hs[slot * w..(slot + 1) * w], |k| &prow[k..k + w], 2 * r + 1);
         }
     }
 
@@ -95,76 +157,72 @@ impl TensorStage {
     #[inline(always)]
     pub fn run(&mut self, pad: &[f32], windows: &Windows, out: &mut [f32], stride: usize, offset: usize) {
         let (w, h, r) = (self.width, self.height, self.radius);
-        let pw = w + 2;
-        // Gradients and products, then the horizontal box sum of each product row.
-        for y in 0..h {
-            let up = &pad[y * pw..(y + 1) * pw];
-            let mid = &pad[(y + 1) * pw..(y + 2) * pw];
-            let down = &pad[(y + 2) * pw..(y + 3) * pw];
-            let [pxx, pxy, pyy] = &mut self.prow;
-            let (pxx, pxy, pyy) = (&mut pxx[r..r + w], &mut pxy[r..r + w], &mut pyy[r..r + w]);
-            for x in 0..w {
-                let ix = (up[x + 2] - up[x]) + 2.0 * (mid[x + 2] - mid[x]) + (down[x + 2] - down[x]);
-                let iy = (down[x] + 2.0 * down[x + 1] + down[x + 2]) - (up[x] + 2.0 * up[x + 1] + up[x + 2]);
-                pxx[x] = ix * ix;
-                pxy[x] = ix * iy;
-                pyy[x] = iy * iy;
-            }
-            for (prow, hs) in self.prow.iter_mut().zip(self.hsum.iter_mut()) {
-                for k in 1..=r {
-                    prow[r - k] = prow[r + reflect(-(k as isize), w)];
-                    prow[r + w - 1 + k] = prow[r + reflect((w - 1 + k) as isize, w)];
-                }
-                let dst = &mut hs[y * w..(y + 1) * w];
-                dst.copy_from_slice(&prow[..w]);
-                for k in 1..=2 * r {
-                    let src = &prow[k..k + w];
-                    for x in 0..w {
-                        dst[x] += src[x];
-                    }
-                }
-            }
-        }
+        let n = 2 * r + 1;
         self.hist.fill(0.0);
+        for y in 0..r.min(h) {
+            self.hbox_row(pad, y);
+        }
         let inv = 1.0 / ((2 * r + 1) * (2 * r + 1)) as f32;
         let tscale = self.bins as f32 / (2.0 * PI);
         let ncx = windows.cells_x();
         for y in 0..h {
-            // Vertical box sum: the averaged tensor entries of row y.
+            if y + r < h {
+                self.hbox_row(pad, y + r);
+            }
+            // Vertical box sum: the averaged tensor entries of row y (rows y - r ..= y + r,
+            // reflected at the borders, all in the ring).
             for (hs, jr) in self.hsum.iter().zip(self.jrow.iter_mut()) {
-                let first = reflect(y as isize - r as isize, h);
-                jr.copy_from_slice(&hs[first * w..(first + 1) * w]);
-                for k in 1..=2 * r {
-                    let yy = reflect(y as isize - r as isize + k as isize, h);
-                    let src = &hs[yy * w..(yy + 1) * w];
-                    for x in 0..w {
-                        jr[x] += src[x];
-                    }
-                }
+                let row = |k: usize| {
+                    let yy = reflect(y as isize - r as isize + k as isize, h) % n;
+                    &hs[yy * w..(yy + 1) * w]
+                };
+                box_sum(jr, row, 2 * r + 1);
                 for v in jr.iter_mut() {
                     *v *= inv;
                 }
             }
             let [ja, jb, jc] = &self.jrow;
+            let (ja, jb, jc) = (&ja[..w], &jb[..w], &jc[..w]);
+            let (l1, code) = (&mut self.l1[..w], &mut self.code[..w]);
+            let col_off = &self.col_off[..w];
+            let top = (self.bins - 1) as f32;
             for x in 0..w {
                 let (a, b, c) = (ja[x], jb[x], jc[x]);
                 let half = 0.5 * (a - c);
-                self.l1[x] = 0.5 * (a + c) + (half * half + b * b).sqrt();
+                l1[x] = 0.5 * (a + c) + (half * half + b * b).sqrt();
                 let phi = atan2_approx(2.0 * b, a - c);
                 let phi = if phi < 0.0 { phi + 2.0 * PI } else { phi };
-                self.tbin[x] = phi * tscale;
+                let t = phi * tscale;
+                let fl = t.floor();
+                let frac = t - fl;
+                let near = if frac < EDGE_EPS || frac > 1.0 - EDGE_EPS { NEAR_EDGE } else { 0 };
+                // Never NaN (max/min return the other operand), and within 0 ..= bins - 1.
+                let bin = fl.max(0.0).min(top);
+                // SAFETY: `bin` is finite and in 0 ..= bins - 1 (<= 359), which fits in a u32.
+                let bin: u32 = unsafe { bin.to_int_unchecked() };
+                code[x] = (col_off[x] + bin) | near;
             }
-            let base = windows.row_cell[y] * ncx;
+            let hist = &mut self.hist[windows.row_cell[y] * ncx * self.bins..];
             let bins = self.bins;
             for x in 0..w {
-                let t = self.tbin[x];
-                let frac = t - t.floor();
-                let bin = if frac < EDGE_EPS || frac > 1.0 - EDGE_EPS {
-                    exact_bin(ja[x], jb[x], jc[x], bins)
+                let cx = code[x];
+                // Four interleaved histograms (by x mod 4) break the add-store-load chain of
+                // equal bins.
+                let idx = if cx & NEAR_EDGE != 0 {
+                    if l1[x] == 0.0 {
+                        continue;
+                    }
+                    col_off[x] as usize + exact_bin(ja[x], jb[x], jc[x], bins)
                 } else {
-                    (t as usize).min(bins - 1)
+                    cx as usize
                 };
-                self.hist[(base + windows.col_cell[x]) * bins + bin] += self.l1[x] as f64;
+                hist[idx] += l1[x] as f64;
+            }
+        }
+        let (first, rest) = self.hist.split_at_mut(self.hist_lane);
+        for lane in rest.chunks_exact(self.hist_lane) {
+            for (d, s) in first.iter_mut().zip(lane) {
+                *d += *s;
             }
         }
         for (wi, win) in windows.windows.iter().enumerate() {

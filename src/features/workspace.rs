@@ -50,7 +50,7 @@ impl Workspace {
             *v = i as f32 / 255.0;
         }
         Ok(Workspace {
-            tensor: TensorStage::new(spec.width, spec.height, spec.tensor_bins, spec.tensor_neighbourhood, cells),
+            tensor: TensorStage::new(spec.width, spec.height, spec.tensor_bins, spec.tensor_neighbourhood, &windows),
             radon: RadonStage::new(&windows, spec.radon_angles, spec.radon_bins),
             laws: LawsStage::new(spec.width, spec.height, cells),
             pad: vec![0.0; (spec.width + 2) * (spec.height + 2)],
@@ -115,25 +115,25 @@ impl Workspace {
                 return Ok(());
             }
         }
-        self.compute_inner(frame, out, which);
+        self.compute_inner::<false>(frame, out, which);
         Ok(())
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn compute_avx2(&mut self, frame: &GrayFrame, out: &mut [f32], which: [bool; 3]) {
-        self.compute_inner(frame, out, which);
+        self.compute_inner::<true>(frame, out, which);
     }
 
     #[inline(always)]
-    fn compute_inner(&mut self, frame: &GrayFrame, out: &mut [f32], which: [bool; 3]) {
+    fn compute_inner<const FMA: bool>(&mut self, frame: &GrayFrame, out: &mut [f32], which: [bool; 3]) {
         self.load(frame);
         let stride = self.spec.per_window();
         if which[0] {
             self.tensor.run(&self.pad, &self.windows, out, stride, self.spec.tensor_offset());
         }
         if which[1] {
-            self.radon.run(&self.pad, self.spec.width, &self.windows, out, stride, self.spec.radon_offset());
+            self.radon.run::<FMA>(&self.pad, self.spec.width, &self.windows, out, stride, self.spec.radon_offset());
         }
         if which[2] && self.spec.laws {
             self.laws.run(&self.pad, &self.windows, out, stride, self.spec.laws_offset());
