@@ -16,12 +16,15 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
+    /// Compute the feature matrix of a session (cached beside it) or of images, as .npy.
+    Features(cli::features::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Features(args) => cli::features::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

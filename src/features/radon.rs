@@ -185,10 +185,9 @@ pub struct RadonStage {
 fn apply_tile<const V: usize, const FMA: bool>(table: &RadonTable, segs: &[Segment], x: &[f32], means: &mut [f32]) {
     for s in segs {
         let dst = &mut means[s.group as usize * BLOCK..s.group as usize * BLOCK + 8 * V];
+        // A fresh partial sum per segment, added to the running total at the end: short f32
+        // sums keep the rounding error small.
         let mut acc = [[0.0f32; 8]; V];
-        for v in 0..V {
-            acc[v].copy_from_slice(&dst[8 * v..8 * v + 8]);
-        }
         let (pix, wts) = (&table.pixel[s.start as usize..s.end as usize], &table.weight[s.start as usize..s.end as usize]);
         for (&p, &wt) in pix.iter().zip(wts) {
             let base = p as usize * BLOCK;
@@ -200,7 +199,9 @@ fn apply_tile<const V: usize, const FMA: bool>(table: &RadonTable, segs: &[Segme
             }
         }
         for v in 0..V {
-            dst[8 * v..8 * v + 8].copy_from_slice(&acc[v]);
+            for (d, a) in dst[8 * v..8 * v + 8].iter_mut().zip(&acc[v]) {
+                *d += *a;
+            }
         }
     }
 }
@@ -259,12 +260,11 @@ impl RadonStage {
                 for (t, pair) in c.table.tile_starts.windows(2).enumerate() {
                     let rows = (t * tr)..((t + 1) * tr).min(wh);
                     for (jt, j) in rows.enumerate() {
-                        for i in 0..ww {
-                            let at = (jt * ww + i) * BLOCK;
-                            let dst = &mut c.x[at..at + lanes];
-                            let off = j * pw + i;
-                            for (d, &o) in dst.iter_mut().zip(origin) {
-                                *d = pad[o + off];
+                        let xrow = &mut c.x[jt * ww * BLOCK..(jt + 1) * ww * BLOCK];
+                        for (l, &o) in origin.iter().enumerate() {
+                            let src = &pad[o + j * pw..o + j * pw + ww];
+                            for (xr, &v) in xrow.chunks_exact_mut(BLOCK).zip(src) {
+                                xr[l & (BLOCK - 1)] = v;
                             }
                         }
                     }

@@ -10,6 +10,9 @@ const EDGE_EPS: f32 = 1e-3;
 /// Flag bit of a pixel whose bin coordinate is within [`EDGE_EPS`] of a bin edge.
 const NEAR_EDGE: u32 = 1 << 31;
 
+/// Rows between exact recomputations of the running vertical box sums.
+const RESYNC: usize = 16;
+
 /// Buffers of the structure-tensor family.
 #[derive(Clone, Debug)]
 pub struct TensorStage {
@@ -17,11 +20,11 @@ pub struct TensorStage {
     height: usize,
     bins: usize,
     radius: usize,
-    /// Horizontally box-summed `Ix^2`, `Ix Iy`, `Iy^2` of the last `2 radius + 1` rows (a ring
-    /// indexed by row modulo its size), each `width * (2 radius + 1)`.
-    hsum: [Vec<f32>; 3],
-    /// One row of products, padded by `radius` on both sides.
-    prow: [Vec<f32>; 3],
+    /// `Ix^2`, `Ix Iy`, `Iy^2` of the last `2 radius + 2` rows (a ring indexed by row modulo its
+    /// size), each `width * (2 radius + 2)`.
+    prod: [Vec<f32>; 3],
+    /// Vertical box sums of one row, padded by `radius` on both sides (reflect-101).
+    vsum: [Vec<f32>; 3],
     /// One row of averaged tensor entries.
     jrow: [Vec<f32>; 3],
     /// Larger eigenvalue of one row.
@@ -102,7 +105,7 @@ impl TensorStage {
     pub fn new(width: usize, height: usize, bins: usize, neighbourhood: usize, windows: &Windows) -> Self {
         let cells = windows.cells();
         let radius = neighbourhood / 2;
-        let plane = || vec![0.0f32; width * (2 * radius + 1)];
+        let plane = || vec![0.0f32; width * (2 * radius + 2)];
         let prow = || vec![0.0f32; width + 2 * radius];
         let row = || vec![0.0f32; width];
         TensorStage {
@@ -110,8 +113,8 @@ impl TensorStage {
             height,
             bins,
             radius,
-            hsum: [plane(), plane(), plane()],
-            prow: [prow(), prow(), prow()],
+            prod: [plane(), plane(), plane()],
+            vsum: [prow(), prow(), prow()],
             jrow: [row(), row(), row()],
             l1: row(),
             code: vec![0; width],
@@ -121,34 +124,27 @@ impl TensorStage {
         }
     }
 
-    /// Gradients, products and their horizontal box sums of frame row `y`, into ring slot
-    /// `y % (2 radius + 1)`.
+    /// Gradients and their products of frame row `y`, into ring slot `y % (2 radius + 2)`.
     #[inline(always)]
-    fn hbox_row(&mut self, pad: &[f32], y: usize) {
+    fn products_row(&mut self, pad: &[f32], y: usize) {
         let (w, r) = (self.width, self.radius);
         let pw = w + 2;
-        let slot = y % (2 * r + 1);
+        let slot = y % (2 * r + 2);
         let up = &pad[y * pw..(y + 1) * pw];
         let mid = &pad[(y + 1) * pw..(y + 2) * pw];
         let down = &pad[(y + 2) * pw..(y + 3) * pw];
         let (u0, u1, u2) = (&up[..w], &up[1..w + 1], &up[2..w + 2]);
         let (m0, m2) = (&mid[..w], &mid[2..w + 2]);
         let (d0, d1, d2) = (&down[..w], &down[1..w + 1], &down[2..w + 2]);
-        let [pxx, pxy, pyy] = &mut self.prow;
-        let (pxx, pxy, pyy) = (&mut pxx[r..r + w], &mut pxy[r..r + w], &mut pyy[r..r + w]);
+        let [pxx, pxy, pyy] = &mut self.prod;
+        let range = slot * w..(slot + 1) * w;
+        let (pxx, pxy, pyy) = (&mut pxx[range.clone()], &mut pxy[range.clone()], &mut pyy[range]);
         for x in 0..w {
             let ix = (u2[x] - u0[x]) + 2.0 * (m2[x] - m0[x]) + (d2[x] - d0[x]);
             let iy = (d0[x] + 2.0 * d1[x] + d2[x]) - (u0[x] + 2.0 * u1[x] + u2[x]);
             pxx[x] = ix * ix;
             pxy[x] = ix * iy;
             pyy[x] = iy * iy;
-        }
-        for (prow, hs) in self.prow.iter_mut().zip(self.hsum.iter_mut()) {
-            for k in 1..=r {
-                prow[r - k] = prow[r + reflect(-(k as isize), w)];
-                prow[r + w - 1 + k] = prow[r + reflect((w - 1 + k) as isize, w)];
-            }
-            box_sum(&mut hs[slot * w..(slot + 1) * w], |k| &prow[k..k + w], 2 * r + 1);
         }
     }
 
@@ -157,26 +153,43 @@ impl TensorStage {
     #[inline(always)]
     pub fn run(&mut self, pad: &[f32], windows: &Windows, out: &mut [f32], stride: usize, offset: usize) {
         let (w, h, r) = (self.width, self.height, self.radius);
-        let n = 2 * r + 1;
+        let ring = 2 * r + 2;
         self.hist.fill(0.0);
-        for y in 0..r.min(h) {
-            self.hbox_row(pad, y);
+        for y in 0..=r.min(h - 1) {
+            self.products_row(pad, y);
         }
         let inv = 1.0 / ((2 * r + 1) * (2 * r + 1)) as f32;
         let tscale = self.bins as f32 / (2.0 * PI);
         let ncx = windows.cells_x();
+        let slot_of = |q: isize| reflect(q, h) % ring;
         for y in 0..h {
-            if y + r < h {
-                self.hbox_row(pad, y + r);
+            if y + r < h && y + r > r {
+                self.products_row(pad, y + r);
             }
-            // Vertical box sum: the averaged tensor entries of row y (rows y - r ..= y + r,
-            // reflected at the borders, all in the ring).
-            for (hs, jr) in self.hsum.iter().zip(self.jrow.iter_mut()) {
-                let row = |k: usize| {
-                    let yy = reflect(y as isize - r as isize + k as isize, h) % n;
-                    &hs[yy * w..(yy + 1) * w]
+            // Vertical box sums (rows y - r ..= y + r, reflected at the borders): updated by
+            // one row in, one row out, and recomputed every RESYNC rows to bound f32 drift.
+            for (prod, vs) in self.prod.iter().zip(self.vsum.iter_mut()) {
+                let row = |q: isize| {
+                    let s = slot_of(q);
+                    &prod[s * w..(s + 1) * w]
                 };
-                box_sum(jr, row, 2 * r + 1);
+                let dst = &mut vs[r..r + w];
+                if y % RESYNC == 0 {
+                    box_sum(dst, |k| row(y as isize - r as isize + k as isize), 2 * r + 1);
+                } else {
+                    let (add, sub) = (row((y + r) as isize), row(y as isize - r as isize - 1));
+                    for ((d, a), s) in dst.iter_mut().zip(add).zip(sub) {
+                        *d = (*d + *a) - *s;
+                    }
+                }
+                for k in 1..=r {
+                    vs[r - k] = vs[r + reflect(-(k as isize), w)];
+                    vs[r + w - 1 + k] = vs[r + reflect((w - 1 + k) as isize, w)];
+                }
+            }
+            // Horizontal box sums: the averaged tensor entries of row y.
+            for (vs, jr) in self.vsum.iter().zip(self.jrow.iter_mut()) {
+                box_sum(jr, |k| &vs[k..k + w], 2 * r + 1);
                 for v in jr.iter_mut() {
                     *v *= inv;
                 }

@@ -24,8 +24,6 @@ pub enum Family {
 pub struct Workspace {
     spec: FeatureSpec,
     windows: Windows,
-    /// 8-bit value to `[0, 1]`, exactly `v as f32 / 255`.
-    lut: [f32; 256],
     /// The frame as `f32`, padded by one pixel on every side (reflect-101).
     pad: Vec<f32>,
     tensor: TensorStage,
@@ -45,10 +43,6 @@ impl Workspace {
         spec.validate()?;
         let windows = Windows::new(spec);
         let cells = windows.cells();
-        let mut lut = [0.0f32; 256];
-        for (i, v) in lut.iter_mut().enumerate() {
-            *v = i as f32 / 255.0;
-        }
         Ok(Workspace {
             tensor: TensorStage::new(spec.width, spec.height, spec.tensor_bins, spec.tensor_neighbourhood, &windows),
             radon: RadonStage::new(&windows, spec.radon_angles, spec.radon_bins),
@@ -56,7 +50,6 @@ impl Workspace {
             pad: vec![0.0; (spec.width + 2) * (spec.height + 2)],
             spec: spec.clone(),
             windows,
-            lut,
         })
     }
 
@@ -149,7 +142,7 @@ impl Workspace {
             let src = &frame.data[y * w..(y + 1) * w];
             let dst = &mut self.pad[(y + 1) * pw..(y + 2) * pw];
             for (d, &s) in dst[1..=w].iter_mut().zip(src) {
-                *d = self.lut[s as usize];
+                *d = s as f32 / 255.0;
             }
             dst[0] = dst[2];
             dst[w + 1] = dst[w - 1];
