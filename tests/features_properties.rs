@@ -20,22 +20,48 @@ fn close(a: f32, b: f32) -> bool {
 fn constant_image_has_no_tensor_energy_and_only_l3l3() {
     let spec = FeatureSpec::default();
     for v in [0u8, 77, 255] {
-        let frame = GrayFrame { width: 320, height: 240, data: vec![v; 320 * 240] };
+        let frame = GrayFrame {
+            width: 320,
+            height: 240,
+            data: vec![v; 320 * 240],
+        };
         let out = features(&spec, &frame);
         let c = v as f32 / 255.0;
         for w in 0..49 {
             let win = &out[w * 54..w * 54 + 54];
-            assert!(win[..15].iter().all(|&t| t == 0.0), "tensor of a constant image: {:?}", &win[..15]);
+            assert!(
+                win[..15].iter().all(|&t| t == 0.0),
+                "tensor of a constant image: {:?}",
+                &win[..15]
+            );
             // L3L3 sums to 16: its response is 16 c everywhere; every other mask sums to 0.
-            assert!((win[45] - 16.0 * c).abs() < 1e-5, "L3L3 {} vs {}", win[45], 16.0 * c);
-            assert!(win[46..].iter().all(|&l| l.abs() < 1e-6), "other Laws masks: {:?}", &win[46..]);
+            assert!(
+                (win[45] - 16.0 * c).abs() < 1e-5,
+                "L3L3 {} vs {}",
+                win[45],
+                16.0 * c
+            );
+            assert!(
+                win[46..].iter().all(|&l| l.abs() < 1e-6),
+                "other Laws masks: {:?}",
+                &win[46..]
+            );
             // Radon of a constant window: every bin mean is c times the bin's mean column
             // coverage, at most 60 c (a full column, angle 0).
             for k in 0..15 {
-                assert!(win[15 + 2 * k] <= 60.0 * c * (1.0 + 1e-5) + 1e-4, "angle {k}: {} > 60 c = {}", win[15 + 2 * k], 60.0 * c);
+                assert!(
+                    win[15 + 2 * k] <= 60.0 * c * (1.0 + 1e-5) + 1e-4,
+                    "angle {k}: {} > 60 c = {}",
+                    win[15 + 2 * k],
+                    60.0 * c
+                );
                 assert!(win[16 + 2 * k] <= win[15 + 2 * k]);
             }
-            assert!((win[15] - 60.0 * c).abs() < 1e-4 + 1e-5 * 60.0 * c, "angle 0 max {}", win[15]);
+            assert!(
+                (win[15] - 60.0 * c).abs() < 1e-4 + 1e-5 * 60.0 * c,
+                "angle 0 max {}",
+                win[15]
+            );
         }
     }
 }
@@ -87,7 +113,10 @@ fn mirrored_frame_mirrors_the_windows() {
             let wm = &m[(7 * r + 6 - c) * 54..(7 * r + 6 - c) * 54 + 54];
             // Tensor: Ixy changes sign, theta -> pi - theta, so bin b -> 14 - b.
             let (ta, tm): (f32, f32) = (wa[..15].iter().sum(), wm[..15].iter().sum());
-            assert!((ta - tm).abs() <= 1e-5 * ta.max(1e-3), "tensor totals {ta} vs {tm}");
+            assert!(
+                (ta - tm).abs() <= 1e-5 * ta.max(1e-3),
+                "tensor totals {ta} vs {tm}"
+            );
             for b in 0..15 {
                 tensor_n += 1;
                 if !close(wm[14 - b], wa[b]) {
@@ -103,17 +132,30 @@ fn mirrored_frame_mirrors_the_windows() {
             }
             // Laws: L and S are symmetric, E antisymmetric (|.| keeps it): all nine equal.
             for l in 45..54 {
-                assert!(close(wm[l], wa[l]), "window ({r}, {c}) Laws {}: {} vs {}", l - 45, wm[l], wa[l]);
+                assert!(
+                    close(wm[l], wa[l]),
+                    "window ({r}, {c}) Laws {}: {} vs {}",
+                    l - 45,
+                    wm[l],
+                    wa[l]
+                );
             }
         }
     }
-    assert!(tensor_miss * 200 <= tensor_n, "{tensor_miss} of {tensor_n} mirrored tensor bins differ");
+    assert!(
+        tensor_miss * 200 <= tensor_n,
+        "{tensor_miss} of {tensor_n} mirrored tensor bins differ"
+    );
 }
 
 /// The spec written out the slow, obvious way (f64 throughout), for any 50 %-overlap spec.
 fn naive(spec: &FeatureSpec, frame: &GrayFrame) -> Vec<f64> {
     let (w, h, n) = (spec.width, spec.height, spec.grid);
-    let img: Vec<f64> = frame.data.iter().map(|&v| (v as f32 / 255.0) as f64).collect();
+    let img: Vec<f64> = frame
+        .data
+        .iter()
+        .map(|&v| (v as f32 / 255.0) as f64)
+        .collect();
     let refl = |i: isize, len: usize| -> usize {
         let len = len as isize;
         let i = if i < 0 { -i } else { i };
@@ -127,8 +169,9 @@ fn naive(spec: &FeatureSpec, frame: &GrayFrame) -> Vec<f64> {
             ix[y as usize * w + x as usize] = (px(x + 1, y - 1) - px(x - 1, y - 1))
                 + 2.0 * (px(x + 1, y) - px(x - 1, y))
                 + (px(x + 1, y + 1) - px(x - 1, y + 1));
-            iy[y as usize * w + x as usize] = (px(x - 1, y + 1) + 2.0 * px(x, y + 1) + px(x + 1, y + 1))
-                - (px(x - 1, y - 1) + 2.0 * px(x, y - 1) + px(x + 1, y - 1));
+            iy[y as usize * w + x as usize] =
+                (px(x - 1, y + 1) + 2.0 * px(x, y + 1) + px(x + 1, y + 1))
+                    - (px(x - 1, y - 1) + 2.0 * px(x, y - 1) + px(x + 1, y - 1));
         }
     }
     let r = (spec.tensor_neighbourhood / 2) as isize;
@@ -215,9 +258,14 @@ fn naive(spec: &FeatureSpec, frame: &GrayFrame) -> Vec<f64> {
                     for y in y0..y1 {
                         for x in x0..x1 {
                             let mut resp = 0.0;
-                            for i in 0..3 {
-                                for j in 0..3 {
-                                    resp += av[i] * bh[j] * px(x as isize + j as isize - 1, y as isize + i as isize - 1);
+                            for (i, a) in av.iter().enumerate() {
+                                for (j, b) in bh.iter().enumerate() {
+                                    resp += a
+                                        * b
+                                        * px(
+                                            x as isize + j as isize - 1,
+                                            y as isize + i as isize - 1,
+                                        );
                                 }
                             }
                             s += resp.abs();
@@ -240,19 +288,32 @@ fn check_against_naive(spec: &FeatureSpec, seed: u64) {
     let (mut miss, mut tensor_n) = (0, 0);
     for (w, (g, e)) in got.chunks(per).zip(want.chunks(per)).enumerate() {
         let tb = spec.tensor_bins;
-        let (tg, te): (f64, f64) = (g[..tb].iter().map(|&v| v as f64).sum(), e[..tb].iter().sum());
-        assert!((tg - te).abs() <= 1e-4 + 1e-3 * te, "window {w} tensor total {tg} vs {te}");
+        let (tg, te): (f64, f64) = (
+            g[..tb].iter().map(|&v| v as f64).sum(),
+            e[..tb].iter().sum(),
+        );
+        assert!(
+            (tg - te).abs() <= 1e-4 + 1e-3 * te,
+            "window {w} tensor total {tg} vs {te}"
+        );
         for k in 0..per {
             let ok = ((g[k] as f64) - e[k]).abs() <= 1e-4 + 1e-3 * e[k].abs();
             if k < tb {
                 tensor_n += 1;
                 miss += usize::from(!ok);
             } else {
-                assert!(ok, "{spec:?}: window {w} value {k}: {} vs naive {}", g[k], e[k]);
+                assert!(
+                    ok,
+                    "{spec:?}: window {w} value {k}: {} vs naive {}",
+                    g[k], e[k]
+                );
             }
         }
     }
-    assert!(miss * 200 <= tensor_n, "{miss} of {tensor_n} tensor bins off");
+    assert!(
+        miss * 200 <= tensor_n,
+        "{miss} of {tensor_n} tensor bins off"
+    );
 }
 
 #[test]
@@ -264,10 +325,34 @@ fn default_spec_matches_the_naive_implementation() {
 fn non_default_specs_match_the_naive_implementation() {
     let base = FeatureSpec::default();
     let specs = [
-        FeatureSpec { grid: 5, radon_angles: 8, ..base.clone() },
-        FeatureSpec { grid: 9, radon_angles: 24, ..base.clone() },
-        FeatureSpec { width: 200, height: 150, grid: 5, tensor_bins: 8, tensor_neighbourhood: 5, radon_bins: 10, ..base.clone() },
-        FeatureSpec { width: 96, height: 64, grid: 3, tensor_neighbourhood: 3, radon_angles: 6, radon_bins: 4, ..base },
+        FeatureSpec {
+            grid: 5,
+            radon_angles: 8,
+            ..base.clone()
+        },
+        FeatureSpec {
+            grid: 9,
+            radon_angles: 24,
+            ..base.clone()
+        },
+        FeatureSpec {
+            width: 200,
+            height: 150,
+            grid: 5,
+            tensor_bins: 8,
+            tensor_neighbourhood: 5,
+            radon_bins: 10,
+            ..base.clone()
+        },
+        FeatureSpec {
+            width: 96,
+            height: 64,
+            grid: 3,
+            tensor_neighbourhood: 3,
+            radon_angles: 6,
+            radon_bins: 4,
+            ..base
+        },
     ];
     for (i, spec) in specs.iter().enumerate() {
         check_against_naive(spec, 11 + i as u64);
@@ -276,7 +361,10 @@ fn non_default_specs_match_the_naive_implementation() {
 
 #[test]
 fn without_laws_the_vector_is_shorter() {
-    let spec = FeatureSpec { laws: false, ..FeatureSpec::default() };
+    let spec = FeatureSpec {
+        laws: false,
+        ..FeatureSpec::default()
+    };
     assert_eq!(spec.len(), 49 * 45);
     let frame = synth::forest_frames(1, 320, 240, 3).remove(0);
     let full = features(&FeatureSpec::default(), &frame);
@@ -305,17 +393,42 @@ fn wrong_sizes_are_errors_not_panics() {
     let mut ws = Workspace::new(&spec).unwrap();
     let mut out = vec![0.0f32; spec.len()];
     assert!(extract(&mut ws, &GrayFrame::new(640, 480), &mut out).is_err());
-    let bad = GrayFrame { width: 320, height: 240, data: vec![0; 10] };
+    let bad = GrayFrame {
+        width: 320,
+        height: 240,
+        data: vec![0; 10],
+    };
     assert!(extract(&mut ws, &bad, &mut out).is_err());
     assert!(extract(&mut ws, &GrayFrame::new(320, 240), &mut out[..10]).is_err());
     for bad in [
-        FeatureSpec { tensor_neighbourhood: 4, ..spec.clone() },
-        FeatureSpec { radon_bins: 1, ..spec.clone() },
-        FeatureSpec { radon_bins: 500, ..spec.clone() },
-        FeatureSpec { radon_angles: 0, ..spec.clone() },
-        FeatureSpec { tensor_bins: 0, ..spec.clone() },
-        FeatureSpec { width: 0, ..spec.clone() },
-        FeatureSpec { overlap: f64::NAN, ..spec.clone() },
+        FeatureSpec {
+            tensor_neighbourhood: 4,
+            ..spec.clone()
+        },
+        FeatureSpec {
+            radon_bins: 1,
+            ..spec.clone()
+        },
+        FeatureSpec {
+            radon_bins: 500,
+            ..spec.clone()
+        },
+        FeatureSpec {
+            radon_angles: 0,
+            ..spec.clone()
+        },
+        FeatureSpec {
+            tensor_bins: 0,
+            ..spec.clone()
+        },
+        FeatureSpec {
+            width: 0,
+            ..spec.clone()
+        },
+        FeatureSpec {
+            overlap: f64::NAN,
+            ..spec.clone()
+        },
         FeatureSpec { grid: 200, ..spec },
     ] {
         assert!(Workspace::new(&bad).is_err(), "{bad:?}");

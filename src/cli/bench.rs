@@ -6,7 +6,7 @@
 use anyhow::Context;
 use serde_json::{Map, Value};
 use std::time::Instant;
-use sudav::features::{extract_frames, synth, FeatureSpec, Family, Workspace};
+use sudav::features::{extract_frames, synth, Family, FeatureSpec, Workspace};
 
 /// Arguments of `sudav bench`.
 #[derive(clap::Args)]
@@ -42,7 +42,11 @@ impl Report {
     /// Adds one figure under JSON key `key`, shown in the table as `name`.
     pub fn add(&mut self, key: &str, name: &str, value: f64, unit: &'static str) {
         self.json.insert(key.to_string(), Value::from(value));
-        self.rows.push(Row { name: name.to_string(), value, unit });
+        self.rows.push(Row {
+            name: name.to_string(),
+            value,
+            unit,
+        });
     }
 }
 
@@ -57,7 +61,10 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// CPU time of the calling thread, seconds.
 fn thread_cpu_s() -> f64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: `ts` is a valid timespec to write to; the clock id is a constant the OS knows.
     let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
     if rc != 0 {
@@ -67,7 +74,11 @@ fn thread_cpu_s() -> f64 {
 }
 
 /// Median wall-clock and thread-CPU milliseconds per frame of `f` over `passes` passes.
-fn time_per_frame<F: FnMut(usize) -> anyhow::Result<()>>(frames: usize, passes: usize, mut f: F) -> anyhow::Result<(f64, f64)> {
+fn time_per_frame<F: FnMut(usize) -> anyhow::Result<()>>(
+    frames: usize,
+    passes: usize,
+    mut f: F,
+) -> anyhow::Result<(f64, f64)> {
     let mut wall = Vec::with_capacity(frames * passes);
     let mut cpu = Vec::with_capacity(frames * passes);
     for _ in 0..passes {
@@ -98,17 +109,31 @@ pub fn features_section(threads: usize, report: &mut Report) -> anyhow::Result<(
     }
     let passes = 8;
     let mut family = |fam: Family| {
-        time_per_frame(frames.len(), passes, |i| Ok(ws.extract_family(&frames[i], fam, &mut out)?))
+        time_per_frame(frames.len(), passes, |i| {
+            Ok(ws.extract_family(&frames[i], fam, &mut out)?)
+        })
     };
     let (tensor, _) = family(Family::Tensor)?;
     let (radon, _) = family(Family::Radon)?;
     let (laws, _) = family(Family::Laws)?;
-    let (total, total_cpu) = time_per_frame(frames.len(), passes, |i| Ok(ws.extract(&frames[i], &mut out)?))?;
+    let (total, total_cpu) = time_per_frame(frames.len(), passes, |i| {
+        Ok(ws.extract(&frames[i], &mut out)?)
+    })?;
     report.add("tensor_ms", "structure tensor", tensor, "ms/frame");
     report.add("radon_ms", "radon", radon, "ms/frame");
     report.add("laws_ms", "laws", laws, "ms/frame");
-    report.add("features_ms", "features total (1 thread, median)", total, "ms/frame");
-    report.add("features_cpu_ms", "features total, thread CPU time (median)", total_cpu, "ms/frame");
+    report.add(
+        "features_ms",
+        "features total (1 thread, median)",
+        total,
+        "ms/frame",
+    );
+    report.add(
+        "features_cpu_ms",
+        "features total, thread CPU time (median)",
+        total_cpu,
+        "ms/frame",
+    );
 
     let batch: Vec<_> = (0..8).flat_map(|_| frames.iter().cloned()).collect();
     let hidden = indicatif::ProgressBar::hidden();
@@ -122,13 +147,34 @@ pub fn features_section(threads: usize, report: &mut Report) -> anyhow::Result<(
         }
         Ok(median(rates))
     };
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().context("thread pool")?;
-    let many = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("thread pool")?;
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .context("thread pool")?;
+    let many = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("thread pool")?;
     let fps_1t = throughput(&one)?;
     let fps_mt = throughput(&many)?;
-    report.add("features_fps_1t", "features batch, 1 thread", fps_1t, "frames/s");
-    report.add("features_fps_mt", &format!("features batch, {threads} threads"), fps_mt, "frames/s");
-    report.add("features_threads", "threads for the batch figure", threads as f64, "");
+    report.add(
+        "features_fps_1t",
+        "features batch, 1 thread",
+        fps_1t,
+        "frames/s",
+    );
+    report.add(
+        "features_fps_mt",
+        &format!("features batch, {threads} threads"),
+        fps_mt,
+        "frames/s",
+    );
+    report.add(
+        "features_threads",
+        "threads for the batch figure",
+        threads as f64,
+        "",
+    );
     Ok(())
 }
 
@@ -137,7 +183,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let threads = match args.threads {
         Some(0) => anyhow::bail!("invalid --threads: 0 (need at least 1)"),
         Some(n) => n,
-        None => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        None => std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
     };
     let mut report = Report::default();
     features_section(threads, &mut report)?;

@@ -32,7 +32,9 @@ fn progress(len: usize) -> ProgressBar {
     if !std::io::stderr().is_terminal() {
         pb.set_draw_target(ProgressDrawTarget::hidden());
     }
-    if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} frames {per_sec} eta {eta}") {
+    if let Ok(style) =
+        ProgressStyle::with_template("{bar:40} {pos}/{len} frames {per_sec} eta {eta}")
+    {
         pb.set_style(style);
     }
     pb
@@ -42,8 +44,10 @@ fn load_spec(path: &Option<PathBuf>) -> anyhow::Result<FeatureSpec> {
     let spec = match path {
         None => FeatureSpec::default(),
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-            serde_json::from_str(&text).with_context(|| format!("invalid feature spec ({})", p.display()))?
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            serde_json::from_str(&text)
+                .with_context(|| format!("invalid feature spec ({})", p.display()))?
         }
     };
     spec.validate()?;
@@ -66,17 +70,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let dir = &args.inputs[0];
         let frames = cache::session_frame_paths(dir)?;
         if frames.is_empty() {
-            bail!("no frames in session ({}/frames/ has no NNNNNN.png)", dir.display());
+            bail!(
+                "no frames in session ({}/frames/ has no NNNNNN.png)",
+                dir.display()
+            );
         }
         let pb = progress(frames.len());
         let m = pool.install(|| cache::cached_features(dir, &spec, &pb))?;
         pb.finish_and_clear();
         let key = cache::cache_key(&spec, &frames)?;
-        (m, format!("cached in {}", cache::cache_path(dir, &key).display()))
+        (
+            m,
+            format!("cached in {}", cache::cache_path(dir, &key).display()),
+        )
     } else {
         for p in &args.inputs {
             if p.is_dir() {
-                bail!("{} is a directory: give one session directory, or image files", p.display());
+                bail!(
+                    "{} is a directory: give one session directory, or image files",
+                    p.display()
+                );
             }
         }
         if args.output.is_none() {
@@ -89,7 +102,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     if let Some(out) = &args.output {
         matrix.save_npy(out)?;
-        eprintln!("{} frames x {} features -> {}", matrix.rows, matrix.cols, out.display());
+        eprintln!(
+            "{} frames x {} features -> {}",
+            matrix.rows,
+            matrix.cols,
+            out.display()
+        );
     } else {
         eprintln!("{} frames x {} features, {what}", matrix.rows, matrix.cols);
     }

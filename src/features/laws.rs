@@ -1,12 +1,17 @@
 //! Laws' texture energy: nine separable 3 x 3 masks, absolute response, mean per window.
 
+// Hot loops index several slices of one length by the same `x`: that form vectorises.
+#![allow(clippy::needless_range_loop)]
+
 use super::windows::Windows;
 
 /// Number of Laws' masks.
 pub const MASKS: usize = 9;
 
 /// Mask names in feature order (`AB`: A down the rows, B along the columns).
-pub const MASK_NAMES: [&str; MASKS] = ["L3L3", "L3E3", "L3S3", "E3L3", "E3E3", "E3S3", "S3L3", "S3E3", "S3S3"];
+pub const MASK_NAMES: [&str; MASKS] = [
+    "L3L3", "L3E3", "L3S3", "E3L3", "E3E3", "E3S3", "S3L3", "S3E3", "S3S3",
+];
 
 /// Buffers of the Laws family.
 #[derive(Clone, Debug)]
@@ -53,7 +58,11 @@ impl LawsStage {
         let slot = py % 3;
         let src = &pad[py * pw..(py + 1) * pw];
         let [hl, he, hs] = &mut self.hrow;
-        let (hl, he, hs) = (&mut hl[slot * w..(slot + 1) * w], &mut he[slot * w..(slot + 1) * w], &mut hs[slot * w..(slot + 1) * w]);
+        let (hl, he, hs) = (
+            &mut hl[slot * w..(slot + 1) * w],
+            &mut he[slot * w..(slot + 1) * w],
+            &mut hs[slot * w..(slot + 1) * w],
+        );
         let (s0, s1, s2) = (&src[..w], &src[1..w + 1], &src[2..w + 2]);
         for x in 0..w {
             let (a, b, c) = (s0[x], s1[x], s2[x]);
@@ -68,7 +77,14 @@ impl LawsStage {
     /// Computes the family from the reflect-101 padded (by 1) image `pad` into
     /// `out[w * stride + offset + m]`.
     #[inline(always)]
-    pub fn run(&mut self, pad: &[f32], windows: &Windows, out: &mut [f32], stride: usize, offset: usize) {
+    pub fn run(
+        &mut self,
+        pad: &[f32],
+        windows: &Windows,
+        out: &mut [f32],
+        stride: usize,
+        offset: usize,
+    ) {
         let (w, h) = (self.width, self.height);
         for py in 0..2 {
             self.hrow_at(pad, py);
@@ -107,7 +123,8 @@ impl LawsStage {
         for (wi, win) in windows.windows.iter().enumerate() {
             let n = win.pixels() as f64;
             for m in 0..MASKS {
-                out[wi * stride + offset + m] = (windows.window_sum(win, &self.cells, MASKS, m) / n) as f32;
+                out[wi * stride + offset + m] =
+                    (windows.window_sum(win, &self.cells, MASKS, m) / n) as f32;
             }
         }
     }

@@ -5,6 +5,9 @@
 //! applied to all windows of one size at once with the windows as SIMD lanes. The map is split
 //! into tiles of a few window rows so that the tile's transposed pixels stay in L1 cache.
 
+// Hot loops index several slices of one length by the same `x`: that form vectorises.
+#![allow(clippy::needless_range_loop)]
+
 use super::windows::{Window, Windows};
 
 /// Lanes per block: windows processed together (4 AVX vectors).
@@ -96,7 +99,13 @@ impl RadonTable {
         let mut all: Vec<(u32, u32, u32, f32)> = Vec::new();
         let mut dense = vec![0.0f64; bins * n];
         for k in 0..angles {
-            angle_weights(width, height, k as f64 * 180.0 / angles as f64, &edges, &mut dense);
+            angle_weights(
+                width,
+                height,
+                k as f64 * 180.0 / angles as f64,
+                &edges,
+                &mut dense,
+            );
             for b in 0..bins {
                 for (p, &v) in dense[b * n..(b + 1) * n].iter().enumerate() {
                     if v != 0.0 {
@@ -118,12 +127,18 @@ impl RadonTable {
                     s.end = e + 1;
                 }
             } else {
-                segments.push(Segment { group: g, start: e, end: e + 1 });
+                segments.push(Segment {
+                    group: g,
+                    start: e,
+                    end: e + 1,
+                });
                 seg_tile.push(t);
                 prev = Some((t, g));
             }
         }
-        let tile_starts = (0..=tiles as u32).map(|t| seg_tile.partition_point(|&st| st < t)).collect();
+        let tile_starts = (0..=tiles as u32)
+            .map(|t| seg_tile.partition_point(|&st| st < t))
+            .collect();
         RadonTable {
             width,
             height,
@@ -182,19 +197,31 @@ pub struct RadonStage {
 
 /// Applies one tile's segments to the tile's transposed pixels, accumulating into `means`.
 #[inline(always)]
-fn apply_tile<const V: usize, const FMA: bool>(table: &RadonTable, segs: &[Segment], x: &[f32], means: &mut [f32]) {
+fn apply_tile<const V: usize, const FMA: bool>(
+    table: &RadonTable,
+    segs: &[Segment],
+    x: &[f32],
+    means: &mut [f32],
+) {
     for s in segs {
         let dst = &mut means[s.group as usize * BLOCK..s.group as usize * BLOCK + 8 * V];
         // A fresh partial sum per segment, added to the running total at the end: short f32
         // sums keep the rounding error small.
         let mut acc = [[0.0f32; 8]; V];
-        let (pix, wts) = (&table.pixel[s.start as usize..s.end as usize], &table.weight[s.start as usize..s.end as usize]);
+        let (pix, wts) = (
+            &table.pixel[s.start as usize..s.end as usize],
+            &table.weight[s.start as usize..s.end as usize],
+        );
         for (&p, &wt) in pix.iter().zip(wts) {
             let base = p as usize * BLOCK;
             let row = &x[base..base + 8 * V];
             for v in 0..V {
                 for l in 0..8 {
-                    acc[v][l] = if FMA { wt.mul_add(row[8 * v + l], acc[v][l]) } else { acc[v][l] + wt * row[8 * v + l] };
+                    acc[v][l] = if FMA {
+                        wt.mul_add(row[8 * v + l], acc[v][l])
+                    } else {
+                        acc[v][l] + wt * row[8 * v + l]
+                    };
                 }
             }
         }
@@ -211,7 +238,10 @@ impl RadonStage {
     pub fn new(windows: &Windows, angles: usize, bins: usize) -> Self {
         let mut classes: Vec<SizeClass> = Vec::new();
         for (i, w) in windows.windows.iter().enumerate() {
-            match classes.iter_mut().find(|c| c.table.width == w.width() && c.table.height == w.height()) {
+            match classes
+                .iter_mut()
+                .find(|c| c.table.width == w.width() && c.table.height == w.height())
+            {
                 Some(c) => c.members.push(i),
                 None => classes.push(SizeClass {
                     table: RadonTable::new(w.width(), w.height(), angles, bins),
@@ -303,7 +333,10 @@ mod tests {
 
     #[test]
     fn edges_match_the_spec() {
-        assert_eq!(bin_edges(80, 15), vec![0, 5, 10, 16, 21, 26, 32, 37, 42, 48, 53, 58, 64, 69, 74, 80]);
+        assert_eq!(
+            bin_edges(80, 15),
+            vec![0, 5, 10, 16, 21, 26, 32, 37, 42, 48, 53, 58, 64, 69, 74, 80]
+        );
     }
 
     #[test]
@@ -332,10 +365,15 @@ mod tests {
     fn angle_ninety_of_a_square_sums_rows() {
         // Rotating a square window by 90 degrees turns rows into columns.
         let t = RadonTable::new(30, 30, 2, 2);
-        let window: Vec<f32> = (0..900).map(|p| if p / 30 < 15 { 1.0 } else { 0.0 }).collect();
+        let window: Vec<f32> = (0..900)
+            .map(|p| if p / 30 < 15 { 1.0 } else { 0.0 })
+            .collect();
         let means = t.apply_scalar(&window, 1);
         let total: f64 = means.iter().map(|m| m * 15.0).sum();
         assert!((total - 450.0).abs() < 1e-3, "{total}");
-        assert!(means[0].min(means[1]) < 1e-3 && means[0].max(means[1]) > 29.9, "{means:?}");
+        assert!(
+            means[0].min(means[1]) < 1e-3 && means[0].max(means[1]) > 29.9,
+            "{means:?}"
+        );
     }
 }

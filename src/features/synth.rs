@@ -40,7 +40,8 @@ pub fn forest_frame(rng: &mut ChaCha8Rng, width: usize, height: usize) -> GrayFr
         let t = 1.0 / (1.0 + (-(y as f32 - horizon) / 12.0).exp());
         for x in 0..w {
             let i = y * w + x;
-            let mut v = (1.0 - t) * (sky - 0.15 * y as f32 / h as f32) + t * ground + 0.06 * clouds[i];
+            let mut v =
+                (1.0 - t) * (sky - 0.15 * y as f32 / h as f32) + t * ground + 0.06 * clouds[i];
             v += t * 0.05 * rng.gen_range(-1.0..1.0f32);
             if (y as f32) < canopy_depth + 15.0 * canopy_edge[i] && leaves[i] > 0.0 {
                 v = 0.25 + 0.1 * leaves[i] + 0.05 * rng.gen_range(-1.0..1.0f32);
@@ -49,7 +50,9 @@ pub fn forest_frame(rng: &mut ChaCha8Rng, width: usize, height: usize) -> GrayFr
         }
     }
     let bark: Vec<f32> = (0..w).map(|_| rng.gen_range(-1.0..1.0)).collect();
-    let mut depths: Vec<f32> = (0..rng.gen_range(6..16)).map(|_| rng.gen_range(0.0..0.4)).collect();
+    let mut depths: Vec<f32> = (0..rng.gen_range(6..16))
+        .map(|_| rng.gen_range(0.0..0.4))
+        .collect();
     depths.extend((0..rng.gen_range(2..7)).map(|_| rng.gen_range(0.5..1.0f32)));
     depths.sort_by(f32::total_cmp);
     for depth in depths {
@@ -87,7 +90,11 @@ pub fn forest_frame(rng: &mut ChaCha8Rng, width: usize, height: usize) -> GrayFr
             data[y * w + x] = (v * 255.0).round().clamp(0.0, 255.0) as u8;
         }
     }
-    GrayFrame { width, height, data }
+    GrayFrame {
+        width,
+        height,
+        data,
+    }
 }
 
 /// `n` frames of `width x height` from seed `seed` (the same seed always gives the same frames).
@@ -99,5 +106,7 @@ pub fn forest_frame(rng: &mut ChaCha8Rng, width: usize, height: usize) -> GrayFr
 /// ```
 pub fn forest_frames(n: usize, width: usize, height: usize, seed: u64) -> Vec<GrayFrame> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..n).map(|_| forest_frame(&mut rng, width, height)).collect()
+    (0..n)
+        .map(|_| forest_frame(&mut rng, width, height))
+        .collect()
 }

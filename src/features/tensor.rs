@@ -1,6 +1,9 @@
 //! Structure-tensor orientation histogram: Sobel gradients, box-averaged tensor, per-pixel larger
 //! eigenvalue added into its orientation bin, summed per cell and then per window.
 
+// Hot loops index several slices of one length by the same `x`: that form vectorises.
+#![allow(clippy::needless_range_loop)]
+
 use super::windows::Windows;
 use std::f32::consts::{FRAC_PI_2, PI};
 
@@ -45,7 +48,15 @@ pub struct TensorStage {
 fn box_sum<'a, F: Fn(usize) -> &'a [f32]>(dst: &mut [f32], src: F, n: usize) {
     let w = dst.len();
     if n == 7 {
-        let (a, b, c, d, e, f, g) = (&src(0)[..w], &src(1)[..w], &src(2)[..w], &src(3)[..w], &src(4)[..w], &src(5)[..w], &src(6)[..w]);
+        let (a, b, c, d, e, f, g) = (
+            &src(0)[..w],
+            &src(1)[..w],
+            &src(2)[..w],
+            &src(3)[..w],
+            &src(4)[..w],
+            &src(5)[..w],
+            &src(6)[..w],
+        );
         for x in 0..w {
             dst[x] = ((a[x] + b[x]) + (c[x] + d[x])) + ((e[x] + f[x]) + g[x]);
         }
@@ -82,7 +93,8 @@ pub fn atan2_approx(y: f32, x: f32) -> f32 {
 
 /// Exact orientation bin of tensor `(a, b, c)` = `(Ixx, Ixy, Iyy)`, as `docs/features.md` says.
 pub fn exact_bin(a: f32, b: f32, c: f32, bins: usize) -> usize {
-    let theta = (0.5 * (2.0 * b as f64).atan2(a as f64 - c as f64)).rem_euclid(std::f64::consts::PI);
+    let theta =
+        (0.5 * (2.0 * b as f64).atan2(a as f64 - c as f64)).rem_euclid(std::f64::consts::PI);
     ((theta / (std::f64::consts::PI / bins as f64)) as usize).min(bins - 1)
 }
 
@@ -102,7 +114,13 @@ fn reflect(i: isize, n: usize) -> usize {
 
 impl TensorStage {
     /// Buffers for `width x height` frames, `bins` orientation bins, a `neighbourhood`-wide box.
-    pub fn new(width: usize, height: usize, bins: usize, neighbourhood: usize, windows: &Windows) -> Self {
+    pub fn new(
+        width: usize,
+        height: usize,
+        bins: usize,
+        neighbourhood: usize,
+        windows: &Windows,
+    ) -> Self {
         let cells = windows.cells();
         let radius = neighbourhood / 2;
         let plane = || vec![0.0f32; width * (2 * radius + 2)];
@@ -120,7 +138,9 @@ impl TensorStage {
             code: vec![0; width],
             hist: vec![0.0; 4 * cells * bins],
             hist_lane: cells * bins,
-            col_off: (0..width).map(|x| ((x & 3) * cells * bins + windows.col_cell[x] * bins) as u32).collect(),
+            col_off: (0..width)
+                .map(|x| ((x & 3) * cells * bins + windows.col_cell[x] * bins) as u32)
+                .collect(),
         }
     }
 
@@ -138,7 +158,11 @@ impl TensorStage {
         let (d0, d1, d2) = (&down[..w], &down[1..w + 1], &down[2..w + 2]);
         let [pxx, pxy, pyy] = &mut self.prod;
         let range = slot * w..(slot + 1) * w;
-        let (pxx, pxy, pyy) = (&mut pxx[range.clone()], &mut pxy[range.clone()], &mut pyy[range]);
+        let (pxx, pxy, pyy) = (
+            &mut pxx[range.clone()],
+            &mut pxy[range.clone()],
+            &mut pyy[range],
+        );
         for x in 0..w {
             let ix = (u2[x] - u0[x]) + 2.0 * (m2[x] - m0[x]) + (d2[x] - d0[x]);
             let iy = (d0[x] + 2.0 * d1[x] + d2[x]) - (u0[x] + 2.0 * u1[x] + u2[x]);
@@ -151,7 +175,14 @@ impl TensorStage {
     /// Computes the family from the reflect-101 padded (by 1) image `pad` into
     /// `out[w * stride + offset + k]`.
     #[inline(always)]
-    pub fn run(&mut self, pad: &[f32], windows: &Windows, out: &mut [f32], stride: usize, offset: usize) {
+    pub fn run(
+        &mut self,
+        pad: &[f32],
+        windows: &Windows,
+        out: &mut [f32],
+        stride: usize,
+        offset: usize,
+    ) {
         let (w, h, r) = (self.width, self.height, self.radius);
         let ring = 2 * r + 2;
         self.hist.fill(0.0);
@@ -175,7 +206,11 @@ impl TensorStage {
                 };
                 let dst = &mut vs[r..r + w];
                 if y % RESYNC == 0 {
-                    box_sum(dst, |k| row(y as isize - r as isize + k as isize), 2 * r + 1);
+                    box_sum(
+                        dst,
+                        |k| row(y as isize - r as isize + k as isize),
+                        2 * r + 1,
+                    );
                 } else {
                     let (add, sub) = (row((y + r) as isize), row(y as isize - r as isize - 1));
                     for ((d, a), s) in dst.iter_mut().zip(add).zip(sub) {
@@ -208,7 +243,11 @@ impl TensorStage {
                 let t = phi * tscale;
                 let fl = t.floor();
                 let frac = t - fl;
-                let near = if frac < EDGE_EPS || frac > 1.0 - EDGE_EPS { NEAR_EDGE } else { 0 };
+                let near = if (EDGE_EPS..=1.0 - EDGE_EPS).contains(&frac) {
+                    0
+                } else {
+                    NEAR_EDGE
+                };
                 // Never NaN (max/min return the other operand), and within 0 ..= bins - 1.
                 let bin = fl.max(0.0).min(top);
                 // SAFETY: `bin` is finite and in 0 ..= bins - 1 (<= 359), which fits in a u32.
@@ -241,7 +280,8 @@ impl TensorStage {
         for (wi, win) in windows.windows.iter().enumerate() {
             let n = win.pixels() as f64;
             for k in 0..self.bins {
-                out[wi * stride + offset + k] = (windows.window_sum(win, &self.hist, self.bins, k) / n) as f32;
+                out[wi * stride + offset + k] =
+                    (windows.window_sum(win, &self.hist, self.bins, k) / n) as f32;
             }
         }
     }

@@ -1,0 +1,133 @@
+//! `sudav features` end to end: a session directory (cached and reused), image files, errors.
+
+use std::path::Path;
+use std::process::Command;
+use sudav::features::{extract_frames, synth, FeatureMatrix, FeatureSpec};
+
+fn sudav() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_sudav"))
+}
+
+fn write_session(dir: &Path, n: usize) -> Vec<sudav::image::GrayFrame> {
+    let frames = synth::forest_frames(n, 320, 240, 42);
+    std::fs::create_dir_all(dir.join("frames")).unwrap();
+    for (i, f) in frames.iter().enumerate() {
+        let img = image::GrayImage::from_raw(320, 240, f.data.clone()).unwrap();
+        img.save(dir.join("frames").join(format!("{i:06}.png")))
+            .unwrap();
+    }
+    frames
+}
+
+#[test]
+fn session_features_are_cached_and_exported() {
+    let tmp = tempfile::tempdir().unwrap();
+    let session = tmp.path().join("s1");
+    // 12 frames so that names sort numerically, not just lexically.
+    let frames = write_session(&session, 12);
+    let out = tmp.path().join("out.npy");
+    let status = sudav()
+        .arg("features")
+        .arg(&session)
+        .arg("-o")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let m = FeatureMatrix::load_npy(&out).unwrap();
+    let expected = extract_frames(
+        &frames,
+        &FeatureSpec::default(),
+        &indicatif::ProgressBar::hidden(),
+    )
+    .unwrap();
+    assert_eq!((m.rows, m.cols), (12, 2646));
+    assert_eq!(m, expected, "rows must be the frames in order");
+
+    let cached: Vec<_> = std::fs::read_dir(session.join("features"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(cached.len(), 1, "{cached:?}");
+    let stamp = std::fs::metadata(&cached[0]).unwrap().modified().unwrap();
+    // A second run reuses the cache (the file is not rewritten).
+    let again = sudav().arg("features").arg(&session).output().unwrap();
+    assert!(again.status.success());
+    assert_eq!(
+        std::fs::metadata(&cached[0]).unwrap().modified().unwrap(),
+        stamp
+    );
+    // A different spec makes a different cache entry.
+    let spec = tmp.path().join("spec.json");
+    let s = FeatureSpec {
+        grid: 5,
+        ..FeatureSpec::default()
+    };
+    std::fs::write(&spec, serde_json::to_string(&s).unwrap()).unwrap();
+    assert!(sudav()
+        .arg("features")
+        .arg(&session)
+        .arg("--spec")
+        .arg(&spec)
+        .status()
+        .unwrap()
+        .success());
+    assert_eq!(
+        std::fs::read_dir(session.join("features")).unwrap().count(),
+        2
+    );
+}
+
+#[test]
+fn image_files_of_any_size_and_colour() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rgb = image::RgbImage::from_fn(640, 480, |x, y| {
+        image::Rgb([(x % 256) as u8, (y % 256) as u8, 128])
+    });
+    let a = tmp.path().join("a.png");
+    let b = tmp.path().join("b.jpg");
+    rgb.save(&a).unwrap();
+    rgb.save(&b).unwrap();
+    let out = tmp.path().join("img.npy");
+    let status = sudav()
+        .arg("features")
+        .arg(&a)
+        .arg(&b)
+        .arg("-o")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let m = FeatureMatrix::load_npy(&out).unwrap();
+    assert_eq!((m.rows, m.cols), (2, 2646));
+    assert!(m.data.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn unreadable_or_empty_images_are_named_in_the_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bad = tmp.path().join("broken.png");
+    std::fs::write(&bad, b"not a png").unwrap();
+    let empty = tmp.path().join("empty.png");
+    std::fs::write(&empty, b"").unwrap();
+    for file in [&bad, &empty, &tmp.path().join("missing.png")] {
+        let out = sudav()
+            .arg("features")
+            .arg(file)
+            .arg("-o")
+            .arg(tmp.path().join("x.npy"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.starts_with("error: "), "{err}");
+        assert!(
+            err.contains(&*file.file_name().unwrap().to_string_lossy()),
+            "{err}"
+        );
+        assert_eq!(err.lines().count(), 1, "{err}");
+    }
+    // Images need an output file.
+    let out = sudav().arg("features").arg(&bad).output().unwrap();
+    assert!(!out.status.success());
+}
