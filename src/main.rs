@@ -18,6 +18,8 @@ enum Command {
     Bench(cli::bench::Args),
     /// Compute the feature matrix of a session (cached beside it) or of images, as .npy.
     Features(cli::features::Args),
+    /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame.
+    Dagger(cli::dagger::Args),
 }
 
 fn main() {
@@ -25,6 +27,7 @@ fn main() {
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
         Command::Features(args) => cli::features::run(args),
+        Command::Dagger(args) => cli::dagger::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);
