@@ -151,6 +151,10 @@ fn decode(path: &Path) -> Result<image::DynamicImage> {
         path: path.to_path_buf(),
         reason,
     };
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if meta.len() == 0 {
+        return Err(err("empty file (0 bytes)".into()));
+    }
     let img = image::ImageReader::open(path)
         .map_err(|e| Error::io(path, e))?
         .with_guessed_format()

@@ -18,6 +18,8 @@ enum Command {
     Bench(cli::bench::Args),
     /// Fly a vehicle with a policy (today: the simulator with its oracle expert) and report metrics.
     Fly(cli::fly::Args),
+    /// Compute the feature matrix of a session (cached beside it) or of images, as .npy.
+    Features(cli::features::Args),
     /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame.
     Dagger(cli::dagger::Args),
     /// Connect to an AR.Drone 2.0 (or `sudav emulate`) and report battery, state, navdata and video.
@@ -29,6 +31,7 @@ fn main() {
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
         Command::Fly(args) => cli::fly::run(args),
+        Command::Features(args) => cli::features::run(args),
         Command::Dagger(args) => cli::dagger::run(args),
         Command::Check(args) => cli::check::run(args),
     };

@@ -1,6 +1,7 @@
 //! One file per subcommand: argument checks, progress output, calls into the library.
 
 pub mod bench;
+pub mod features;
 pub mod dagger;
 pub mod fly;
 pub mod check;

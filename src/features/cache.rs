@@ -13,6 +13,13 @@ use std::path::{Path, PathBuf};
 /// Files whose stem is not a number are ignored; a missing `frames/` folder is an error.
 pub fn session_frame_paths(dir: &Path) -> Result<Vec<PathBuf>> {
     let frames = dir.join("frames");
+    if !frames.is_dir() {
+        return Err(Error::parse(
+            dir,
+            0,
+            "not a session directory (no frames/ folder)",
+        ));
+    }
     let entries = std::fs::read_dir(&frames).map_err(|e| Error::io(&frames, e))?;
     let mut numbered = Vec::new();
     for entry in entries {
