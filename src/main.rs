@@ -16,12 +16,18 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
+    /// Fit an RBF kernel ridge model on the labelled frames of sessions (or update one).
+    Train(cli::train::Args),
+    /// Predict one yaw per frame of a session or a feature matrix with a model.
+    Predict(cli::predict::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Train(args) => cli::train::run(args),
+        Command::Predict(args) => cli::predict::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

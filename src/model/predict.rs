@@ -82,6 +82,11 @@ impl Model {
         Ok(self.raw_batch(x)?.into_iter().map(|v| self.finish(v) as f32).collect())
     }
 
+    /// [`Model::predict_batch`] in f64 (clamped when the model clamps).
+    pub fn predict_batch_f64(&self, x: &[f32]) -> Result<Vec<f64>> {
+        Ok(self.raw_batch(x)?.into_iter().map(|v| self.finish(v)).collect())
+    }
+
     /// Unclamped `f(x)` in f64 for many frames (what scikit-learn's `predict` returns).
     pub fn raw_batch(&self, x: &[f32]) -> Result<Vec<f64>> {
         let d = self.d;

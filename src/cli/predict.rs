@@ -1,0 +1,79 @@
+//! `sudav predict`: one yaw per frame of a session or a feature matrix, as `frame,yaw` CSV.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use sudav::features::cache::{cached_features, session_frame_paths};
+use sudav::model::format::read_feature_matrix;
+use sudav::model::Model;
+
+/// Arguments of `sudav predict`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The model directory (written by `sudav train`).
+    pub model: PathBuf,
+    /// A session directory (its frames) or a FEATURES.npy matrix (frames x features).
+    pub input: PathBuf,
+    /// Write the `frame,yaw` CSV here instead of standard output.
+    #[arg(short = 'o', long = "output")]
+    pub output: Option<PathBuf>,
+}
+
+/// Runs `sudav predict`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let model = Model::load(&args.model)?;
+    let is_npy = args.input.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy"));
+    let (x, frames): (Vec<f32>, Vec<u64>) = if is_npy {
+        let (x, d) = read_feature_matrix(&args.input)?;
+        if d != model.dim() {
+            bail!("{} has {d} features per frame, the model {} expects {}", args.input.display(), args.model.display(), model.dim());
+        }
+        let n = x.len() / d.max(1);
+        (x, (0..n as u64).collect())
+    } else {
+        let Some(spec) = model.spec().cloned() else {
+            bail!("{} was trained on raw feature matrices (no feature spec); give a FEATURES.npy", args.model.display());
+        };
+        let paths = session_frame_paths(&args.input)?;
+        let pb = super::train::progress(paths.len() as u64, "features");
+        let m = cached_features(&args.input, &spec, &pb)?;
+        pb.finish_and_clear();
+        let frames = paths
+            .iter()
+            .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).and_then(|s| s.parse::<u64>().ok()))
+            .collect();
+        (m.data, frames)
+    };
+    let yaw = model.predict_batch_f64(&x)?;
+    let mut csv = String::with_capacity(16 * yaw.len() + 16);
+    csv.push_str("frame,yaw\n");
+    for (f, y) in frames.iter().zip(&yaw) {
+        csv.push_str(&format!("{f},{y}\n"));
+    }
+    match &args.output {
+        Some(path) => {
+            let tmp = path.with_extension("csv.tmp");
+            std::fs::write(&tmp, &csv).with_context(|| format!("writing {}", tmp.display()))?;
+            std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+        }
+        None => {
+            let mut out = std::io::stdout().lock();
+            out.write_all(csv.as_bytes()).context("writing standard output")?;
+        }
+    }
+    eprintln!(
+        "{}: {} frames, n {} d {} gamma {:.4e} lambda {:.3e} LOO RMSE {}  time {:.2} s",
+        args.model.display(),
+        yaw.len(),
+        model.n_support(),
+        model.dim(),
+        model.gamma(),
+        model.lambda(),
+        model.report.loo_rmse.map_or("-".to_string(), |v| format!("{v:.4}")),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

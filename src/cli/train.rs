@@ -1,0 +1,253 @@
+//! `sudav train`: fits (or updates) an RBF kernel ridge model on labelled frames.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use indicatif::{ProgressBar, ProgressStyle};
+use sudav::features::{cache::cached_features, FeatureSpec};
+use sudav::model::format::{read_feature_matrix, read_vector};
+use sudav::model::{FitOptions, FitReport, KernelRidge, Model};
+
+/// Arguments of `sudav train`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Session directories (their labels.csv; features are extracted or read from the session's
+    /// feature cache), or FEATURES.npy matrices (frames x features, with --labels).
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// The model directory to write (model.json, support.npy, alpha.npy, chol.npy, ...).
+    #[arg(short = 'o', long = "output")]
+    pub output: PathBuf,
+    /// Kernel width gamma in exp(-gamma ||x - x'||^2) (default: 1 / median squared distance
+    /// between standardised training frames).
+    #[arg(long)]
+    pub gamma: Option<f64>,
+    /// Ridge lambda (default: the smallest exact leave-one-out error over 1e-6 .. 1e2).
+    #[arg(long)]
+    pub lambda: Option<f64>,
+    /// Use the features as they are instead of standardising them (training mean and std).
+    #[arg(long)]
+    pub no_standardize: bool,
+    /// Do not subtract the label mean. With --no-standardize as well, this is scikit-learn's
+    /// KernelRidge(kernel="rbf") exactly, and predictions are not clamped to [-1, 1].
+    #[arg(long)]
+    pub no_center: bool,
+    /// Do not clamp predictions to [-1, 1].
+    #[arg(long)]
+    pub no_clamp: bool,
+    /// Fit a Nystroem approximation with M landmark frames (O(n M^2) time, O(M^2) memory) for
+    /// data too large for the exact n x n fit.
+    #[arg(long, value_name = "M")]
+    pub landmarks: Option<usize>,
+    /// Add the inputs' frames to this exact model (keeping its gamma, lambda and scaler) by
+    /// extending its Cholesky factor, and write the result to --output.
+    #[arg(long, value_name = "MODEL")]
+    pub update: Option<PathBuf>,
+    /// Also let leave-one-out choose gamma among 0.5, 1 and 2 times the median heuristic.
+    #[arg(long)]
+    pub gamma_search: bool,
+    /// Labels (LABELS.npy, one yaw per frame) for the FEATURES.npy inputs, in the same order.
+    #[arg(long, value_name = "LABELS.npy")]
+    pub labels: Vec<PathBuf>,
+    /// DAgger iteration recorded in model.json (default: the highest of the sessions').
+    #[arg(long)]
+    pub dagger_iteration: Option<u32>,
+    /// Threads for the linear algebra (0: all cores).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+}
+
+/// Training frames gathered from all inputs.
+pub struct TrainingSet {
+    /// Row-major features.
+    pub x: Vec<f32>,
+    /// Features per frame.
+    pub d: usize,
+    /// Labels.
+    pub y: Vec<f64>,
+    /// The inputs, as given.
+    pub sources: Vec<String>,
+    /// Highest DAgger iteration seen in the sessions.
+    pub dagger_iteration: Option<u32>,
+}
+
+/// A progress bar on stderr (hidden when stderr is not a terminal).
+pub fn progress(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} frames ({eta})") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(what.to_string());
+    pb
+}
+
+fn is_npy(p: &Path) -> bool {
+    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy"))
+}
+
+/// The labelled frames of a session: `(frame, yaw)` from `labels.csv` (a later row for the same
+/// frame replaces an earlier one), and the session's DAgger iteration.
+fn session_labels(dir: &Path) -> anyhow::Result<(Vec<(usize, f64)>, Option<u32>)> {
+    // Until crate::session lands: labels.csv (frame,yaw,labeller) and session.json's
+    // dagger_iteration, read directly.
+    let path = dir.join("labels.csv");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut map = std::collections::BTreeMap::new();
+    for (i, line) in text.lines().enumerate() {
+        if i == 0 {
+            if !line.starts_with("frame,yaw") {
+                bail!("{}:1: header {line:?}, expected frame,yaw,labeller", path.display());
+            }
+            continue;
+        }
+        if line.trim().is_empty() {
+            continue;
+        }
+        let mut f = line.split(',');
+        let frame: Option<usize> = f.next().and_then(|v| v.trim().parse().ok());
+        let yaw: Option<f64> = f.next().and_then(|v| v.trim().parse().ok());
+        match (frame, yaw) {
+            (Some(fr), Some(y)) if y.is_finite() && (-1.0..=1.0).contains(&y) => {
+                map.insert(fr, y);
+            }
+            _ if i + 1 == text.lines().count() && !text.ends_with('\n') => {} // torn last line
+            _ => bail!("{}:{}: bad label row {line:?}", path.display(), i + 1),
+        }
+    }
+    let meta = dir.join("session.json");
+    let it = std::fs::read_to_string(&meta)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v.get("dagger_iteration").and_then(|x| x.as_u64()))
+        .and_then(|x| u32::try_from(x).ok());
+    Ok((map.into_iter().collect(), it))
+}
+
+/// Reads every input with `spec` (features of sessions) and checks they agree on `d`.
+pub fn gather(args_inputs: &[PathBuf], labels: &[PathBuf], spec: &FeatureSpec) -> anyhow::Result<TrainingSet> {
+    let n_npy = args_inputs.iter().filter(|p| is_npy(p)).count();
+    if n_npy != labels.len() {
+        bail!("{n_npy} FEATURES.npy input(s) but {} --labels file(s); give one LABELS.npy per matrix", labels.len());
+    }
+    let mut set = TrainingSet { x: Vec::new(), d: 0, y: Vec::new(), sources: Vec::new(), dagger_iteration: None };
+    let mut label_files = labels.iter();
+    for input in args_inputs {
+        let (rows, d, y): (Vec<f32>, usize, Vec<f64>) = if is_npy(input) {
+            let (x, d) = read_feature_matrix(input)?;
+            let lp = label_files.next().context("missing --labels")?;
+            let y = read_vector(lp)?;
+            if y.len() * d != x.len() {
+                bail!("{} frames in {} but {} labels in {}", x.len() / d.max(1), input.display(), y.len(), lp.display());
+            }
+            (x, d, y)
+        } else {
+            let (lab, it) = session_labels(input)?;
+            if lab.is_empty() {
+                eprintln!("warning: {} has no labelled frames (labels.csv); skipped", input.display());
+                continue;
+            }
+            set.dagger_iteration = set.dagger_iteration.max(it);
+            let pb = progress(0, &format!("features {}", input.display()));
+            let m = cached_features(input, spec, &pb)?;
+            pb.finish_and_clear();
+            let mut x = Vec::with_capacity(lab.len() * m.cols);
+            let mut y = Vec::with_capacity(lab.len());
+            for (frame, yaw) in lab {
+                if frame >= m.rows {
+                    bail!("{}: label for frame {frame}, but the session has {} frames", input.join("labels.csv").display(), m.rows);
+                }
+                x.extend_from_slice(m.row(frame));
+                y.push(yaw);
+            }
+            (x, m.cols, y)
+        };
+        if set.d != 0 && d != set.d {
+            bail!("{} has {d} features per frame, earlier inputs {} (made with another feature spec?)", input.display(), set.d);
+        }
+        set.d = d;
+        set.x.extend_from_slice(&rows);
+        set.y.extend_from_slice(&y);
+        set.sources.push(input.display().to_string());
+    }
+    Ok(set)
+}
+
+fn print_report(out: &Path, r: &FitReport, secs: f64) {
+    let loo = r.loo_rmse.map_or("-".to_string(), |v| format!("{v:.4}"));
+    let train = r.train_rmse.map_or("-".to_string(), |v| format!("{v:.4}"));
+    let raised = if r.lambda != r.lambda_requested {
+        format!(" (raised from {:.3e}: singular system)", r.lambda_requested)
+    } else {
+        String::new()
+    };
+    let lm = r.landmarks.map_or(String::new(), |m| format!("  landmarks {m}"));
+    println!(
+        "{}: n {}  d {}  gamma {:.4e} ({})  lambda {:.3e} ({}){raised}  LOO RMSE {loo}  train RMSE {train}{lm}  time {secs:.2} s",
+        out.display(),
+        r.n,
+        r.d,
+        r.gamma,
+        r.gamma_source,
+        r.lambda,
+        r.lambda_source,
+    );
+}
+
+/// Runs `sudav train`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    for (name, v) in [("--gamma", args.gamma), ("--lambda", args.lambda)] {
+        if let Some(v) = v {
+            if !v.is_finite() || v < 0.0 || (name == "--gamma" && v == 0.0) {
+                bail!("invalid {name} {v}: must be finite and positive");
+            }
+        }
+    }
+    if args.landmarks == Some(0) {
+        bail!("invalid --landmarks 0: need at least one landmark");
+    }
+    if let Some(base) = &args.update {
+        let mut model = Model::load(base)?;
+        if args.gamma.is_some() || args.lambda.is_some() || args.landmarks.is_some() {
+            bail!("--update keeps the model's gamma, lambda and kind; drop --gamma/--lambda/--landmarks or refit");
+        }
+        let spec = model.spec().cloned().unwrap_or_default();
+        let set = gather(&args.inputs, &args.labels, &spec)?;
+        if set.d != model.dim() {
+            bail!("new frames have {} features, {} has {} (another feature spec?)", set.d, base.display(), model.dim());
+        }
+        let report = model.update(&set.x, &set.y, None).with_context(|| format!("updating {}", base.display()))?;
+        model.provenance.sessions.extend(set.sources);
+        if let Some(it) = args.dagger_iteration.or(set.dagger_iteration) {
+            model.provenance.dagger_iteration = Some(it);
+        }
+        model.save(&args.output)?;
+        print_report(&args.output, &report, t0.elapsed().as_secs_f64());
+        return Ok(());
+    }
+    let spec = FeatureSpec::default();
+    let set = gather(&args.inputs, &args.labels, &spec)?;
+    if set.y.is_empty() {
+        bail!("no labelled frames in {}", args.inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+    }
+    let from_sessions = args.inputs.iter().any(|p| !is_npy(p));
+    let opts = FitOptions {
+        spec: (from_sessions || set.d == spec.len()).then_some(spec),
+        gamma: args.gamma,
+        lambda: args.lambda,
+        standardize: !args.no_standardize,
+        center: !args.no_center,
+        clamp: !(args.no_clamp || (args.no_standardize && args.no_center)),
+        landmarks: args.landmarks,
+        gamma_multiples: if args.gamma_search { vec![0.5, 1.0, 2.0] } else { vec![1.0] },
+        threads: args.threads,
+        ..FitOptions::default()
+    };
+    let (mut model, report) = KernelRidge::fit(&set.x, set.d, &set.y, None, &opts)?;
+    model.provenance.sessions = set.sources;
+    model.provenance.dagger_iteration = args.dagger_iteration.or(set.dagger_iteration);
+    model.save(&args.output)?;
+    print_report(&args.output, &report, t0.elapsed().as_secs_f64());
+    Ok(())
+}
