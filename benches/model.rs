@@ -17,7 +17,11 @@ fn benches(c: &mut Criterion) {
     for n in [1000usize, 2000, 4000, 8000] {
         let opts = FitOptions::exact(1.0 / D as f64, 0.1);
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
-            b.iter(|| KernelRidge::fit(&x[..n * D], D, &y[..n], None, &opts).map(|r| r.1.lambda).unwrap_or(f64::NAN))
+            b.iter(|| {
+                KernelRidge::fit(&x[..n * D], D, &y[..n], None, &opts)
+                    .map(|r| r.1.lambda)
+                    .unwrap_or(f64::NAN)
+            })
         });
     }
     g.finish();
@@ -26,7 +30,11 @@ fn benches(c: &mut Criterion) {
     g.sample_size(10).measurement_time(Duration::from_secs(30));
     for n in [1000usize, 4000] {
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
-            b.iter(|| KernelRidge::fit(&x[..n * D], D, &y[..n], None, &FitOptions::default()).map(|r| r.1.lambda).unwrap_or(f64::NAN))
+            b.iter(|| {
+                KernelRidge::fit(&x[..n * D], D, &y[..n], None, &FitOptions::default())
+                    .map(|r| r.1.lambda)
+                    .unwrap_or(f64::NAN)
+            })
         });
     }
     g.finish();
@@ -38,7 +46,11 @@ fn benches(c: &mut Criterion) {
         g.bench_function("8000+500", |b| {
             b.iter_batched(
                 || base.clone(),
-                |mut m| m.update(&x[8000 * D..], &y[8000..], None).map(|r| r.n).unwrap_or(0),
+                |mut m| {
+                    m.update(&x[8000 * D..], &y[8000..], None)
+                        .map(|r| r.n)
+                        .unwrap_or(0)
+                },
                 criterion::BatchSize::LargeInput,
             )
         });
@@ -46,11 +58,16 @@ fn benches(c: &mut Criterion) {
     g.finish();
 
     let mut g = c.benchmark_group("predict_one");
-    let opts = FitOptions { standardize: true, ..FitOptions::exact(1.0 / D as f64, 0.1) };
+    let opts = FitOptions {
+        standardize: true,
+        ..FitOptions::exact(1.0 / D as f64, 0.1)
+    };
     if let Ok((model, _)) = KernelRidge::fit(&x[..5000 * D], D, &y[..5000], None, &opts) {
         let mut ws = model.workspace();
         let q = &x[5000 * D..5001 * D];
-        g.bench_function("5000", |b| b.iter(|| model.predict_one(std::hint::black_box(q), &mut ws)));
+        g.bench_function("5000", |b| {
+            b.iter(|| model.predict_one(std::hint::black_box(q), &mut ws))
+        });
     }
     g.finish();
 }

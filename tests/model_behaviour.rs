@@ -6,7 +6,10 @@ use sudav::model::{nystroem, FitOptions, KernelRidge, Model};
 
 fn rel(a: &[f64], b: &[f64]) -> f64 {
     let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    a.iter().zip(b).map(|(x, y)| (x - y).abs() / scale).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs() / scale)
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -15,8 +18,17 @@ fn update_equals_refit_with_the_same_values() {
     let (x, y) = synthetic(260, d, 7);
     let (n, m) = (200, 60);
     let w: Vec<f64> = (0..n + m).map(|i| 1.0 + (i % 4) as f64 * 0.5).collect();
-    let (mut model, rep) = KernelRidge::fit(&x[..n * d], d, &y[..n], Some(&w[..n]), &FitOptions::default()).unwrap();
-    model.update(&x[n * d..(n + m) * d], &y[n..n + m], Some(&w[n..])).unwrap();
+    let (mut model, rep) = KernelRidge::fit(
+        &x[..n * d],
+        d,
+        &y[..n],
+        Some(&w[..n]),
+        &FitOptions::default(),
+    )
+    .unwrap();
+    model
+        .update(&x[n * d..(n + m) * d], &y[n..n + m], Some(&w[n..]))
+        .unwrap();
     let refit_opts = FitOptions {
         gamma: Some(rep.gamma),
         lambda: Some(rep.lambda),
@@ -38,30 +50,58 @@ fn update_equals_refit_with_the_same_values() {
 fn nystroem_with_all_frames_equals_exact() {
     let d = 30;
     let (x, y) = synthetic(150, d, 3);
-    let opts = FitOptions { gamma: Some(0.01), lambda: Some(0.05), ..FitOptions::default() };
+    let opts = FitOptions {
+        gamma: Some(0.01),
+        lambda: Some(0.05),
+        ..FitOptions::default()
+    };
     let (exact, _) = KernelRidge::fit(&x, d, &y, None, &opts).unwrap();
     let w = vec![1.0; y.len()];
-    let (ny, rep) = nystroem::fit(&x, d, &y, &w, &opts, y.len(), std::time::Instant::now()).unwrap();
+    let (ny, rep) =
+        nystroem::fit(&x, d, &y, &w, &opts, y.len(), std::time::Instant::now()).unwrap();
     assert_eq!(rep.landmarks, Some(150));
     let (xt, _) = synthetic(40, d, 5);
     let err = rel(&ny.raw_batch(&xt).unwrap(), &exact.raw_batch(&xt).unwrap());
     eprintln!("nystroem M = n vs exact: {err:e}");
     assert!(err < 1e-6, "{err:e}");
     // and fewer landmarks approximate it
-    let (ny50, _) = KernelRidge::fit(&x, d, &y, None, &FitOptions { landmarks: Some(100), ..opts.clone() }).unwrap();
+    let (ny50, _) = KernelRidge::fit(
+        &x,
+        d,
+        &y,
+        None,
+        &FitOptions {
+            landmarks: Some(100),
+            ..opts.clone()
+        },
+    )
+    .unwrap();
     assert_eq!(ny50.n_support(), 100);
     assert!(!ny50.is_exact());
-    let err = rel(&ny50.raw_batch(&xt).unwrap(), &exact.raw_batch(&xt).unwrap());
+    let err = rel(
+        &ny50.raw_batch(&xt).unwrap(),
+        &exact.raw_batch(&xt).unwrap(),
+    );
     assert!(err < 0.2, "{err}");
 }
 
 #[test]
 fn save_load_round_trip_and_checks() {
-    let spec = FeatureSpec { grid: 1, tensor_bins: 1, laws: false, radon_angles: 2, radon_bins: 2, ..FeatureSpec::default() };
+    let spec = FeatureSpec {
+        grid: 1,
+        tensor_bins: 1,
+        laws: false,
+        radon_angles: 2,
+        radon_bins: 2,
+        ..FeatureSpec::default()
+    };
     let d = spec.len();
     assert_eq!(d, 5);
     let (x, y) = synthetic(50, d, 11);
-    let opts = FitOptions { spec: Some(spec.clone()), ..FitOptions::default() };
+    let opts = FitOptions {
+        spec: Some(spec.clone()),
+        ..FitOptions::default()
+    };
     let (mut model, _) = KernelRidge::fit(&x, d, &y, None, &opts).unwrap();
     model.provenance.sessions = vec!["a".into(), "b".into()];
     model.provenance.dagger_iteration = Some(2);
@@ -70,21 +110,35 @@ fn save_load_round_trip_and_checks() {
     model.save(&path).unwrap();
     let back = Model::load(&path).unwrap();
     let (xt, _) = synthetic(10, d, 12);
-    assert_eq!(model.predict_batch(&xt).unwrap(), back.predict_batch(&xt).unwrap());
+    assert_eq!(
+        model.predict_batch(&xt).unwrap(),
+        back.predict_batch(&xt).unwrap()
+    );
     assert_eq!(back.provenance.dagger_iteration, Some(2));
     assert!(back.check_spec(&spec).is_ok());
     assert!(back.check_spec(&FeatureSpec::default()).is_err());
-    let names: Vec<String> = std::fs::read_dir(&path).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let names: Vec<String> = std::fs::read_dir(&path)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
     // an updated, reloaded model still updates
     let mut back = back;
     back.update(&xt, &[0.1; 10], None).unwrap();
     // wrong version and wrong shape are refused
     let json = std::fs::read_to_string(path.join("model.json")).unwrap();
-    std::fs::write(path.join("model.json"), json.replace("sudav-model/1", "sudav-model/9")).unwrap();
+    std::fs::write(
+        path.join("model.json"),
+        json.replace("sudav-model/1", "sudav-model/9"),
+    )
+    .unwrap();
     let e = Model::load(&path).unwrap_err().to_string();
     assert!(e.contains("sudav-model/9"), "{e}");
-    std::fs::write(path.join("model.json"), json.replace("\"n_support\": 50", "\"n_support\": 49")).unwrap();
+    std::fs::write(
+        path.join("model.json"),
+        json.replace("\"n_support\": 50", "\"n_support\": 49"),
+    )
+    .unwrap();
     let e = Model::load(&path).unwrap_err().to_string();
     assert!(e.contains("shape"), "{e}");
 }
@@ -94,23 +148,51 @@ fn bad_input_gets_clear_errors() {
     let d = 4;
     let (mut x, y) = synthetic(20, d, 1);
     let o = FitOptions::default();
-    let e = KernelRidge::fit(&x[..d], d, &y[..1], None, &o).unwrap_err().to_string();
+    let e = KernelRidge::fit(&x[..d], d, &y[..1], None, &o)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("need at least 2"), "{e}");
     let mut yb = y.clone();
     yb[3] = f64::NAN;
-    let e = KernelRidge::fit(&x, d, &yb, None, &o).unwrap_err().to_string();
-    assert!(e.contains("frame 3"), "{e}");
-    x[9] = f32::INFINITY;
-    let e = KernelRidge::fit(&x, d, &y, None, &o).unwrap_err().to_string();
-    assert!(e.contains("frame 2 feature 1"), "{e}");
-    x[9] = 0.0;
-    let e = KernelRidge::fit(&x, d, &y, None, &FitOptions { spec: Some(FeatureSpec::default()), ..o.clone() })
+    let e = KernelRidge::fit(&x, d, &yb, None, &o)
         .unwrap_err()
         .to_string();
+    assert!(e.contains("frame 3"), "{e}");
+    x[9] = f32::INFINITY;
+    let e = KernelRidge::fit(&x, d, &y, None, &o)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("frame 2 feature 1"), "{e}");
+    x[9] = 0.0;
+    let e = KernelRidge::fit(
+        &x,
+        d,
+        &y,
+        None,
+        &FitOptions {
+            spec: Some(FeatureSpec::default()),
+            ..o.clone()
+        },
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("feature spec"), "{e}");
-    let e = KernelRidge::fit(&x, d, &y, None, &FitOptions { memory_available: Some(1000), ..o.clone() }).unwrap_err().to_string();
+    let e = KernelRidge::fit(
+        &x,
+        d,
+        &y,
+        None,
+        &FitOptions {
+            memory_available: Some(1000),
+            ..o.clone()
+        },
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("--landmarks"), "{e}");
-    let e = KernelRidge::fit(&x, d, &y, Some(&[0.0; 20]), &o).unwrap_err().to_string();
+    let e = KernelRidge::fit(&x, d, &y, Some(&[0.0; 20]), &o)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("weight of frame 0"), "{e}");
     // a singular system (duplicate frames, lambda 0) raises lambda instead of returning NaN
     let dup: Vec<f32> = x[..5 * d].iter().chain(&x[..5 * d]).copied().collect();

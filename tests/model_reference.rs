@@ -4,11 +4,13 @@
 use std::path::PathBuf;
 
 use sudav::model::format::{read_feature_matrix, read_vector};
-use sudav::model::kernel::{sq_norms, widen, Rows};
+use sudav::model::kernel::Rows;
 use sudav::model::{loo, FitOptions, KernelRidge};
 
 fn data(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
 }
 
 fn params(name: &str) -> (f64, f64) {
@@ -19,7 +21,10 @@ fn params(name: &str) -> (f64, f64) {
 
 fn max_rel_err(a: &[f64], b: &[f64]) -> f64 {
     let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    a.iter().zip(b).map(|(x, y)| (x - y).abs() / scale.max(1e-300)).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs() / scale.max(1e-300))
+        .fold(0.0, f64::max)
 }
 
 fn check_case(name: &str) {
@@ -30,7 +35,10 @@ fn check_case(name: &str) {
     let want = read_vector(&data(&format!("krr_{name}_pred.npy"))).unwrap();
     assert_eq!(d, dt);
     for threads in [1, 0] {
-        let opts = FitOptions { threads, ..FitOptions::exact(gamma, alpha) };
+        let opts = FitOptions {
+            threads,
+            ..FitOptions::exact(gamma, alpha)
+        };
         let (model, report) = KernelRidge::fit(&x, d, &y, None, &opts).unwrap();
         assert_eq!(report.lambda, alpha);
         let got = model.raw_batch(&xt).unwrap();
@@ -41,7 +49,11 @@ fn check_case(name: &str) {
         let mut ws = model.workspace();
         for (i, row) in xt.chunks_exact(d).enumerate().take(10) {
             let one = f64::from(model.predict_one(row, &mut ws));
-            assert!((one - want[i]).abs() < 1e-4, "{name} predict_one {i}: {one} vs {}", want[i]);
+            assert!(
+                (one - want[i]).abs() < 1e-4,
+                "{name} predict_one {i}: {one} vs {}",
+                want[i]
+            );
         }
     }
 }
@@ -61,10 +73,16 @@ fn brute_loo(x: &[f32], d: usize, y: &[f64], w: &[f64], gamma: f64, lambda: f64)
     let n = y.len();
     let mut se = 0.0;
     for i in 0..n {
-        let xi: Vec<f32> = (0..n).filter(|&j| j != i).flat_map(|j| x[j * d..(j + 1) * d].to_vec()).collect();
+        let xi: Vec<f32> = (0..n)
+            .filter(|&j| j != i)
+            .flat_map(|j| x[j * d..(j + 1) * d].to_vec())
+            .collect();
         let yi: Vec<f64> = (0..n).filter(|&j| j != i).map(|j| y[j]).collect();
         let wi: Vec<f64> = (0..n).filter(|&j| j != i).map(|j| w[j]).collect();
-        let opts = FitOptions { threads: 1, ..FitOptions::exact(gamma, lambda) };
+        let opts = FitOptions {
+            threads: 1,
+            ..FitOptions::exact(gamma, lambda)
+        };
         let (m, _) = KernelRidge::fit(&xi, d, &yi, Some(&wi), &opts).unwrap();
         let p = m.raw_batch(&x[i * d..(i + 1) * d]).unwrap()[0];
         se += w[i] * (p - y[i]).powi(2);
@@ -79,16 +97,18 @@ fn loo_shortcut_equals_brute_force_refits() {
     let n = 40;
     let (x, y) = (&x[..n * d], &y[..n]);
     let weights: Vec<f64> = (0..n).map(|i| 0.5 + (i % 3) as f64).collect();
-    let x64 = widen(x);
-    let norms = sq_norms(&x64, d);
-    let rows = Rows { data: &x64, d, norms: &norms };
+    let rows = Rows::from_f32(x, d);
     let lambdas = [1e-3, 0.1, 1.0];
     for w in [vec![1.0; n], weights] {
         let curve = loo::loo_curve(&rows, 0.02, &lambdas, &w, y, faer::Par::Seq).unwrap();
         for p in &curve {
             let brute = brute_loo(x, d, y, &w, 0.02, p.lambda);
             eprintln!("lambda {}: shortcut {} brute {}", p.lambda, p.rmse, brute);
-            assert!((p.rmse - brute).abs() < 1e-8 * brute.max(1e-3), "{} vs {brute}", p.rmse);
+            assert!(
+                (p.rmse - brute).abs() < 1e-8 * brute.max(1e-3),
+                "{} vs {brute}",
+                p.rmse
+            );
         }
     }
 }
@@ -100,8 +120,15 @@ fn default_fit_picks_a_sensible_lambda_and_generalises() {
     let (xt, _) = read_feature_matrix(&data("krr_wide_x_test.npy")).unwrap();
     // Labels with noise of sd ~0.17 (a deterministic pseudo-random sequence): the LOO choice
     // must then regularise (lambda inside the grid) and its error stay near the noise level.
-    let y: Vec<f64> = y.iter().enumerate().map(|(i, v)| v + 0.3 * (((i * 7919) % 101) as f64 / 100.0 - 0.5)).collect();
-    let opts = FitOptions { gamma_multiples: vec![0.5, 1.0, 2.0], ..FitOptions::default() };
+    let y: Vec<f64> = y
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v + 0.3 * (((i * 7919) % 101) as f64 / 100.0 - 0.5))
+        .collect();
+    let opts = FitOptions {
+        gamma_multiples: vec![0.5, 1.0, 2.0],
+        ..FitOptions::default()
+    };
     let (model, report) = KernelRidge::fit(&x, d, &y, None, &opts).unwrap();
     let mean = y.iter().sum::<f64>() / y.len() as f64;
     let sd = (y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / y.len() as f64).sqrt();
@@ -116,9 +143,19 @@ fn default_fit_picks_a_sensible_lambda_and_generalises() {
     for p in report.loo_table.iter().filter(|p| p.gamma == report.gamma) {
         eprintln!("  lambda {:9.3e}  LOO {:.4}", p.lambda, p.rmse);
     }
-    assert!(loo < 0.8 * sd, "LOO {loo} not better than predicting the mean ({sd})");
-    assert!(loo > 0.1, "LOO {loo} below the label noise: not a leave-one-out error");
-    let best = report.loo_table.iter().map(|p| p.rmse).fold(f64::INFINITY, f64::min);
+    assert!(
+        loo < 0.8 * sd,
+        "LOO {loo} not better than predicting the mean ({sd})"
+    );
+    assert!(
+        loo > 0.1,
+        "LOO {loo} below the label noise: not a leave-one-out error"
+    );
+    let best = report
+        .loo_table
+        .iter()
+        .map(|p| p.rmse)
+        .fold(f64::INFINITY, f64::min);
     assert_eq!(best, loo, "the chosen point is the LOO minimum");
     assert_eq!(report.loo_table.len(), 3 * loo::default_lambda_grid().len());
     let p = model.predict_batch(&xt).unwrap();

@@ -25,17 +25,28 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let model = Model::load(&args.model)?;
-    let is_npy = args.input.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy"));
+    let is_npy = args
+        .input
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("npy"));
     let (x, frames): (Vec<f32>, Vec<u64>) = if is_npy {
         let (x, d) = read_feature_matrix(&args.input)?;
         if d != model.dim() {
-            bail!("{} has {d} features per frame, the model {} expects {}", args.input.display(), args.model.display(), model.dim());
+            bail!(
+                "{} has {d} features per frame, the model {} expects {}",
+                args.input.display(),
+                args.model.display(),
+                model.dim()
+            );
         }
         let n = x.len() / d.max(1);
         (x, (0..n as u64).collect())
     } else {
         let Some(spec) = model.spec().cloned() else {
-            bail!("{} was trained on raw feature matrices (no feature spec); give a FEATURES.npy", args.model.display());
+            bail!(
+                "{} was trained on raw feature matrices (no feature spec); give a FEATURES.npy",
+                args.model.display()
+            );
         };
         let paths = session_frame_paths(&args.input)?;
         let pb = super::train::progress(paths.len() as u64, "features");
@@ -43,7 +54,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         pb.finish_and_clear();
         let frames = paths
             .iter()
-            .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).and_then(|s| s.parse::<u64>().ok()))
+            .filter_map(|p| {
+                p.file_stem()
+                    .and_then(|s| s.to_str())
+                    .and_then(|s| s.parse::<u64>().ok())
+            })
             .collect();
         (m.data, frames)
     };
@@ -61,7 +76,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         None => {
             let mut out = std::io::stdout().lock();
-            out.write_all(csv.as_bytes()).context("writing standard output")?;
+            out.write_all(csv.as_bytes())
+                .context("writing standard output")?;
         }
     }
     eprintln!(
@@ -72,7 +88,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         model.dim(),
         model.gamma(),
         model.lambda(),
-        model.report.loo_rmse.map_or("-".to_string(), |v| format!("{v:.4}")),
+        model
+            .report
+            .loo_rmse
+            .map_or("-".to_string(), |v| format!("{v:.4}")),
         t0.elapsed().as_secs_f64()
     );
     Ok(())

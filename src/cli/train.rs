@@ -86,18 +86,25 @@ fn is_npy(p: &Path) -> bool {
     p.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy"))
 }
 
+/// `(frame, yaw)` pairs and the DAgger iteration of a session.
+type SessionLabels = (Vec<(usize, f64)>, Option<u32>);
+
 /// The labelled frames of a session: `(frame, yaw)` from `labels.csv` (a later row for the same
 /// frame replaces an earlier one), and the session's DAgger iteration.
-fn session_labels(dir: &Path) -> anyhow::Result<(Vec<(usize, f64)>, Option<u32>)> {
+fn session_labels(dir: &Path) -> anyhow::Result<SessionLabels> {
     // Until crate::session lands: labels.csv (frame,yaw,labeller) and session.json's
     // dagger_iteration, read directly.
     let path = dir.join("labels.csv");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let mut map = std::collections::BTreeMap::new();
     for (i, line) in text.lines().enumerate() {
         if i == 0 {
             if !line.starts_with("frame,yaw") {
-                bail!("{}:1: header {line:?}, expected frame,yaw,labeller", path.display());
+                bail!(
+                    "{}:1: header {line:?}, expected frame,yaw,labeller",
+                    path.display()
+                );
             }
             continue;
         }
@@ -125,12 +132,25 @@ fn session_labels(dir: &Path) -> anyhow::Result<(Vec<(usize, f64)>, Option<u32>)
 }
 
 /// Reads every input with `spec` (features of sessions) and checks they agree on `d`.
-pub fn gather(args_inputs: &[PathBuf], labels: &[PathBuf], spec: &FeatureSpec) -> anyhow::Result<TrainingSet> {
+pub fn gather(
+    args_inputs: &[PathBuf],
+    labels: &[PathBuf],
+    spec: &FeatureSpec,
+) -> anyhow::Result<TrainingSet> {
     let n_npy = args_inputs.iter().filter(|p| is_npy(p)).count();
     if n_npy != labels.len() {
-        bail!("{n_npy} FEATURES.npy input(s) but {} --labels file(s); give one LABELS.npy per matrix", labels.len());
+        bail!(
+            "{n_npy} FEATURES.npy input(s) but {} --labels file(s); give one LABELS.npy per matrix",
+            labels.len()
+        );
     }
-    let mut set = TrainingSet { x: Vec::new(), d: 0, y: Vec::new(), sources: Vec::new(), dagger_iteration: None };
+    let mut set = TrainingSet {
+        x: Vec::new(),
+        d: 0,
+        y: Vec::new(),
+        sources: Vec::new(),
+        dagger_iteration: None,
+    };
     let mut label_files = labels.iter();
     for input in args_inputs {
         let (rows, d, y): (Vec<f32>, usize, Vec<f64>) = if is_npy(input) {
@@ -138,13 +158,22 @@ pub fn gather(args_inputs: &[PathBuf], labels: &[PathBuf], spec: &FeatureSpec) -
             let lp = label_files.next().context("missing --labels")?;
             let y = read_vector(lp)?;
             if y.len() * d != x.len() {
-                bail!("{} frames in {} but {} labels in {}", x.len() / d.max(1), input.display(), y.len(), lp.display());
+                bail!(
+                    "{} frames in {} but {} labels in {}",
+                    x.len() / d.max(1),
+                    input.display(),
+                    y.len(),
+                    lp.display()
+                );
             }
             (x, d, y)
         } else {
             let (lab, it) = session_labels(input)?;
             if lab.is_empty() {
-                eprintln!("warning: {} has no labelled frames (labels.csv); skipped", input.display());
+                eprintln!(
+                    "warning: {} has no labelled frames (labels.csv); skipped",
+                    input.display()
+                );
                 continue;
             }
             set.dagger_iteration = set.dagger_iteration.max(it);
@@ -155,7 +184,11 @@ pub fn gather(args_inputs: &[PathBuf], labels: &[PathBuf], spec: &FeatureSpec) -
             let mut y = Vec::with_capacity(lab.len());
             for (frame, yaw) in lab {
                 if frame >= m.rows {
-                    bail!("{}: label for frame {frame}, but the session has {} frames", input.join("labels.csv").display(), m.rows);
+                    bail!(
+                        "{}: label for frame {frame}, but the session has {} frames",
+                        input.join("labels.csv").display(),
+                        m.rows
+                    );
                 }
                 x.extend_from_slice(m.row(frame));
                 y.push(yaw);
@@ -181,7 +214,9 @@ fn print_report(out: &Path, r: &FitReport, secs: f64) {
     } else {
         String::new()
     };
-    let lm = r.landmarks.map_or(String::new(), |m| format!("  landmarks {m}"));
+    let lm = r
+        .landmarks
+        .map_or(String::new(), |m| format!("  landmarks {m}"));
     println!(
         "{}: n {}  d {}  gamma {:.4e} ({})  lambda {:.3e} ({}){raised}  LOO RMSE {loo}  train RMSE {train}{lm}  time {secs:.2} s",
         out.display(),
@@ -215,9 +250,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let spec = model.spec().cloned().unwrap_or_default();
         let set = gather(&args.inputs, &args.labels, &spec)?;
         if set.d != model.dim() {
-            bail!("new frames have {} features, {} has {} (another feature spec?)", set.d, base.display(), model.dim());
+            bail!(
+                "new frames have {} features, {} has {} (another feature spec?)",
+                set.d,
+                base.display(),
+                model.dim()
+            );
         }
-        let report = model.update(&set.x, &set.y, None).with_context(|| format!("updating {}", base.display()))?;
+        let report = model
+            .update(&set.x, &set.y, None)
+            .with_context(|| format!("updating {}", base.display()))?;
         model.provenance.sessions.extend(set.sources);
         if let Some(it) = args.dagger_iteration.or(set.dagger_iteration) {
             model.provenance.dagger_iteration = Some(it);
@@ -229,7 +271,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let spec = FeatureSpec::default();
     let set = gather(&args.inputs, &args.labels, &spec)?;
     if set.y.is_empty() {
-        bail!("no labelled frames in {}", args.inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+        bail!(
+            "no labelled frames in {}",
+            args.inputs
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
     }
     let from_sessions = args.inputs.iter().any(|p| !is_npy(p));
     let opts = FitOptions {
@@ -240,7 +289,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         center: !args.no_center,
         clamp: !(args.no_clamp || (args.no_standardize && args.no_center)),
         landmarks: args.landmarks,
-        gamma_multiples: if args.gamma_search { vec![0.5, 1.0, 2.0] } else { vec![1.0] },
+        gamma_multiples: if args.gamma_search {
+            vec![0.5, 1.0, 2.0]
+        } else {
+            vec![1.0]
+        },
         threads: args.threads,
         ..FitOptions::default()
     };

@@ -7,39 +7,73 @@ use faer::{Accum, MatMut, MatRef, Par};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 
-/// A row-major block of `f64` rows with their squared norms precomputed.
-pub struct Rows<'a> {
-    /// Row-major data, `nrows * d` values.
-    pub data: &'a [f64],
+/// A block of rows widened to `f64`, stored column-major (the layout faer's GEMM is fastest
+/// with), with their squared norms.
+pub struct Rows {
+    /// Column-major `nrows x d` values.
+    data: Vec<f64>,
     /// Row length.
-    pub d: usize,
+    d: usize,
     /// `||row_i||^2`.
-    pub norms: &'a [f64],
+    norms: Vec<f64>,
 }
 
-impl Rows<'_> {
+impl Rows {
+    /// Widens row-major `f32` rows (`x.len() / d` of them) to column-major `f64`.
+    pub fn from_f32(x: &[f32], d: usize) -> Rows {
+        let n = x.len().checked_div(d).unwrap_or(0);
+        let mut data = vec![0.0f64; n * d];
+        if n > 0 {
+            // 32 columns at a time: contiguous reads of each row's slice, 32 column streams.
+            data.par_chunks_mut(32 * n)
+                .enumerate()
+                .for_each(|(c, block)| {
+                    let j0 = 32 * c;
+                    let w = block.len() / n;
+                    for i in 0..n {
+                        let src = &x[i * d + j0..i * d + j0 + w];
+                        for (jj, &v) in src.iter().enumerate() {
+                            block[jj * n + i] = f64::from(v);
+                        }
+                    }
+                });
+        }
+        Rows {
+            data,
+            d,
+            norms: sq_norms_f32(x, d),
+        }
+    }
+
     /// Number of rows.
     pub fn nrows(&self) -> usize {
         self.norms.len()
     }
 
+    /// Row length.
+    pub fn d(&self) -> usize {
+        self.d
+    }
+
+    /// Squared row norms.
+    pub fn norms(&self) -> &[f64] {
+        &self.norms
+    }
+
     /// The rows as a faer view.
     pub fn mat(&self) -> MatRef<'_, f64> {
-        MatRef::from_row_major_slice(self.data, self.nrows(), self.d)
+        MatRef::from_column_major_slice(&self.data, self.nrows(), self.d)
     }
 }
 
-/// Squared norms of the rows of a row-major matrix.
-pub fn sq_norms(data: &[f64], d: usize) -> Vec<f64> {
+/// Squared norms (in f64) of the rows of a row-major `f32` matrix.
+pub fn sq_norms_f32(x: &[f32], d: usize) -> Vec<f64> {
     if d == 0 {
         return Vec::new();
     }
-    data.par_chunks_exact(d).map(|r| r.iter().map(|v| v * v).sum()).collect()
-}
-
-/// Widens `f32` values to `f64`.
-pub fn widen(x: &[f32]) -> Vec<f64> {
-    x.par_iter().map(|&v| f64::from(v)).collect()
+    x.par_chunks_exact(d)
+        .map(|r| r.iter().map(|&v| f64::from(v) * f64::from(v)).sum())
+        .collect()
 }
 
 /// Turns `-2 a.b` in place into `exp(-gamma max(0, na + nb - 2 a.b))`, column-major `out`
@@ -69,7 +103,7 @@ pub fn rbf_block(a: &Rows, b: &Rows, gamma: f64, out: &mut [f64], par: Par) {
         let dst = MatMut::from_column_major_slice_mut(out, m, n);
         matmul(dst, Accum::Replace, a.mat(), b.mat().transpose(), -2.0, par);
     }
-    finish_block(out, a.norms, b.norms, gamma, par);
+    finish_block(out, &a.norms, &b.norms, gamma, par);
 }
 
 /// Fills the lower triangle (diagonal included) of the symmetric `n x n` training kernel
@@ -92,7 +126,7 @@ pub fn rbf_gram_lower(x: &Rows, gamma: f64, out: &mut [f64], par: Par) {
             par,
         );
     }
-    let norms = x.norms;
+    let norms = &x.norms;
     let body = |(j, col): (usize, &mut [f64])| {
         let nj = norms[j];
         col[j] = 1.0;
@@ -102,7 +136,10 @@ pub fn rbf_gram_lower(x: &Rows, gamma: f64, out: &mut [f64], par: Par) {
     };
     match par {
         Par::Seq => out.chunks_exact_mut(n.max(1)).enumerate().for_each(body),
-        _ => out.par_chunks_exact_mut(n.max(1)).enumerate().for_each(body),
+        _ => out
+            .par_chunks_exact_mut(n.max(1))
+            .enumerate()
+            .for_each(body),
     }
 }
 
@@ -118,13 +155,16 @@ pub fn mirror_lower(k: &mut [f64], n: usize) {
 /// The median heuristic: `1 / median ||x_i - x_j||^2` over (up to 4000) random pairs of
 /// distinct rows (all pairs when there are fewer). `None` when every sampled distance is 0.
 pub fn median_gamma(x: &[f32], d: usize, seed: u64) -> Option<f64> {
-    let n = if d == 0 { 0 } else { x.len() / d };
+    let n = x.len().checked_div(d).unwrap_or(0);
     if n < 2 {
         return None;
     }
     let dist = |i: usize, j: usize| -> f64 {
         let (a, b) = (&x[i * d..(i + 1) * d], &x[j * d..(j + 1) * d]);
-        a.iter().zip(b).map(|(&p, &q)| (f64::from(p) - f64::from(q)).powi(2)).sum()
+        a.iter()
+            .zip(b)
+            .map(|(&p, &q)| (f64::from(p) - f64::from(q)).powi(2))
+            .sum()
     };
     const PAIRS: usize = 4000;
     let mut pairs = Vec::with_capacity(PAIRS);
@@ -165,10 +205,13 @@ mod tests {
 
     #[test]
     fn block_matches_direct_formula() {
-        let a = [0.0, 0.0, 1.0, 2.0, -1.0, 0.5];
-        let b = [1.0, 1.0, 3.0, -2.0];
-        let (na, nb) = (sq_norms(&a, 2), sq_norms(&b, 2));
-        let (ra, rb) = (Rows { data: &a, d: 2, norms: &na }, Rows { data: &b, d: 2, norms: &nb });
+        let a = [0.0f32, 0.0, 1.0, 2.0, -1.0, 0.5];
+        let b = [1.0f32, 1.0, 3.0, -2.0];
+        let (ra, rb) = (Rows::from_f32(&a, 2), Rows::from_f32(&b, 2));
+        let (a, b): (Vec<f64>, Vec<f64>) = (
+            a.iter().map(|&v| v.into()).collect(),
+            b.iter().map(|&v| v.into()).collect(),
+        );
         let mut out = vec![0.0; 6];
         rbf_block(&ra, &rb, 0.3, &mut out, Par::Seq);
         for i in 0..3 {

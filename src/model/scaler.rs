@@ -18,7 +18,7 @@ impl Scaler {
     /// floored at `1e-3` times the median positive standard deviation (1 if there is none), so a
     /// feature that never varied in training cannot blow up a distance at prediction time.
     pub fn fit(x: &[f32], d: usize) -> Scaler {
-        let n = if d == 0 { 0 } else { x.len() / d };
+        let n = x.len().checked_div(d).unwrap_or(0);
         let mut mean = vec![0.0f64; d];
         for row in x.chunks_exact(d) {
             for (m, &v) in mean.iter_mut().zip(row) {
@@ -49,7 +49,10 @@ impl Scaler {
 
     /// The identity map on `d` features (what `--no-standardize` uses).
     pub fn identity(d: usize) -> Scaler {
-        Scaler { mean: vec![0.0; d], std: vec![1.0; d] }
+        Scaler {
+            mean: vec![0.0; d],
+            std: vec![1.0; d],
+        }
     }
 
     /// Number of features.

@@ -9,14 +9,19 @@ use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Accum, MatMut, MatRef, Par};
 
 use super::fit::{check_memory, chol_in_place, chol_solve};
-use super::kernel::{rbf_block, rbf_gram_lower, sq_norms, widen, Rows};
+use super::kernel::{rbf_block, rbf_gram_lower, Rows};
 use super::{validate, weighted_mean, FitReport, Model};
 use crate::{Error, Result};
 
 impl Model {
     /// Adds `m = y_new.len()` frames (row-major raw features, labels, optional weights) to an
     /// exact model. The result predicts as a full refit with the same gamma, lambda and scaler.
-    pub fn update(&mut self, x_new: &[f32], y_new: &[f64], w_new: Option<&[f64]>) -> Result<FitReport> {
+    pub fn update(
+        &mut self,
+        x_new: &[f32],
+        y_new: &[f64],
+        w_new: Option<&[f64]>,
+    ) -> Result<FitReport> {
         self.update_with(x_new, y_new, w_new, Par::rayon(0), None)
     }
 
@@ -44,24 +49,26 @@ impl Model {
                 "this is a Nystroem (--landmarks) model without a Cholesky factor; refit it instead",
             ));
         };
-        let need = (big as u64).pow(2) * 8 + (n as u64) * (d as u64) * 8 + (n as u64) * (m as u64) * 8;
+        let need =
+            (big as u64).pow(2) * 8 + (n as u64) * (d as u64) * 8 + (n as u64) * (m as u64) * 8;
         check_memory(need, memory_available, big, "the update")?;
         let s_new = match &self.scaler {
             Some(s) => s.transform_rows(x_new),
             None => x_new.to_vec(),
         };
-        let new64 = widen(&s_new);
-        let new_norms = sq_norms(&new64, d);
-        let new_rows = Rows { data: &new64, d, norms: &new_norms };
-        let old64 = widen(&self.support);
-        let old_rows = Rows { data: &old64, d, norms: &self.norms };
+        let new_rows = Rows::from_f32(&s_new, d);
+        let old_rows = Rows::from_f32(&self.support, d);
 
         // L12 = L11^-1 K12  (n x m)
         let mut l12 = vec![0.0; n * m];
         rbf_block(&old_rows, &new_rows, self.gamma, &mut l12, par);
-        drop(old64);
+        drop(old_rows);
         let l11 = MatRef::from_column_major_slice(&state.chol, n, n);
-        solve_lower_triangular_in_place(l11, MatMut::from_column_major_slice_mut(&mut l12, n, m), par);
+        solve_lower_triangular_in_place(
+            l11,
+            MatMut::from_column_major_slice_mut(&mut l12, n, m),
+            par,
+        );
 
         // S = K22 + lambda W2^-1 - L12^T L12, then L22 = chol(S)
         let mut l22 = vec![0.0; m * m];
@@ -83,7 +90,7 @@ impl Model {
                 par,
             );
         }
-        if chol_in_place(&mut l22, m, par).is_err() {
+        if !chol_in_place(&mut l22, m, par) {
             return Err(Error::invalid(
                 "update",
                 format!(
@@ -110,15 +117,22 @@ impl Model {
         state.chol = l;
         state.labels.extend_from_slice(y_new);
         state.weights.extend_from_slice(&w2);
-        self.label_mean = if self.center { weighted_mean(&state.labels, &state.weights) } else { 0.0 };
+        self.label_mean = if self.center {
+            weighted_mean(&state.labels, &state.weights)
+        } else {
+            0.0
+        };
         let mut alpha: Vec<f64> = state.labels.iter().map(|v| v - self.label_mean).collect();
         chol_solve(&state.chol, big, big, &mut alpha, par);
         if !alpha.iter().all(|a| a.is_finite()) {
-            return Err(Error::invalid("update", "the updated solution is not finite; refit with a larger --lambda"));
+            return Err(Error::invalid(
+                "update",
+                "the updated solution is not finite; refit with a larger --lambda",
+            ));
         }
         self.alpha = alpha;
         self.support.extend_from_slice(&s_new);
-        self.norms.extend_from_slice(&new_norms);
+        self.norms.extend_from_slice(new_rows.norms());
         let mut report = self.report.clone();
         report.n = big;
         report.loo_rmse = None;
@@ -126,9 +140,7 @@ impl Model {
         report.gamma_source = "model".into();
         report.lambda_source = "model".into();
         report.seconds = t0.elapsed().as_secs_f64();
-        let all64 = widen(&self.support);
-        let labels = self.exact.as_ref().map(|e| e.labels.clone()).unwrap_or_default();
-        report.train_rmse = Some(self.train_rmse(&all64, &labels)?);
+        report.train_rmse = Some(self.train_rmse());
         self.report = report.clone();
         Ok(report)
     }
