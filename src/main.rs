@@ -16,6 +16,8 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
+    /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame.
+    Dagger(cli::dagger::Args),
     /// Fit an RBF kernel ridge model on the labelled frames of sessions (or update one).
     Train(cli::train::Args),
     /// Predict one yaw per frame of a session or a feature matrix with a model.
@@ -26,6 +28,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Dagger(args) => cli::dagger::run(args),
         Command::Train(args) => cli::train::run(args),
         Command::Predict(args) => cli::predict::run(args),
     };

@@ -92,43 +92,12 @@ type SessionLabels = (Vec<(usize, f64)>, Option<u32>);
 /// The labelled frames of a session: `(frame, yaw)` from `labels.csv` (a later row for the same
 /// frame replaces an earlier one), and the session's DAgger iteration.
 fn session_labels(dir: &Path) -> anyhow::Result<SessionLabels> {
-    // Until crate::session lands: labels.csv (frame,yaw,labeller) and session.json's
-    // dagger_iteration, read directly.
-    let path = dir.join("labels.csv");
-    let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let mut map = std::collections::BTreeMap::new();
-    for (i, line) in text.lines().enumerate() {
-        if i == 0 {
-            if !line.starts_with("frame,yaw") {
-                bail!(
-                    "{}:1: header {line:?}, expected frame,yaw,labeller",
-                    path.display()
-                );
-            }
-            continue;
-        }
-        if line.trim().is_empty() {
-            continue;
-        }
-        let mut f = line.split(',');
-        let frame: Option<usize> = f.next().and_then(|v| v.trim().parse().ok());
-        let yaw: Option<f64> = f.next().and_then(|v| v.trim().parse().ok());
-        match (frame, yaw) {
-            (Some(fr), Some(y)) if y.is_finite() && (-1.0..=1.0).contains(&y) => {
-                map.insert(fr, y);
-            }
-            _ if i + 1 == text.lines().count() && !text.ends_with('\n') => {} // torn last line
-            _ => bail!("{}:{}: bad label row {line:?}", path.display(), i + 1),
-        }
+    let session = sudav::session::Session::open(dir)?;
+    for w in &session.warnings {
+        eprintln!("warning: {w}");
     }
-    let meta = dir.join("session.json");
-    let it = std::fs::read_to_string(&meta)
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v.get("dagger_iteration").and_then(|x| x.as_u64()))
-        .and_then(|x| u32::try_from(x).ok());
-    Ok((map.into_iter().collect(), it))
+    let labels = session.labels().iter().map(|(&f, l)| (f, f64::from(l.yaw))).collect();
+    Ok((labels, session.meta.dagger_iteration))
 }
 
 /// Reads every input with `spec` (features of sessions) and checks they agree on `d`.
