@@ -11,7 +11,11 @@ const FRAMES: usize = 12;
 
 /// A session of stripe patterns whose tilt is the label.
 fn make_session(dir: &Path) {
-    let cam = Camera { width: 320, height: 240, hfov_deg: 60.0 };
+    let cam = Camera {
+        width: 320,
+        height: 240,
+        hfov_deg: 60.0,
+    };
     let meta = SessionMeta::new(Source::Video, cam, Pilot::Human { device: None });
     let mut w = SessionWriter::create(dir, meta, false).unwrap();
     for i in 0..FRAMES {
@@ -23,18 +27,28 @@ fn make_session(dir: &Path) {
                 frame.data[y * 320 + x] = (127.0 + 100.0 * v) as u8;
             }
         }
-        let obs = Observation { index: i, t_s: i as f64 * 0.1, frame, pose: None };
+        let obs = Observation {
+            index: i,
+            t_s: i as f64 * 0.1,
+            frame,
+            pose: None,
+        };
         w.write(&obs, 0.0, false).unwrap();
     }
     w.finish(None).unwrap();
     let mut labels = LabelWriter::open(dir).unwrap();
     for i in 0..FRAMES - 2 {
-        labels.append(i, (i as f32 / FRAMES as f32 - 0.5) * 1.5, "human").unwrap();
+        labels
+            .append(i, (i as f32 / FRAMES as f32 - 0.5) * 1.5, "human")
+            .unwrap();
     }
 }
 
 fn sudav(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_sudav")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_sudav"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 #[test]
@@ -47,16 +61,28 @@ fn train_update_and_predict_a_session() {
     let m_str = m.to_str().unwrap();
     let out = sudav(&["train", s_str, "-o", m_str]);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(stdout.contains("n 12") && stdout.contains("d 2646") && stdout.contains("LOO RMSE"), "{stdout}");
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(m.join("model.json")).unwrap()).unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("n 12") && stdout.contains("d 2646") && stdout.contains("LOO RMSE"),
+        "{stdout}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(m.join("model.json")).unwrap()).unwrap();
     assert_eq!(json["format"], "sudav-model/1");
     assert_eq!(json["feature_spec"]["grid"], 7);
     assert_eq!(json["sessions"][0], s_str);
 
     let csv = tmp.path().join("p.csv");
     let out = sudav(&["predict", m_str, s_str, "-o", csv.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = std::fs::read_to_string(&csv).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines[0], "frame,yaw");
@@ -71,8 +97,19 @@ fn train_update_and_predict_a_session() {
     // (a human-flown session labels every frame with the yaw flown; the appended labels win)
     // --update with the same session's frames gives a model with twice the support
     let m2 = tmp.path().join("m2");
-    let out = sudav(&["train", "--update", m_str, s_str, "-o", m2.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = sudav(&[
+        "train",
+        "--update",
+        m_str,
+        s_str,
+        "-o",
+        m2.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("n 24"));
 
     // bad input: too few labelled frames, a feature matrix of the wrong width

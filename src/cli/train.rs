@@ -96,7 +96,11 @@ fn session_labels(dir: &Path) -> anyhow::Result<SessionLabels> {
     for w in &session.warnings {
         eprintln!("warning: {w}");
     }
-    let labels = session.labels().iter().map(|(&f, l)| (f, f64::from(l.yaw))).collect();
+    let labels = session
+        .labels()
+        .iter()
+        .map(|(&f, l)| (f, f64::from(l.yaw)))
+        .collect();
     Ok((labels, session.meta.dagger_iteration))
 }
 
