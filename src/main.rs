@@ -16,8 +16,12 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
+    /// Fly a vehicle with a policy (today: the simulator with its oracle expert) and report metrics.
+    Fly(cli::fly::Args),
     /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame.
     Dagger(cli::dagger::Args),
+    /// Connect to an AR.Drone 2.0 (or `sudav emulate`) and report battery, state, navdata and video.
+    Check(cli::check::Args),
     /// Fit an RBF kernel ridge model on the labelled frames of sessions (or update one).
     Train(cli::train::Args),
     /// Predict one yaw per frame of a session or a feature matrix with a model.
@@ -28,7 +32,9 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Fly(args) => cli::fly::run(args),
         Command::Dagger(args) => cli::dagger::run(args),
+        Command::Check(args) => cli::check::run(args),
         Command::Train(args) => cli::train::run(args),
         Command::Predict(args) => cli::predict::run(args),
     };

@@ -2,6 +2,8 @@
 
 pub mod bench;
 pub mod dagger;
+pub mod fly;
+pub mod check;
 pub mod predict;
 pub mod train;
 
