@@ -24,6 +24,10 @@ enum Command {
     Dagger(cli::dagger::Args),
     /// Connect to an AR.Drone 2.0 (or `sudav emulate`) and report battery, state, navdata and video.
     Check(cli::check::Args),
+    /// Fit an RBF kernel ridge model on the labelled frames of sessions (or update one).
+    Train(cli::train::Args),
+    /// Predict one yaw per frame of a session or a feature matrix with a model.
+    Predict(cli::predict::Args),
 }
 
 fn main() {
@@ -34,6 +38,8 @@ fn main() {
         Command::Features(args) => cli::features::run(args),
         Command::Dagger(args) => cli::dagger::run(args),
         Command::Check(args) => cli::check::run(args),
+        Command::Train(args) => cli::train::run(args),
+        Command::Predict(args) => cli::predict::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

@@ -5,6 +5,8 @@ pub mod features;
 pub mod dagger;
 pub mod fly;
 pub mod check;
+pub mod predict;
+pub mod train;
 
 /// Prints an error as one line, `error: <what>`, with its causes joined by `: `.
 pub fn report_error(err: &anyhow::Error) {

@@ -26,29 +26,21 @@ pub struct Factor {
     pub lambda: f64,
 }
 
-/// Factors the `n x n` lower triangle in `a` (column-major) in place; `Err(())` if not positive
-/// definite.
-pub fn chol_in_place(a: &mut [f64], n: usize, par: Par) -> std::result::Result<(), ()> {
+/// Factors the `n x n` lower triangle in `a` (column-major) in place; `false` if it is not
+/// (numerically) positive definite.
+pub fn chol_in_place(a: &mut [f64], n: usize, par: Par) -> bool {
     let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
     let stack = MemStack::new(&mut mem);
     let m = MatMut::from_column_major_slice_mut(a, n, n);
-    match cholesky_in_place(
+    cholesky_in_place(
         m,
         LltRegularization::default(),
         par,
         stack,
         Default::default(),
-    ) {
-        Ok(_) => {
-            let diag_ok = (0..n).all(|i| a[i * n + i].is_finite() && a[i * n + i] > 0.0);
-            if diag_ok {
-                Ok(())
-            } else {
-                Err(())
-            }
-        }
-        Err(_) => Err(()),
-    }
+    )
+    .is_ok()
+        && (0..n).all(|i| a[i * n + i].is_finite() && a[i * n + i] > 0.0)
 }
 
 /// Solves `L L^T x = b` in place with the lower factor `l` (column-major, leading dimension
@@ -87,7 +79,7 @@ pub fn factor_and_solve(
         for i in 0..n {
             buf[i * n + i] += lam / w[i];
         }
-        if chol_in_place(&mut buf, n, par).is_ok() {
+        if chol_in_place(&mut buf, n, par) {
             let mut alpha = y.to_vec();
             chol_solve(&buf, n, n, &mut alpha, par);
             if alpha.iter().all(|a| a.is_finite()) {

@@ -217,13 +217,7 @@ impl KernelRidge {
             Some(s) => s.transform_rows(x),
             None => x.to_vec(),
         };
-        let x64 = kernel::widen(&support);
-        let norms = kernel::sq_norms(&x64, d);
-        let rows = kernel::Rows {
-            data: &x64,
-            d,
-            norms: &norms,
-        };
+        let rows = kernel::Rows::from_f32(&support, d);
         let label_mean = if opts.center {
             weighted_mean(y, &w)
         } else {
@@ -263,6 +257,8 @@ impl KernelRidge {
             gamma_source
         };
         let (factor, alpha) = fit::factor_and_solve(&rows, gamma, lambda_req, &w, &yc, par, None)?;
+        let norms = rows.norms().to_vec();
+        drop(rows);
         report.gamma = gamma;
         report.lambda = factor.lambda;
         report.lambda_requested = lambda_req;
@@ -286,7 +282,7 @@ impl KernelRidge {
             provenance: Provenance::default(),
             report: FitReport::default(),
         };
-        report.train_rmse = Some(model.train_rmse(&x64, y)?);
+        report.train_rmse = Some(model.train_rmse());
         report.seconds = t0.elapsed().as_secs_f64();
         let mut model = model;
         model.report = report.clone();
@@ -457,17 +453,18 @@ impl Model {
         }
     }
 
-    /// Weighted training RMSE, from the widened support rows.
-    fn train_rmse(&self, x64_support: &[f64], y: &[f64]) -> Result<f64> {
-        let pred = self.raw_from_standardised(x64_support)?;
-        let w = self.exact.as_ref().map(|e| e.weights.as_slice());
-        let mut se = 0.0;
-        let mut ws = 0.0;
-        for (i, (p, t)) in pred.iter().zip(y).enumerate() {
-            let wi = w.map_or(1.0, |w| w[i]);
-            se += wi * (p - t) * (p - t);
-            ws += wi;
+    /// Weighted training RMSE of an exact model: since `(K + lambda W^-1) alpha = y - mean`,
+    /// the residual `y_i - f(x_i)` is `lambda alpha_i / w_i`, no kernel needed.
+    fn train_rmse(&self) -> f64 {
+        let Some(e) = &self.exact else {
+            return f64::NAN;
+        };
+        let (mut se, mut ws) = (0.0, 0.0);
+        for (a, w) in self.alpha.iter().zip(&e.weights) {
+            let r = self.lambda * a / w;
+            se += w * r * r;
+            ws += w;
         }
-        Ok((se / ws).sqrt())
+        (se / ws).sqrt()
     }
 }

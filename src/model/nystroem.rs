@@ -16,7 +16,7 @@ use rand::seq::index::sample;
 use rand::SeedableRng;
 
 use super::fit::{check_memory, chol_in_place, chol_solve};
-use super::kernel::{rbf_block, rbf_gram_lower, sq_norms, widen, Rows};
+use super::kernel::{rbf_block, rbf_gram_lower, Rows};
 use super::{
     gamma_candidates, loo, scaler_for, weighted_mean, FitOptions, FitReport, Model, Provenance,
 };
@@ -58,13 +58,7 @@ pub fn fit(
         Some(s) => s.transform_rows(&raw_z),
         None => raw_z,
     };
-    let z64 = widen(&support);
-    let zn = sq_norms(&z64, d);
-    let zrows = Rows {
-        data: &z64,
-        d,
-        norms: &zn,
-    };
+    let zrows = Rows::from_f32(&support, d);
     let label_mean = if opts.center {
         weighted_mean(y, w)
     } else {
@@ -139,13 +133,7 @@ pub fn fit(
             Some(s) => s.transform_rows(raw),
             None => raw.to_vec(),
         };
-        let q64 = widen(&st);
-        let qn = sq_norms(&q64, d);
-        let qrows = Rows {
-            data: &q64,
-            d,
-            norms: &qn,
-        };
+        let qrows = Rows::from_f32(&st, d);
         let kc = &mut kb[..c * m];
         rbf_block(&qrows, &zrows, gamma, kc, par);
         let wy: Vec<f64> = (0..c).map(|i| w[start + i] * yc[start + i]).collect();
@@ -189,7 +177,7 @@ pub fn fit(
         for i in 0..m {
             f[i * m + i] += jitter;
         }
-        if chol_in_place(&mut f, m, par).is_ok() {
+        if chol_in_place(&mut f, m, par) {
             let mut sol = b.clone();
             chol_solve(&f, m, m, &mut sol, par);
             if sol.iter().all(|v| v.is_finite()) {
@@ -217,7 +205,7 @@ pub fn fit(
         center: opts.center,
         clamp: opts.clamp,
         support,
-        norms: zn.clone(),
+        norms: zrows.norms().to_vec(),
         alpha: beta,
         exact: None,
         provenance: Provenance::default(),

@@ -4,7 +4,7 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
-use super::kernel::{rbf_block, sq_norms, widen, Rows};
+use super::kernel::{rbf_block, Rows};
 use super::Model;
 use crate::{Error, Result};
 
@@ -92,6 +92,15 @@ impl Model {
             .collect())
     }
 
+    /// [`Model::predict_batch`] in f64 (clamped when the model clamps).
+    pub fn predict_batch_f64(&self, x: &[f32]) -> Result<Vec<f64>> {
+        Ok(self
+            .raw_batch(x)?
+            .into_iter()
+            .map(|v| self.finish(v))
+            .collect())
+    }
+
     /// Unclamped `f(x)` in f64 for many frames (what scikit-learn's `predict` returns).
     pub fn raw_batch(&self, x: &[f32]) -> Result<Vec<f64>> {
         let d = self.d;
@@ -114,32 +123,21 @@ impl Model {
             Some(s) => s.transform_rows(x),
             None => x.to_vec(),
         };
-        self.raw_from_standardised(&widen(&q))
+        self.raw_from_standardised(&q)
     }
 
-    /// Unclamped predictions for standardised rows already widened to f64.
-    pub(crate) fn raw_from_standardised(&self, q: &[f64]) -> Result<Vec<f64>> {
+    /// Unclamped predictions for standardised rows (row-major).
+    pub(crate) fn raw_from_standardised(&self, q: &[f32]) -> Result<Vec<f64>> {
         let (n, d) = (self.n_support(), self.d);
         let m = q.len() / d;
-        let s64 = widen(&self.support);
-        let sn = sq_norms(&s64, d);
-        let srows = Rows {
-            data: &s64,
-            d,
-            norms: &sn,
-        };
+        let srows = Rows::from_f32(&self.support, d);
         let mut out = vec![0.0; m];
         let mut k = vec![0.0; BLOCK.min(m.max(1)) * n];
         let par = Par::rayon(0);
         for (b, ob) in out.chunks_mut(BLOCK).enumerate() {
             let c = ob.len();
             let qb = &q[b * BLOCK * d..(b * BLOCK + c) * d];
-            let qnb = sq_norms(qb, d);
-            let qrows = Rows {
-                data: qb,
-                d,
-                norms: &qnb,
-            };
+            let qrows = Rows::from_f32(qb, d);
             let kb = &mut k[..c * n];
             rbf_block(&qrows, &srows, self.gamma, kb, par);
             matmul(

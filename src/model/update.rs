@@ -9,7 +9,7 @@ use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Accum, MatMut, MatRef, Par};
 
 use super::fit::{check_memory, chol_in_place, chol_solve};
-use super::kernel::{rbf_block, rbf_gram_lower, sq_norms, widen, Rows};
+use super::kernel::{rbf_block, rbf_gram_lower, Rows};
 use super::{validate, weighted_mean, FitReport, Model};
 use crate::{Error, Result};
 
@@ -56,24 +56,13 @@ impl Model {
             Some(s) => s.transform_rows(x_new),
             None => x_new.to_vec(),
         };
-        let new64 = widen(&s_new);
-        let new_norms = sq_norms(&new64, d);
-        let new_rows = Rows {
-            data: &new64,
-            d,
-            norms: &new_norms,
-        };
-        let old64 = widen(&self.support);
-        let old_rows = Rows {
-            data: &old64,
-            d,
-            norms: &self.norms,
-        };
+        let new_rows = Rows::from_f32(&s_new, d);
+        let old_rows = Rows::from_f32(&self.support, d);
 
         // L12 = L11^-1 K12  (n x m)
         let mut l12 = vec![0.0; n * m];
         rbf_block(&old_rows, &new_rows, self.gamma, &mut l12, par);
-        drop(old64);
+        drop(old_rows);
         let l11 = MatRef::from_column_major_slice(&state.chol, n, n);
         solve_lower_triangular_in_place(
             l11,
@@ -101,7 +90,7 @@ impl Model {
                 par,
             );
         }
-        if chol_in_place(&mut l22, m, par).is_err() {
+        if !chol_in_place(&mut l22, m, par) {
             return Err(Error::invalid(
                 "update",
                 format!(
@@ -143,7 +132,7 @@ impl Model {
         }
         self.alpha = alpha;
         self.support.extend_from_slice(&s_new);
-        self.norms.extend_from_slice(&new_norms);
+        self.norms.extend_from_slice(new_rows.norms());
         let mut report = self.report.clone();
         report.n = big;
         report.loo_rmse = None;
@@ -151,13 +140,7 @@ impl Model {
         report.gamma_source = "model".into();
         report.lambda_source = "model".into();
         report.seconds = t0.elapsed().as_secs_f64();
-        let all64 = widen(&self.support);
-        let labels = self
-            .exact
-            .as_ref()
-            .map(|e| e.labels.clone())
-            .unwrap_or_default();
-        report.train_rmse = Some(self.train_rmse(&all64, &labels)?);
+        report.train_rmse = Some(self.train_rmse());
         self.report = report.clone();
         Ok(report)
     }
