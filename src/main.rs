@@ -16,7 +16,7 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
-    /// Fly a vehicle with a policy (today: the simulator with its oracle expert) and report metrics.
+    /// Fly a vehicle (the simulator) with a policy (the expert or a trained model) and report metrics.
     Fly(cli::fly::Args),
     /// Compute the feature matrix of a session (cached beside it) or of images, as .npy.
     Features(cli::features::Args),

@@ -1,7 +1,8 @@
 //! `sudav fly`: flies a vehicle with a policy and reports the flight metrics.
 //!
-//! Today: the built-in simulator (`--sim`) with the oracle expert (`--expert`) over one or many
-//! forests; vehicles and policies are selected by the two argument groups below.
+//! The built-in simulator (`--sim`) with the oracle expert (`--expert`) or a trained model
+//! (`--model`) over one or many forests; vehicles and policies are selected by the two argument
+//! groups below.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -9,7 +10,9 @@ use std::sync::Arc;
 use anyhow::{bail, Context};
 use rayon::prelude::*;
 
-use sudav::flight::{NoRecorder, Recorder};
+use sudav::flight::{NoRecorder, Policy, Recorder};
+use sudav::model::Model;
+use sudav::policy::ModelPolicy;
 use sudav::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
 use sudav::sim::metrics::ending_name;
 use sudav::sim::{self, plot, FlightMetrics, Forest, OracleExpert, SimSettings, Totals};
@@ -75,6 +78,10 @@ pub struct PolicyArgs {
     /// The simulator's oracle expert (knows the trunks; needs --sim).
     #[arg(long)]
     pub expert: bool,
+    /// A trained model directory (`sudav train` / `sudav dagger`): frame, features, prediction,
+    /// command at the control rate; with -o the session is ready for `sudav relabel`.
+    #[arg(long, value_name = "MODEL")]
+    pub model: Option<PathBuf>,
 }
 
 /// Runs `sudav fly`.
@@ -82,9 +89,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !args.vehicle.sim {
         bail!("no vehicle selected: pass --sim");
     }
-    if !args.policy.expert {
-        bail!("no policy selected: pass --expert");
+    if !args.policy.expert && args.policy.model.is_none() {
+        bail!("no policy selected: pass --expert or --model MODEL");
     }
+    let model = match &args.policy.model {
+        Some(dir) => Some(Arc::new(
+            Model::load(dir).with_context(|| format!("cannot load the model {}", dir.display()))?,
+        )),
+        None => None,
+    };
+    if model.is_some() && args.no_frames {
+        bail!("--no-frames cannot be used with --model: the model steers from the camera frames");
+    }
+    let pilot = match &args.policy.model {
+        Some(dir) => Pilot::Model { path: dir.display().to_string() },
+        None => Pilot::Expert,
+    };
     let settings = load_settings(&args)?;
     let seeds: Vec<u64> = (0..args.forests)
         .map(|i| args.seed.wrapping_add(i))
@@ -101,9 +121,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let fly_one = |seed: u64| -> anyhow::Result<FlightMetrics> {
         let forest = Arc::new(Forest::generate(seed, &settings)?);
-        let mut expert = OracleExpert::new(forest.clone(), &settings)?;
+        let mut policy: Box<dyn Policy> = match &model {
+            Some(m) => Box::new(ModelPolicy::new(m.clone())?),
+            None => Box::new(OracleExpert::new(forest.clone(), &settings)?),
+        };
         let mut writer = match &args.output {
-            Some(dir) => Some(session_writer(dir, seed, &settings, args.overwrite)?),
+            Some(dir) => Some(session_writer(dir, seed, &settings, args.overwrite, pilot.clone())?),
             None => None,
         };
         let recorder: &mut dyn Recorder = match &mut writer {
@@ -113,7 +136,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let flight = sim::fly(
             forest.clone(),
             &settings,
-            &mut expert,
+            policy.as_mut(),
             recorder,
             !args.no_frames,
         )
@@ -187,6 +210,7 @@ fn session_writer(
     seed: u64,
     settings: &SimSettings,
     overwrite: bool,
+    pilot: Pilot,
 ) -> anyhow::Result<SessionWriter> {
     let c = &settings.camera;
     let camera = Camera {
@@ -194,7 +218,7 @@ fn session_writer(
         height: c.height,
         hfov_deg: c.hfov_deg,
     };
-    let mut meta = SessionMeta::new(Source::Sim, camera, Pilot::Expert);
+    let mut meta = SessionMeta::new(Source::Sim, camera, pilot);
     meta.seed = Some(seed);
     meta.vehicle = serde_json::to_value(settings)?;
     let sub = dir.join(format!("forest-{seed:06}"));

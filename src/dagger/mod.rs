@@ -235,6 +235,7 @@ fn fit(data: &Dataset, opts: &DaggerOptions, iteration: usize) -> Result<(Model,
     };
     let (mut model, report) = KernelRidge::fit(&data.x, d, &data.y, None, &fit_opts)?;
     model.provenance.dagger_iteration = Some(iteration as u32);
+    model.provenance.heading_hold_gain = opts.hold.map(|h| h.gain_per_rad);
     Ok((model, report))
 }
 

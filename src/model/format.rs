@@ -45,6 +45,9 @@ struct ModelJson {
     loo_rmse: Option<f64>,
     sessions: Vec<String>,
     dagger_iteration: Option<u32>,
+    /// Heading-hold gain the model is flown with (see `Provenance::heading_hold_gain`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    heading_hold_gain: Option<f64>,
     fit: FitReport,
     files: Files,
     notes: String,
@@ -157,6 +160,7 @@ impl Model {
             loo_rmse: self.report.loo_rmse,
             sessions: self.provenance.sessions.clone(),
             dagger_iteration: self.provenance.dagger_iteration,
+            heading_hold_gain: self.provenance.heading_hold_gain,
             fit: self.report.clone(),
             files: Files {
                 support: "support.npy".into(),
@@ -303,6 +307,7 @@ impl Model {
             provenance: Provenance {
                 sessions: j.sessions,
                 dagger_iteration: j.dagger_iteration,
+                heading_hold_gain: j.heading_hold_gain,
             },
             report: j.fit,
         })

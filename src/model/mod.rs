@@ -149,6 +149,10 @@ pub struct Provenance {
     pub sessions: Vec<String>,
     /// DAgger iteration that produced the model, if any.
     pub dagger_iteration: Option<u32>,
+    /// Gain per radian of the heading hold the model's command is flown with (the model was
+    /// trained on the expert's command less that hold); absent: the model's command alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_hold_gain: Option<f64>,
 }
 
 /// State kept by exact models so frames can be added later.
