@@ -41,11 +41,12 @@ pub struct Args {
     /// expert's whole command from the image alone).
     #[arg(long, default_value_t = 2.0)]
     pub hold_gain: f64,
-    /// Fixed ridge lambda (default: chosen by leave-one-out).
-    #[arg(long)]
-    pub lambda: Option<f64>,
-    /// Multiple of the median-heuristic kernel width gamma.
-    #[arg(long, default_value_t = 1.0)]
+    /// Ridge lambda (0: choose it by leave-one-out, which favours too small a ridge on
+    /// near-duplicate neighbouring frames).
+    #[arg(long, default_value_t = 0.01)]
+    pub lambda: f64,
+    /// Multiple of the median-heuristic kernel width gamma (below 1: a smoother model).
+    #[arg(long, default_value_t = 0.25)]
     pub gamma_scale: f64,
     /// Simulator settings as JSON (forest, vehicle, camera, expert; missing fields keep their
     /// defaults), e.g. `{"expert": {"margin_m": 0.4}}`.
@@ -77,7 +78,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             gain_per_rad: args.hold_gain,
             goal_rad: 0.0,
         }),
-        lambda: args.lambda,
+        lambda: (args.lambda > 0.0).then_some(args.lambda),
         gamma_scale: args.gamma_scale,
         ..DaggerOptions::default()
     };

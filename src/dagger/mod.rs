@@ -53,7 +53,8 @@ pub struct DaggerOptions {
     /// Heading hold added to every model's command (the model learns the rest); `None`: the
     /// model learns the expert's whole command from the image alone.
     pub hold: Option<HeadingHold>,
-    /// Fixed ridge; `None`: leave-one-out selection.
+    /// Fixed ridge; `None`: leave-one-out selection (which, on frames 1/5 s apart, picks too
+    /// small a ridge: neighbouring frames are near copies of each other).
     pub lambda: Option<f64>,
     /// Multiple of the median-heuristic kernel width.
     pub gamma_scale: f64,
@@ -72,8 +73,8 @@ impl Default for DaggerOptions {
             spec: FeatureSpec::default(),
             threads: 0,
             hold: Some(HeadingHold { gain_per_rad: 2.0, goal_rad: 0.0 }),
-            lambda: None,
-            gamma_scale: 1.0,
+            lambda: Some(0.01),
+            gamma_scale: 0.25,
         }
     }
 }

@@ -166,7 +166,7 @@ impl Default for ExpertSettings {
             edge_zone_m: 12.0,
             edge_heading_deg: 35.0,
             rollout_step_m: 0.2,
-            side_bias: 0.0,
+            side_bias: 0.15,
         }
     }
 }
