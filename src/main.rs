@@ -16,12 +16,15 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
+    /// Emulate an AR.Drone 2.0 on loopback, flying in the simulated forest (tests, rehearsal).
+    Emulate(cli::emulate::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Emulate(args) => cli::emulate::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

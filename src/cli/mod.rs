@@ -1,6 +1,7 @@
 //! One file per subcommand: argument checks, progress output, calls into the library.
 
 pub mod bench;
+pub mod emulate;
 
 /// Prints an error as one line, `error: <what>`, with its causes joined by `: `.
 pub fn report_error(err: &anyhow::Error) {

@@ -23,8 +23,9 @@ use std::time::{Duration, Instant};
 use crate::{Error, Result};
 
 use state::{DroneSettings, DroneState, Major};
-use video::{CameraView, EncoderFactory};
-use world::{Obstacles, Pose};
+use crate::sim::{Forest, SimSettings};
+use video::{EncoderFactory, ForestCamera};
+use world::Pose;
 
 /// The drone's ports (0 = pick a free port).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -80,10 +81,10 @@ pub struct EmulatorConfig {
     pub ports: Ports,
     /// Forest seed (also seeds the bottom camera's ground texture).
     pub seed: u64,
-    /// Trunks to collide with; `None` = the simulator's forest for `seed`.
-    pub obstacles: Option<Arc<dyn Obstacles>>,
-    /// Front camera; `None` = the simulator's renderer of that forest.
-    pub front_camera: Option<Box<dyn CameraView>>,
+    /// Simulator settings: forest size and density, camera, `variation`.
+    pub sim: SimSettings,
+    /// A ready-made forest (hand-made trunks in tests); `None` = generated from `seed` and `sim`.
+    pub forest: Option<Arc<Forest>>,
     /// H.264 encoders; `None` = the drone codecs' openh264 encoder.
     pub encoders: Option<EncoderFactory>,
     /// State machine timings, battery, body, start pose.
@@ -114,8 +115,8 @@ impl Default for EmulatorConfig {
             bind: IpAddr::V4(Ipv4Addr::LOCALHOST),
             ports: Ports::default(),
             seed: 0,
-            obstacles: None,
-            front_camera: None,
+            sim: SimSettings::default(),
+            forest: None,
             encoders: None,
             drone: DroneSettings::default(),
             demo_period: Duration::from_millis(66),
@@ -269,11 +270,15 @@ impl Emulator {
             control: port_of(control.local_addr(), "control")?,
             ftp: ftp.as_ref().map(|l| port_of(l.local_addr(), "FTP")).transpose()?,
         };
-        let scene = sockets::Scene::build(config.seed, config.obstacles, config.front_camera)?;
+        let forest = match config.forest {
+            Some(f) => f,
+            None => Arc::new(Forest::generate(config.seed, &config.sim)?),
+        };
+        let camera = Box::new(ForestCamera::new(forest.clone(), config.sim.clone()));
         let stop = Arc::new(AtomicBool::new(false));
         let shared = Arc::new(Shared {
             core: Mutex::new(Core {
-                drone: DroneState::new(config.drone, scene.obstacles.clone()),
+                drone: DroneState::new(config.drone, forest),
                 nav_dest: None,
                 last_rx_s: None,
                 nav_seq: 0,
@@ -329,7 +334,6 @@ impl Emulator {
             };
             let encoders = config.encoders.unwrap_or_else(codec::h264_encoders);
             let seed = config.seed;
-            let camera = scene.camera;
             threads.push(spawn(
                 "video",
                 Box::new(move || sockets::video_loop(&s, video, camera, seed, encoders, &video_cfg)),

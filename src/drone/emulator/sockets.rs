@@ -9,37 +9,13 @@ use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use crate::Result;
-
 use super::at_apply::Effect;
 use super::codec::{self, NavdataOut, PaveOut};
-use super::video::{CameraView, EncoderFactory, GroundCamera, VideoFrame, VideoPipeline};
-use super::world::{Obstacles, OpenGround};
+use super::video::{CameraView, EncoderFactory, VideoFrame, VideoPipeline};
 use super::{Shared, Silence};
 
 /// Largest AT datagram the drone accepts.
 const MAX_AT_DATAGRAM: usize = 1024;
-
-/// The world the emulator flies in: trunks and the front camera.
-pub(super) struct Scene {
-    /// Trunks.
-    pub obstacles: Arc<dyn Obstacles>,
-    /// Front camera.
-    pub camera: Box<dyn CameraView>,
-}
-
-impl Scene {
-    /// The given parts, or the simulator's forest for `seed`.
-    pub fn build(
-        seed: u64,
-        obstacles: Option<Arc<dyn Obstacles>>,
-        camera: Option<Box<dyn CameraView>>,
-    ) -> Result<Scene> {
-        let obstacles = obstacles.unwrap_or_else(|| Arc::new(OpenGround));
-        let camera = camera.unwrap_or_else(|| Box::new(GroundCamera::new(seed)));
-        Ok(Scene { obstacles, camera })
-    }
-}
 
 /// Navdata timing fixed at start.
 pub(super) struct NavdataTiming {

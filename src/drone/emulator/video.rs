@@ -2,7 +2,11 @@
 //! renderer, bottom camera as the ground below), scale it to the coded size, encode it with a
 //! real H.264 encoder and schedule IDR frames.
 
+use std::sync::Arc;
+
+use crate::flight::SimPose;
 use crate::image::GrayFrame;
+use crate::sim::{Forest, Renderer, SimSettings};
 use crate::Result;
 
 use super::world::Pose;
@@ -16,6 +20,37 @@ pub const RENDER_HEIGHT: usize = 240;
 pub trait CameraView: Send {
     /// Renders the view from `pose` into `out` (320 x 240).
     fn render(&mut self, pose: &Pose, out: &mut GrayFrame);
+}
+
+/// The front camera: the simulator's renderer, rebuilt when the altitude changes by 5 cm.
+pub struct ForestCamera {
+    forest: Arc<Forest>,
+    settings: SimSettings,
+    renderer: Option<(f64, Renderer)>,
+}
+
+impl ForestCamera {
+    /// A front camera in `forest` with the simulator's camera settings (320 x 240 is expected).
+    pub fn new(forest: Arc<Forest>, settings: SimSettings) -> Self {
+        ForestCamera { forest, settings, renderer: None }
+    }
+}
+
+impl CameraView for ForestCamera {
+    fn render(&mut self, pose: &Pose, out: &mut GrayFrame) {
+        // On the ground the lens sits about 10 cm up.
+        let z = pose.z_m.max(0.1);
+        if self.renderer.as_ref().is_none_or(|(rz, _)| (rz - z).abs() > 0.05) {
+            match Renderer::new(&self.settings.camera, z, &self.forest.appearance) {
+                Ok(r) => self.renderer = Some((z, r)),
+                Err(_) => return,
+            }
+        }
+        if let Some((_, r)) = self.renderer.as_mut() {
+            let p = SimPose { x_m: pose.x_m, y_m: pose.y_m, heading_rad: pose.heading_rad };
+            r.render(&self.forest, &p, out);
+        }
+    }
 }
 
 /// What the encoder produced for one picture.
@@ -82,6 +117,7 @@ impl CameraView for GroundCamera {
 /// Precomputed bilinear scaling from the rendered size to the coded size.
 #[derive(Clone, Debug, Default)]
 struct Scaler {
+    src: (usize, usize),
     dst: (usize, usize),
     xs: Vec<(usize, usize, u16)>,
     ys: Vec<(usize, usize, u16)>,
@@ -100,7 +136,8 @@ impl Scaler {
     }
 
     fn prepare(&mut self, src: (usize, usize), dst: (usize, usize)) {
-        if self.dst != dst || self.xs.is_empty() {
+        if self.dst != dst || self.src != src || self.xs.is_empty() {
+            self.src = src;
             self.dst = dst;
             self.xs = Self::taps(src.0, dst.0);
             self.ys = Self::taps(src.1, dst.1);
@@ -109,6 +146,9 @@ impl Scaler {
 
     fn scale(&self, src: &GrayFrame, out: &mut [u8]) {
         let w = src.width;
+        if (src.width, src.height) != self.src || out.len() < self.dst.0 * self.dst.1 {
+            return;
+        }
         for (row, &(y0, y1, fy)) in self.ys.iter().enumerate() {
             let fy = u32::from(fy);
             let line = &mut out[row * self.dst.0..(row + 1) * self.dst.0];

@@ -180,8 +180,24 @@ mod tests {
     }
 
     #[test]
+    fn forest_trunks_are_obstacles() {
+        let settings = crate::sim::SimSettings::default();
+        let forest = crate::sim::Forest::from_trunks(vec![crate::sim::Trunk::new(5.0, 50.0, 0.2)], &settings);
+        let Ok(forest) = forest else { panic!("forest") };
+        assert!(forest.hits(4.6, 50.0, 0.3));
+        assert!(!forest.hits(4.4, 50.0, 0.3));
+        assert!(!forest.hits(5.0, 50.6, 0.3));
+    }
+
+    #[test]
     fn wrap_keeps_angles_in_range() {
         assert!((wrap_pi(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
         assert!((wrap_pi(-0.5) + 0.5).abs() < 1e-12);
+    }
+}
+
+impl Obstacles for crate::sim::Forest {
+    fn hits(&self, x_m: f64, y_m: f64, radius_m: f64) -> bool {
+        self.nearest_surface(x_m, y_m, radius_m + 1.0).is_some_and(|(surface, _)| surface < radius_m)
     }
 }
