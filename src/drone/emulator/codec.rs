@@ -1,9 +1,21 @@
 //! The bridge from the emulator to the drone codecs (`drone::at`, `drone::navdata`,
 //! `drone::pave`, `drone::h264`): the emulator never encodes or parses wire formats itself.
 
-use super::at_apply::AtCommand;
-use super::state::DemoValues;
-use super::video::EncoderFactory;
+use crate::drone::at::{self, AtCommand as Wire};
+use crate::drone::h264::H264Encoder;
+use crate::drone::navdata::{Demo, DroneTime, NavdataBuilder};
+use crate::drone::pave::{PaveHeader, FRAME_IDR, FRAME_P};
+use crate::Result;
+
+use super::at_apply::{AtCommand, Cmd};
+use super::state::{DemoValues, Pcmd};
+use super::video::{EncodedInfo, EncoderFactory, FrameEncoder};
+
+/// Sizes (option header included) of the navdata options of tags 0..=27 (§5.3).
+pub const OPTION_SIZES: [u16; 28] = [
+    148, 8, 52, 46, 16, 12, 88, 16, 24, 76, 56, 16, 44, 92, 108, 364, 328, 8, 40, 65, 12, 18, 75, 56,
+    72, 32, 8, 12,
+];
 
 /// One navdata packet to emit.
 #[derive(Clone, Copy, Debug, Default)]
@@ -45,18 +57,109 @@ pub struct PaveOut {
     pub stream_position: u64,
 }
 
-/// The commands of one AT datagram that the emulator acts on, malformed ones left out.
-pub fn parse_at(_datagram: &[u8]) -> Vec<AtCommand> {
-    Vec::new()
+/// The emulator's view of one parsed command.
+fn convert(cmd: Wire) -> Cmd {
+    match cmd {
+        Wire::Ref { input } => Cmd::Ref(input),
+        Wire::Pcmd { flag, roll, pitch, gaz, yaw } | Wire::PcmdMag { flag, roll, pitch, gaz, yaw, .. } => {
+            Cmd::Pcmd(Pcmd { flag, roll, pitch, gaz, yaw })
+        }
+        Wire::Ftrim => Cmd::Ftrim,
+        Wire::Config { key, value } => Cmd::Config { key, value },
+        Wire::ConfigIds { session, profile, application } => Cmd::ConfigIds([session, profile, application]),
+        Wire::Ctrl { mode, .. } => Cmd::Ctrl(mode),
+        Wire::Comwdg => Cmd::Comwdg,
+        Wire::Calib { device } => Cmd::Calib(device),
+        Wire::Led { .. } | Wire::Anim { .. } | Wire::Other { .. } => Cmd::Ignored,
+    }
 }
 
-/// Appends the navdata packet `n` (checksum option last) to `out`.
-pub fn encode_navdata(_n: &NavdataOut, _out: &mut Vec<u8>) {}
+/// The commands of one AT datagram that the emulator acts on, and how many lines were malformed.
+pub fn parse_at(datagram: &[u8]) -> (Vec<AtCommand>, usize) {
+    let mut bad = 0;
+    let mut out = Vec::new();
+    for r in at::parse_datagram(datagram) {
+        match r {
+            Ok((seq, cmd)) => out.push(AtCommand { seq, cmd: convert(cmd) }),
+            Err(_) => bad += 1,
+        }
+    }
+    (out, bad)
+}
 
-/// Appends the PaVE header `p` to `out`.
-pub fn encode_pave(_p: &PaveOut, _out: &mut Vec<u8>) {}
+/// The navdata packet `n` (checksum option last).
+pub fn encode_navdata(n: &NavdataOut) -> Vec<u8> {
+    let mut b = NavdataBuilder::new(n.state, n.seq);
+    if let Some(d) = n.demo {
+        let mut demo = Demo::new((d.ctrl_state >> 16) as u16, (d.ctrl_state & 0xFFFF) as u16);
+        demo.battery_percent = d.battery_pct;
+        demo.theta_mdeg = d.theta_mdeg;
+        demo.phi_mdeg = d.phi_mdeg;
+        demo.psi_mdeg = d.psi_mdeg;
+        demo.altitude_mm = d.altitude_mm;
+        demo.vx = d.vx_mm_s;
+        demo.vy = d.vy_mm_s;
+        demo.vz = d.vz_mm_s;
+        b = b.demo(&demo);
+    }
+    if let Some(t) = n.time {
+        b = b.time(DroneTime(t));
+    }
+    let zeros = [0u8; 512];
+    for (tag, size) in OPTION_SIZES.iter().enumerate().skip(2) {
+        if n.zero_options & (1 << tag) != 0 {
+            b = b.option(tag as u16, &zeros[..usize::from(*size) - 4]);
+        }
+    }
+    b.build()
+}
 
-/// Encoders from the drone codecs' openh264 wrapper.
+/// The PaVE header `p` (64 or 68 bytes).
+pub fn encode_pave(p: &PaveOut) -> Vec<u8> {
+    let h = PaveHeader {
+        header_size: p.header_size,
+        payload_size: p.payload_size,
+        encoded_width: p.width,
+        encoded_height: p.height.div_ceil(16) * 16,
+        display_width: p.width,
+        display_height: p.height,
+        frame_number: p.frame_number,
+        timestamp_ms: p.timestamp_ms,
+        frame_type: if p.idr { FRAME_IDR } else { FRAME_P },
+        stream_byte_position_lw: p.stream_position as u32,
+        stream_byte_position_uw: (p.stream_position >> 32) as u32,
+        stream_id: if p.width > 640 { 2 } else { 1 },
+        header1_size: if p.idr { p.sps_size } else { 0 },
+        header2_size: if p.idr { p.pps_size } else { 0 },
+        ..PaveHeader::default()
+    };
+    h.to_bytes()
+}
+
+/// An openh264 encoder through the drone codecs' wrapper; IDRs only when asked.
+struct OpenH264(H264Encoder);
+
+impl FrameEncoder for OpenH264 {
+    fn encode(&mut self, luma: &[u8], _w: usize, _h: usize, force_idr: bool, out: &mut Vec<u8>) -> Result<EncodedInfo> {
+        if force_idr {
+            self.0.force_idr();
+        }
+        let f = self.0.encode_gray(luma)?;
+        out.extend_from_slice(&f.data);
+        Ok(EncodedInfo {
+            idr: f.is_idr,
+            sps_size: u8::try_from(f.sps_size).unwrap_or(u8::MAX),
+            pps_size: u8::try_from(f.pps_size).unwrap_or(u8::MAX),
+        })
+    }
+}
+
+/// Encoders from the drone codecs' openh264 wrapper (1 Mbit/s at 360p, 4 Mbit/s at 720p, as
+/// the drone's default and AUT's maximum).
 pub fn h264_encoders() -> EncoderFactory {
-    Box::new(|_, _, _| Err(crate::Error::Link("H.264 encoder not available".into())))
+    Box::new(|w, h, fps| {
+        let bitrate = if w > 640 { 4_000_000 } else { 1_000_000 };
+        let enc = H264Encoder::new(w, h, fps as f32, bitrate, 100_000)?;
+        Ok(Box::new(OpenH264(enc)) as Box<dyn FrameEncoder>)
+    })
 }

@@ -33,7 +33,6 @@ fn since_takeoff(first: Option<f64>, now: f64) -> Option<f64> {
 /// Receives wake-ups, ticks the drone, and sends navdata at the demo or full rate.
 pub(super) fn navdata_loop(shared: &Shared, sock: &UdpSocket, timing: &NavdataTiming) {
     let mut buf = [0u8; 2048];
-    let mut packet = Vec::with_capacity(2048);
     let mut next_send = shared.now();
     let mut was_alive = false;
     while !shared.stopped() {
@@ -76,8 +75,7 @@ pub(super) fn navdata_loop(shared: &Shared, sock: &UdpSocket, timing: &NavdataTi
         core.nav_seq = core.nav_seq.wrapping_add(1);
         let out = navdata_packet(&core.drone, core.nav_seq, now);
         drop(core);
-        packet.clear();
-        codec::encode_navdata(&out, &mut packet);
+        let packet = codec::encode_navdata(&out);
         match sock.send_to(&packet, dest) {
             Ok(_) => {
                 shared.navdata_sent.fetch_add(1, Ordering::Relaxed);
@@ -122,7 +120,8 @@ pub(super) fn at_loop(shared: &Shared, sock: &UdpSocket, control: &Mutex<Vec<Tcp
             shared.lock().last_rx_s = Some(now);
             continue;
         }
-        let commands = codec::parse_at(&buf[..n]);
+        let (commands, malformed) = codec::parse_at(&buf[..n]);
+        shared.at_dropped.fetch_add(malformed as u64, Ordering::Relaxed);
         let mut effects = Vec::new();
         {
             let mut core = shared.lock();
@@ -192,7 +191,6 @@ fn video_writer(mut stream: TcpStream, rx: Receiver<Arc<VideoFrame>>, alive: Arc
     let start = Instant::now();
     let mut frame_number = 0u32;
     let mut position = 0u64;
-    let mut header = Vec::with_capacity(68);
     let _ = stream.set_nodelay(true);
     let _ = stream.set_write_timeout(Some(Duration::from_secs(2)));
     while alive.load(Ordering::Relaxed) {
@@ -214,8 +212,7 @@ fn video_writer(mut stream: TcpStream, rx: Receiver<Arc<VideoFrame>>, alive: Arc
             pps_size: frame.pps_size,
             stream_position: position,
         };
-        header.clear();
-        codec::encode_pave(&p, &mut header);
+        let header = codec::encode_pave(&p);
         position += frame.payload.len() as u64;
         if stream.write_all(&header).and_then(|_| stream.write_all(&frame.payload)).is_err() {
             break;
@@ -292,6 +289,7 @@ pub(super) fn video_loop(
             force_idr = true;
         }
         match pipeline.next_frame(&pose, settings.channel, settings.display_size(), fps, force_idr, &mut frame) {
+            Ok(()) if frame.payload.is_empty() => {}
             Ok(()) => {
                 failing = false;
                 if frame.idr {

@@ -58,6 +58,10 @@ impl CameraView for ForestCamera {
 pub struct EncodedInfo {
     /// The access unit is an IDR (starts with SPS and PPS).
     pub idr: bool,
+    /// Size of the leading SPS NAL unit, start code included (0 if none).
+    pub sps_size: u8,
+    /// Size of the PPS NAL unit after it, start code included (0 if none).
+    pub pps_size: u8,
 }
 
 /// An H.264 Constrained Baseline encoder taking gray pictures (the drone codecs' openh264
@@ -244,51 +248,15 @@ impl VideoPipeline {
         out.idr = info.idr;
         out.width = size.0;
         out.height = size.1;
-        let (sps, pps) = if info.idr { parameter_set_sizes(&out.payload) } else { (0, 0) };
-        out.sps_size = sps;
-        out.pps_size = pps;
+        out.sps_size = if info.idr { info.sps_size } else { 0 };
+        out.pps_size = if info.idr { info.pps_size } else { 0 };
         Ok(())
     }
-}
-
-/// Sizes (start code included, 255 at most) of the SPS and PPS NAL units leading an Annex-B
-/// access unit, 0 when absent.
-pub fn parameter_set_sizes(au: &[u8]) -> (u8, u8) {
-    let mut starts = Vec::with_capacity(4);
-    let mut i = 0;
-    while i + 3 <= au.len() && starts.len() < 3 {
-        if au[i] == 0 && au[i + 1] == 0 && au[i + 2] == 1 {
-            let begin = if i > 0 && au[i - 1] == 0 { i - 1 } else { i };
-            starts.push((begin, i + 3));
-            i += 3;
-        } else {
-            i += 1;
-        }
-    }
-    let size_of = |k: usize, nal_type: u8| -> u8 {
-        match starts.get(k) {
-            Some(&(begin, body)) if au.get(body).is_some_and(|b| b & 0x1F == nal_type) => {
-                let end = starts.get(k + 1).map_or(au.len(), |s| s.0);
-                u8::try_from(end - begin).unwrap_or(u8::MAX)
-            }
-            _ => 0,
-        }
-    };
-    let sps = size_of(0, 7);
-    let pps = if sps > 0 { size_of(1, 8) } else { 0 };
-    (sps, pps)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn parameter_sets_are_measured() {
-        let au = [0, 0, 0, 1, 0x67, 1, 2, 3, 0, 0, 0, 1, 0x68, 9, 0, 0, 1, 0x65, 7, 7];
-        assert_eq!(parameter_set_sizes(&au), (8, 6));
-        assert_eq!(parameter_set_sizes(&[0, 0, 0, 1, 0x41, 5]), (0, 0));
-    }
 
     #[test]
     fn scaler_keeps_flat_fields_and_edges() {
