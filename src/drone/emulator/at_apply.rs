@@ -351,7 +351,7 @@ mod tests {
         fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512), Cmd::Pcmd(fwd)], 1.2, 4.0);
         assert!(d.collided);
         assert_ne!(d.state_bits(4.0) & bits::EMERGENCY, 0);
-        assert!(d.body.pose.x_m < 4.6 && d.body.pose.x_m > 4.3, "{}", d.body.pose.x_m);
+        assert!(d.body.pose.x_m <= 4.5 && d.body.pose.x_m > 4.4, "{}", d.body.pose.x_m);
         assert_eq!(d.body.pose.z_m, 0.0, "fell to the ground");
     }
 }

@@ -82,7 +82,7 @@ impl Body {
     }
 
     /// Advances `dt_s` seconds towards `motion`; altitude is clamped to `[z_min_m, z_max_m]`.
-    /// Returns true when the body touched a trunk (it then stops where it touched).
+    /// Returns true when the body touched a trunk (it then stops just before the contact).
     pub fn step(
         &mut self,
         dt_s: f64,
@@ -101,6 +101,7 @@ impl Body {
             self.forward_m_s += (motion.forward_m_s - self.forward_m_s) * k;
             self.right_m_s += (motion.right_m_s - self.right_m_s) * k;
             self.climb_m_s = motion.climb_m_s;
+            let before = self.pose;
             let p = &mut self.pose;
             p.heading_rad = wrap_pi(p.heading_rad + motion.yaw_rate_rad_s * h);
             let (s, c) = p.heading_rad.sin_cos();
@@ -108,6 +109,9 @@ impl Body {
             p.y_m += (self.forward_m_s * s + self.right_m_s * c) * h;
             p.z_m = (p.z_m + self.climb_m_s * h).clamp(z_range_m.0, z_range_m.1.max(z_range_m.0));
             if p.z_m > 0.0 && obstacles.hits(p.x_m, p.y_m, params.radius_m) {
+                // Back to the last free position, in contact within one sub-step.
+                self.pose.x_m = before.x_m;
+                self.pose.y_m = before.y_m;
                 self.stop();
                 return true;
             }
@@ -175,7 +179,7 @@ mod tests {
         b.forward_m_s = 1.0;
         let m = Motion { forward_m_s: 1.0, ..Motion::default() };
         assert!(b.step(5.0, &m, &BodyParams::default(), (0.0, 3.0), &Wall(2.0)));
-        assert!(b.pose.x_m <= 1.72 && b.pose.x_m >= 1.68, "{}", b.pose.x_m);
+        assert!(b.pose.x_m <= 1.70 && b.pose.x_m >= 1.68, "{}", b.pose.x_m);
         assert_eq!(b.forward_m_s, 0.0);
     }
 
