@@ -16,7 +16,11 @@ pub const EMERGENCY: u32 = BASE + 256;
 
 /// An emulator on ephemeral 127.0.0.1 ports, without video unless `video`.
 pub fn start(video: bool) -> EmulatorHandle {
-    start_with(EmulatorConfig { ports: Ports::ephemeral(), video, ..EmulatorConfig::default() })
+    start_with(EmulatorConfig {
+        ports: Ports::ephemeral(),
+        video,
+        ..EmulatorConfig::default()
+    })
 }
 
 /// An emulator from `config` (its ports should be ephemeral).
@@ -50,7 +54,8 @@ impl Client {
     pub fn new(ports: BoundPorts) -> Client {
         let nav = UdpSocket::bind("127.0.0.1:0").expect("bind navdata client");
         let at = UdpSocket::bind("127.0.0.1:0").expect("bind AT client");
-        nav.set_read_timeout(Some(Duration::from_millis(200))).expect("timeout");
+        nav.set_read_timeout(Some(Duration::from_millis(200)))
+            .expect("timeout");
         Client {
             nav,
             at,
@@ -64,7 +69,9 @@ impl Client {
 
     /// Sends the SDK's 4-byte wake-up to the navdata port.
     pub fn wake(&self) {
-        self.nav.send_to(&[1, 0, 0, 0], self.drone_nav).expect("wake-up");
+        self.nav
+            .send_to(&[1, 0, 0, 0], self.drone_nav)
+            .expect("wake-up");
     }
 
     /// Sends AT text whose `{}` placeholders are replaced by increasing sequence numbers.
@@ -79,7 +86,9 @@ impl Client {
             self.seq += 1;
             text.push_str(p);
         }
-        self.at.send_to(text.as_bytes(), self.drone_at).expect("AT send");
+        self.at
+            .send_to(text.as_bytes(), self.drone_at)
+            .expect("AT send");
     }
 
     /// The next navdata packet, checked: from the drone's navdata port, valid checksum and
@@ -87,15 +96,31 @@ impl Client {
     pub fn recv(&mut self) -> Option<Navdata> {
         let mut buf = [0u8; 4096];
         let (n, src) = self.nav.recv_from(&mut buf).ok()?;
-        assert_eq!(src, self.drone_nav, "navdata must come from the navdata port");
+        assert_eq!(
+            src, self.drone_nav,
+            "navdata must come from the navdata port"
+        );
         let packet = match navdata::parse(&buf[..n]) {
             Ok(p) => p,
-            Err(e) => panic!("emulator sent a bad navdata packet ({e}): {:02x?}", &buf[..n]),
+            Err(e) => panic!(
+                "emulator sent a bad navdata packet ({e}): {:02x?}",
+                &buf[..n]
+            ),
         };
-        let sum: u32 = buf[..n - 8].iter().map(|b| u32::from(*b)).fold(0u32, u32::wrapping_add);
-        assert_eq!(packet.checksum, sum, "checksum = byte sum before the checksum option");
+        let sum: u32 = buf[..n - 8]
+            .iter()
+            .map(|b| u32::from(*b))
+            .fold(0u32, u32::wrapping_add);
+        assert_eq!(
+            packet.checksum, sum,
+            "checksum = byte sum before the checksum option"
+        );
         if self.last_nav_seq != 0 {
-            assert_eq!(packet.header.sequence, self.last_nav_seq + 1, "navdata sequence +1 per packet");
+            assert_eq!(
+                packet.header.sequence,
+                self.last_nav_seq + 1,
+                "navdata sequence +1 per packet"
+            );
         }
         self.last_nav_seq = packet.header.sequence;
         self.packets += 1;
@@ -104,7 +129,13 @@ impl Client {
 
     /// Sends `template` every 30 ms (re-waking navdata) until a packet satisfies `done`, or
     /// panics after `timeout_s` naming `what`.
-    pub fn until(&mut self, template: &str, timeout_s: f64, what: &str, done: impl Fn(&Navdata) -> bool) -> Navdata {
+    pub fn until(
+        &mut self,
+        template: &str,
+        timeout_s: f64,
+        what: &str,
+        done: impl Fn(&Navdata) -> bool,
+    ) -> Navdata {
         let start = Instant::now();
         let mut last_send = Instant::now() - Duration::from_secs(1);
         loop {
@@ -129,9 +160,12 @@ impl Client {
     /// Wakes navdata and switches to demo mode with the ACK handshake.
     pub fn demo_mode(&mut self) {
         self.wake();
-        self.until("AT*CONFIG={},\"general:navdata_demo\",\"TRUE\"\r", 3.0, "config ACK", |p| {
-            p.has(1 << 6) && p.demo.is_some()
-        });
+        self.until(
+            "AT*CONFIG={},\"general:navdata_demo\",\"TRUE\"\r",
+            3.0,
+            "config ACK",
+            |p| p.has(1 << 6) && p.demo.is_some(),
+        );
         self.until("AT*CTRL={},5,0\r", 3.0, "ACK cleared", |p| !p.has(1 << 6));
     }
 

@@ -27,7 +27,9 @@ fn hitting_a_trunk_is_an_emergency() {
     let mut c = Client::new(emu.ports());
     c.demo_mode();
     let takeoff = format!("AT*REF={{}},{TAKEOFF}\rAT*PCMD={{}},0,0,0,0,0\r");
-    c.until(&takeoff, 4.0, "HOVERING", |p| Client::major(p) == Major::Hovering as u16);
+    c.until(&takeoff, 4.0, "HOVERING", |p| {
+        Client::major(p) == Major::Hovering as u16
+    });
     // Full forward: pitch -1.0 = -1082130432.
     let forward = format!("AT*REF={{}},{TAKEOFF}\rAT*PCMD={{}},1,0,-1082130432,0,0\r");
     let p = c.until(&forward, 8.0, "emergency", |p| p.has(1 << 31));
@@ -35,15 +37,25 @@ fn hitting_a_trunk_is_an_emergency() {
     let s = emu.status();
     assert!(s.collided, "the status says why");
     let gap = 8.0 - 0.25 - 0.30;
-    assert!(s.pose.x_m <= gap && s.pose.x_m > gap - 0.1, "stopped at the trunk: x {}", s.pose.x_m);
+    assert!(
+        s.pose.x_m <= gap && s.pose.x_m > gap - 0.1,
+        "stopped at the trunk: x {}",
+        s.pose.x_m
+    );
     // It falls and does not fly on, whatever is commanded.
-    c.until(&forward, 3.0, "on the ground", |p| p.demo.is_some_and(|d| d.altitude_mm == 0));
+    c.until(&forward, 3.0, "on the ground", |p| {
+        p.demo.is_some_and(|d| d.altitude_mm == 0)
+    });
     assert!(emu.status().pose.x_m <= gap);
 }
 
 #[test]
 fn battery_drains_to_the_low_bit_and_refuses_take_off() {
-    let mut config = EmulatorConfig { ports: Ports::ephemeral(), video: false, ..EmulatorConfig::default() };
+    let mut config = EmulatorConfig {
+        ports: Ports::ephemeral(),
+        video: false,
+        ..EmulatorConfig::default()
+    };
     config.drone.battery.start_pct = 22.0;
     config.drone.battery.drain_pct_per_s = 2.0;
     let emu = start_with(config);
@@ -54,11 +66,17 @@ fn battery_drains_to_the_low_bit_and_refuses_take_off() {
     let p = c.until(&takeoff, 4.0, "VBAT_LOW", |p| p.has(1 << 15));
     assert!(p.demo.is_some_and(|d| d.battery_percent <= 20));
     let land = format!("AT*REF={{}},{}\r", common::BASE);
-    c.until(&land, 4.0, "landed", |p| Client::major(p) == Major::Landed as u16);
+    c.until(&land, 4.0, "landed", |p| {
+        Client::major(p) == Major::Landed as u16
+    });
     let t0 = Instant::now();
     while t0.elapsed() < Duration::from_millis(700) {
         let p = c.until(&takeoff, 1.0, "a packet", |_| true);
-        assert_eq!(Client::major(&p), Major::Landed as u16, "take-off refused on low battery");
+        assert_eq!(
+            Client::major(&p),
+            Major::Landed as u16,
+            "take-off refused on low battery"
+        );
     }
 }
 
@@ -86,10 +104,16 @@ fn read_until_nul(s: &mut TcpStream) -> String {
 
 #[test]
 fn ctrl_4_writes_the_config_dump_with_echoed_ids() {
-    let emu = start_with(EmulatorConfig { ports: Ports::ephemeral(), video: false, ..EmulatorConfig::default() });
+    let emu = start_with(EmulatorConfig {
+        ports: Ports::ephemeral(),
+        video: false,
+        ..EmulatorConfig::default()
+    });
     let p = emu.ports();
     let mut control = TcpStream::connect((p.ip, p.control)).expect("control port");
-    control.set_read_timeout(Some(Duration::from_millis(200))).expect("timeout");
+    control
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .expect("timeout");
     let mut c = Client::new(p);
     c.demo_mode();
     c.until("AT*CONFIG_IDS={},\"d2e081a3\",\"be27e2e4\",\"d87f7e0c\"\rAT*CONFIG={},\"custom:session_id\",\"d2e081a3\"\r", 3.0, "ACK", |p| p.has(1 << 6));
@@ -104,9 +128,14 @@ fn ctrl_4_writes_the_config_dump_with_echoed_ids() {
         "video:video_codec = 129",
         "control:euler_angle_max = 0.209440",
     ] {
-        assert!(dump.lines().any(|l| l == line), "dump lacks {line:?}:\n{dump}");
+        assert!(
+            dump.lines().any(|l| l == line),
+            "dump lacks {line:?}:\n{dump}"
+        );
     }
-    c.until("AT*COMWDG={}\r", 2.0, "ACK after the dump", |p| p.has(1 << 6));
+    c.until("AT*COMWDG={}\r", 2.0, "ACK after the dump", |p| {
+        p.has(1 << 6)
+    });
     c.until("AT*CTRL={},5,0\r", 3.0, "ACK cleared", |p| !p.has(1 << 6));
     c.send("AT*CTRL={},6,0\r");
     let list = read_until_nul(&mut control);
@@ -117,14 +146,19 @@ fn ctrl_4_writes_the_config_dump_with_echoed_ids() {
 #[test]
 fn ftp_serves_version_txt() {
     let emu = start_with(EmulatorConfig {
-        ports: Ports { ftp: Some(0), ..Ports::ephemeral() },
+        ports: Ports {
+            ftp: Some(0),
+            ..Ports::ephemeral()
+        },
         video: false,
         ..EmulatorConfig::default()
     });
     let p = emu.ports();
     let ftp_port = p.ftp.expect("ftp bound");
     let stream = TcpStream::connect((p.ip, ftp_port)).expect("ftp");
-    stream.set_read_timeout(Some(Duration::from_secs(3))).expect("timeout");
+    stream
+        .set_read_timeout(Some(Duration::from_secs(3)))
+        .expect("timeout");
     let mut w = stream.try_clone().expect("clone");
     let mut r = BufReader::new(stream);
     let mut line = String::new();

@@ -15,19 +15,32 @@ fn wake_up_gives_bootstrap_navdata_like_the_real_capture() {
     let mut c = Client::new(emu.ports());
     c.nav.send_to(&[1], c.drone_nav).expect("1-byte wake-up");
     let p = c.recv().expect("bootstrap packet");
-    assert_eq!(p.header.state, 0x4F80_0C10, "bits 4, 10, 11, 23-27 and 30 before any AT command");
+    assert_eq!(
+        p.header.state, 0x4F80_0C10,
+        "bits 4, 10, 11, 23-27 and 30 before any AT command"
+    );
     assert_eq!(p.header.sequence, 1, "sequence starts at 1");
-    assert!(p.tags.is_empty() && p.demo.is_none(), "bootstrap: header + checksum only");
-    assert_eq!(p.checksum, 678, "§9.2: the real bootstrap packet's checksum");
+    assert!(
+        p.tags.is_empty() && p.demo.is_none(),
+        "bootstrap: header + checksum only"
+    );
+    assert_eq!(
+        p.checksum, 678,
+        "§9.2: the real bootstrap packet's checksum"
+    );
     for _ in 0..5 {
         assert!(c.recv().is_some());
     }
     // Another client's "Init\0" wake-up takes the stream over.
     let other = UdpSocket::bind("127.0.0.1:0").expect("bind");
-    other.set_read_timeout(Some(Duration::from_millis(300))).expect("timeout");
+    other
+        .set_read_timeout(Some(Duration::from_millis(300)))
+        .expect("timeout");
     other.send_to(b"Init\0", c.drone_nav).expect("wake");
     let mut buf = [0u8; 2048];
-    let (n, src) = other.recv_from(&mut buf).expect("stream moves to the new source");
+    let (n, src) = other
+        .recv_from(&mut buf)
+        .expect("stream moves to the new source");
     assert_eq!((n, src), (24, c.drone_nav));
 }
 
@@ -37,18 +50,33 @@ fn config_demo_acks_with_bit_6_and_ctrl_5_clears_it() {
     let mut c = Client::new(emu.ports());
     c.wake();
     assert!(c.recv().is_some_and(|p| p.has(1 << 11)));
-    let p = c.until("AT*CONFIG={},\"general:navdata_demo\",\"TRUE\"\r", 3.0, "ACK", |p| p.has(1 << 6));
-    assert!(!p.has(1 << 11) && p.has(1 << 10), "left bootstrap, demo bit set");
-    assert_eq!(p.tags, vec![0, 16], "default navdata_options: demo + vision_detect");
+    let p = c.until(
+        "AT*CONFIG={},\"general:navdata_demo\",\"TRUE\"\r",
+        3.0,
+        "ACK",
+        |p| p.has(1 << 6),
+    );
+    assert!(
+        !p.has(1 << 11) && p.has(1 << 10),
+        "left bootstrap, demo bit set"
+    );
+    assert_eq!(
+        p.tags,
+        vec![0, 16],
+        "default navdata_options: demo + vision_detect"
+    );
     let d = p.demo.expect("demo option");
     assert_eq!(d.major(), Major::Landed as u16);
     assert_eq!(d.battery_percent, 100);
     let p = c.until("AT*CTRL={},5,0\r", 3.0, "ACK cleared", |p| !p.has(1 << 6));
     assert!(p.has(1 << 10) && !p.has(1 << 0));
     // Full mode: demo + time at least, at 200 Hz.
-    c.until("AT*CONFIG={},\"general:navdata_demo\",\"FALSE\"\r", 3.0, "full mode", |p| {
-        !p.has(1 << 10) && p.time.is_some() && p.demo.is_some()
-    });
+    c.until(
+        "AT*CONFIG={},\"general:navdata_demo\",\"FALSE\"\r",
+        3.0,
+        "full mode",
+        |p| !p.has(1 << 10) && p.time.is_some() && p.demo.is_some(),
+    );
     let t0 = Instant::now();
     let first = c.last_nav_seq;
     while t0.elapsed() < Duration::from_millis(500) {
@@ -65,26 +93,45 @@ fn takeoff_hovers_and_pcmd_forward_flies_along_plus_x() {
     let mut c = Client::new(emu.ports());
     c.demo_mode();
     let takeoff = format!("AT*REF={{}},{TAKEOFF}\rAT*PCMD={{}},0,0,0,0,0\r");
-    let p = c.until(&takeoff, 3.0, "TRANS_TAKEOFF", |p| Client::major(p) == Major::TransTakeoff as u16);
+    let p = c.until(&takeoff, 3.0, "TRANS_TAKEOFF", |p| {
+        Client::major(p) == Major::TransTakeoff as u16
+    });
     assert!(p.has(1 << 0), "bit 0 from take-off on");
-    let p = c.until(&takeoff, 4.0, "HOVERING", |p| Client::major(p) == Major::Hovering as u16);
+    let p = c.until(&takeoff, 4.0, "HOVERING", |p| {
+        Client::major(p) == Major::Hovering as u16
+    });
     assert!(p.has(1 << 0));
     let alt = p.demo.map_or(0, |d| d.altitude_mm);
-    assert!((900..=1100).contains(&alt), "about 1 m after take-off: {alt} mm");
+    assert!(
+        (900..=1100).contains(&alt),
+        "about 1 m after take-off: {alt} mm"
+    );
     let x0 = emu.status().pose.x_m;
     // Forward 0.5: pitch -0.5 = -1090519040.
     let forward = format!("AT*REF={{}},{TAKEOFF}\rAT*PCMD={{}},1,0,-1090519040,0,0\r");
-    let p = c.until(&forward, 3.0, "FLYING", |p| Client::major(p) == Major::Flying as u16);
+    let p = c.until(&forward, 3.0, "FLYING", |p| {
+        Client::major(p) == Major::Flying as u16
+    });
     assert!(p.demo.is_some_and(|d| d.theta_mdeg < 0.0), "nose down");
-    c.until(&forward, 4.0, "forward speed", |p| p.demo.is_some_and(|d| d.vx > 1000.0));
-    c.until(&forward, 4.0, "1 m along +x", |_| emu.status().pose.x_m > x0 + 1.0);
+    c.until(&forward, 4.0, "forward speed", |p| {
+        p.demo.is_some_and(|d| d.vx > 1000.0)
+    });
+    c.until(&forward, 4.0, "1 m along +x", |_| {
+        emu.status().pose.x_m > x0 + 1.0
+    });
     let s = emu.status();
     assert!((s.pose.y_m - 50.0).abs() < 1e-6, "no sideways drift");
     // Hover, then land.
-    c.until(&takeoff, 3.0, "HOVERING again", |p| Client::major(p) == Major::Hovering as u16);
+    c.until(&takeoff, 3.0, "HOVERING again", |p| {
+        Client::major(p) == Major::Hovering as u16
+    });
     let land = format!("AT*REF={{}},{BASE}\rAT*PCMD={{}},0,0,0,0,0\r");
-    c.until(&land, 3.0, "TRANS_LANDING", |p| Client::major(p) == Major::TransLanding as u16);
-    let p = c.until(&land, 4.0, "LANDED", |p| Client::major(p) == Major::Landed as u16);
+    c.until(&land, 3.0, "TRANS_LANDING", |p| {
+        Client::major(p) == Major::TransLanding as u16
+    });
+    let p = c.until(&land, 4.0, "LANDED", |p| {
+        Client::major(p) == Major::Landed as u16
+    });
     assert!(!p.has(1 << 0));
 }
 
@@ -103,7 +150,9 @@ fn held_emergency_bit_toggles_bit_31_once_per_edge() {
     let p = c.until("", 1.0, "a packet", |_| true);
     assert!(p.has(1 << 31), "level bit 8 does not toggle back");
     assert_eq!(Client::major(&p), Major::Default as u16);
-    c.until(&format!("AT*REF={{}},{BASE}\r"), 2.0, "bit 8 low", |p| p.has(1 << 31));
+    c.until(&format!("AT*REF={{}},{BASE}\r"), 2.0, "bit 8 low", |p| {
+        p.has(1 << 31)
+    });
     let p = c.until(&toggle, 3.0, "emergency cleared", |p| !p.has(1 << 31));
     assert_eq!(Client::major(&p), Major::Landed as u16);
 }
@@ -117,7 +166,9 @@ fn watchdog_bit_30_after_at_silence_and_comwdg_clears_it() {
     // Only navdata wake-ups for 0.5 s: no AT command.
     let p = c.until("", 2.0, "watchdog set", |p| p.has(1 << 30));
     assert!(!p.has(1 << 13), "not yet a lost link");
-    c.until("AT*COMWDG={}\r", 2.0, "watchdog cleared", |p| !p.has(1 << 30));
+    c.until("AT*COMWDG={}\r", 2.0, "watchdog cleared", |p| {
+        !p.has(1 << 30)
+    });
 }
 
 #[test]
@@ -131,11 +182,17 @@ fn at_commands_from_any_source_port_follow_the_sequence_rule() {
     let s1 = UdpSocket::bind("127.0.0.1:0").expect("bind");
     s1.send_to(b"AT*COMWDG=1\r", c.drone_at).expect("send");
     let s2 = UdpSocket::bind("127.0.0.1:0").expect("bind");
-    s2.send_to(b"AT*COMWDG=1\rAT*FTRIM=2,\rAT*COMWDG=2\r\0", c.drone_at).expect("send");
-    s2.send_to(b"garbage\rAT*PCMD=x\r", c.drone_at).expect("send");
+    s2.send_to(b"AT*COMWDG=1\rAT*FTRIM=2,\rAT*COMWDG=2\r\0", c.drone_at)
+        .expect("send");
+    s2.send_to(b"garbage\rAT*PCMD=x\r", c.drone_at)
+        .expect("send");
     std::thread::sleep(Duration::from_millis(200));
     let s = emu.status();
-    assert_eq!(s.at_accepted - before, 3, "both seq-1 commands (1 always resets) and FTRIM 2 accepted; COMWDG 2 dropped");
+    assert_eq!(
+        s.at_accepted - before,
+        3,
+        "both seq-1 commands (1 always resets) and FTRIM 2 accepted; COMWDG 2 dropped"
+    );
     assert_eq!(s.flat_trims, 1, "FTRIM with a trailing comma on the ground");
     assert!(s.at_dropped >= 3);
 }
@@ -153,7 +210,9 @@ fn silenced_navdata_stops_and_resumes() {
     assert!(c.recv().is_none(), "no navdata while silenced");
     emu.silence_navdata(false);
     c.last_nav_seq = 0;
-    assert!(c.until("AT*COMWDG={}\r", 2.0, "navdata again", |_| true).has(1 << 10));
+    assert!(c
+        .until("AT*COMWDG={}\r", 2.0, "navdata again", |_| true)
+        .has(1 << 10));
 }
 
 #[test]
@@ -169,7 +228,10 @@ fn link_loss_stops_navdata_after_two_seconds() {
         }
     }
     let quiet_after = last.duration_since(t0).as_secs_f64();
-    assert!((1.5..2.7).contains(&quiet_after), "stream stops about 2 s after the last datagram: {quiet_after:.2}");
+    assert!(
+        (1.5..2.7).contains(&quiet_after),
+        "stream stops about 2 s after the last datagram: {quiet_after:.2}"
+    );
     // A new wake-up restarts it; the sequence keeps counting by default.
     let seq = c.last_nav_seq;
     c.last_nav_seq = 0;

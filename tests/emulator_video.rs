@@ -24,7 +24,9 @@ fn video_emulator(pave_68: bool) -> EmulatorHandle {
 
 /// Reads `n` records from `stream`, also returning the raw bytes of the first header.
 fn records(stream: &mut TcpStream, n: usize) -> (Vec<(PaveHeader, Vec<u8>)>, Vec<u8>) {
-    stream.set_read_timeout(Some(Duration::from_millis(500))).expect("timeout");
+    stream
+        .set_read_timeout(Some(Duration::from_millis(500)))
+        .expect("timeout");
     let mut reader = PaveReader::new();
     let mut raw = Vec::new();
     let mut out = Vec::new();
@@ -46,7 +48,11 @@ fn records(stream: &mut TcpStream, n: usize) -> (Vec<(PaveHeader, Vec<u8>)>, Vec
             out.push(r);
         }
     }
-    assert_eq!(reader.skipped_bytes(), 0, "nothing but records on the stream");
+    assert_eq!(
+        reader.skipped_bytes(),
+        0,
+        "nothing but records on the stream"
+    );
     (out, raw)
 }
 
@@ -60,11 +66,26 @@ fn every_client_starts_at_an_idr_that_decodes_to_640x360() {
     assert_eq!(&raw[..4], b"PaVE");
     assert!(h.is_idr(), "first record is an IDR");
     assert_eq!((h.video_codec, h.header_size), (4, 64));
-    assert_eq!((h.encoded_width, h.encoded_height, h.display_width, h.display_height), (640, 368, 640, 360));
-    assert_eq!((h.total_chunks, h.chunk_index, h.total_slices, h.slice_index), (1, 0, 1, 0));
+    assert_eq!(
+        (
+            h.encoded_width,
+            h.encoded_height,
+            h.display_width,
+            h.display_height
+        ),
+        (640, 368, 640, 360)
+    );
+    assert_eq!(
+        (h.total_chunks, h.chunk_index, h.total_slices, h.slice_index),
+        (1, 0, 1, 0)
+    );
     assert_eq!(h.frame_number, 1);
     let types: Vec<u8> = nal_types(payload).collect();
-    assert_eq!(&types[..2], &[NAL_SPS, NAL_PPS], "IDR record = SPS + PPS + slice: {types:?}");
+    assert_eq!(
+        &types[..2],
+        &[NAL_SPS, NAL_PPS],
+        "IDR record = SPS + PPS + slice: {types:?}"
+    );
     assert!(h.header1_size > 0 && h.header2_size > 0);
     let mut decoder = H264Decoder::new().expect("decoder");
     let mut decoded = 0;
@@ -74,12 +95,18 @@ fn every_client_starts_at_an_idr_that_decodes_to_640x360() {
             assert!(h.timestamp_ms >= recs[i - 1].0.timestamp_ms);
             assert!(h.is_idr() || h.frame_type == 3);
         }
-        if decoder.decode(payload, h.is_idr(), (640, 360)).expect("decodes") {
+        if decoder
+            .decode(payload, h.is_idr(), (640, 360))
+            .expect("decodes")
+        {
             decoded += 1;
             let (luma, w, hh) = decoder.luma();
             assert_eq!((w, hh), (640, 360));
             let mean = luma.iter().map(|v| f64::from(*v)).sum::<f64>() / luma.len() as f64;
-            assert!((20.0..235.0).contains(&mean), "a picture, not a blank: mean {mean}");
+            assert!(
+                (20.0..235.0).contains(&mean),
+                "a picture, not a blank: mean {mean}"
+            );
         }
     }
     assert!(decoded >= 19, "decoded {decoded} of 20");
@@ -106,7 +133,8 @@ fn header_68_switch_and_video_silence() {
     assert_eq!(payload_start, &[0, 0, 0, 1]);
     emu.silence_video(true);
     std::thread::sleep(Duration::from_millis(300));
-    s.set_read_timeout(Some(Duration::from_millis(100))).expect("timeout");
+    s.set_read_timeout(Some(Duration::from_millis(100)))
+        .expect("timeout");
     let mut buf = [0u8; 65536];
     while s.read(&mut buf).is_ok_and(|n| n > 0) {}
     std::thread::sleep(Duration::from_millis(500));
@@ -125,7 +153,12 @@ fn video_codec_131_switches_to_720p_with_an_idr() {
     c.demo_mode();
     let mut s = TcpStream::connect((p.ip, p.video)).expect("video");
     let _ = records(&mut s, 1);
-    c.until("AT*CONFIG={},\"video:video_codec\",\"131\"\r", 3.0, "ACK", |p| p.has(1 << 6));
+    c.until(
+        "AT*CONFIG={},\"video:video_codec\",\"131\"\r",
+        3.0,
+        "ACK",
+        |p| p.has(1 << 6),
+    );
     let deadline = Instant::now() + Duration::from_secs(10);
     loop {
         assert!(Instant::now() < deadline, "no 720p record");

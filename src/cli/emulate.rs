@@ -94,13 +94,24 @@ pub struct Args {
     pub quiet: bool,
 }
 
-fn silence(after: Option<f64>, duration: Option<f64>, what: &str) -> anyhow::Result<Option<Silence>> {
+fn silence(
+    after: Option<f64>,
+    duration: Option<f64>,
+    what: &str,
+) -> anyhow::Result<Option<Silence>> {
     match after {
         None => Ok(None),
-        Some(a) if a.is_finite() && a >= 0.0 && duration.is_none_or(|d| d.is_finite() && d > 0.0) => {
-            Ok(Some(Silence { after_takeoff_s: a, duration_s: duration }))
+        Some(a)
+            if a.is_finite() && a >= 0.0 && duration.is_none_or(|d| d.is_finite() && d > 0.0) =>
+        {
+            Ok(Some(Silence {
+                after_takeoff_s: a,
+                duration_s: duration,
+            }))
         }
-        Some(a) => anyhow::bail!("invalid --stop-{what}-after / --{what}-silence-for ({a}, {duration:?})"),
+        Some(a) => {
+            anyhow::bail!("invalid --stop-{what}-after / --{what}-silence-for ({a}, {duration:?})")
+        }
     }
 }
 
@@ -136,7 +147,9 @@ fn status_line(s: &Status) -> String {
     if s.collided {
         flags.push_str(" collided");
     }
-    let nav = s.navdata_to.map_or_else(|| "-".to_string(), |a| a.to_string());
+    let nav = s
+        .navdata_to
+        .map_or_else(|| "-".to_string(), |a| a.to_string());
     format!(
         "{:7.1} s  {:<17} battery {:5.1} %  x {:7.2} y {:7.2} z {:4.2} m  heading {:6.1} deg  navdata -> {} ({} sent)  video clients {}{}",
         s.t_s,
@@ -159,10 +172,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         anyhow::bail!("invalid --battery {} (0-100 %)", args.battery);
     }
     if !(args.battery_drain.is_finite() && args.battery_drain >= 0.0) {
-        anyhow::bail!("invalid --battery-drain {} (percent per second, >= 0)", args.battery_drain);
+        anyhow::bail!(
+            "invalid --battery-drain {} (percent per second, >= 0)",
+            args.battery_drain
+        );
     }
     if !(args.idr_interval.is_finite() && args.idr_interval > 0.0) {
-        anyhow::bail!("invalid --idr-interval {} (seconds, > 0)", args.idr_interval);
+        anyhow::bail!(
+            "invalid --idr-interval {} (seconds, > 0)",
+            args.idr_interval
+        );
     }
     if args.demo_period_ms == 0 || args.full_period_ms == 0 {
         anyhow::bail!("invalid navdata period (milliseconds, > 0)");
@@ -195,20 +214,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     config.drone.enforce_config_ids = args.enforce_config_ids;
     let handle = Emulator::start(config).context("cannot start the emulator")?;
     let p = handle.ports();
-    let ftp = p.ftp.map_or_else(|| "off".to_string(), |f| format!("tcp {f}"));
+    let ftp = p
+        .ftp
+        .map_or_else(|| "off".to_string(), |f| format!("tcp {f}"));
     println!(
         "sudav emulate: AR.Drone 2.0 on {}: AT udp {}, navdata udp {}, video tcp {}, control tcp {}, ftp {} (forest seed {}); Ctrl-C stops",
         p.ip, p.at, p.navdata, p.video, p.control, ftp, args.seed
     );
     let interrupted = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, interrupted.clone()).context("cannot install the Ctrl-C handler")?;
+        signal_hook::flag::register(signal, interrupted.clone())
+            .context("cannot install the Ctrl-C handler")?;
     }
     let start = Instant::now();
     let mut next_line = Duration::from_secs(1);
     let mut last_error = None;
     while !interrupted.load(Ordering::Relaxed) {
-        if args.exit_after.is_some_and(|t| start.elapsed().as_secs_f64() >= t) {
+        if args
+            .exit_after
+            .is_some_and(|t| start.elapsed().as_secs_f64() >= t)
+        {
             break;
         }
         std::thread::sleep(Duration::from_millis(20));

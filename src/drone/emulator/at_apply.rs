@@ -210,14 +210,41 @@ mod tests {
     #[test]
     fn config_demo_sets_ack_and_ctrl5_clears_it() {
         let mut d = drone();
-        send(&mut d, 1, Cmd::Config { key: "general:navdata_demo".into(), value: "TRUE".into() }, 0.0);
+        send(
+            &mut d,
+            1,
+            Cmd::Config {
+                key: "general:navdata_demo".into(),
+                value: "TRUE".into(),
+            },
+            0.0,
+        );
         let s = d.state_bits(0.01);
-        assert_eq!(s & (bits::NAVDATA_BOOTSTRAP | bits::COMMAND | bits::NAVDATA_DEMO), bits::COMMAND | bits::NAVDATA_DEMO);
+        assert_eq!(
+            s & (bits::NAVDATA_BOOTSTRAP | bits::COMMAND | bits::NAVDATA_DEMO),
+            bits::COMMAND | bits::NAVDATA_DEMO
+        );
         send(&mut d, 2, Cmd::Ctrl(5), 0.02);
         assert_eq!(d.state_bits(0.03) & bits::COMMAND, 0);
         // A CONFIG while the ACK is set is still applied.
-        send(&mut d, 3, Cmd::Config { key: "general:navdata_demo".into(), value: "FALSE".into() }, 0.04);
-        send(&mut d, 4, Cmd::Config { key: "control:euler_angle_max".into(), value: "0.35".into() }, 0.05);
+        send(
+            &mut d,
+            3,
+            Cmd::Config {
+                key: "general:navdata_demo".into(),
+                value: "FALSE".into(),
+            },
+            0.04,
+        );
+        send(
+            &mut d,
+            4,
+            Cmd::Config {
+                key: "control:euler_angle_max".into(),
+                value: "0.35".into(),
+            },
+            0.05,
+        );
         assert_eq!(d.state_bits(0.05) & bits::NAVDATA_DEMO, 0);
         assert!((d.config.limits().euler_angle_max_rad - 0.35).abs() < 1e-9);
     }
@@ -245,8 +272,18 @@ mod tests {
         assert_eq!(d.control_state(1.5).0, Major::Hovering);
         assert!((d.body.pose.z_m - 1.0).abs() < 1e-6);
         let x0 = d.body.pose.x_m;
-        let fwd = Pcmd { flag: 1, pitch: -0.5, ..Pcmd::default() };
-        fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512), Cmd::Pcmd(fwd)], 1.5, 3.5);
+        let fwd = Pcmd {
+            flag: 1,
+            pitch: -0.5,
+            ..Pcmd::default()
+        };
+        fly(
+            &mut d,
+            &mut seq,
+            &[Cmd::Ref(BASE + 512), Cmd::Pcmd(fwd)],
+            1.5,
+            3.5,
+        );
         assert_eq!(d.control_state(3.5).0, Major::Flying);
         let v = d.demo_values(3.5);
         assert!(v.theta_mdeg < -5000.0, "nose down {v:?}");
@@ -254,7 +291,13 @@ mod tests {
         assert!(d.body.pose.x_m > x0 + 2.0, "{} -> {}", x0, d.body.pose.x_m);
         assert!((d.body.pose.y_m - 50.0).abs() < 1e-9);
         // Flag 0 = hover.
-        fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512), Cmd::Pcmd(Pcmd::default())], 3.5, 4.0);
+        fly(
+            &mut d,
+            &mut seq,
+            &[Cmd::Ref(BASE + 512), Cmd::Pcmd(Pcmd::default())],
+            3.5,
+            4.0,
+        );
         assert_eq!(d.control_state(4.0).0, Major::Hovering);
         fly(&mut d, &mut seq, &[Cmd::Ref(BASE)], 4.0, 4.5);
         assert_eq!(d.control_state(4.5).0, Major::TransLanding);
@@ -269,10 +312,24 @@ mod tests {
         let mut d = drone();
         let mut seq = 0;
         fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512)], 0.0, 1.2);
-        let turn = Pcmd { flag: 1, yaw: 0.5, ..Pcmd::default() };
-        fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512), Cmd::Pcmd(turn)], 1.2, 2.2);
+        let turn = Pcmd {
+            flag: 1,
+            yaw: 0.5,
+            ..Pcmd::default()
+        };
+        fly(
+            &mut d,
+            &mut seq,
+            &[Cmd::Ref(BASE + 512), Cmd::Pcmd(turn)],
+            1.2,
+            2.2,
+        );
         // 0.5 * 1.745329 rad/s for 1 s.
-        assert!((d.body.pose.heading_rad - 0.8727).abs() < 0.03, "{}", d.body.pose.heading_rad);
+        assert!(
+            (d.body.pose.heading_rad - 0.8727).abs() < 0.03,
+            "{}",
+            d.body.pose.heading_rad
+        );
         assert!(d.demo_values(2.2).psi_mdeg > 40000.0);
     }
 
@@ -281,7 +338,11 @@ mod tests {
         let mut d = drone();
         let mut seq = 0;
         fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 256)], 0.0, 0.3);
-        assert_ne!(d.state_bits(0.3) & bits::EMERGENCY, 0, "held bit 8 toggles once");
+        assert_ne!(
+            d.state_bits(0.3) & bits::EMERGENCY,
+            0,
+            "held bit 8 toggles once"
+        );
         assert_eq!(d.control_state(0.3).0, Major::Default);
         fly(&mut d, &mut seq, &[Cmd::Ref(BASE)], 0.3, 0.4);
         assert_ne!(d.state_bits(0.4) & bits::EMERGENCY, 0);
@@ -294,15 +355,28 @@ mod tests {
     fn lost_link_hovers_then_lands() {
         let mut d = drone();
         let mut seq = 0;
-        let fwd = Pcmd { flag: 1, pitch: -0.3, ..Pcmd::default() };
-        fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512), Cmd::Pcmd(fwd)], 0.0, 2.0);
+        let fwd = Pcmd {
+            flag: 1,
+            pitch: -0.3,
+            ..Pcmd::default()
+        };
+        fly(
+            &mut d,
+            &mut seq,
+            &[Cmd::Ref(BASE + 512), Cmd::Pcmd(fwd)],
+            0.0,
+            2.0,
+        );
         let last = d.last_command_s.unwrap_or(0.0);
         let mut t = 2.0;
         while t < last + 2.5 {
             d.tick(t);
             t += 0.01;
         }
-        assert_eq!(d.control_state(t), (Major::Hovering, MINOR_HOVERING_LOST_COM));
+        assert_eq!(
+            d.control_state(t),
+            (Major::Hovering, MINOR_HOVERING_LOST_COM)
+        );
         assert_ne!(d.state_bits(t) & bits::COM_LOST, 0);
         while t < last + 8.5 {
             d.tick(t);
@@ -347,11 +421,25 @@ mod tests {
         let mut d = DroneState::new(DroneSettings::default(), Arc::new(TrunkAt(5.0, 50.0, 0.2)));
         let mut seq = 0;
         fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512)], 0.0, 1.2);
-        let fwd = Pcmd { flag: 1, pitch: -1.0, ..Pcmd::default() };
-        fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512), Cmd::Pcmd(fwd)], 1.2, 4.0);
+        let fwd = Pcmd {
+            flag: 1,
+            pitch: -1.0,
+            ..Pcmd::default()
+        };
+        fly(
+            &mut d,
+            &mut seq,
+            &[Cmd::Ref(BASE + 512), Cmd::Pcmd(fwd)],
+            1.2,
+            4.0,
+        );
         assert!(d.collided);
         assert_ne!(d.state_bits(4.0) & bits::EMERGENCY, 0);
-        assert!(d.body.pose.x_m <= 4.5 && d.body.pose.x_m > 4.4, "{}", d.body.pose.x_m);
+        assert!(
+            d.body.pose.x_m <= 4.5 && d.body.pose.x_m > 4.4,
+            "{}",
+            d.body.pose.x_m
+        );
         assert_eq!(d.body.pose.z_m, 0.0, "fell to the ground");
     }
 }

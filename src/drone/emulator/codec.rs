@@ -13,8 +13,8 @@ use super::video::{EncodedInfo, EncoderFactory, FrameEncoder};
 
 /// Sizes (option header included) of the navdata options of tags 0..=27 (§5.3).
 pub const OPTION_SIZES: [u16; 28] = [
-    148, 8, 52, 46, 16, 12, 88, 16, 24, 76, 56, 16, 44, 92, 108, 364, 328, 8, 40, 65, 12, 18, 75, 56,
-    72, 32, 8, 12,
+    148, 8, 52, 46, 16, 12, 88, 16, 24, 76, 56, 16, 44, 92, 108, 364, 328, 8, 40, 65, 12, 18, 75,
+    56, 72, 32, 8, 12,
 ];
 
 /// One navdata packet to emit.
@@ -61,12 +61,34 @@ pub struct PaveOut {
 fn convert(cmd: Wire) -> Cmd {
     match cmd {
         Wire::Ref { input } => Cmd::Ref(input),
-        Wire::Pcmd { flag, roll, pitch, gaz, yaw } | Wire::PcmdMag { flag, roll, pitch, gaz, yaw, .. } => {
-            Cmd::Pcmd(Pcmd { flag, roll, pitch, gaz, yaw })
+        Wire::Pcmd {
+            flag,
+            roll,
+            pitch,
+            gaz,
+            yaw,
         }
+        | Wire::PcmdMag {
+            flag,
+            roll,
+            pitch,
+            gaz,
+            yaw,
+            ..
+        } => Cmd::Pcmd(Pcmd {
+            flag,
+            roll,
+            pitch,
+            gaz,
+            yaw,
+        }),
         Wire::Ftrim => Cmd::Ftrim,
         Wire::Config { key, value } => Cmd::Config { key, value },
-        Wire::ConfigIds { session, profile, application } => Cmd::ConfigIds([session, profile, application]),
+        Wire::ConfigIds {
+            session,
+            profile,
+            application,
+        } => Cmd::ConfigIds([session, profile, application]),
         Wire::Ctrl { mode, .. } => Cmd::Ctrl(mode),
         Wire::Comwdg => Cmd::Comwdg,
         Wire::Calib { device } => Cmd::Calib(device),
@@ -80,7 +102,10 @@ pub fn parse_at(datagram: &[u8]) -> (Vec<AtCommand>, usize) {
     let mut out = Vec::new();
     for r in at::parse_datagram(datagram) {
         match r {
-            Ok((seq, cmd)) => out.push(AtCommand { seq, cmd: convert(cmd) }),
+            Ok((seq, cmd)) => out.push(AtCommand {
+                seq,
+                cmd: convert(cmd),
+            }),
             Err(_) => bad += 1,
         }
     }
@@ -140,7 +165,14 @@ pub fn encode_pave(p: &PaveOut) -> Vec<u8> {
 struct OpenH264(H264Encoder);
 
 impl FrameEncoder for OpenH264 {
-    fn encode(&mut self, luma: &[u8], _w: usize, _h: usize, force_idr: bool, out: &mut Vec<u8>) -> Result<EncodedInfo> {
+    fn encode(
+        &mut self,
+        luma: &[u8],
+        _w: usize,
+        _h: usize,
+        force_idr: bool,
+        out: &mut Vec<u8>,
+    ) -> Result<EncodedInfo> {
         if force_idr {
             self.0.force_idr();
         }

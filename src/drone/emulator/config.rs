@@ -39,7 +39,10 @@ const DEFAULTS: &[(&str, &str)] = &[
     ("leds:leds_anim", "0,0,0"),
     ("detect:detect_type", "3"),
     ("custom:application_id", "00000000"),
-    ("custom:application_desc", "Default application configuration"),
+    (
+        "custom:application_desc",
+        "Default application configuration",
+    ),
     ("custom:profile_id", "00000000"),
     ("custom:profile_desc", "Default profile configuration"),
     ("custom:session_id", "00000000"),
@@ -114,7 +117,11 @@ impl Default for ConfigStore {
 impl ConfigStore {
     /// A store holding the SDK defaults.
     pub fn new() -> Self {
-        let mut store = ConfigStore { values: BTreeMap::new(), order: Vec::new(), last_ids: None };
+        let mut store = ConfigStore {
+            values: BTreeMap::new(),
+            order: Vec::new(),
+            last_ids: None,
+        };
         for (k, v) in DEFAULTS {
             store.set(k, v);
         }
@@ -123,8 +130,16 @@ impl ConfigStore {
 
     /// Stores `value` under `key` (new keys are appended to the dump).
     pub fn set(&mut self, key: &str, value: &str) {
-        let value = if key == "custom:session_id" && value == "-all" { "00000000" } else { value };
-        if self.values.insert(key.to_string(), value.to_string()).is_none() {
+        let value = if key == "custom:session_id" && value == "-all" {
+            "00000000"
+        } else {
+            value
+        };
+        if self
+            .values
+            .insert(key.to_string(), value.to_string())
+            .is_none()
+        {
             self.order.push(key.to_string());
         }
     }
@@ -141,19 +156,28 @@ impl ConfigStore {
 
     /// `key` as a float, or `default` when absent or unparsable.
     pub fn get_f64(&self, key: &str, default: f64) -> f64 {
-        self.get(key).and_then(|v| v.trim().parse::<f64>().ok()).filter(|v| v.is_finite()).unwrap_or(default)
+        self.get(key)
+            .and_then(|v| v.trim().parse::<f64>().ok())
+            .filter(|v| v.is_finite())
+            .unwrap_or(default)
     }
 
     /// `key` as an unsigned integer, or `default` when absent or unparsable.
     pub fn get_u32(&self, key: &str, default: u32) -> u32 {
-        self.get(key).and_then(|v| v.trim().parse::<u32>().ok()).unwrap_or(default)
+        self.get(key)
+            .and_then(|v| v.trim().parse::<u32>().ok())
+            .unwrap_or(default)
     }
 
     /// Whether a custom (non-default) session, profile or application is active.
     pub fn custom_ids_active(&self) -> bool {
-        ["custom:session_id", "custom:profile_id", "custom:application_id"]
-            .iter()
-            .any(|k| self.get(k).is_some_and(|v| v != "00000000"))
+        [
+            "custom:session_id",
+            "custom:profile_id",
+            "custom:application_id",
+        ]
+        .iter()
+        .any(|k| self.get(k).is_some_and(|v| v != "00000000"))
     }
 
     /// Whether the multiconfig drop rule (§4.3) rejects a CONFIG of `key` preceded by `ids`.
@@ -167,7 +191,10 @@ impl ConfigStore {
             self.get("custom:application_id").unwrap_or(""),
         ];
         match ids {
-            Some(ids) => ids.iter().zip(active).any(|(a, b)| !a.eq_ignore_ascii_case(b)),
+            Some(ids) => ids
+                .iter()
+                .zip(active)
+                .any(|(a, b)| !a.eq_ignore_ascii_case(b)),
             None => true,
         }
     }
@@ -183,11 +210,25 @@ impl ConfigStore {
             }
         };
         Limits {
-            euler_angle_max_rad: pick("control:euler_angle_max", "control:outdoor_euler_angle_max", 0.20944)
-                .clamp(0.0, 0.52),
-            vz_max_m_s: pick("control:control_vz_max", "control:outdoor_control_vz_max", 700.0).clamp(0.0, 2000.0)
+            euler_angle_max_rad: pick(
+                "control:euler_angle_max",
+                "control:outdoor_euler_angle_max",
+                0.20944,
+            )
+            .clamp(0.0, 0.52),
+            vz_max_m_s: pick(
+                "control:control_vz_max",
+                "control:outdoor_control_vz_max",
+                700.0,
+            )
+            .clamp(0.0, 2000.0)
                 / 1000.0,
-            yaw_max_rad_s: pick("control:control_yaw", "control:outdoor_control_yaw", 1.745329).clamp(0.0, 6.11),
+            yaw_max_rad_s: pick(
+                "control:control_yaw",
+                "control:outdoor_control_yaw",
+                1.745329,
+            )
+            .clamp(0.0, 6.11),
             altitude_min_m: self.get_f64("control:altitude_min", 50.0).max(0.0) / 1000.0,
             altitude_max_m: self.get_f64("control:altitude_max", 3000.0).max(0.0) / 1000.0,
         }
@@ -221,7 +262,11 @@ impl ConfigStore {
         let mut out = String::new();
         for (header, id_key, desc_key) in [
             ("[common]", "", ""),
-            ("[applis]", "custom:application_id", "custom:application_desc"),
+            (
+                "[applis]",
+                "custom:application_id",
+                "custom:application_desc",
+            ),
             ("[profiles]", "custom:profile_id", "custom:profile_desc"),
             ("[sessions]", "custom:session_id", "custom:session_desc"),
         ] {
@@ -273,7 +318,11 @@ mod tests {
         c.set("custom:session_id", "d2e081a3");
         let d = c.dump();
         assert!(d.contains("custom:session_id = d2e081a3\n"));
-        for k in ["general:num_version_soft = 2.4.8\n", "general:navdata_demo = FALSE\n", "video:video_codec = 129\n"] {
+        for k in [
+            "general:num_version_soft = 2.4.8\n",
+            "general:navdata_demo = FALSE\n",
+            "video:video_codec = 129\n",
+        ] {
             assert!(d.contains(k), "{k}");
         }
     }
@@ -285,7 +334,11 @@ mod tests {
         c.set("custom:session_id", "d2e081a3");
         assert!(c.drops("video:video_codec", None));
         assert!(!c.drops("general:navdata_demo", None));
-        let ids = ["d2e081a3".to_string(), "00000000".to_string(), "00000000".to_string()];
+        let ids = [
+            "d2e081a3".to_string(),
+            "00000000".to_string(),
+            "00000000".to_string(),
+        ];
         assert!(!c.drops("video:video_codec", Some(&ids)));
     }
 }

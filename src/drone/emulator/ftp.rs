@@ -64,7 +64,12 @@ fn session(stream: TcpStream, stop: &AtomicBool) -> std::io::Result<()> {
         match reader.read_line(&mut line) {
             Ok(0) => return Ok(()),
             Ok(_) => idle = 0,
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
                 idle += 1;
                 if idle > 300 {
                     return Ok(());
@@ -118,7 +123,12 @@ mod tests {
 
     #[test]
     fn pasv_reply_encodes_port() {
-        let a: SocketAddr = "127.0.0.1:5000".parse().unwrap_or_else(|_| SocketAddr::from(([127, 0, 0, 1], 0)));
-        assert_eq!(pasv_reply(a), "227 Entering Passive Mode (127,0,0,1,19,136)\n");
+        let a: SocketAddr = "127.0.0.1:5000"
+            .parse()
+            .unwrap_or_else(|_| SocketAddr::from(([127, 0, 0, 1], 0)));
+        assert_eq!(
+            pasv_reply(a),
+            "227 Entering Passive Mode (127,0,0,1,19,136)\n"
+        );
     }
 }

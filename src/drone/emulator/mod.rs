@@ -22,8 +22,8 @@ use std::time::{Duration, Instant};
 
 use crate::{Error, Result};
 
-use state::{DroneSettings, DroneState, Major};
 use crate::sim::{Forest, SimSettings};
+use state::{DroneSettings, DroneState, Major};
 use video::{EncoderFactory, ForestCamera};
 use world::Pose;
 
@@ -44,14 +44,26 @@ pub struct Ports {
 
 impl Default for Ports {
     fn default() -> Self {
-        Ports { at: 5556, navdata: 5554, video: 5555, control: 5559, ftp: Some(5551) }
+        Ports {
+            at: 5556,
+            navdata: 5554,
+            video: 5555,
+            control: 5559,
+            ftp: Some(5551),
+        }
     }
 }
 
 impl Ports {
     /// All ports 0 (free ports chosen by the system), FTP off: what parallel tests use.
     pub fn ephemeral() -> Self {
-        Ports { at: 0, navdata: 0, video: 0, control: 0, ftp: None }
+        Ports {
+            at: 0,
+            navdata: 0,
+            video: 0,
+            control: 0,
+            ftp: None,
+        }
     }
 }
 
@@ -68,7 +80,8 @@ pub struct Silence {
 impl Silence {
     fn active(&self, since_takeoff_s: Option<f64>) -> bool {
         since_takeoff_s.is_some_and(|t| {
-            t >= self.after_takeoff_s && self.duration_s.is_none_or(|d| t < self.after_takeoff_s + d)
+            t >= self.after_takeoff_s
+                && self.duration_s.is_none_or(|d| t < self.after_takeoff_s + d)
         })
     }
 }
@@ -249,7 +262,8 @@ fn bind_tcp(ip: IpAddr, port: u16, what: &str) -> Result<TcpListener> {
 }
 
 fn port_of(addr: std::io::Result<SocketAddr>, what: &str) -> Result<u16> {
-    addr.map(|a| a.port()).map_err(|e| Error::Link(format!("{what} socket has no address: {e}")))
+    addr.map(|a| a.port())
+        .map_err(|e| Error::Link(format!("{what} socket has no address: {e}")))
 }
 
 impl Emulator {
@@ -268,7 +282,10 @@ impl Emulator {
             navdata: port_of(navdata.local_addr(), "navdata")?,
             video: port_of(video.local_addr(), "video")?,
             control: port_of(control.local_addr(), "control")?,
-            ftp: ftp.as_ref().map(|l| port_of(l.local_addr(), "FTP")).transpose()?,
+            ftp: ftp
+                .as_ref()
+                .map(|l| port_of(l.local_addr(), "FTP"))
+                .transpose()?,
         };
         let forest = match config.forest {
             Some(f) => f,
@@ -311,17 +328,26 @@ impl Emulator {
         };
         {
             let s = shared.clone();
-            threads.push(spawn("navdata", Box::new(move || sockets::navdata_loop(&s, &navdata, &nav_cfg)))?);
+            threads.push(spawn(
+                "navdata",
+                Box::new(move || sockets::navdata_loop(&s, &navdata, &nav_cfg)),
+            )?);
         }
         {
             let s = shared.clone();
             let c = control_clients.clone();
-            threads.push(spawn("at", Box::new(move || sockets::at_loop(&s, &at, &c)))?);
+            threads.push(spawn(
+                "at",
+                Box::new(move || sockets::at_loop(&s, &at, &c)),
+            )?);
         }
         {
             let s = shared.clone();
             let c = control_clients.clone();
-            threads.push(spawn("control", Box::new(move || sockets::control_accept(&s, &control, &c)))?);
+            threads.push(spawn(
+                "control",
+                Box::new(move || sockets::control_accept(&s, &control, &c)),
+            )?);
         }
         {
             let s = shared.clone();
@@ -336,14 +362,20 @@ impl Emulator {
             let seed = config.seed;
             threads.push(spawn(
                 "video",
-                Box::new(move || sockets::video_loop(&s, video, camera, seed, encoders, &video_cfg)),
+                Box::new(move || {
+                    sockets::video_loop(&s, video, camera, seed, encoders, &video_cfg)
+                }),
             )?);
         }
         if let Some(ftp) = ftp {
             let st = stop.clone();
             threads.push(spawn("ftp", Box::new(move || ftp::serve(ftp, st)))?);
         }
-        Ok(EmulatorHandle { shared, threads, ports })
+        Ok(EmulatorHandle {
+            shared,
+            threads,
+            ports,
+        })
     }
 }
 
@@ -375,7 +407,11 @@ impl EmulatorHandle {
             at_dropped: s.at_dropped.load(Ordering::Relaxed),
             video_records: s.video_records.load(Ordering::Relaxed),
             video_clients: s.video_clients.load(Ordering::Relaxed),
-            last_error: s.last_error.lock().unwrap_or_else(|e| e.into_inner()).clone(),
+            last_error: s
+                .last_error
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .clone(),
         }
     }
 
@@ -386,7 +422,9 @@ impl EmulatorHandle {
 
     /// Stops (true) or resumes (false) sending navdata; the drone itself keeps running.
     pub fn silence_navdata(&self, silent: bool) {
-        self.shared.navdata_silenced.store(silent, Ordering::Relaxed);
+        self.shared
+            .navdata_silenced
+            .store(silent, Ordering::Relaxed);
     }
 
     /// Stops (true) or resumes (false) sending video records; connections stay open.

@@ -55,9 +55,19 @@ pub(super) fn navdata_loop(shared: &Shared, sock: &UdpSocket, timing: &NavdataTi
         if core.first_takeoff_s.is_none() && core.drone.motors_on() {
             core.first_takeoff_s = Some(now);
         }
-        let period = if core.drone.bootstrap || core.drone.demo() { timing.demo_period } else { timing.full_period };
-        next_send = if now - next_send > period.as_secs_f64() { now } else { next_send } + period.as_secs_f64();
-        let alive = core.last_rx_s.is_some_and(|t| now - t <= core.drone.settings.timing.link_timeout_s);
+        let period = if core.drone.bootstrap || core.drone.demo() {
+            timing.demo_period
+        } else {
+            timing.full_period
+        };
+        next_send = if now - next_send > period.as_secs_f64() {
+            now
+        } else {
+            next_send
+        } + period.as_secs_f64();
+        let alive = core
+            .last_rx_s
+            .is_some_and(|t| now - t <= core.drone.settings.timing.link_timeout_s);
         if !alive {
             if was_alive && timing.restart_seq {
                 core.nav_seq = 0;
@@ -67,7 +77,9 @@ pub(super) fn navdata_loop(shared: &Shared, sock: &UdpSocket, timing: &NavdataTi
         }
         was_alive = true;
         let silenced = shared.navdata_silenced.load(Ordering::Relaxed)
-            || timing.silence.is_some_and(|s| s.active(since_takeoff(core.first_takeoff_s, now)));
+            || timing
+                .silence
+                .is_some_and(|s| s.active(since_takeoff(core.first_takeoff_s, now)));
         let Some(dest) = core.nav_dest else { continue };
         if silenced {
             continue;
@@ -88,7 +100,11 @@ pub(super) fn navdata_loop(shared: &Shared, sock: &UdpSocket, timing: &NavdataTi
 /// The packet the drone sends at `now`: bootstrap = header + checksum; demo = the options of
 /// `general:navdata_options`; full = those plus demo and time.
 fn navdata_packet(drone: &super::state::DroneState, seq: u32, now: f64) -> NavdataOut {
-    let mut out = NavdataOut { state: drone.state_bits(now), seq, ..NavdataOut::default() };
+    let mut out = NavdataOut {
+        state: drone.state_bits(now),
+        seq,
+        ..NavdataOut::default()
+    };
     if drone.bootstrap {
         return out;
     }
@@ -113,7 +129,9 @@ pub(super) fn at_loop(shared: &Shared, sock: &UdpSocket, control: &Mutex<Vec<Tcp
     let mut buf = [0u8; 4096];
     let _ = sock.set_read_timeout(Some(Duration::from_millis(50)));
     while !shared.stopped() {
-        let Ok((n, _src)) = sock.recv_from(&mut buf) else { continue };
+        let Ok((n, _src)) = sock.recv_from(&mut buf) else {
+            continue;
+        };
         let now = shared.now();
         if n > MAX_AT_DATAGRAM {
             shared.at_dropped.fetch_add(1, Ordering::Relaxed);
@@ -121,14 +139,20 @@ pub(super) fn at_loop(shared: &Shared, sock: &UdpSocket, control: &Mutex<Vec<Tcp
             continue;
         }
         let (commands, malformed) = codec::parse_at(&buf[..n]);
-        shared.at_dropped.fetch_add(malformed as u64, Ordering::Relaxed);
+        shared
+            .at_dropped
+            .fetch_add(malformed as u64, Ordering::Relaxed);
         let mut effects = Vec::new();
         {
             let mut core = shared.lock();
             core.last_rx_s = Some(now);
             for c in &commands {
                 let (accepted, effect) = core.drone.apply(c, now);
-                let counter = if accepted { &shared.at_accepted } else { &shared.at_dropped };
+                let counter = if accepted {
+                    &shared.at_accepted
+                } else {
+                    &shared.at_dropped
+                };
                 counter.fetch_add(1, Ordering::Relaxed);
                 if effect != Effect::None {
                     let text = match effect {
@@ -154,7 +178,11 @@ pub(super) fn at_loop(shared: &Shared, sock: &UdpSocket, control: &Mutex<Vec<Tcp
 }
 
 /// Accepts control (5559) connections; dumps are written to all of them.
-pub(super) fn control_accept(shared: &Shared, listener: &TcpListener, clients: &Mutex<Vec<TcpStream>>) {
+pub(super) fn control_accept(
+    shared: &Shared,
+    listener: &TcpListener,
+    clients: &Mutex<Vec<TcpStream>>,
+) {
     let _ = listener.set_nonblocking(true);
     while !shared.stopped() {
         match listener.accept() {
@@ -162,7 +190,10 @@ pub(super) fn control_accept(shared: &Shared, listener: &TcpListener, clients: &
                 let _ = stream.set_nonblocking(false);
                 let _ = stream.set_nodelay(true);
                 let _ = stream.set_write_timeout(Some(Duration::from_secs(1)));
-                clients.lock().unwrap_or_else(|e| e.into_inner()).push(stream);
+                clients
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .push(stream);
             }
             Err(_) => std::thread::sleep(Duration::from_millis(20)),
         }
@@ -187,7 +218,12 @@ struct VideoClient {
 }
 
 /// Writes records to one client: its own frame numbers, timestamps and stream position.
-fn video_writer(mut stream: TcpStream, rx: Receiver<Arc<VideoFrame>>, alive: Arc<AtomicBool>, header_68: bool) {
+fn video_writer(
+    mut stream: TcpStream,
+    rx: Receiver<Arc<VideoFrame>>,
+    alive: Arc<AtomicBool>,
+    header_68: bool,
+) {
     let start = Instant::now();
     let mut frame_number = 0u32;
     let mut position = 0u64;
@@ -214,7 +250,11 @@ fn video_writer(mut stream: TcpStream, rx: Receiver<Arc<VideoFrame>>, alive: Arc
         };
         let header = codec::encode_pave(&p);
         position += frame.payload.len() as u64;
-        if stream.write_all(&header).and_then(|_| stream.write_all(&frame.payload)).is_err() {
+        if stream
+            .write_all(&header)
+            .and_then(|_| stream.write_all(&frame.payload))
+            .is_err()
+        {
             break;
         }
     }
@@ -252,7 +292,11 @@ pub(super) fn video_loop(
                         .name("emulator-video-client".into())
                         .spawn(move || video_writer(stream, rx, a, h68));
                     if spawned.is_ok() {
-                        clients.push(VideoClient { tx, alive, wait_idr: true });
+                        clients.push(VideoClient {
+                            tx,
+                            alive,
+                            wait_idr: true,
+                        });
                         force_idr = true;
                     }
                 }
@@ -261,12 +305,21 @@ pub(super) fn video_loop(
             }
         }
         clients.retain(|c| c.alive.load(Ordering::Relaxed));
-        shared.video_clients.store(clients.len() as u64, Ordering::Relaxed);
+        shared
+            .video_clients
+            .store(clients.len() as u64, Ordering::Relaxed);
         let now_s = shared.now();
         let (pose, settings, gen, silenced) = {
             let core = shared.lock();
-            let silenced = cfg.silence.is_some_and(|s| s.active(since_takeoff(core.first_takeoff_s, now_s)));
-            (core.drone.body.pose, core.drone.config.video(), core.drone.video_generation, silenced)
+            let silenced = cfg
+                .silence
+                .is_some_and(|s| s.active(since_takeoff(core.first_takeoff_s, now_s)));
+            (
+                core.drone.body.pose,
+                core.drone.config.video(),
+                core.drone.video_generation,
+                silenced,
+            )
         };
         let silenced = silenced || shared.video_silenced.load(Ordering::Relaxed);
         let fps = cfg.fps.unwrap_or(settings.fps).clamp(1, 60);
@@ -288,7 +341,14 @@ pub(super) fn video_loop(
         if last_idr.elapsed() >= cfg.idr_interval {
             force_idr = true;
         }
-        match pipeline.next_frame(&pose, settings.channel, settings.display_size(), fps, force_idr, &mut frame) {
+        match pipeline.next_frame(
+            &pose,
+            settings.channel,
+            settings.display_size(),
+            fps,
+            force_idr,
+            &mut frame,
+        ) {
             Ok(()) if frame.payload.is_empty() => {}
             Ok(()) => {
                 failing = false;
@@ -310,10 +370,14 @@ pub(super) fn video_loop(
                             c.wait_idr = true;
                             force_idr = true;
                         }
-                        Err(TrySendError::Disconnected(_)) => c.alive.store(false, Ordering::Relaxed),
+                        Err(TrySendError::Disconnected(_)) => {
+                            c.alive.store(false, Ordering::Relaxed)
+                        }
                     }
                 }
-                frame.payload = Arc::try_unwrap(shared_frame).map(|f| f.payload).unwrap_or_default();
+                frame.payload = Arc::try_unwrap(shared_frame)
+                    .map(|f| f.payload)
+                    .unwrap_or_default();
             }
             Err(e) => {
                 if !failing {

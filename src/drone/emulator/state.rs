@@ -109,7 +109,12 @@ pub struct Battery {
 
 impl Default for Battery {
     fn default() -> Self {
-        Battery { start_pct: 100.0, drain_pct_per_s: 0.12, low_pct: 20.0, empty_pct: 5.0 }
+        Battery {
+            start_pct: 100.0,
+            drain_pct_per_s: 0.12,
+            low_pct: 20.0,
+            empty_pct: 5.0,
+        }
     }
 }
 
@@ -141,7 +146,12 @@ impl Default for DroneSettings {
             body: BodyParams::default(),
             takeoff_altitude_m: 1.0,
             full_tilt_speed_m_s: 4.0,
-            start: Pose { x_m: 2.0, y_m: 50.0, z_m: 0.0, heading_rad: 0.0 },
+            start: Pose {
+                x_m: 2.0,
+                y_m: 50.0,
+                z_m: 0.0,
+                heading_rad: 0.0,
+            },
             enforce_config_ids: false,
         }
     }
@@ -188,7 +198,10 @@ pub struct Pcmd {
 impl Pcmd {
     /// Whether this command moves the drone (progressive flag and a non-zero value).
     pub fn is_motion(&self) -> bool {
-        self.flag & 1 == 1 && [self.roll, self.pitch, self.gaz, self.yaw].iter().any(|v| *v != 0.0)
+        self.flag & 1 == 1
+            && [self.roll, self.pitch, self.gaz, self.yaw]
+                .iter()
+                .any(|v| *v != 0.0)
     }
 }
 
@@ -285,12 +298,16 @@ impl DroneState {
 
     /// Whether the link is lost at `now` (AT traffic seen once, then silent for the timeout).
     pub fn com_lost(&self, now: f64) -> bool {
-        self.last_command_s.is_some_and(|t| now - t > self.settings.timing.link_timeout_s)
+        self.last_command_s
+            .is_some_and(|t| now - t > self.settings.timing.link_timeout_s)
     }
 
     /// Whether the motors run (take-off, flight, landing).
     pub fn motors_on(&self) -> bool {
-        matches!(self.phase, Phase::TakingOff { .. } | Phase::Airborne | Phase::Landing { .. })
+        matches!(
+            self.phase,
+            Phase::TakingOff { .. } | Phase::Airborne | Phase::Landing { .. }
+        )
     }
 
     /// Whether the battery is below the low threshold (state bit 15).
@@ -311,7 +328,10 @@ impl DroneState {
     /// Starts TRANS_LANDING if the drone is in the air.
     pub(super) fn start_landing(&mut self, now: f64) {
         if matches!(self.phase, Phase::TakingOff { .. } | Phase::Airborne) {
-            self.phase = Phase::Landing { since: now, z0: self.body.pose.z_m };
+            self.phase = Phase::Landing {
+                since: now,
+                z0: self.body.pose.z_m,
+            };
             self.calib_until = None;
         }
     }
@@ -334,7 +354,9 @@ impl DroneState {
 
     /// The last PCMD if it is fresh at `now`.
     fn fresh_pcmd(&self, now: f64) -> Option<Pcmd> {
-        self.pcmd.filter(|(t, _)| now - t <= self.settings.timing.pcmd_timeout_s).map(|(_, p)| p)
+        self.pcmd
+            .filter(|(t, _)| now - t <= self.settings.timing.pcmd_timeout_s)
+            .map(|(_, p)| p)
     }
 
     /// Advances the simulation to `now`: phases, motion, battery, collisions, link loss.
@@ -364,7 +386,10 @@ impl DroneState {
         }
         let mut motion = Motion::default();
         let mut attitude = (0.0, 0.0);
-        let mut z_range = (0.0, limits.altitude_max_m.max(self.settings.takeoff_altitude_m));
+        let mut z_range = (
+            0.0,
+            limits.altitude_max_m.max(self.settings.takeoff_altitude_m),
+        );
         match self.phase {
             Phase::Landed => {
                 self.body.pose.z_m = 0.0;
@@ -383,7 +408,8 @@ impl DroneState {
                 z_range.0 = limits.altitude_min_m.min(z_range.1);
                 if self.calib_until.is_some() {
                     motion.yaw_rate_rad_s = std::f64::consts::TAU / t.calib_s.max(0.1);
-                } else if let Some(p) = self.fresh_pcmd(now).filter(|p| !com_lost && p.is_motion()) {
+                } else if let Some(p) = self.fresh_pcmd(now).filter(|p| !com_lost && p.is_motion())
+                {
                     let roll = f64::from(p.roll.clamp(-1.0, 1.0));
                     let pitch = f64::from(p.pitch.clamp(-1.0, 1.0));
                     let theta = pitch * limits.euler_angle_max_rad;
@@ -392,7 +418,8 @@ impl DroneState {
                     motion.forward_m_s = -theta.tan() * per_tan;
                     motion.right_m_s = phi.tan() * per_tan;
                     motion.climb_m_s = f64::from(p.gaz.clamp(-1.0, 1.0)) * limits.vz_max_m_s;
-                    motion.yaw_rate_rad_s = f64::from(p.yaw.clamp(-1.0, 1.0)) * limits.yaw_max_rad_s;
+                    motion.yaw_rate_rad_s =
+                        f64::from(p.yaw.clamp(-1.0, 1.0)) * limits.yaw_max_rad_s;
                     attitude = (theta, phi);
                 }
             }
@@ -410,13 +437,20 @@ impl DroneState {
         }
         self.attitude_rad = attitude;
         let airborne_before = self.motors_on();
-        let hit = self.body.step(dt, &motion, &self.settings.body, z_range, self.obstacles.as_ref());
+        let hit = self.body.step(
+            dt,
+            &motion,
+            &self.settings.body,
+            z_range,
+            self.obstacles.as_ref(),
+        );
         if hit && airborne_before {
             self.collided = true;
             self.enter_emergency();
         }
         if self.motors_on() {
-            self.battery_pct = (self.battery_pct - self.settings.battery.drain_pct_per_s * dt).max(0.0);
+            self.battery_pct =
+                (self.battery_pct - self.settings.battery.drain_pct_per_s * dt).max(0.0);
         }
     }
 
@@ -470,7 +504,10 @@ impl DroneState {
         if self.battery_low() {
             s |= bits::VBAT_LOW;
         }
-        if self.last_command_s.is_none_or(|c| now - c > self.settings.timing.watchdog_s) {
+        if self
+            .last_command_s
+            .is_none_or(|c| now - c > self.settings.timing.watchdog_s)
+        {
             s |= bits::COM_WATCHDOG;
         }
         if self.phase == Phase::Emergency {

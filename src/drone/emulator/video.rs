@@ -32,7 +32,11 @@ pub struct ForestCamera {
 impl ForestCamera {
     /// A front camera in `forest` with the simulator's camera settings (320 x 240 is expected).
     pub fn new(forest: Arc<Forest>, settings: SimSettings) -> Self {
-        ForestCamera { forest, settings, renderer: None }
+        ForestCamera {
+            forest,
+            settings,
+            renderer: None,
+        }
     }
 }
 
@@ -40,14 +44,22 @@ impl CameraView for ForestCamera {
     fn render(&mut self, pose: &Pose, out: &mut GrayFrame) {
         // On the ground the lens sits about 10 cm up.
         let z = pose.z_m.max(0.1);
-        if self.renderer.as_ref().is_none_or(|(rz, _)| (rz - z).abs() > 0.05) {
+        if self
+            .renderer
+            .as_ref()
+            .is_none_or(|(rz, _)| (rz - z).abs() > 0.05)
+        {
             match Renderer::new(&self.settings.camera, z, &self.forest.appearance) {
                 Ok(r) => self.renderer = Some((z, r)),
                 Err(_) => return,
             }
         }
         if let Some((_, r)) = self.renderer.as_mut() {
-            let p = SimPose { x_m: pose.x_m, y_m: pose.y_m, heading_rad: pose.heading_rad };
+            let p = SimPose {
+                x_m: pose.x_m,
+                y_m: pose.y_m,
+                heading_rad: pose.heading_rad,
+            };
             r.render(&self.forest, &p, out);
         }
     }
@@ -69,8 +81,14 @@ pub struct EncodedInfo {
 pub trait FrameEncoder: Send {
     /// Encodes a `width x height` gray picture into Annex-B bytes appended to `out`; an IDR when
     /// `force_idr`.
-    fn encode(&mut self, luma: &[u8], width: usize, height: usize, force_idr: bool, out: &mut Vec<u8>)
-        -> Result<EncodedInfo>;
+    fn encode(
+        &mut self,
+        luma: &[u8],
+        width: usize,
+        height: usize,
+        force_idr: bool,
+        out: &mut Vec<u8>,
+    ) -> Result<EncodedInfo>;
 }
 
 /// Builds an encoder for a picture size and frame rate.
@@ -131,7 +149,8 @@ impl Scaler {
     fn taps(src: usize, dst: usize) -> Vec<(usize, usize, u16)> {
         (0..dst)
             .map(|i| {
-                let f = ((i as f64 + 0.5) * src as f64 / dst as f64 - 0.5).clamp(0.0, (src - 1) as f64);
+                let f =
+                    ((i as f64 + 0.5) * src as f64 / dst as f64 - 0.5).clamp(0.0, (src - 1) as f64);
                 let i0 = f.floor() as usize;
                 let i1 = (i0 + 1).min(src - 1);
                 (i0, i1, ((f - i0 as f64) * 256.0).round() as u16)
@@ -200,7 +219,12 @@ pub struct VideoPipeline {
 impl VideoPipeline {
     /// A pipeline rendering the front view with `front`, the bottom view from `seed`, encoding
     /// with encoders from `factory`, an IDR at least every `idr_interval_frames`.
-    pub fn new(front: Box<dyn CameraView>, seed: u64, factory: EncoderFactory, idr_interval_frames: u32) -> Self {
+    pub fn new(
+        front: Box<dyn CameraView>,
+        seed: u64,
+        factory: EncoderFactory,
+        idr_interval_frames: u32,
+    ) -> Self {
         VideoPipeline {
             front,
             bottom: GroundCamera::new(seed),
@@ -227,7 +251,11 @@ impl VideoPipeline {
     ) -> Result<()> {
         let (w, h) = (usize::from(size.0), usize::from(size.1));
         let mut force = force_idr || self.since_idr + 1 >= self.idr_interval_frames;
-        if self.encoder.as_ref().is_none_or(|(ew, eh, ef, _)| (*ew, *eh, *ef) != (w, h, fps)) {
+        if self
+            .encoder
+            .as_ref()
+            .is_none_or(|(ew, eh, ef, _)| (*ew, *eh, *ef) != (w, h, fps))
+        {
             self.encoder = Some((w, h, fps, (self.factory)(w, h, fps)?));
             force = true;
         }
@@ -236,7 +264,8 @@ impl VideoPipeline {
         } else {
             self.front.render(pose, &mut self.rendered);
         }
-        self.scaler.prepare((self.rendered.width, self.rendered.height), (w, h));
+        self.scaler
+            .prepare((self.rendered.width, self.rendered.height), (w, h));
         self.scaled.resize(w * h, 0);
         self.scaler.scale(&self.rendered, &mut self.scaled);
         out.payload.clear();
@@ -275,7 +304,12 @@ mod tests {
         let mut cam = GroundCamera::new(7);
         let mut a = GrayFrame::new(32, 24);
         let mut b = GrayFrame::new(32, 24);
-        let p = Pose { x_m: 3.0, y_m: 4.0, z_m: 1.0, heading_rad: 0.0 };
+        let p = Pose {
+            x_m: 3.0,
+            y_m: 4.0,
+            z_m: 1.0,
+            heading_rad: 0.0,
+        };
         cam.render(&p, &mut a);
         cam.render(&Pose { x_m: 3.5, ..p }, &mut b);
         assert_ne!(a.data, b.data);

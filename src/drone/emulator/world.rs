@@ -55,7 +55,10 @@ pub struct BodyParams {
 
 impl Default for BodyParams {
     fn default() -> Self {
-        BodyParams { speed_tau_s: 0.3, radius_m: 0.30 }
+        BodyParams {
+            speed_tau_s: 0.3,
+            radius_m: 0.30,
+        }
     }
 }
 
@@ -78,7 +81,10 @@ const MAX_STEP_S: f64 = 0.02;
 impl Body {
     /// A body at rest on the ground at `pose` (its altitude is set to 0).
     pub fn at_rest(pose: Pose) -> Self {
-        Body { pose: Pose { z_m: 0.0, ..pose }, ..Body::default() }
+        Body {
+            pose: Pose { z_m: 0.0, ..pose },
+            ..Body::default()
+        }
     }
 
     /// Advances `dt_s` seconds towards `motion`; altitude is clamped to `[z_min_m, z_max_m]`.
@@ -137,6 +143,13 @@ pub fn wrap_pi(a: f64) -> f64 {
     r
 }
 
+impl Obstacles for crate::sim::Forest {
+    fn hits(&self, x_m: f64, y_m: f64, radius_m: f64) -> bool {
+        self.nearest_surface(x_m, y_m, radius_m + 1.0)
+            .is_some_and(|(surface, _)| surface < radius_m)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -150,9 +163,15 @@ mod tests {
 
     #[test]
     fn forward_motion_reaches_speed_along_heading() {
-        let mut b = Body::at_rest(Pose { z_m: 1.0, ..Pose::default() });
+        let mut b = Body::at_rest(Pose {
+            z_m: 1.0,
+            ..Pose::default()
+        });
         b.pose.z_m = 1.0;
-        let m = Motion { forward_m_s: 2.0, ..Motion::default() };
+        let m = Motion {
+            forward_m_s: 2.0,
+            ..Motion::default()
+        };
         for _ in 0..100 {
             assert!(!b.step(0.05, &m, &BodyParams::default(), (0.0, 3.0), &OpenGround));
         }
@@ -164,10 +183,16 @@ mod tests {
 
     #[test]
     fn heading_a_quarter_turn_right_moves_along_plus_y() {
-        let mut b = Body::at_rest(Pose { heading_rad: std::f64::consts::FRAC_PI_2, ..Pose::default() });
+        let mut b = Body::at_rest(Pose {
+            heading_rad: std::f64::consts::FRAC_PI_2,
+            ..Pose::default()
+        });
         b.pose.z_m = 1.0;
         b.forward_m_s = 1.0;
-        let m = Motion { forward_m_s: 1.0, ..Motion::default() };
+        let m = Motion {
+            forward_m_s: 1.0,
+            ..Motion::default()
+        };
         b.step(1.0, &m, &BodyParams::default(), (0.0, 3.0), &OpenGround);
         assert!((b.pose.y_m - 1.0).abs() < 1e-9 && b.pose.x_m.abs() < 1e-9);
     }
@@ -177,7 +202,10 @@ mod tests {
         let mut b = Body::at_rest(Pose::default());
         b.pose.z_m = 1.0;
         b.forward_m_s = 1.0;
-        let m = Motion { forward_m_s: 1.0, ..Motion::default() };
+        let m = Motion {
+            forward_m_s: 1.0,
+            ..Motion::default()
+        };
         assert!(b.step(5.0, &m, &BodyParams::default(), (0.0, 3.0), &Wall(2.0)));
         assert!(b.pose.x_m <= 1.70 && b.pose.x_m >= 1.68, "{}", b.pose.x_m);
         assert_eq!(b.forward_m_s, 0.0);
@@ -186,7 +214,10 @@ mod tests {
     #[test]
     fn forest_trunks_are_obstacles() {
         let settings = crate::sim::SimSettings::default();
-        let forest = crate::sim::Forest::from_trunks(vec![crate::sim::Trunk::new(5.0, 50.0, 0.2)], &settings);
+        let forest = crate::sim::Forest::from_trunks(
+            vec![crate::sim::Trunk::new(5.0, 50.0, 0.2)],
+            &settings,
+        );
         let Ok(forest) = forest else { panic!("forest") };
         assert!(forest.hits(4.6, 50.0, 0.3));
         assert!(!forest.hits(4.4, 50.0, 0.3));
@@ -197,11 +228,5 @@ mod tests {
     fn wrap_keeps_angles_in_range() {
         assert!((wrap_pi(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
         assert!((wrap_pi(-0.5) + 0.5).abs() < 1e-12);
-    }
-}
-
-impl Obstacles for crate::sim::Forest {
-    fn hits(&self, x_m: f64, y_m: f64, radius_m: f64) -> bool {
-        self.nearest_surface(x_m, y_m, radius_m + 1.0).is_some_and(|(surface, _)| surface < radius_m)
     }
 }

@@ -1,0 +1,82 @@
+//! `sudav emulate` as a process: prints its ports, answers a raw client, one status line a second.
+
+#[path = "emulator_common.rs"]
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::net::{IpAddr, Ipv4Addr};
+use std::process::{Command, Stdio};
+
+use sudav::drone::emulator::BoundPorts;
+
+/// The number after `label ` in `line`.
+fn port_after(line: &str, label: &str) -> u16 {
+    let rest = line
+        .split(label)
+        .nth(1)
+        .unwrap_or_else(|| panic!("no {label:?} in {line:?}"));
+    rest.trim_start()
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0)
+}
+
+#[test]
+fn emulate_command_runs_and_reports_status() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sudav"))
+        .args([
+            "emulate",
+            "--at-port",
+            "0",
+            "--navdata-port",
+            "0",
+            "--video-port",
+            "0",
+            "--control-port",
+            "0",
+            "--no-ftp",
+            "--no-video",
+            "--seed",
+            "3",
+            "--exit-after",
+            "3",
+        ])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("sudav emulate starts");
+    let stdout = child.stdout.take().expect("stdout");
+    let mut lines = BufReader::new(stdout).lines();
+    let first = lines.next().and_then(|l| l.ok()).expect("first line");
+    assert!(
+        first.starts_with("sudav emulate: AR.Drone 2.0 on 127.0.0.1"),
+        "{first}"
+    );
+    let ports = BoundPorts {
+        ip: IpAddr::V4(Ipv4Addr::LOCALHOST),
+        at: port_after(&first, "AT udp"),
+        navdata: port_after(&first, "navdata udp"),
+        video: port_after(&first, "video tcp"),
+        control: port_after(&first, "control tcp"),
+        ftp: None,
+    };
+    assert!(
+        ports.at > 0 && ports.navdata > 0 && ports.video > 0 && ports.control > 0,
+        "{first}"
+    );
+    let mut c = common::Client::new(ports);
+    c.demo_mode();
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = child.wait().expect("exits");
+    assert!(status.success(), "exit status {status}");
+    assert!(rest.len() >= 2, "a status line a second: {rest:?}");
+    assert!(
+        rest.iter()
+            .any(|l| l.contains("LANDED") && l.contains("battery") && l.contains("x ")),
+        "{rest:?}"
+    );
+    assert!(
+        rest.last().is_some_and(|l| l.starts_with("stopped:")),
+        "{rest:?}"
+    );
+}
