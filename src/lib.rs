@@ -6,12 +6,15 @@
 //! simulator ([`sim`]) and a Parrot AR.Drone 2.0 ([`drone`]); every flight runs through one loop
 //! ([`flight`]) and is recorded as a session directory ([`session`]).
 
+pub mod dagger;
 pub mod drone;
 pub mod error;
 pub mod features;
 pub mod flight;
 pub mod image;
 pub mod model;
+pub mod policy;
+pub mod session;
 pub mod sim;
 
 pub use error::{Error, Result};
