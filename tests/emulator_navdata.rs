@@ -238,3 +238,85 @@ fn link_loss_stops_navdata_after_two_seconds() {
     let p = c.until("", 1.0, "restart", |_| true);
     assert!(p.header.sequence > seq);
 }
+
+#[test]
+fn lost_link_in_flight_hovers_with_bit_13() {
+    let emu = start(false);
+    let mut c = Client::new(emu.ports());
+    c.demo_mode();
+    let forward = format!("AT*REF={{}},{TAKEOFF}\rAT*PCMD={{}},1,0,-1090519040,0,0\r");
+    c.until(&forward, 5.0, "FLYING", |p| {
+        Client::major(p) == Major::Flying as u16
+    });
+    // Wake-ups keep navdata coming, but no AT command for 2 s: link lost.
+    let p = c.until("", 4.0, "COM_LOST", |p| p.has(1 << 13));
+    let d = p.demo.expect("demo");
+    assert_eq!(
+        (d.major(), d.minor()),
+        (Major::Hovering as u16, 8),
+        "HOVERING / LOST_COM"
+    );
+    assert!(p.has(1 << 0) && p.has(1 << 30));
+    // Commands again: the sequence counter was reset, so a low number is accepted.
+    c.seq = 2;
+    c.until(&forward, 2.0, "link back", |p| {
+        !p.has(1 << 13) && Client::major(p) == Major::Flying as u16
+    });
+}
+
+#[test]
+fn configured_navdata_silence_window_after_takeoff() {
+    use sudav::drone::emulator::{EmulatorConfig, Ports, Silence};
+    let emu = common::start_with(EmulatorConfig {
+        ports: Ports::ephemeral(),
+        video: false,
+        navdata_silence: Some(Silence {
+            after_takeoff_s: 0.5,
+            duration_s: Some(1.0),
+        }),
+        ..EmulatorConfig::default()
+    });
+    let mut c = Client::new(emu.ports());
+    c.demo_mode();
+    let takeoff = format!("AT*REF={{}},{TAKEOFF}\r");
+    c.until(&takeoff, 3.0, "take-off", |p| p.has(1 << 0));
+    let t0 = Instant::now();
+    let mut gap_start = None;
+    let mut gap = 0.0;
+    let mut last = Instant::now();
+    let mut next_send = Instant::now();
+    while t0.elapsed() < Duration::from_millis(2500) {
+        if Instant::now() >= next_send {
+            c.send(&takeoff);
+            c.wake();
+            next_send += Duration::from_millis(30);
+        }
+        let seq = c.last_nav_seq;
+        c.last_nav_seq = 0;
+        let got = c.recv().is_some();
+        if !got {
+            c.last_nav_seq = seq;
+        }
+        if got {
+            let quiet = last.elapsed().as_secs_f64();
+            if quiet > gap {
+                gap = quiet;
+                gap_start = Some(last.duration_since(t0).as_secs_f64());
+            }
+            last = Instant::now();
+        }
+    }
+    let start = gap_start.unwrap_or(-1.0);
+    assert!(
+        (0.8..1.3).contains(&gap),
+        "about 1 s without navdata: {gap:.2} s"
+    );
+    assert!(
+        (0.2..0.7).contains(&start),
+        "starting about 0.5 s after take-off: {start:.2} s"
+    );
+    assert_eq!(
+        Client::major(&c.until(&takeoff, 1.0, "back", |_| true)),
+        Major::Hovering as u16
+    );
+}

@@ -195,3 +195,137 @@ pub fn h264_encoders() -> EncoderFactory {
         Ok(Box::new(OpenH264(enc)) as Box<dyn FrameEncoder>)
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hex(s: &str) -> Vec<u8> {
+        s.split_whitespace()
+            .filter_map(|b| u8::from_str_radix(b, 16).ok())
+            .collect()
+    }
+
+    #[test]
+    fn demo_packet_matches_vector_9_3() {
+        let n = NavdataOut {
+            state: 0x0F80_0481,
+            seq: 1234,
+            demo: Some(DemoValues {
+                ctrl_state: 0x0004_0000,
+                battery_pct: 87,
+                theta_mdeg: 1500.0,
+                phi_mdeg: -2500.0,
+                psi_mdeg: 90000.0,
+                altitude_mm: 1000,
+                vx_mm_s: 120.5,
+                vy_mm_s: -30.25,
+                vz_mm_s: 0.0,
+            }),
+            ..NavdataOut::default()
+        };
+        let b = encode_navdata(&n);
+        assert_eq!(b.len(), 172);
+        let mut want = hex(
+            "88 77 66 55 81 04 80 0f d2 04 00 00 00 00 00 00 00 00 94 00 00 00 04 00 57 00 00 00 00 80 bb 44
+             00 40 1c c5 00 c8 af 47 e8 03 00 00 00 00 f1 42 00 00 f2 c1",
+        );
+        want.resize(0x70, 0);
+        want.extend(hex(
+            "03 00 00 00 00 00 80 3f 00 00 00 00 00 00 00 00 00 00 00 00 00 00 80 3f",
+        ));
+        want.extend(hex(
+            "00 00 00 00 00 00 00 00 00 00 00 00 00 00 80 3f 00 00 00 00 00 00 00 00",
+        ));
+        want.extend(hex("00 00 00 00 ff ff 08 00 02 0f 00 00"));
+        assert_eq!(b, want);
+    }
+
+    #[test]
+    fn time_and_zero_options_have_their_sizes() {
+        let n = NavdataOut {
+            state: 0x0F80_0481,
+            seq: 1235,
+            time: Some((5 << 21) | 250_000),
+            ..NavdataOut::default()
+        };
+        let want = hex(
+            "88 77 66 55 81 04 80 0f d3 04 00 00 00 00 00 00 01 00 08 00 90 d0 a3 00 ff ff 08 00 b1 05 00 00",
+        );
+        assert_eq!(encode_navdata(&n), want, "§9.4");
+        let all = NavdataOut {
+            zero_options: 0x0FFF_FFFC,
+            ..n
+        };
+        let b = encode_navdata(&all);
+        let p = crate::drone::navdata::parse(&b);
+        let Ok(p) = p else { panic!("{p:?}") };
+        assert_eq!(p.tags, (1..28).collect::<Vec<u16>>());
+        let total: usize = OPTION_SIZES[1..].iter().map(|s| usize::from(*s)).sum();
+        assert_eq!(b.len(), 16 + total + 8);
+    }
+
+    #[test]
+    fn pave_header_matches_vector_9_5_a() {
+        let p = PaveOut {
+            header_size: 64,
+            payload_size: 6,
+            width: 640,
+            height: 360,
+            frame_number: 1,
+            timestamp_ms: 1000,
+            idr: true,
+            ..PaveOut::default()
+        };
+        let mut want = hex(
+            "50 61 56 45 02 04 40 00 06 00 00 00 80 02 70 01 80 02 68 01 01 00 00 00 e8 03 00 00 01 00 01 00
+             00 00 00 00 00 00 00 00 01 00 01 00 00 00 00 00",
+        );
+        want.resize(64, 0);
+        assert_eq!(encode_pave(&p), want);
+        let b = encode_pave(&PaveOut {
+            header_size: 68,
+            idr: false,
+            frame_number: 2,
+            timestamp_ms: 1033,
+            ..p
+        });
+        assert_eq!(b.len(), 68);
+        assert_eq!(&b[6..8], &[0x44, 0]);
+        assert_eq!(b[30], 3);
+    }
+
+    #[test]
+    fn at_lines_become_emulator_commands() {
+        let (cmds, bad) = parse_at(
+            b"AT*REF=21,290717696\rAT*PCMD_MAG=9,1,1056964608,0,0,0,0,0\rAT*CTRL=7,0\rAT*LED=17,0,1073741824,3\rjunk\r",
+        );
+        assert_eq!(bad, 1);
+        assert_eq!(
+            cmds[0],
+            AtCommand {
+                seq: 21,
+                cmd: Cmd::Ref(290717696)
+            }
+        );
+        assert_eq!(
+            cmds[1],
+            AtCommand {
+                seq: 9,
+                cmd: Cmd::Pcmd(Pcmd {
+                    flag: 1,
+                    roll: 0.5,
+                    ..Pcmd::default()
+                })
+            }
+        );
+        assert_eq!(
+            cmds[2],
+            AtCommand {
+                seq: 7,
+                cmd: Cmd::Ctrl(0)
+            }
+        );
+        assert_eq!(cmds[3].cmd, Cmd::Ignored);
+    }
+}
