@@ -16,8 +16,14 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
+    /// Fly a vehicle with a policy (today: the simulator with its oracle expert) and report metrics.
+    Fly(cli::fly::Args),
+    /// Compute the feature matrix of a session (cached beside it) or of images, as .npy.
+    Features(cli::features::Args),
     /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame.
     Dagger(cli::dagger::Args),
+    /// Connect to an AR.Drone 2.0 (or `sudav emulate`) and report battery, state, navdata and video.
+    Check(cli::check::Args),
     /// Emulate an AR.Drone 2.0 on loopback, flying in the simulated forest (tests, rehearsal).
     Emulate(cli::emulate::Args),
 }
@@ -26,7 +32,10 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Fly(args) => cli::fly::run(args),
+        Command::Features(args) => cli::features::run(args),
         Command::Dagger(args) => cli::dagger::run(args),
+        Command::Check(args) => cli::check::run(args),
         Command::Emulate(args) => cli::emulate::run(args),
     };
     if let Err(err) = result {

@@ -1,7 +1,10 @@
 //! One file per subcommand: argument checks, progress output, calls into the library.
 
 pub mod bench;
+pub mod features;
 pub mod dagger;
+pub mod fly;
+pub mod check;
 pub mod emulate;
 
 /// Prints an error as one line, `error: <what>`, with its causes joined by `: `.

@@ -24,8 +24,6 @@ pub enum Family {
 pub struct Workspace {
     spec: FeatureSpec,
     windows: Windows,
-    /// 8-bit value to `[0, 1]`, exactly `v as f32 / 255`.
-    lut: [f32; 256],
     /// The frame as `f32`, padded by one pixel on every side (reflect-101).
     pad: Vec<f32>,
     tensor: TensorStage,
@@ -45,18 +43,19 @@ impl Workspace {
         spec.validate()?;
         let windows = Windows::new(spec);
         let cells = windows.cells();
-        let mut lut = [0.0f32; 256];
-        for (i, v) in lut.iter_mut().enumerate() {
-            *v = i as f32 / 255.0;
-        }
         Ok(Workspace {
-            tensor: TensorStage::new(spec.width, spec.height, spec.tensor_bins, spec.tensor_neighbourhood, cells),
+            tensor: TensorStage::new(
+                spec.width,
+                spec.height,
+                spec.tensor_bins,
+                spec.tensor_neighbourhood,
+                &windows,
+            ),
             radon: RadonStage::new(&windows, spec.radon_angles, spec.radon_bins),
             laws: LawsStage::new(spec.width, spec.height, cells),
             pad: vec![0.0; (spec.width + 2) * (spec.height + 2)],
             spec: spec.clone(),
             windows,
-            lut,
         })
     }
 
@@ -81,7 +80,12 @@ impl Workspace {
     }
 
     /// Computes only one family into its places in `out` (the other places are left as they are).
-    pub fn extract_family(&mut self, frame: &GrayFrame, family: Family, out: &mut [f32]) -> Result<()> {
+    pub fn extract_family(
+        &mut self,
+        frame: &GrayFrame,
+        family: Family,
+        out: &mut [f32],
+    ) -> Result<()> {
         let which = match family {
             Family::Tensor => [true, false, false],
             Family::Radon => [false, true, false],
@@ -91,7 +95,10 @@ impl Workspace {
     }
 
     fn compute(&mut self, frame: &GrayFrame, out: &mut [f32], which: [bool; 3]) -> Result<()> {
-        if frame.width != self.spec.width || frame.height != self.spec.height || frame.data.len() != frame.width * frame.height {
+        if frame.width != self.spec.width
+            || frame.height != self.spec.height
+            || frame.data.len() != frame.width * frame.height
+        {
             return Err(Error::invalid(
                 "frame size",
                 format!(
@@ -105,7 +112,10 @@ impl Workspace {
             ));
         }
         if out.len() != self.spec.len() {
-            return Err(Error::invalid("feature output length", format!("{} (the spec has {})", out.len(), self.spec.len())));
+            return Err(Error::invalid(
+                "feature output length",
+                format!("{} (the spec has {})", out.len(), self.spec.len()),
+            ));
         }
         #[cfg(target_arch = "x86_64")]
         {
@@ -115,28 +125,52 @@ impl Workspace {
                 return Ok(());
             }
         }
-        self.compute_inner(frame, out, which);
+        self.compute_inner::<false>(frame, out, which);
         Ok(())
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn compute_avx2(&mut self, frame: &GrayFrame, out: &mut [f32], which: [bool; 3]) {
-        self.compute_inner(frame, out, which);
+        self.compute_inner::<true>(frame, out, which);
     }
 
     #[inline(always)]
-    fn compute_inner(&mut self, frame: &GrayFrame, out: &mut [f32], which: [bool; 3]) {
+    fn compute_inner<const FMA: bool>(
+        &mut self,
+        frame: &GrayFrame,
+        out: &mut [f32],
+        which: [bool; 3],
+    ) {
         self.load(frame);
         let stride = self.spec.per_window();
         if which[0] {
-            self.tensor.run(&self.pad, &self.windows, out, stride, self.spec.tensor_offset());
+            self.tensor.run(
+                &self.pad,
+                &self.windows,
+                out,
+                stride,
+                self.spec.tensor_offset(),
+            );
         }
         if which[1] {
-            self.radon.run(&self.pad, self.spec.width, &self.windows, out, stride, self.spec.radon_offset());
+            self.radon.run::<FMA>(
+                &self.pad,
+                self.spec.width,
+                &self.windows,
+                out,
+                stride,
+                self.spec.radon_offset(),
+            );
         }
         if which[2] && self.spec.laws {
-            self.laws.run(&self.pad, &self.windows, out, stride, self.spec.laws_offset());
+            self.laws.run(
+                &self.pad,
+                &self.windows,
+                out,
+                stride,
+                self.spec.laws_offset(),
+            );
         }
     }
 
@@ -149,7 +183,7 @@ impl Workspace {
             let src = &frame.data[y * w..(y + 1) * w];
             let dst = &mut self.pad[(y + 1) * pw..(y + 2) * pw];
             for (d, &s) in dst[1..=w].iter_mut().zip(src) {
-                *d = self.lut[s as usize];
+                *d = s as f32 / 255.0;
             }
             dst[0] = dst[2];
             dst[w + 1] = dst[w - 1];
