@@ -28,6 +28,8 @@ enum Command {
     Train(cli::train::Args),
     /// Predict one yaw per frame of a session or a feature matrix with a model.
     Predict(cli::predict::Args),
+    /// Emulate an AR.Drone 2.0 on loopback, flying in the simulated forest (tests, rehearsal).
+    Emulate(cli::emulate::Args),
 }
 
 fn main() {
@@ -40,6 +42,7 @@ fn main() {
         Command::Check(args) => cli::check::run(args),
         Command::Train(args) => cli::train::run(args),
         Command::Predict(args) => cli::predict::run(args),
+        Command::Emulate(args) => cli::emulate::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

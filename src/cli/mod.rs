@@ -7,6 +7,7 @@ pub mod fly;
 pub mod check;
 pub mod predict;
 pub mod train;
+pub mod emulate;
 
 /// Prints an error as one line, `error: <what>`, with its causes joined by `: `.
 pub fn report_error(err: &anyhow::Error) {

@@ -3,6 +3,7 @@
 
 pub mod at;
 pub mod client;
+pub mod emulator;
 pub mod h264;
 pub mod navdata;
 pub mod pave;
