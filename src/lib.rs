@@ -10,6 +10,8 @@ pub mod error;
 pub mod features;
 pub mod flight;
 pub mod image;
+pub mod model;
+pub mod sim;
 pub mod session;
 
 pub use error::{Error, Result};
