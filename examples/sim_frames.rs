@@ -10,8 +10,14 @@ use sudav::sim::{plot, Forest, OracleExpert, SimSettings, SimVehicle};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let dir = std::path::PathBuf::from(args.first().ok_or("usage: sim_frames DIR [SEED] [--variation]")?);
-    let seed: u64 = args.get(1).filter(|a| !a.starts_with("--")).map_or(Ok(0), |s| s.parse())?;
+    let dir = std::path::PathBuf::from(
+        args.first()
+            .ok_or("usage: sim_frames DIR [SEED] [--variation]")?,
+    );
+    let seed: u64 = args
+        .get(1)
+        .filter(|a| !a.starts_with("--"))
+        .map_or(Ok(0), |s| s.parse())?;
     let mut settings = SimSettings::default();
     settings.variation = args.iter().any(|a| a == "--variation");
     std::fs::create_dir_all(&dir)?;

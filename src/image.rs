@@ -52,7 +52,11 @@ pub fn bt601(r: f32, g: f32, b: f32) -> f32 {
 
 impl FrameSource for GrayFrame {
     fn luma(&self) -> Result<(usize, usize, Vec<f32>)> {
-        Ok((self.width, self.height, self.data.iter().map(|&v| v as f32).collect()))
+        Ok((
+            self.width,
+            self.height,
+            self.data.iter().map(|&v| v as f32).collect(),
+        ))
     }
 
     fn as_gray_frame(&self, width: usize, height: usize) -> Option<GrayFrame> {
@@ -66,18 +70,38 @@ impl FrameSource for image::DynamicImage {
         let data = match self {
             image::DynamicImage::ImageLuma8(g) => g.as_raw().iter().map(|&v| v as f32).collect(),
             image::DynamicImage::ImageLumaA8(g) => g.pixels().map(|p| p.0[0] as f32).collect(),
-            image::DynamicImage::ImageRgb8(rgb) => rgb.pixels().map(|p| bt601(p.0[0] as f32, p.0[1] as f32, p.0[2] as f32)).collect(),
-            image::DynamicImage::ImageRgba8(rgb) => rgb.pixels().map(|p| bt601(p.0[0] as f32, p.0[1] as f32, p.0[2] as f32)).collect(),
-            image::DynamicImage::ImageLuma16(g) => g.as_raw().iter().map(|&v| v as f32 * (255.0 / 65535.0)).collect(),
-            other => other.to_rgb32f().pixels().map(|p| 255.0 * bt601(p.0[0], p.0[1], p.0[2])).collect(),
+            image::DynamicImage::ImageRgb8(rgb) => rgb
+                .pixels()
+                .map(|p| bt601(p.0[0] as f32, p.0[1] as f32, p.0[2] as f32))
+                .collect(),
+            image::DynamicImage::ImageRgba8(rgb) => rgb
+                .pixels()
+                .map(|p| bt601(p.0[0] as f32, p.0[1] as f32, p.0[2] as f32))
+                .collect(),
+            image::DynamicImage::ImageLuma16(g) => g
+                .as_raw()
+                .iter()
+                .map(|&v| v as f32 * (255.0 / 65535.0))
+                .collect(),
+            other => other
+                .to_rgb32f()
+                .pixels()
+                .map(|p| 255.0 * bt601(p.0[0], p.0[1], p.0[2]))
+                .collect(),
         };
         Ok((w, h, data))
     }
 
     fn as_gray_frame(&self, width: usize, height: usize) -> Option<GrayFrame> {
         match self {
-            image::DynamicImage::ImageLuma8(g) if g.width() as usize == width && g.height() as usize == height => {
-                Some(GrayFrame { width, height, data: g.as_raw().clone() })
+            image::DynamicImage::ImageLuma8(g)
+                if g.width() as usize == width && g.height() as usize == height =>
+            {
+                Some(GrayFrame {
+                    width,
+                    height,
+                    data: g.as_raw().clone(),
+                })
             }
             _ => None,
         }
@@ -94,7 +118,12 @@ impl FrameSource for Mat {
             t if t == CV_8UC1 => 1,
             t if t == CV_8UC3 => 3,
             t if t == CV_8UC4 => 4,
-            t => return Err(Error::invalid("OpenCV Mat", format!("type {t} (need 8UC1, 8UC3 BGR or 8UC4 BGRA)"))),
+            t => {
+                return Err(Error::invalid(
+                    "OpenCV Mat",
+                    format!("type {t} (need 8UC1, 8UC3 BGR or 8UC4 BGRA)"),
+                ))
+            }
         };
         let (w, h) = (self.cols() as usize, self.rows() as usize);
         let owned;
@@ -118,7 +147,10 @@ impl FrameSource for Mat {
 
 /// Decodes an image file; errors name the file.
 fn decode(path: &Path) -> Result<image::DynamicImage> {
-    let err = |reason: String| Error::Image { path: path.to_path_buf(), reason };
+    let err = |reason: String| Error::Image {
+        path: path.to_path_buf(),
+        reason,
+    };
     let img = image::ImageReader::open(path)
         .map_err(|e| Error::io(path, e))?
         .with_guessed_format()
@@ -146,22 +178,44 @@ pub fn convert<S: FrameSource + ?Sized>(src: &S, width: usize, height: usize) ->
     }
     let (sw, sh, luma) = src.luma()?;
     if sw == 0 || sh == 0 || luma.len() != sw * sh {
-        return Err(Error::invalid("image", format!("empty or inconsistent image ({sw} x {sh})")));
+        return Err(Error::invalid(
+            "image",
+            format!("empty or inconsistent image ({sw} x {sh})"),
+        ));
     }
     let resized = if (sw, sh) == (width, height) {
         luma
     } else {
         resize(&luma, sw, sh, width, height)?
     };
-    Ok(GrayFrame { width, height, data: resized.iter().map(|&v| v.round().clamp(0.0, 255.0) as u8).collect() })
+    Ok(GrayFrame {
+        width,
+        height,
+        data: resized
+            .iter()
+            .map(|&v| v.round().clamp(0.0, 255.0) as u8)
+            .collect(),
+    })
 }
 
 fn resize(luma: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) -> Result<Vec<f32>> {
     let cv = |e: opencv::Error| Error::invalid("image resize", e.to_string());
     let src = Mat::new_rows_cols_with_data(sh as i32, sw as i32, luma).map_err(cv)?;
     let mut dst = Mat::default();
-    let interp = if dw <= sw && dh <= sh { opencv::imgproc::INTER_AREA } else { opencv::imgproc::INTER_LINEAR };
-    opencv::imgproc::resize(&src, &mut dst, Size::new(dw as i32, dh as i32), 0.0, 0.0, interp).map_err(cv)?;
+    let interp = if dw <= sw && dh <= sh {
+        opencv::imgproc::INTER_AREA
+    } else {
+        opencv::imgproc::INTER_LINEAR
+    };
+    opencv::imgproc::resize(
+        &src,
+        &mut dst,
+        Size::new(dw as i32, dh as i32),
+        0.0,
+        0.0,
+        interp,
+    )
+    .map_err(cv)?;
     let out: &[f32] = dst.data_typed().map_err(cv)?;
     Ok(out.to_vec())
 }
@@ -185,7 +239,10 @@ pub fn to_spec_frame<S: FrameSource + ?Sized>(src: &S, spec: &FeatureSpec) -> Re
 /// [`Error::Image`] or [`Error::Io`] naming the file.
 pub fn load_spec_frame(path: &Path, spec: &FeatureSpec) -> Result<GrayFrame> {
     let img = decode(path)?;
-    convert(&img, spec.width, spec.height).map_err(|e| Error::Image { path: path.to_path_buf(), reason: e.to_string() })
+    convert(&img, spec.width, spec.height).map_err(|e| Error::Image {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })
 }
 
 impl FrameSource for PathBuf {

@@ -11,7 +11,9 @@ pub mod features;
 pub mod flight;
 pub mod image;
 pub mod model;
-pub mod sim;
+pub mod policy;
 pub mod session;
+pub mod sim;
+pub mod tui;
 
 pub use error::{Error, Result};

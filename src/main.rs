@@ -16,12 +16,16 @@ struct Cli {
 enum Command {
     /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
     Bench(cli::bench::Args),
+    /// A pilot (keyboard, joystick or the expert) flies the simulator from the terminal; the
+    /// flight is saved as a session whose labels are the pilot's commands.
+    Record(cli::record::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Record(args) => cli::record::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

@@ -5,7 +5,9 @@ use sudav::features::{extract, FeatureSpec, Workspace};
 use sudav::image::GrayFrame;
 
 fn data(name: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
 }
 
 fn reference_frames() -> Vec<GrayFrame> {
@@ -14,11 +16,19 @@ fn reference_frames() -> Vec<GrayFrame> {
     let shape = npy.shape().to_vec();
     assert_eq!(shape, vec![20, 240, 320]);
     let pixels: Vec<u8> = npy.into_vec().expect("u8 data");
-    pixels.chunks(320 * 240).map(|c| GrayFrame { width: 320, height: 240, data: c.to_vec() }).collect()
+    pixels
+        .chunks(320 * 240)
+        .map(|c| GrayFrame {
+            width: 320,
+            height: 240,
+            data: c.to_vec(),
+        })
+        .collect()
 }
 
 fn reference_features() -> Vec<f32> {
-    let (rows, cols, data) = sudav::features::npy::read_f32_2d(&data("features20.npy")).expect("features20.npy");
+    let (rows, cols, data) =
+        sudav::features::npy::read_f32_2d(&data("features20.npy")).expect("features20.npy");
     assert_eq!((rows, cols), (20, 2646));
     data
 }
@@ -49,14 +59,22 @@ fn agrees_with_the_python_reference() {
                 }
                 max_abs[0] = max_abs[0].max((a[k] - b[k]).abs() as f64);
             }
-            let (ta, tb): (f64, f64) = (a[..15].iter().map(|&v| v as f64).sum(), b[..15].iter().map(|&v| v as f64).sum());
+            let (ta, tb): (f64, f64) = (
+                a[..15].iter().map(|&v| v as f64).sum(),
+                b[..15].iter().map(|&v| v as f64).sum(),
+            );
             worst[0] = worst[0].max((ta - tb).abs() / (1e-4 + 1e-3 * tb.abs()));
             for k in 15..54 {
                 let fam = if k < 45 { 1 } else { 2 };
                 let err = (a[k] - b[k]).abs() as f64;
                 max_abs[fam] = max_abs[fam].max(err);
                 worst[fam] = worst[fam].max(err / (1e-4 + 1e-3 * b[k].abs() as f64));
-                assert!(ok(a[k], b[k]), "frame {i} window {w} value {k}: {} vs reference {}", a[k], b[k]);
+                assert!(
+                    ok(a[k], b[k]),
+                    "frame {i} window {w} value {k}: {} vs reference {}",
+                    a[k],
+                    b[k]
+                );
             }
         }
     }
@@ -64,6 +82,13 @@ fn agrees_with_the_python_reference() {
         "max |error|: tensor {:.3e}, radon {:.3e}, laws {:.3e}; error / tolerance: tensor totals {:.3}, radon {:.3}, laws {:.3}; tensor bins outside tolerance {tensor_miss} of {tensor_values}",
         max_abs[0], max_abs[1], max_abs[2], worst[0], worst[1], worst[2]
     );
-    assert!(worst[0] <= 1.0, "tensor window totals off by {} x the tolerance", worst[0]);
-    assert!(tensor_miss as f64 <= 0.005 * tensor_values as f64, "{tensor_miss} tensor bins outside tolerance");
+    assert!(
+        worst[0] <= 1.0,
+        "tensor window totals off by {} x the tolerance",
+        worst[0]
+    );
+    assert!(
+        tensor_miss as f64 <= 0.005 * tensor_values as f64,
+        "{tensor_miss} tensor bins outside tolerance"
+    );
 }

@@ -1,6 +1,8 @@
 //! One file per subcommand: argument checks, progress output, calls into the library.
 
 pub mod bench;
+pub mod record;
+pub mod term;
 
 /// Prints an error as one line, `error: <what>`, with its causes joined by `: `.
 pub fn report_error(err: &anyhow::Error) {

@@ -43,7 +43,12 @@ fn rows_per_task(rows: usize) -> usize {
 }
 
 /// Runs `frame(i)` -> features for every row in parallel.
-fn extract_with<F>(rows: usize, spec: &FeatureSpec, progress: &ProgressBar, frame: F) -> Result<FeatureMatrix>
+fn extract_with<F>(
+    rows: usize,
+    spec: &FeatureSpec,
+    progress: &ProgressBar,
+    frame: F,
+) -> Result<FeatureMatrix>
 where
     F: Fn(usize, &mut Workspace, &mut [f32]) -> Result<()> + Sync,
 {
@@ -52,14 +57,16 @@ where
     let mut data = vec![0.0f32; rows * cols];
     if rows > 0 {
         let per = rows_per_task(rows);
-        data.par_chunks_mut(per * cols).enumerate().try_for_each(|(task, chunk)| {
-            let mut ws = proto.clone();
-            for (k, out) in chunk.chunks_mut(cols).enumerate() {
-                frame(task * per + k, &mut ws, out)?;
-                progress.inc(1);
-            }
-            Ok::<(), Error>(())
-        })?;
+        data.par_chunks_mut(per * cols)
+            .enumerate()
+            .try_for_each(|(task, chunk)| {
+                let mut ws = proto.clone();
+                for (k, out) in chunk.chunks_mut(cols).enumerate() {
+                    frame(task * per + k, &mut ws, out)?;
+                    progress.inc(1);
+                }
+                Ok::<(), Error>(())
+            })?;
     }
     Ok(FeatureMatrix { rows, cols, data })
 }
@@ -73,8 +80,14 @@ where
 /// let m = extract_frames(&frames, &FeatureSpec::default(), &indicatif::ProgressBar::hidden()).unwrap();
 /// assert_eq!((m.rows, m.cols), (3, 2646));
 /// ```
-pub fn extract_frames(frames: &[GrayFrame], spec: &FeatureSpec, progress: &ProgressBar) -> Result<FeatureMatrix> {
-    extract_with(frames.len(), spec, progress, |i, ws, out| ws.extract(&frames[i], out))
+pub fn extract_frames(
+    frames: &[GrayFrame],
+    spec: &FeatureSpec,
+    progress: &ProgressBar,
+) -> Result<FeatureMatrix> {
+    extract_with(frames.len(), spec, progress, |i, ws, out| {
+        ws.extract(&frames[i], out)
+    })
 }
 
 /// Features of image files (any size or colour, converted per the spec), in parallel; an
@@ -86,7 +99,11 @@ pub fn extract_frames(frames: &[GrayFrame], spec: &FeatureSpec, progress: &Progr
 /// let m = extract_paths(&paths, &FeatureSpec::default(), &indicatif::ProgressBar::hidden()).unwrap();
 /// println!("{} x {}", m.rows, m.cols);
 /// ```
-pub fn extract_paths(paths: &[PathBuf], spec: &FeatureSpec, progress: &ProgressBar) -> Result<FeatureMatrix> {
+pub fn extract_paths(
+    paths: &[PathBuf],
+    spec: &FeatureSpec,
+    progress: &ProgressBar,
+) -> Result<FeatureMatrix> {
     extract_with(paths.len(), spec, progress, |i, ws, out| {
         let frame = load_spec_frame(&paths[i], spec)?;
         ws.extract(&frame, out)

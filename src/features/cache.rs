@@ -18,10 +18,19 @@ pub fn session_frame_paths(dir: &Path) -> Result<Vec<PathBuf>> {
     for entry in entries {
         let entry = entry.map_err(|e| Error::io(&frames, e))?;
         let path = entry.path();
-        if path.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("png")) != Some(true) {
+        if path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.eq_ignore_ascii_case("png"))
+            != Some(true)
+        {
             continue;
         }
-        if let Some(n) = path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.parse::<u64>().ok()) {
+        if let Some(n) = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .and_then(|s| s.parse::<u64>().ok())
+        {
             numbered.push((n, path));
         }
     }
@@ -33,7 +42,8 @@ pub fn session_frame_paths(dir: &Path) -> Result<Vec<PathBuf>> {
 /// name, size and modification time (hex, first 16 bytes).
 pub fn cache_key(spec: &FeatureSpec, paths: &[PathBuf]) -> Result<String> {
     let mut h = Sha256::new();
-    let json = serde_json::to_string(spec).map_err(|e| Error::invalid("feature spec", e.to_string()))?;
+    let json =
+        serde_json::to_string(spec).map_err(|e| Error::invalid("feature spec", e.to_string()))?;
     h.update(b"sudav-features/1\n");
     h.update(json.as_bytes());
     for p in paths {
@@ -44,7 +54,10 @@ pub fn cache_key(spec: &FeatureSpec, paths: &[PathBuf]) -> Result<String> {
             .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
             .map(|d| d.as_nanos())
             .unwrap_or(0);
-        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
         h.update(format!("\n{name}\t{}\t{mtime}", meta.len()).as_bytes());
     }
     let digest = h.finalize();
@@ -64,7 +77,11 @@ pub fn cache_path(dir: &Path, key: &str) -> PathBuf {
 /// let m = cached_features("session".as_ref(), &FeatureSpec::default(), &indicatif::ProgressBar::hidden()).unwrap();
 /// println!("{} frames", m.rows);
 /// ```
-pub fn cached_features(dir: &Path, spec: &FeatureSpec, progress: &ProgressBar) -> Result<FeatureMatrix> {
+pub fn cached_features(
+    dir: &Path,
+    spec: &FeatureSpec,
+    progress: &ProgressBar,
+) -> Result<FeatureMatrix> {
     spec.validate()?;
     let paths = session_frame_paths(dir)?;
     let key = cache_key(spec, &paths)?;

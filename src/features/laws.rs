@@ -6,7 +6,9 @@ use super::windows::Windows;
 pub const MASKS: usize = 9;
 
 /// Mask names in feature order (`AB`: A down the rows, B along the columns).
-pub const MASK_NAMES: [&str; MASKS] = ["L3L3", "L3E3", "L3S3", "E3L3", "E3E3", "E3S3", "S3L3", "S3E3", "S3S3"];
+pub const MASK_NAMES: [&str; MASKS] = [
+    "L3L3", "L3E3", "L3S3", "E3L3", "E3E3", "E3S3", "S3L3", "S3E3", "S3S3",
+];
 
 /// Buffers of the Laws family.
 #[derive(Clone, Debug)]
@@ -48,13 +50,24 @@ impl LawsStage {
     /// Computes the family from the reflect-101 padded (by 1) image `pad` into
     /// `out[w * stride + offset + m]`.
     #[inline(always)]
-    pub fn run(&mut self, pad: &[f32], windows: &Windows, out: &mut [f32], stride: usize, offset: usize) {
+    pub fn run(
+        &mut self,
+        pad: &[f32],
+        windows: &Windows,
+        out: &mut [f32],
+        stride: usize,
+        offset: usize,
+    ) {
         let (w, h) = (self.width, self.height);
         let pw = w + 2;
         for py in 0..h + 2 {
             let src = &pad[py * pw..(py + 1) * pw];
             let [hl, he, hs] = &mut self.hrow;
-            let (hl, he, hs) = (&mut hl[py * w..(py + 1) * w], &mut he[py * w..(py + 1) * w], &mut hs[py * w..(py + 1) * w]);
+            let (hl, he, hs) = (
+                &mut hl[py * w..(py + 1) * w],
+                &mut he[py * w..(py + 1) * w],
+                &mut hs[py * w..(py + 1) * w],
+            );
             for x in 0..w {
                 let (a, b, c) = (src[x], src[x + 1], src[x + 2]);
                 let ac = a + c;
@@ -95,7 +108,8 @@ impl LawsStage {
         for (wi, win) in windows.windows.iter().enumerate() {
             let n = win.pixels() as f64;
             for m in 0..MASKS {
-                out[wi * stride + offset + m] = (windows.window_sum(win, &self.cells, MASKS, m) / n) as f32;
+                out[wi * stride + offset + m] =
+                    (windows.window_sum(win, &self.cells, MASKS, m) / n) as f32;
             }
         }
     }

@@ -95,9 +95,17 @@ impl FeatureSpec {
     /// assert!(FeatureSpec { grid: 0, ..FeatureSpec::default() }.validate().is_err());
     /// ```
     pub fn validate(&self) -> Result<()> {
-        let bad = |what: &str, reason: String| Err(Error::invalid(format!("feature spec {what}"), reason));
+        let bad = |what: &str, reason: String| {
+            Err(Error::invalid(format!("feature spec {what}"), reason))
+        };
         if self.width < 8 || self.height < 8 || self.width > 8192 || self.height > 8192 {
-            return bad("size", format!("{} x {} (each side must be 8 ..= 8192)", self.width, self.height));
+            return bad(
+                "size",
+                format!(
+                    "{} x {} (each side must be 8 ..= 8192)",
+                    self.width, self.height
+                ),
+            );
         }
         if self.grid == 0 || self.grid > 64 {
             return bad("grid", format!("{} (must be 1 ..= 64)", self.grid));
@@ -106,16 +114,27 @@ impl FeatureSpec {
             return bad("overlap", format!("{} (must be 0 ..= 0.9)", self.overlap));
         }
         if self.tensor_bins == 0 || self.tensor_bins > 360 {
-            return bad("tensor_bins", format!("{} (must be 1 ..= 360)", self.tensor_bins));
+            return bad(
+                "tensor_bins",
+                format!("{} (must be 1 ..= 360)", self.tensor_bins),
+            );
         }
-        if self.tensor_neighbourhood % 2 == 0 || self.tensor_neighbourhood / 2 >= self.width.min(self.height) {
+        if self.tensor_neighbourhood % 2 == 0
+            || self.tensor_neighbourhood / 2 >= self.width.min(self.height)
+        {
             return bad(
                 "tensor_neighbourhood",
-                format!("{} (must be odd and smaller than twice the frame side)", self.tensor_neighbourhood),
+                format!(
+                    "{} (must be odd and smaller than twice the frame side)",
+                    self.tensor_neighbourhood
+                ),
             );
         }
         if self.radon_angles == 0 || self.radon_angles > 360 {
-            return bad("radon_angles", format!("{} (must be 1 ..= 360)", self.radon_angles));
+            return bad(
+                "radon_angles",
+                format!("{} (must be 1 ..= 360)", self.radon_angles),
+            );
         }
         let win = windows::Windows::new(self);
         let (mut min_w, mut min_h) = (usize::MAX, usize::MAX);
@@ -124,10 +143,22 @@ impl FeatureSpec {
             min_h = min_h.min(w.height());
         }
         if min_w < 2 || min_h < 2 {
-            return bad("grid", format!("{} gives windows of {min_w} x {min_h} pixels (need at least 2 x 2)", self.grid));
+            return bad(
+                "grid",
+                format!(
+                    "{} gives windows of {min_w} x {min_h} pixels (need at least 2 x 2)",
+                    self.grid
+                ),
+            );
         }
         if self.radon_bins < 2 || self.radon_bins > min_w {
-            return bad("radon_bins", format!("{} (must be 2 ..= the window width {min_w})", self.radon_bins));
+            return bad(
+                "radon_bins",
+                format!(
+                    "{} (must be 2 ..= the window width {min_w})",
+                    self.radon_bins
+                ),
+            );
         }
         Ok(())
     }

@@ -5,7 +5,12 @@ use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 /// Writes a `rows x cols` `f32` array in C order to `writer` as `.npy`.
-pub fn write_f32_2d_to<W: Write>(writer: W, rows: usize, cols: usize, data: &[f32]) -> std::io::Result<()> {
+pub fn write_f32_2d_to<W: Write>(
+    writer: W,
+    rows: usize,
+    cols: usize,
+    data: &[f32],
+) -> std::io::Result<()> {
     use npyz::WriterBuilder;
     if data.len() != rows * cols {
         return Err(std::io::Error::new(
@@ -24,7 +29,10 @@ pub fn write_f32_2d_to<W: Write>(writer: W, rows: usize, cols: usize, data: &[f3
 
 /// A temporary name beside `path` for writing before the final rename.
 pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
@@ -57,24 +65,41 @@ pub fn write_f32_2d(path: &Path, rows: usize, cols: usize, data: &[f32]) -> Resu
 /// Reads a 2-D `f32` (`<f4`) C-order `.npy` file: `(rows, cols, data)`.
 pub fn read_f32_2d(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let npy = npyz::NpyFile::new(BufReader::new(file)).map_err(|e| Error::parse(path, 0, format!("not a .npy file: {e}")))?;
+    let npy = npyz::NpyFile::new(BufReader::new(file))
+        .map_err(|e| Error::parse(path, 0, format!("not a .npy file: {e}")))?;
     let shape = npy.shape().to_vec();
     if shape.len() != 2 {
-        return Err(Error::parse(path, 0, format!("expected a 2-D array, found shape {shape:?}")));
+        return Err(Error::parse(
+            path,
+            0,
+            format!("expected a 2-D array, found shape {shape:?}"),
+        ));
     }
     if npy.order() != npyz::Order::C {
-        return Err(Error::parse(path, 0, "expected C order, found Fortran order"));
+        return Err(Error::parse(
+            path,
+            0,
+            "expected C order, found Fortran order",
+        ));
     }
     let (rows, cols) = (shape[0] as usize, shape[1] as usize);
     let dtype = npy.dtype().descr();
-    let reader = npy
-        .data::<f32>()
-        .map_err(|_| Error::parse(path, 0, format!("expected float32 values, found dtype {dtype}")))?;
+    let reader = npy.data::<f32>().map_err(|_| {
+        Error::parse(
+            path,
+            0,
+            format!("expected float32 values, found dtype {dtype}"),
+        )
+    })?;
     let data = reader
         .collect::<std::io::Result<Vec<f32>>>()
         .map_err(|e| Error::parse(path, 0, format!("bad data: {e}")))?;
     if data.len() != rows * cols {
-        return Err(Error::parse(path, 0, format!("{} values for shape {rows} x {cols}", data.len())));
+        return Err(Error::parse(
+            path,
+            0,
+            format!("{} values for shape {rows} x {cols}", data.len()),
+        ));
     }
     Ok((rows, cols, data))
 }

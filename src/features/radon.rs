@@ -65,7 +65,12 @@ impl RadonTable {
                         (x0 + 1.0, y0 + 1.0, fx * fy),
                     ];
                     for (tx, ty, wt) in taps {
-                        if wt != 0.0 && tx >= 0.0 && ty >= 0.0 && tx < width as f64 && ty < height as f64 {
+                        if wt != 0.0
+                            && tx >= 0.0
+                            && ty >= 0.0
+                            && tx < width as f64
+                            && ty < height as f64
+                        {
                             dense[b * n + ty as usize * width + tx as usize] += wt * norm;
                         }
                     }
@@ -81,7 +86,15 @@ impl RadonTable {
                 starts.push(pixel.len());
             }
         }
-        RadonTable { width, height, angles, bins, starts, pixel, weight }
+        RadonTable {
+            width,
+            height,
+            angles,
+            bins,
+            starts,
+            pixel,
+            weight,
+        }
     }
 
     /// Number of nonzero weights (multiply-adds per window).
@@ -135,7 +148,10 @@ impl RadonStage {
     pub fn new(windows: &Windows, angles: usize, bins: usize) -> Self {
         let mut classes: Vec<SizeClass> = Vec::new();
         for (i, w) in windows.windows.iter().enumerate() {
-            match classes.iter_mut().find(|c| c.table.width == w.width() && c.table.height == w.height()) {
+            match classes
+                .iter_mut()
+                .find(|c| c.table.width == w.width() && c.table.height == w.height())
+            {
                 Some(c) => c.members.push(i),
                 None => classes.push(SizeClass {
                     table: RadonTable::new(w.width(), w.height(), angles, bins),
@@ -160,7 +176,15 @@ impl RadonStage {
 
     /// Computes the family from the padded (by 1) image `pad` into `out[w * stride + offset + j]`.
     #[inline(always)]
-    pub fn run(&mut self, pad: &[f32], frame_width: usize, windows: &Windows, out: &mut [f32], stride: usize, offset: usize) {
+    pub fn run(
+        &mut self,
+        pad: &[f32],
+        frame_width: usize,
+        windows: &Windows,
+        out: &mut [f32],
+        stride: usize,
+        offset: usize,
+    ) {
         let pw = frame_width + 2;
         for c in &mut self.classes {
             let (ww, wh) = (c.table.width, c.table.height);
@@ -217,7 +241,10 @@ mod tests {
 
     #[test]
     fn edges_match_the_spec() {
-        assert_eq!(bin_edges(80, 15), vec![0, 5, 10, 16, 21, 26, 32, 37, 42, 48, 53, 58, 64, 69, 74, 80]);
+        assert_eq!(
+            bin_edges(80, 15),
+            vec![0, 5, 10, 16, 21, 26, 32, 37, 42, 48, 53, 58, 64, 69, 74, 80]
+        );
     }
 
     #[test]

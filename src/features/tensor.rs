@@ -51,7 +51,8 @@ pub fn atan2_approx(y: f32, x: f32) -> f32 {
 
 /// Exact orientation bin of tensor `(a, b, c)` = `(Ixx, Ixy, Iyy)`, as `docs/features.md` says.
 pub fn exact_bin(a: f32, b: f32, c: f32, bins: usize) -> usize {
-    let theta = (0.5 * (2.0 * b as f64).atan2(a as f64 - c as f64)).rem_euclid(std::f64::consts::PI);
+    let theta =
+        (0.5 * (2.0 * b as f64).atan2(a as f64 - c as f64)).rem_euclid(std::f64::consts::PI);
     ((theta / (std::f64::consts::PI / bins as f64)) as usize).min(bins - 1)
 }
 
@@ -71,7 +72,13 @@ fn reflect(i: isize, n: usize) -> usize {
 
 impl TensorStage {
     /// Buffers for `width x height` frames, `bins` orientation bins, a `neighbourhood`-wide box.
-    pub fn new(width: usize, height: usize, bins: usize, neighbourhood: usize, cells: usize) -> Self {
+    pub fn new(
+        width: usize,
+        height: usize,
+        bins: usize,
+        neighbourhood: usize,
+        cells: usize,
+    ) -> Self {
         let radius = neighbourhood / 2;
         let plane = || vec![0.0f32; width * height];
         let prow = || vec![0.0f32; width + 2 * radius];
@@ -93,7 +100,14 @@ impl TensorStage {
     /// Computes the family from the reflect-101 padded (by 1) image `pad` into
     /// `out[w * stride + offset + k]`.
     #[inline(always)]
-    pub fn run(&mut self, pad: &[f32], windows: &Windows, out: &mut [f32], stride: usize, offset: usize) {
+    pub fn run(
+        &mut self,
+        pad: &[f32],
+        windows: &Windows,
+        out: &mut [f32],
+        stride: usize,
+        offset: usize,
+    ) {
         let (w, h, r) = (self.width, self.height, self.radius);
         let pw = w + 2;
         // Gradients and products, then the horizontal box sum of each product row.
@@ -104,8 +118,10 @@ impl TensorStage {
             let [pxx, pxy, pyy] = &mut self.prow;
             let (pxx, pxy, pyy) = (&mut pxx[r..r + w], &mut pxy[r..r + w], &mut pyy[r..r + w]);
             for x in 0..w {
-                let ix = (up[x + 2] - up[x]) + 2.0 * (mid[x + 2] - mid[x]) + (down[x + 2] - down[x]);
-                let iy = (down[x] + 2.0 * down[x + 1] + down[x + 2]) - (up[x] + 2.0 * up[x + 1] + up[x + 2]);
+                let ix =
+                    (up[x + 2] - up[x]) + 2.0 * (mid[x + 2] - mid[x]) + (down[x + 2] - down[x]);
+                let iy = (down[x] + 2.0 * down[x + 1] + down[x + 2])
+                    - (up[x] + 2.0 * up[x + 1] + up[x + 2]);
                 pxx[x] = ix * ix;
                 pxy[x] = ix * iy;
                 pyy[x] = iy * iy;
@@ -170,7 +186,8 @@ impl TensorStage {
         for (wi, win) in windows.windows.iter().enumerate() {
             let n = win.pixels() as f64;
             for k in 0..self.bins {
-                out[wi * stride + offset + k] = (windows.window_sum(win, &self.hist, self.bins, k) / n) as f32;
+                out[wi * stride + offset + k] =
+                    (windows.window_sum(win, &self.hist, self.bins, k) / n) as f32;
             }
         }
     }

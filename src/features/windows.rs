@@ -162,7 +162,10 @@ mod tests {
         for r in 0..7 {
             for c in 0..7 {
                 let win = w.windows[7 * r + c];
-                assert_eq!((win.x0, win.x1, win.y0, win.y1), (40 * c, 40 * c + 80, 30 * r, 30 * r + 60));
+                assert_eq!(
+                    (win.x0, win.x1, win.y0, win.y1),
+                    (40 * c, 40 * c + 80, 30 * r, 30 * r + 60)
+                );
                 assert_eq!((win.cx0, win.cx1, win.cy0, win.cy1), (c, c + 2, r, r + 2));
             }
         }
@@ -171,7 +174,10 @@ mod tests {
 
     #[test]
     fn five_by_five_covers_the_frame() {
-        let spec = FeatureSpec { grid: 5, ..FeatureSpec::default() };
+        let spec = FeatureSpec {
+            grid: 5,
+            ..FeatureSpec::default()
+        };
         let w = Windows::new(&spec);
         assert_eq!(w.windows[0].x0, 0);
         assert_eq!(w.windows[4].x1, 320);

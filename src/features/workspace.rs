@@ -50,7 +50,13 @@ impl Workspace {
             *v = i as f32 / 255.0;
         }
         Ok(Workspace {
-            tensor: TensorStage::new(spec.width, spec.height, spec.tensor_bins, spec.tensor_neighbourhood, cells),
+            tensor: TensorStage::new(
+                spec.width,
+                spec.height,
+                spec.tensor_bins,
+                spec.tensor_neighbourhood,
+                cells,
+            ),
             radon: RadonStage::new(&windows, spec.radon_angles, spec.radon_bins),
             laws: LawsStage::new(spec.width, spec.height, cells),
             pad: vec![0.0; (spec.width + 2) * (spec.height + 2)],
@@ -81,7 +87,12 @@ impl Workspace {
     }
 
     /// Computes only one family into its places in `out` (the other places are left as they are).
-    pub fn extract_family(&mut self, frame: &GrayFrame, family: Family, out: &mut [f32]) -> Result<()> {
+    pub fn extract_family(
+        &mut self,
+        frame: &GrayFrame,
+        family: Family,
+        out: &mut [f32],
+    ) -> Result<()> {
         let which = match family {
             Family::Tensor => [true, false, false],
             Family::Radon => [false, true, false],
@@ -91,7 +102,10 @@ impl Workspace {
     }
 
     fn compute(&mut self, frame: &GrayFrame, out: &mut [f32], which: [bool; 3]) -> Result<()> {
-        if frame.width != self.spec.width || frame.height != self.spec.height || frame.data.len() != frame.width * frame.height {
+        if frame.width != self.spec.width
+            || frame.height != self.spec.height
+            || frame.data.len() != frame.width * frame.height
+        {
             return Err(Error::invalid(
                 "frame size",
                 format!(
@@ -105,7 +119,10 @@ impl Workspace {
             ));
         }
         if out.len() != self.spec.len() {
-            return Err(Error::invalid("feature output length", format!("{} (the spec has {})", out.len(), self.spec.len())));
+            return Err(Error::invalid(
+                "feature output length",
+                format!("{} (the spec has {})", out.len(), self.spec.len()),
+            ));
         }
         #[cfg(target_arch = "x86_64")]
         {
@@ -130,13 +147,32 @@ impl Workspace {
         self.load(frame);
         let stride = self.spec.per_window();
         if which[0] {
-            self.tensor.run(&self.pad, &self.windows, out, stride, self.spec.tensor_offset());
+            self.tensor.run(
+                &self.pad,
+                &self.windows,
+                out,
+                stride,
+                self.spec.tensor_offset(),
+            );
         }
         if which[1] {
-            self.radon.run(&self.pad, self.spec.width, &self.windows, out, stride, self.spec.radon_offset());
+            self.radon.run(
+                &self.pad,
+                self.spec.width,
+                &self.windows,
+                out,
+                stride,
+                self.spec.radon_offset(),
+            );
         }
         if which[2] && self.spec.laws {
-            self.laws.run(&self.pad, &self.windows, out, stride, self.spec.laws_offset());
+            self.laws.run(
+                &self.pad,
+                &self.windows,
+                out,
+                stride,
+                self.spec.laws_offset(),
+            );
         }
     }
 

@@ -21,8 +21,12 @@ fn normal(rng: &mut impl Rng) -> f64 {
 pub fn synthetic(n: usize, d: usize, seed: u64) -> (Vec<f32>, Vec<f64>) {
     const RANK: usize = 40;
     let mut world = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
-    let load: Vec<f64> = (0..RANK * d).map(|_| normal(&mut world) / (RANK as f64).sqrt()).collect();
-    let beta: Vec<f64> = (0..RANK).map(|_| normal(&mut world) / (RANK as f64).sqrt()).collect();
+    let load: Vec<f64> = (0..RANK * d)
+        .map(|_| normal(&mut world) / (RANK as f64).sqrt())
+        .collect();
+    let beta: Vec<f64> = (0..RANK)
+        .map(|_| normal(&mut world) / (RANK as f64).sqrt())
+        .collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut x = vec![0.0f32; n * d];
     let mut y = vec![0.0f64; n];
@@ -41,7 +45,10 @@ pub fn synthetic(n: usize, d: usize, seed: u64) -> (Vec<f32>, Vec<f64>) {
 
 /// Fixed gamma and lambda (what scikit-learn's `fit` does), seconds.
 pub fn fit_seconds(x: &[f32], y: &[f64], d: usize, threads: usize) -> Result<f64> {
-    let opts = FitOptions { threads, ..FitOptions::exact(1.0 / d as f64, 0.1) };
+    let opts = FitOptions {
+        threads,
+        ..FitOptions::exact(1.0 / d as f64, 0.1)
+    };
     let t = Instant::now();
     KernelRidge::fit(x, d, y, None, &opts)?;
     Ok(t.elapsed().as_secs_f64())
@@ -49,7 +56,10 @@ pub fn fit_seconds(x: &[f32], y: &[f64], d: usize, threads: usize) -> Result<f64
 
 /// Default fit with the median heuristic and LOO selection of lambda, seconds.
 pub fn select_seconds(x: &[f32], y: &[f64], d: usize, threads: usize) -> Result<f64> {
-    let opts = FitOptions { threads, ..FitOptions::default() };
+    let opts = FitOptions {
+        threads,
+        ..FitOptions::default()
+    };
     let t = Instant::now();
     KernelRidge::fit(x, d, y, None, &opts)?;
     Ok(t.elapsed().as_secs_f64())
@@ -57,7 +67,10 @@ pub fn select_seconds(x: &[f32], y: &[f64], d: usize, threads: usize) -> Result<
 
 /// Update of an `n`-frame model with `m` frames, seconds (the model is fitted untimed first).
 pub fn update_seconds(x: &[f32], y: &[f64], d: usize, n: usize, threads: usize) -> Result<f64> {
-    let opts = FitOptions { threads, ..FitOptions::exact(1.0 / d as f64, 0.1) };
+    let opts = FitOptions {
+        threads,
+        ..FitOptions::exact(1.0 / d as f64, 0.1)
+    };
     let (mut model, _) = KernelRidge::fit(&x[..n * d], d, &y[..n], None, &opts)?;
     let t = Instant::now();
     model.update_with(&x[n * d..], &y[n..], None, super::par_for(threads), None)?;
@@ -91,15 +104,42 @@ pub fn run(threads: usize, quick: bool) -> Result<Map<String, Value>> {
     let mut out = Map::new();
     let (x, y) = synthetic(8500 / s, D, 1);
     let n4 = 4000 / s;
-    out.insert(format!("fit_s_4000{tag}"), fit_seconds(&x[..n4 * D], &y[..n4], D, threads)?.into());
-    out.insert(format!("select_s_4000{tag}"), select_seconds(&x[..n4 * D], &y[..n4], D, threads)?.into());
+    out.insert(
+        format!("fit_s_4000{tag}"),
+        fit_seconds(&x[..n4 * D], &y[..n4], D, threads)?.into(),
+    );
+    out.insert(
+        format!("select_s_4000{tag}"),
+        select_seconds(&x[..n4 * D], &y[..n4], D, threads)?.into(),
+    );
     let n8 = 8000 / s;
     let m = 500 / s;
-    out.insert(format!("update_s_8000_500{tag}"), update_seconds(&x[..(n8 + m) * D], &y[..n8 + m], D, n8, threads)?.into());
-    out.insert(format!("refit_s_8500{tag}"), fit_seconds(&x[..(n8 + m) * D], &y[..n8 + m], D, threads)?.into());
+    out.insert(
+        format!("update_s_8000_500{tag}"),
+        update_seconds(&x[..(n8 + m) * D], &y[..n8 + m], D, n8, threads)?.into(),
+    );
+    out.insert(
+        format!("refit_s_8500{tag}"),
+        fit_seconds(&x[..(n8 + m) * D], &y[..n8 + m], D, threads)?.into(),
+    );
     let n5 = 5000 / s;
-    let opts = FitOptions { threads, ..FitOptions::exact(1.0 / D as f64, 0.1) };
-    let (model, _) = KernelRidge::fit(&x[..n5 * D], D, &y[..n5], None, &FitOptions { standardize: true, ..opts })?;
-    out.insert(format!("predict_ms_5000{tag}"), predict_one_ms(&model, &x[n5 * D..(n5 + 200) * D], 200).into());
+    let opts = FitOptions {
+        threads,
+        ..FitOptions::exact(1.0 / D as f64, 0.1)
+    };
+    let (model, _) = KernelRidge::fit(
+        &x[..n5 * D],
+        D,
+        &y[..n5],
+        None,
+        &FitOptions {
+            standardize: true,
+            ..opts
+        },
+    )?;
+    out.insert(
+        format!("predict_ms_5000{tag}"),
+        predict_one_ms(&model, &x[n5 * D..(n5 + 200) * D], 200).into(),
+    );
     Ok(out)
 }

@@ -2,8 +2,12 @@
 //! faer's Cholesky (LLT), so the fit holds one `n x n` matrix; a singular system raises lambda.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch, LltRegularization};
-use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
+use faer::linalg::cholesky::llt::factor::{
+    cholesky_in_place, cholesky_in_place_scratch, LltRegularization,
+};
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
 use faer::{MatMut, MatRef, Par};
 
 use super::kernel::{rbf_gram_lower, Rows};
@@ -28,7 +32,13 @@ pub fn chol_in_place(a: &mut [f64], n: usize, par: Par) -> std::result::Result<(
     let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
     let stack = MemStack::new(&mut mem);
     let m = MatMut::from_column_major_slice_mut(a, n, n);
-    match cholesky_in_place(m, LltRegularization::default(), par, stack, Default::default()) {
+    match cholesky_in_place(
+        m,
+        LltRegularization::default(),
+        par,
+        stack,
+        Default::default(),
+    ) {
         Ok(_) => {
             let diag_ok = (0..n).all(|i| a[i * n + i].is_finite() && a[i * n + i] > 0.0);
             if diag_ok {
@@ -81,7 +91,14 @@ pub fn factor_and_solve(
             let mut alpha = y.to_vec();
             chol_solve(&buf, n, n, &mut alpha, par);
             if alpha.iter().all(|a| a.is_finite()) {
-                return Ok((Factor { l: buf, n, lambda: lam }, alpha));
+                return Ok((
+                    Factor {
+                        l: buf,
+                        n,
+                        lambda: lam,
+                    },
+                    alpha,
+                ));
             }
         }
         lam = if lam > 0.0 { lam * 10.0 } else { 1e-10 };
@@ -103,7 +120,9 @@ pub fn available_memory() -> Option<u64> {
 /// Refuses an allocation of about `need` bytes that exceeds 90% of `available` (from
 /// `/proc/meminfo` when `None`), before anything is allocated.
 pub fn check_memory(need: u64, available: Option<u64>, n: usize, what: &str) -> Result<()> {
-    let Some(avail) = available.or_else(available_memory) else { return Ok(()) };
+    let Some(avail) = available.or_else(available_memory) else {
+        return Ok(());
+    };
     if need as f64 > 0.9 * avail as f64 {
         let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
         return Err(Error::invalid(

@@ -67,17 +67,29 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
 }
 
 fn tmp_name(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
 }
 
 /// Writes an array of `shape` (C order, or Fortran order if `fortran`) atomically.
-fn write_npy<T: npyz::AutoSerialize + Copy>(path: &Path, shape: &[u64], data: &[T], fortran: bool) -> Result<()> {
+fn write_npy<T: npyz::AutoSerialize + Copy>(
+    path: &Path,
+    shape: &[u64],
+    data: &[T],
+    fortran: bool,
+) -> Result<()> {
     let tmp = tmp_name(path);
     {
         let file = File::create(&tmp).map_err(io(&tmp))?;
         let mut buf = BufWriter::with_capacity(1 << 20, file);
-        let order = if fortran { npyz::Order::Fortran } else { npyz::Order::C };
+        let order = if fortran {
+            npyz::Order::Fortran
+        } else {
+            npyz::Order::C
+        };
         let mut w = npyz::WriteOptions::new()
             .default_dtype()
             .shape(shape)
@@ -96,12 +108,19 @@ fn write_npy<T: npyz::AutoSerialize + Copy>(path: &Path, shape: &[u64], data: &[
 /// Reads an array, checking its shape; Fortran-order 2-D arrays come back column-major.
 fn read_npy<T: npyz::Deserialize>(path: &Path, shape: &[u64]) -> Result<(Vec<T>, bool)> {
     let file = File::open(path).map_err(io(path))?;
-    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file)).map_err(|e| Error::parse(path, 0, e.to_string()))?;
+    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file))
+        .map_err(|e| Error::parse(path, 0, e.to_string()))?;
     if npy.shape() != shape {
-        return Err(Error::parse(path, 0, format!("shape {:?}, expected {:?}", npy.shape(), shape)));
+        return Err(Error::parse(
+            path,
+            0,
+            format!("shape {:?}, expected {:?}", npy.shape(), shape),
+        ));
     }
     let fortran = npy.order() == npyz::Order::Fortran;
-    let v = npy.into_vec::<T>().map_err(|e| Error::parse(path, 0, e.to_string()))?;
+    let v = npy
+        .into_vec::<T>()
+        .map_err(|e| Error::parse(path, 0, e.to_string()))?;
     Ok((v, fortran))
 }
 
@@ -154,7 +173,8 @@ impl Model {
         };
         let path = dir.join("model.json");
         let tmp = tmp_name(&path);
-        let text = serde_json::to_string_pretty(&json).map_err(|e| Error::invalid("model.json", e.to_string()))?;
+        let text = serde_json::to_string_pretty(&json)
+            .map_err(|e| Error::invalid("model.json", e.to_string()))?;
         std::fs::write(&tmp, text + "\n").map_err(io(&tmp))?;
         std::fs::rename(&tmp, &path).map_err(io(&path))
     }
@@ -163,53 +183,110 @@ impl Model {
     pub fn load(dir: &Path) -> Result<Model> {
         let path = dir.join("model.json");
         let text = std::fs::read_to_string(&path).map_err(io(&path))?;
-        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::parse(&path, e.line(), e.to_string()))?;
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| Error::parse(&path, e.line(), e.to_string()))?;
         let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
         if format != FORMAT {
-            return Err(Error::parse(&path, 0, format!("format {format:?}, this sudav reads {FORMAT:?}")));
+            return Err(Error::parse(
+                &path,
+                0,
+                format!("format {format:?}, this sudav reads {FORMAT:?}"),
+            ));
         }
-        let j: ModelJson = serde_json::from_value(value).map_err(|e| Error::parse(&path, 0, e.to_string()))?;
+        let j: ModelJson =
+            serde_json::from_value(value).map_err(|e| Error::parse(&path, 0, e.to_string()))?;
         if let Some(s) = &j.feature_spec {
             if s.len() != j.d {
-                return Err(Error::parse(&path, 0, format!("d = {} but the feature spec makes {}", j.d, s.len())));
+                return Err(Error::parse(
+                    &path,
+                    0,
+                    format!("d = {} but the feature spec makes {}", j.d, s.len()),
+                ));
             }
         }
-        if !(j.gamma.is_finite() && j.gamma > 0.0 && j.lambda.is_finite() && j.lambda >= 0.0 && j.label_mean.is_finite()) {
-            return Err(Error::parse(&path, 0, format!("gamma {}, lambda {}, label_mean {}", j.gamma, j.lambda, j.label_mean)));
+        if !(j.gamma.is_finite()
+            && j.gamma > 0.0
+            && j.lambda.is_finite()
+            && j.lambda >= 0.0
+            && j.label_mean.is_finite())
+        {
+            return Err(Error::parse(
+                &path,
+                0,
+                format!(
+                    "gamma {}, lambda {}, label_mean {}",
+                    j.gamma, j.lambda, j.label_mean
+                ),
+            ));
         }
         let (n, d) = (j.n_support as u64, j.d as u64);
         let file = |name: &str| dir.join(name);
         let (support, _) = read_npy::<f32>(&file(&j.files.support), &[n, d])?;
         let (alpha, _) = read_npy::<f64>(&file(&j.files.alpha), &[n])?;
         if support.iter().any(|v| !v.is_finite()) || alpha.iter().any(|v| !v.is_finite()) {
-            return Err(Error::parse(file(&j.files.support), 0, "non-finite values in support or alpha"));
+            return Err(Error::parse(
+                file(&j.files.support),
+                0,
+                "non-finite values in support or alpha",
+            ));
         }
         let scaler = match (&j.files.scaler, j.standardized) {
             (Some(name), true) => {
                 let (v, _) = read_npy::<f64>(&file(name), &[2, d])?;
                 let (mean, std) = v.split_at(j.d);
-                if std.iter().any(|s| !(s.is_finite() && *s > 0.0)) || mean.iter().any(|m| !m.is_finite()) {
-                    return Err(Error::parse(file(name), 0, "scaler std must be finite and > 0"));
+                if std.iter().any(|s| !(s.is_finite() && *s > 0.0))
+                    || mean.iter().any(|m| !m.is_finite())
+                {
+                    return Err(Error::parse(
+                        file(name),
+                        0,
+                        "scaler std must be finite and > 0",
+                    ));
                 }
-                Some(Scaler { mean: mean.to_vec(), std: std.to_vec() })
+                Some(Scaler {
+                    mean: mean.to_vec(),
+                    std: std.to_vec(),
+                })
             }
             (None, false) => None,
-            _ => return Err(Error::parse(&path, 0, "standardized and files.scaler disagree")),
-        };
-        let exact = match (&j.files.chol, &j.files.labels, &j.files.weights) {
-            (Some(c), Some(l), Some(w)) => {
-                let (chol, fortran) = read_npy::<f64>(&file(c), &[n, n])?;
-                if !fortran {
-                    return Err(Error::parse(file(c), 0, "expected a Fortran-order (column-major) factor"));
-                }
-                let (labels, _) = read_npy::<f64>(&file(l), &[n])?;
-                let (weights, _) = read_npy::<f64>(&file(w), &[n])?;
-                Some(ExactState { chol, labels, weights })
+            _ => {
+                return Err(Error::parse(
+                    &path,
+                    0,
+                    "standardized and files.scaler disagree",
+                ))
             }
-            (None, None, None) => None,
-            _ => return Err(Error::parse(&path, 0, "files.chol, files.labels and files.weights must be all present or all absent")),
         };
-        let norms = support.chunks_exact(j.d.max(1)).map(|r| r.iter().map(|&v| f64::from(v) * f64::from(v)).sum()).collect();
+        let exact =
+            match (&j.files.chol, &j.files.labels, &j.files.weights) {
+                (Some(c), Some(l), Some(w)) => {
+                    let (chol, fortran) = read_npy::<f64>(&file(c), &[n, n])?;
+                    if !fortran {
+                        return Err(Error::parse(
+                            file(c),
+                            0,
+                            "expected a Fortran-order (column-major) factor",
+                        ));
+                    }
+                    let (labels, _) = read_npy::<f64>(&file(l), &[n])?;
+                    let (weights, _) = read_npy::<f64>(&file(w), &[n])?;
+                    Some(ExactState {
+                        chol,
+                        labels,
+                        weights,
+                    })
+                }
+                (None, None, None) => None,
+                _ => return Err(Error::parse(
+                    &path,
+                    0,
+                    "files.chol, files.labels and files.weights must be all present or all absent",
+                )),
+            };
+        let norms = support
+            .chunks_exact(j.d.max(1))
+            .map(|r| r.iter().map(|&v| f64::from(v) * f64::from(v)).sum())
+            .collect();
         Ok(Model {
             d: j.d,
             spec: j.feature_spec,
@@ -223,7 +300,10 @@ impl Model {
             norms,
             alpha,
             exact,
-            provenance: Provenance { sessions: j.sessions, dagger_iteration: j.dagger_iteration },
+            provenance: Provenance {
+                sessions: j.sessions,
+                dagger_iteration: j.dagger_iteration,
+            },
             report: j.fit,
         })
     }
@@ -233,18 +313,28 @@ impl Model {
 /// returned row-major with `d`.
 pub fn read_feature_matrix(path: &Path) -> Result<(Vec<f32>, usize)> {
     let file = File::open(path).map_err(io(path))?;
-    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file)).map_err(|e| Error::parse(path, 0, e.to_string()))?;
+    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file))
+        .map_err(|e| Error::parse(path, 0, e.to_string()))?;
     let shape = npy.shape().to_vec();
     if shape.len() != 2 {
-        return Err(Error::parse(path, 0, format!("shape {shape:?}, expected (frames, features)")));
+        return Err(Error::parse(
+            path,
+            0,
+            format!("shape {shape:?}, expected (frames, features)"),
+        ));
     }
     let (n, d) = (shape[0] as usize, shape[1] as usize);
     let fortran = npy.order() == npyz::Order::Fortran;
     let v: Vec<f32> = match npy.dtype() {
-        npyz::DType::Plain(t) if t.to_string().ends_with("f8") => {
-            npy.into_vec::<f64>().map_err(|e| Error::parse(path, 0, e.to_string()))?.into_iter().map(|x| x as f32).collect()
-        }
-        _ => npy.into_vec::<f32>().map_err(|e| Error::parse(path, 0, e.to_string()))?,
+        npyz::DType::Plain(t) if t.to_string().ends_with("f8") => npy
+            .into_vec::<f64>()
+            .map_err(|e| Error::parse(path, 0, e.to_string()))?
+            .into_iter()
+            .map(|x| x as f32)
+            .collect(),
+        _ => npy
+            .into_vec::<f32>()
+            .map_err(|e| Error::parse(path, 0, e.to_string()))?,
     };
     let v = if fortran {
         let mut r = vec![0.0f32; n * d];
@@ -263,14 +353,24 @@ pub fn read_feature_matrix(path: &Path) -> Result<(Vec<f32>, usize)> {
 /// Reads a 1-D vector of f64 (from f32 or f64) from a `.npy` file.
 pub fn read_vector(path: &Path) -> Result<Vec<f64>> {
     let file = File::open(path).map_err(io(path))?;
-    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file)).map_err(|e| Error::parse(path, 0, e.to_string()))?;
+    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file))
+        .map_err(|e| Error::parse(path, 0, e.to_string()))?;
     if npy.shape().len() != 1 {
-        return Err(Error::parse(path, 0, format!("shape {:?}, expected a vector", npy.shape())));
+        return Err(Error::parse(
+            path,
+            0,
+            format!("shape {:?}, expected a vector", npy.shape()),
+        ));
     }
     match npy.dtype() {
-        npyz::DType::Plain(t) if t.to_string().ends_with("f4") => {
-            Ok(npy.into_vec::<f32>().map_err(|e| Error::parse(path, 0, e.to_string()))?.into_iter().map(f64::from).collect())
-        }
-        _ => npy.into_vec::<f64>().map_err(|e| Error::parse(path, 0, e.to_string())),
+        npyz::DType::Plain(t) if t.to_string().ends_with("f4") => Ok(npy
+            .into_vec::<f32>()
+            .map_err(|e| Error::parse(path, 0, e.to_string()))?
+            .into_iter()
+            .map(f64::from)
+            .collect()),
+        _ => npy
+            .into_vec::<f64>()
+            .map_err(|e| Error::parse(path, 0, e.to_string())),
     }
 }

@@ -34,7 +34,9 @@ pub fn sq_norms(data: &[f64], d: usize) -> Vec<f64> {
     if d == 0 {
         return Vec::new();
     }
-    data.par_chunks_exact(d).map(|r| r.iter().map(|v| v * v).sum()).collect()
+    data.par_chunks_exact(d)
+        .map(|r| r.iter().map(|v| v * v).sum())
+        .collect()
 }
 
 /// Widens `f32` values to `f64`.
@@ -102,7 +104,10 @@ pub fn rbf_gram_lower(x: &Rows, gamma: f64, out: &mut [f64], par: Par) {
     };
     match par {
         Par::Seq => out.chunks_exact_mut(n.max(1)).enumerate().for_each(body),
-        _ => out.par_chunks_exact_mut(n.max(1)).enumerate().for_each(body),
+        _ => out
+            .par_chunks_exact_mut(n.max(1))
+            .enumerate()
+            .for_each(body),
     }
 }
 
@@ -124,7 +129,10 @@ pub fn median_gamma(x: &[f32], d: usize, seed: u64) -> Option<f64> {
     }
     let dist = |i: usize, j: usize| -> f64 {
         let (a, b) = (&x[i * d..(i + 1) * d], &x[j * d..(j + 1) * d]);
-        a.iter().zip(b).map(|(&p, &q)| (f64::from(p) - f64::from(q)).powi(2)).sum()
+        a.iter()
+            .zip(b)
+            .map(|(&p, &q)| (f64::from(p) - f64::from(q)).powi(2))
+            .sum()
     };
     const PAIRS: usize = 4000;
     let mut pairs = Vec::with_capacity(PAIRS);
@@ -168,7 +176,18 @@ mod tests {
         let a = [0.0, 0.0, 1.0, 2.0, -1.0, 0.5];
         let b = [1.0, 1.0, 3.0, -2.0];
         let (na, nb) = (sq_norms(&a, 2), sq_norms(&b, 2));
-        let (ra, rb) = (Rows { data: &a, d: 2, norms: &na }, Rows { data: &b, d: 2, norms: &nb });
+        let (ra, rb) = (
+            Rows {
+                data: &a,
+                d: 2,
+                norms: &na,
+            },
+            Rows {
+                data: &b,
+                d: 2,
+                norms: &nb,
+            },
+        );
         let mut out = vec![0.0; 6];
         rbf_block(&ra, &rb, 0.3, &mut out, Par::Seq);
         for i in 0..3 {

@@ -7,10 +7,10 @@
 //! place), and the LOO residual is `alpha_i / H_ii` (the residual `lambda alpha_i / w_i` over
 //! `1 - S_ii = lambda H_ii / w_i`). The LOO error is the weighted RMSE of those residuals.
 
+use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
 use faer::linalg::matmul::matmul;
-use faer::diag::Diag;
 use faer::{Accum, MatMut, MatRef, Par};
 
 use super::kernel::{mirror_lower, rbf_gram_lower, Rows};
@@ -18,7 +18,9 @@ use crate::{Error, Result};
 
 /// The default lambda grid: 10^-6 .. 10^2, four points per decade.
 pub fn default_lambda_grid() -> Vec<f64> {
-    (0..=32).map(|k| 10f64.powf(-6.0 + 0.25 * k as f64)).collect()
+    (0..=32)
+        .map(|k| 10f64.powf(-6.0 + 0.25 * k as f64))
+        .collect()
 }
 
 /// One evaluated (gamma, lambda) pair.
@@ -33,7 +35,14 @@ pub struct LooPoint {
 }
 
 /// LOO RMSE for every lambda in `lambdas` at one gamma. `y` is centred already.
-pub fn loo_curve(x: &Rows, gamma: f64, lambdas: &[f64], w: &[f64], y: &[f64], par: Par) -> Result<Vec<LooPoint>> {
+pub fn loo_curve(
+    x: &Rows,
+    gamma: f64,
+    lambdas: &[f64],
+    w: &[f64],
+    y: &[f64],
+    par: Par,
+) -> Result<Vec<LooPoint>> {
     let n = x.nrows();
     let nl = lambdas.len();
     let mut k = vec![0.0; n * n];
@@ -51,12 +60,21 @@ pub fn loo_curve(x: &Rows, gamma: f64, lambdas: &[f64], w: &[f64], y: &[f64], pa
     let mut s = Diag::<f64>::zeros(n);
     let mut q = vec![0.0; n * n];
     {
-        let mut mem = MemBuffer::new(self_adjoint_evd_scratch::<f64>(n, ComputeEigenvectors::Yes, par, Default::default()));
+        let mut mem = MemBuffer::new(self_adjoint_evd_scratch::<f64>(
+            n,
+            ComputeEigenvectors::Yes,
+            par,
+            Default::default(),
+        ));
         let stack = MemStack::new(&mut mem);
         let a = MatRef::from_column_major_slice(&k, n, n);
         let u = MatMut::from_column_major_slice_mut(&mut q, n, n);
-        self_adjoint_evd(a, s.as_mut(), Some(u), par, stack, Default::default())
-            .map_err(|e| Error::invalid("kernel matrix", format!("eigendecomposition failed: {e:?} (gamma = {gamma:e})")))?;
+        self_adjoint_evd(a, s.as_mut(), Some(u), par, stack, Default::default()).map_err(|e| {
+            Error::invalid(
+                "kernel matrix",
+                format!("eigendecomposition failed: {e:?} (gamma = {gamma:e})"),
+            )
+        })?;
     }
     drop(k);
     let s: Vec<f64> = s.column_vector().iter().map(|v| v.max(0.0)).collect();
@@ -111,14 +129,29 @@ pub fn loo_curve(x: &Rows, gamma: f64, lambdas: &[f64], w: &[f64], y: &[f64], pa
             se += w[i] * e * e;
         }
         let rmse = (se / wsum).sqrt();
-        out.push(LooPoint { gamma, lambda: lam, rmse: if rmse.is_finite() { rmse } else { f64::INFINITY } });
+        out.push(LooPoint {
+            gamma,
+            lambda: lam,
+            rmse: if rmse.is_finite() {
+                rmse
+            } else {
+                f64::INFINITY
+            },
+        });
     }
     Ok(out)
 }
 
 /// Picks the (gamma, lambda) with the smallest LOO RMSE over `gammas x lambdas`.
 /// Returns the best point and the whole table.
-pub fn select(x: &Rows, gammas: &[f64], lambdas: &[f64], w: &[f64], y: &[f64], par: Par) -> Result<(LooPoint, Vec<LooPoint>)> {
+pub fn select(
+    x: &Rows,
+    gammas: &[f64],
+    lambdas: &[f64],
+    w: &[f64],
+    y: &[f64],
+    par: Par,
+) -> Result<(LooPoint, Vec<LooPoint>)> {
     let mut table = Vec::new();
     for &g in gammas {
         table.extend(loo_curve(x, g, lambdas, w, y, par)?);
@@ -128,6 +161,11 @@ pub fn select(x: &Rows, gammas: &[f64], lambdas: &[f64], w: &[f64], y: &[f64], p
         .filter(|p| p.rmse.is_finite())
         .min_by(|a, b| a.rmse.total_cmp(&b.rmse))
         .cloned()
-        .ok_or_else(|| Error::invalid("lambda grid", "no (gamma, lambda) gave a finite leave-one-out error"))?;
+        .ok_or_else(|| {
+            Error::invalid(
+                "lambda grid",
+                "no (gamma, lambda) gave a finite leave-one-out error",
+            )
+        })?;
     Ok((best, table))
 }

@@ -191,7 +191,13 @@ pub struct KernelRidge;
 impl KernelRidge {
     /// Fits `n = y.len()` frames: `x` is row-major `n x d` features, `weights` (default all 1)
     /// per frame. Returns the model and what the fit did.
-    pub fn fit(x: &[f32], d: usize, y: &[f64], weights: Option<&[f64]>, opts: &FitOptions) -> Result<(Model, FitReport)> {
+    pub fn fit(
+        x: &[f32],
+        d: usize,
+        y: &[f64],
+        weights: Option<&[f64]>,
+        opts: &FitOptions,
+    ) -> Result<(Model, FitReport)> {
         let t0 = Instant::now();
         let w = validate(x, d, y, weights, opts.spec.as_ref(), 2)?;
         let n = y.len();
@@ -200,7 +206,8 @@ impl KernelRidge {
                 return nystroem::fit(x, d, y, &w, opts, m, t0);
             }
         }
-        let selecting = opts.lambda.is_none() || (opts.gamma.is_none() && opts.gamma_multiples.len() > 1);
+        let selecting =
+            opts.lambda.is_none() || (opts.gamma.is_none() && opts.gamma_multiples.len() > 1);
         let n2 = (n as u64) * (n as u64) * 8;
         let need = n2 * if selecting { 3 } else { 1 } + (n as u64) * (d as u64) * 12;
         fit::check_memory(need, opts.memory_available, n, "the exact fit")?;
@@ -212,11 +219,23 @@ impl KernelRidge {
         };
         let x64 = kernel::widen(&support);
         let norms = kernel::sq_norms(&x64, d);
-        let rows = kernel::Rows { data: &x64, d, norms: &norms };
-        let label_mean = if opts.center { weighted_mean(y, &w) } else { 0.0 };
+        let rows = kernel::Rows {
+            data: &x64,
+            d,
+            norms: &norms,
+        };
+        let label_mean = if opts.center {
+            weighted_mean(y, &w)
+        } else {
+            0.0
+        };
         let yc: Vec<f64> = y.iter().map(|v| v - label_mean).collect();
         let (gammas, gamma_source) = gamma_candidates(&support, d, opts)?;
-        let mut report = FitReport { n, d, ..FitReport::default() };
+        let mut report = FitReport {
+            n,
+            d,
+            ..FitReport::default()
+        };
         let (gamma, lambda_req) = match opts.lambda {
             Some(l) if gammas.len() == 1 => {
                 report.lambda_source = "given".into();
@@ -230,11 +249,19 @@ impl KernelRidge {
                 let (best, table) = loo::select(&rows, &gammas, &lambdas, &w, &yc, par)?;
                 report.loo_rmse = Some(best.rmse);
                 report.loo_table = table;
-                report.lambda_source = if opts.lambda.is_some() { "given".into() } else { "loo".into() };
+                report.lambda_source = if opts.lambda.is_some() {
+                    "given".into()
+                } else {
+                    "loo".into()
+                };
                 (best.gamma, best.lambda)
             }
         };
-        report.gamma_source = if gammas.len() > 1 { "loo".into() } else { gamma_source };
+        report.gamma_source = if gammas.len() > 1 {
+            "loo".into()
+        } else {
+            gamma_source
+        };
         let (factor, alpha) = fit::factor_and_solve(&rows, gamma, lambda_req, &w, &yc, par, None)?;
         report.gamma = gamma;
         report.lambda = factor.lambda;
@@ -251,7 +278,11 @@ impl KernelRidge {
             support,
             norms,
             alpha,
-            exact: Some(ExactState { chol: factor.l, labels: y.to_vec(), weights: w }),
+            exact: Some(ExactState {
+                chol: factor.l,
+                labels: y.to_vec(),
+                weights: w,
+            }),
             provenance: Provenance::default(),
             report: FitReport::default(),
         };
@@ -276,9 +307,17 @@ fn gamma_candidates(support: &[f32], d: usize, opts: &FitOptions) -> Result<(Vec
     if let Some(g) = opts.gamma {
         return Ok((vec![g], "given".into()));
     }
-    let g = kernel::median_gamma(support, d, opts.seed)
-        .ok_or_else(|| Error::invalid("features", "all training frames have identical features; nothing to learn"))?;
-    let mults = if opts.gamma_multiples.is_empty() { vec![1.0] } else { opts.gamma_multiples.clone() };
+    let g = kernel::median_gamma(support, d, opts.seed).ok_or_else(|| {
+        Error::invalid(
+            "features",
+            "all training frames have identical features; nothing to learn",
+        )
+    })?;
+    let mults = if opts.gamma_multiples.is_empty() {
+        vec![1.0]
+    } else {
+        opts.gamma_multiples.clone()
+    };
     Ok((mults.iter().map(|m| m * g).collect(), "median".into()))
 }
 
@@ -303,29 +342,53 @@ pub(crate) fn validate(
     }
     if let Some(s) = spec {
         if s.len() != d {
-            return Err(Error::invalid("features", format!("{d} features per frame, but the feature spec makes {}", s.len())));
+            return Err(Error::invalid(
+                "features",
+                format!(
+                    "{d} features per frame, but the feature spec makes {}",
+                    s.len()
+                ),
+            ));
         }
     }
     if x.len() != n * d {
-        return Err(Error::invalid("features", format!("{} values for {n} labels of {d} features", x.len())));
+        return Err(Error::invalid(
+            "features",
+            format!("{} values for {n} labels of {d} features", x.len()),
+        ));
     }
     if n < min_n {
-        return Err(Error::invalid("training set", format!("{n} labelled frame(s); need at least {min_n}")));
+        return Err(Error::invalid(
+            "training set",
+            format!("{n} labelled frame(s); need at least {min_n}"),
+        ));
     }
     if let Some(p) = x.iter().position(|v| !v.is_finite()) {
-        return Err(Error::invalid("features", format!("frame {} feature {} is {}", p / d, p % d, x[p])));
+        return Err(Error::invalid(
+            "features",
+            format!("frame {} feature {} is {}", p / d, p % d, x[p]),
+        ));
     }
     if let Some(p) = y.iter().position(|v| !v.is_finite()) {
-        return Err(Error::invalid("labels", format!("label of frame {p} is {}", y[p])));
+        return Err(Error::invalid(
+            "labels",
+            format!("label of frame {p} is {}", y[p]),
+        ));
     }
     match weights {
         None => Ok(vec![1.0; n]),
         Some(w) => {
             if w.len() != n {
-                return Err(Error::invalid("weights", format!("{} weights for {n} frames", w.len())));
+                return Err(Error::invalid(
+                    "weights",
+                    format!("{} weights for {n} frames", w.len()),
+                ));
             }
             if let Some(p) = w.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
-                return Err(Error::invalid("weights", format!("weight of frame {p} is {} (must be finite and > 0)", w[p])));
+                return Err(Error::invalid(
+                    "weights",
+                    format!("weight of frame {p} is {} (must be finite and > 0)", w[p]),
+                ));
             }
             Ok(w.to_vec())
         }
@@ -387,7 +450,10 @@ impl Model {
                 format!("made with feature spec {spec:?}, but the model was trained on {s:?}"),
             )),
             None if spec.len() == self.d => Ok(()),
-            None => Err(Error::invalid("features", format!("{} features per frame, model has {}", spec.len(), self.d))),
+            None => Err(Error::invalid(
+                "features",
+                format!("{} features per frame, model has {}", spec.len(), self.d),
+            )),
         }
     }
 

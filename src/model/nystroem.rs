@@ -17,7 +17,9 @@ use rand::SeedableRng;
 
 use super::fit::{check_memory, chol_in_place, chol_solve};
 use super::kernel::{rbf_block, rbf_gram_lower, sq_norms, widen, Rows};
-use super::{gamma_candidates, loo, scaler_for, weighted_mean, FitOptions, FitReport, Model, Provenance};
+use super::{
+    gamma_candidates, loo, scaler_for, weighted_mean, FitOptions, FitReport, Model, Provenance,
+};
 use crate::{Error, Result};
 
 /// Training frames per block of `K_nm`.
@@ -25,7 +27,15 @@ const BLOCK: usize = 1024;
 
 /// Fits with `m` landmarks (clamped to `n`) drawn at random (seeded) from the frames, in order.
 /// `w` are validated weights.
-pub fn fit(x: &[f32], d: usize, y: &[f64], w: &[f64], opts: &FitOptions, m: usize, t0: Instant) -> Result<(Model, FitReport)> {
+pub fn fit(
+    x: &[f32],
+    d: usize,
+    y: &[f64],
+    w: &[f64],
+    opts: &FitOptions,
+    m: usize,
+    t0: Instant,
+) -> Result<(Model, FitReport)> {
     let n = y.len();
     let m = m.clamp(1, n);
     let par = opts.par();
@@ -40,19 +50,35 @@ pub fn fit(x: &[f32], d: usize, y: &[f64], w: &[f64], opts: &FitOptions, m: usiz
         sample(&mut rng, n, m).into_vec()
     };
     idx.sort_unstable();
-    let raw_z: Vec<f32> = idx.iter().flat_map(|&i| x[i * d..(i + 1) * d].iter().copied()).collect();
+    let raw_z: Vec<f32> = idx
+        .iter()
+        .flat_map(|&i| x[i * d..(i + 1) * d].iter().copied())
+        .collect();
     let support = match &scaler {
         Some(s) => s.transform_rows(&raw_z),
         None => raw_z,
     };
     let z64 = widen(&support);
     let zn = sq_norms(&z64, d);
-    let zrows = Rows { data: &z64, d, norms: &zn };
-    let label_mean = if opts.center { weighted_mean(y, w) } else { 0.0 };
+    let zrows = Rows {
+        data: &z64,
+        d,
+        norms: &zn,
+    };
+    let label_mean = if opts.center {
+        weighted_mean(y, w)
+    } else {
+        0.0
+    };
     let yc: Vec<f64> = y.iter().map(|v| v - label_mean).collect();
 
     // gamma (median heuristic over a sample of all frames, standardised) and lambda.
-    let mut report = FitReport { n, d, landmarks: Some(m), ..FitReport::default() };
+    let mut report = FitReport {
+        n,
+        d,
+        landmarks: Some(m),
+        ..FitReport::default()
+    };
     let gammas = if opts.gamma.is_some() {
         report.gamma_source = "given".into();
         gamma_candidates(&[], d, opts)?.0
@@ -63,7 +89,10 @@ pub fn fit(x: &[f32], d: usize, y: &[f64], w: &[f64], opts: &FitOptions, m: usiz
             s.sort_unstable();
             s
         };
-        let raw: Vec<f32> = sample_rows.iter().flat_map(|&i| x[i * d..(i + 1) * d].iter().copied()).collect();
+        let raw: Vec<f32> = sample_rows
+            .iter()
+            .flat_map(|&i| x[i * d..(i + 1) * d].iter().copied())
+            .collect();
         let st = match &scaler {
             Some(s) => s.transform_rows(&raw),
             None => raw,
@@ -77,13 +106,19 @@ pub fn fit(x: &[f32], d: usize, y: &[f64], w: &[f64], opts: &FitOptions, m: usiz
             (gammas[0], l)
         }
         _ => {
-            let lambdas = opts.lambda.map_or_else(|| opts.lambda_grid.clone(), |l| vec![l]);
+            let lambdas = opts
+                .lambda
+                .map_or_else(|| opts.lambda_grid.clone(), |l| vec![l]);
             let zy: Vec<f64> = idx.iter().map(|&i| yc[i]).collect();
             let zw: Vec<f64> = idx.iter().map(|&i| w[i]).collect();
             let (best, table) = loo::select(&zrows, &gammas, &lambdas, &zw, &zy, par)?;
             report.loo_rmse = Some(best.rmse);
             report.loo_table = table;
-            report.lambda_source = if opts.lambda.is_some() { "given".into() } else { "loo on landmarks".into() };
+            report.lambda_source = if opts.lambda.is_some() {
+                "given".into()
+            } else {
+                "loo on landmarks".into()
+            };
             if gammas.len() > 1 {
                 report.gamma_source = "loo on landmarks".into();
             }
@@ -106,7 +141,11 @@ pub fn fit(x: &[f32], d: usize, y: &[f64], w: &[f64], opts: &FitOptions, m: usiz
         };
         let q64 = widen(&st);
         let qn = sq_norms(&q64, d);
-        let qrows = Rows { data: &q64, d, norms: &qn };
+        let qrows = Rows {
+            data: &q64,
+            d,
+            norms: &qn,
+        };
         let kc = &mut kb[..c * m];
         rbf_block(&qrows, &zrows, gamma, kc, par);
         let wy: Vec<f64> = (0..c).map(|i| w[start + i] * yc[start + i]).collect();

@@ -21,7 +21,10 @@ const BLOCK: usize = 512;
 impl Model {
     /// Buffers sized for this model.
     pub fn workspace(&self) -> PredictWorkspace {
-        PredictWorkspace { q: vec![0.0; self.d], dots: vec![0.0; self.n_support()] }
+        PredictWorkspace {
+            q: vec![0.0; self.d],
+            dots: vec![0.0; self.n_support()],
+        }
     }
 
     /// Yaw in `[-1, 1]` for one frame's raw features (length [`Model::dim`]); allocates nothing.
@@ -38,7 +41,10 @@ impl Model {
     pub fn try_predict_one(&self, features: &[f32], ws: &mut PredictWorkspace) -> Result<f32> {
         let (n, d) = (self.n_support(), self.d);
         if features.len() != d {
-            return Err(Error::invalid("features", format!("{} values, model expects {d}", features.len())));
+            return Err(Error::invalid(
+                "features",
+                format!("{} values, model expects {d}", features.len()),
+            ));
         }
         if ws.q.len() != d || ws.dots.len() != n {
             *ws = self.workspace();
@@ -79,17 +85,30 @@ impl Model {
 
     /// Yaw for many frames (row-major `m x d` raw features), clamped when the model clamps.
     pub fn predict_batch(&self, x: &[f32]) -> Result<Vec<f32>> {
-        Ok(self.raw_batch(x)?.into_iter().map(|v| self.finish(v) as f32).collect())
+        Ok(self
+            .raw_batch(x)?
+            .into_iter()
+            .map(|v| self.finish(v) as f32)
+            .collect())
     }
 
     /// Unclamped `f(x)` in f64 for many frames (what scikit-learn's `predict` returns).
     pub fn raw_batch(&self, x: &[f32]) -> Result<Vec<f64>> {
         let d = self.d;
         if x.len() % d != 0 {
-            return Err(Error::invalid("features", format!("{} values is not a whole number of {d}-feature frames", x.len())));
+            return Err(Error::invalid(
+                "features",
+                format!(
+                    "{} values is not a whole number of {d}-feature frames",
+                    x.len()
+                ),
+            ));
         }
         if let Some(p) = x.iter().position(|v| !v.is_finite()) {
-            return Err(Error::invalid("features", format!("frame {} feature {} is {}", p / d, p % d, x[p])));
+            return Err(Error::invalid(
+                "features",
+                format!("frame {} feature {} is {}", p / d, p % d, x[p]),
+            ));
         }
         let q = match &self.scaler {
             Some(s) => s.transform_rows(x),
@@ -104,7 +123,11 @@ impl Model {
         let m = q.len() / d;
         let s64 = widen(&self.support);
         let sn = sq_norms(&s64, d);
-        let srows = Rows { data: &s64, d, norms: &sn };
+        let srows = Rows {
+            data: &s64,
+            d,
+            norms: &sn,
+        };
         let mut out = vec![0.0; m];
         let mut k = vec![0.0; BLOCK.min(m.max(1)) * n];
         let par = Par::rayon(0);
@@ -112,7 +135,11 @@ impl Model {
             let c = ob.len();
             let qb = &q[b * BLOCK * d..(b * BLOCK + c) * d];
             let qnb = sq_norms(qb, d);
-            let qrows = Rows { data: qb, d, norms: &qnb };
+            let qrows = Rows {
+                data: qb,
+                d,
+                norms: &qnb,
+            };
             let kb = &mut k[..c * n];
             rbf_block(&qrows, &srows, self.gamma, kb, par);
             matmul(

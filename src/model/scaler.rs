@@ -49,7 +49,10 @@ impl Scaler {
 
     /// The identity map on `d` features (what `--no-standardize` uses).
     pub fn identity(d: usize) -> Scaler {
-        Scaler { mean: vec![0.0; d], std: vec![1.0; d] }
+        Scaler {
+            mean: vec![0.0; d],
+            std: vec![1.0; d],
+        }
     }
 
     /// Number of features.

@@ -16,7 +16,12 @@ use crate::{Error, Result};
 impl Model {
     /// Adds `m = y_new.len()` frames (row-major raw features, labels, optional weights) to an
     /// exact model. The result predicts as a full refit with the same gamma, lambda and scaler.
-    pub fn update(&mut self, x_new: &[f32], y_new: &[f64], w_new: Option<&[f64]>) -> Result<FitReport> {
+    pub fn update(
+        &mut self,
+        x_new: &[f32],
+        y_new: &[f64],
+        w_new: Option<&[f64]>,
+    ) -> Result<FitReport> {
         self.update_with(x_new, y_new, w_new, Par::rayon(0), None)
     }
 
@@ -44,7 +49,8 @@ impl Model {
                 "this is a Nystroem (--landmarks) model without a Cholesky factor; refit it instead",
             ));
         };
-        let need = (big as u64).pow(2) * 8 + (n as u64) * (d as u64) * 8 + (n as u64) * (m as u64) * 8;
+        let need =
+            (big as u64).pow(2) * 8 + (n as u64) * (d as u64) * 8 + (n as u64) * (m as u64) * 8;
         check_memory(need, memory_available, big, "the update")?;
         let s_new = match &self.scaler {
             Some(s) => s.transform_rows(x_new),
@@ -52,16 +58,28 @@ impl Model {
         };
         let new64 = widen(&s_new);
         let new_norms = sq_norms(&new64, d);
-        let new_rows = Rows { data: &new64, d, norms: &new_norms };
+        let new_rows = Rows {
+            data: &new64,
+            d,
+            norms: &new_norms,
+        };
         let old64 = widen(&self.support);
-        let old_rows = Rows { data: &old64, d, norms: &self.norms };
+        let old_rows = Rows {
+            data: &old64,
+            d,
+            norms: &self.norms,
+        };
 
         // L12 = L11^-1 K12  (n x m)
         let mut l12 = vec![0.0; n * m];
         rbf_block(&old_rows, &new_rows, self.gamma, &mut l12, par);
         drop(old64);
         let l11 = MatRef::from_column_major_slice(&state.chol, n, n);
-        solve_lower_triangular_in_place(l11, MatMut::from_column_major_slice_mut(&mut l12, n, m), par);
+        solve_lower_triangular_in_place(
+            l11,
+            MatMut::from_column_major_slice_mut(&mut l12, n, m),
+            par,
+        );
 
         // S = K22 + lambda W2^-1 - L12^T L12, then L22 = chol(S)
         let mut l22 = vec![0.0; m * m];
@@ -110,11 +128,18 @@ impl Model {
         state.chol = l;
         state.labels.extend_from_slice(y_new);
         state.weights.extend_from_slice(&w2);
-        self.label_mean = if self.center { weighted_mean(&state.labels, &state.weights) } else { 0.0 };
+        self.label_mean = if self.center {
+            weighted_mean(&state.labels, &state.weights)
+        } else {
+            0.0
+        };
         let mut alpha: Vec<f64> = state.labels.iter().map(|v| v - self.label_mean).collect();
         chol_solve(&state.chol, big, big, &mut alpha, par);
         if !alpha.iter().all(|a| a.is_finite()) {
-            return Err(Error::invalid("update", "the updated solution is not finite; refit with a larger --lambda"));
+            return Err(Error::invalid(
+                "update",
+                "the updated solution is not finite; refit with a larger --lambda",
+            ));
         }
         self.alpha = alpha;
         self.support.extend_from_slice(&s_new);
@@ -127,7 +152,11 @@ impl Model {
         report.lambda_source = "model".into();
         report.seconds = t0.elapsed().as_secs_f64();
         let all64 = widen(&self.support);
-        let labels = self.exact.as_ref().map(|e| e.labels.clone()).unwrap_or_default();
+        let labels = self
+            .exact
+            .as_ref()
+            .map(|e| e.labels.clone())
+            .unwrap_or_default();
         report.train_rmse = Some(self.train_rmse(&all64, &labels)?);
         self.report = report.clone();
         Ok(report)

@@ -33,8 +33,15 @@ impl OracleExpert {
         let k = (e.span_deg / e.step_deg).floor() as i64;
         // Nearest the goal first, right before left: ties go to the candidate nearer the goal.
         let order = (0..=k).flat_map(|i| if i == 0 { vec![0] } else { vec![i, -i] });
-        let offsets = order.map(|i| (i as f64 * e.step_deg).to_radians()).collect();
-        Ok(OracleExpert { forest, settings: settings.clone(), near: Vec::new(), offsets })
+        let offsets = order
+            .map(|i| (i as f64 * e.step_deg).to_radians())
+            .collect();
+        Ok(OracleExpert {
+            forest,
+            settings: settings.clone(),
+            near: Vec::new(),
+            offsets,
+        })
     }
 
     /// The goal heading at `pose`: `+x`, turned towards the middle within the edge zones.
@@ -85,7 +92,10 @@ impl OracleExpert {
         let reach = horizon + grow + max_r;
         let mut near = std::mem::take(&mut self.near);
         near.clear();
-        self.forest.for_each_near(pose.x_m, pose.y_m, reach, |_, t| near.push((t.x, t.y, t.r + grow)));
+        self.forest
+            .for_each_near(pose.x_m, pose.y_m, reach, |_, t| {
+                near.push((t.x, t.y, t.r + grow))
+            });
         self.near = near;
         let goal = self.goal_heading(pose);
         let heading = pose.heading_rad;
@@ -108,7 +118,10 @@ impl OracleExpert {
 impl Policy for OracleExpert {
     fn yaw(&mut self, obs: &Observation) -> Result<f32> {
         let pose = obs.pose.ok_or_else(|| {
-            Error::invalid(format!("frame {}", obs.index), "the oracle expert needs the simulator's pose")
+            Error::invalid(
+                format!("frame {}", obs.index),
+                "the oracle expert needs the simulator's pose",
+            )
         })?;
         Ok(self.command_at(&pose))
     }

@@ -30,7 +30,13 @@ pub struct Trunk {
 impl Trunk {
     /// A plain trunk at `(x, y)` with radius `r` (average tone, no texture offset).
     pub fn new(x: f64, y: f64, r: f64) -> Self {
-        Trunk { x, y, r, tone: 1.0, phase: 0 }
+        Trunk {
+            x,
+            y,
+            r,
+            tone: 1.0,
+            phase: 0,
+        }
     }
 }
 
@@ -145,7 +151,13 @@ impl Grid {
             items.extend_from_slice(list);
             start.push(items.len() as u32);
         }
-        Grid { cell, nx, ny, start, items }
+        Grid {
+            cell,
+            nx,
+            ny,
+            start,
+            items,
+        }
     }
 
     /// The (clamped) cell index range covering `[lo, hi]`.
@@ -207,7 +219,11 @@ impl Forest {
             }
             let x = rng.gen_range(0.0..f.length_m);
             let y = rng.gen_range(0.0..f.width_m);
-            let r = if rmax > rmin { rng.gen_range(rmin..rmax) } else { rmin };
+            let r = if rmax > rmin {
+                rng.gen_range(rmin..rmax)
+            } else {
+                rmin
+            };
             let tone = rng.gen_range(0.75f32..1.25);
             let phase = rng.gen_range(0..1024u32);
             if (x - f.start_x_m).hypot(y - f.start_y_m) < f.clearing_m + r {
@@ -229,7 +245,13 @@ impl Forest {
             }
             if free {
                 placed[iy * nx + ix].push(trunks.len() as u32);
-                trunks.push(Trunk { x, y, r, tone, phase });
+                trunks.push(Trunk {
+                    x,
+                    y,
+                    r,
+                    tone,
+                    phase,
+                });
             }
         }
         let mut forest = Forest::from_trunks(trunks, settings)?;
@@ -244,7 +266,10 @@ impl Forest {
         let f = &settings.forest;
         for (i, t) in trunks.iter().enumerate() {
             if !(t.x.is_finite() && t.y.is_finite() && t.r.is_finite() && t.r > 0.0) {
-                return Err(Error::invalid(format!("trunk {i}"), format!("({}, {}, r {})", t.x, t.y, t.r)));
+                return Err(Error::invalid(
+                    format!("trunk {i}"),
+                    format!("({}, {}, r {})", t.x, t.y, t.r),
+                ));
             }
             if t.r > f.grid_cell_m {
                 return Err(Error::invalid(
@@ -266,12 +291,23 @@ impl Forest {
 
     /// The same forest mirrored across its middle line (`y -> width - y`), same look.
     pub fn mirrored_y(&self) -> Forest {
-        let trunks: Vec<Trunk> =
-            self.trunks.iter().map(|t| Trunk { y: self.width_m - t.y, ..*t }).collect();
+        let trunks: Vec<Trunk> = self
+            .trunks
+            .iter()
+            .map(|t| Trunk {
+                y: self.width_m - t.y,
+                ..*t
+            })
+            .collect();
         let grid = Grid::build(&trunks, self.length_m, self.width_m, self.grid.cell);
         let mut appearance = self.appearance.clone();
         appearance.light_azimuth_rad = -appearance.light_azimuth_rad;
-        Forest { trunks, grid, appearance, ..self.clone() }
+        Forest {
+            trunks,
+            grid,
+            appearance,
+            ..self.clone()
+        }
     }
 
     /// Calls `f` for every trunk whose grid cell meets the square of half-side `reach` around
@@ -335,20 +371,38 @@ impl Forest {
         let mut iy = ((sy / g.cell).floor().max(0.0) as usize).min(g.ny - 1) as isize;
         let step_x: isize = if dx >= 0.0 { 1 } else { -1 };
         let step_y: isize = if dy >= 0.0 { 1 } else { -1 };
-        let next_boundary = |i: isize, step: isize| (i + if step > 0 { 1 } else { 0 }) as f64 * g.cell;
-        let mut t_max_x =
-            if dx.abs() < 1e-12 { f64::INFINITY } else { (next_boundary(ix, step_x) - ox) / dx };
-        let mut t_max_y =
-            if dy.abs() < 1e-12 { f64::INFINITY } else { (next_boundary(iy, step_y) - oy) / dy };
-        let t_delta_x = if dx.abs() < 1e-12 { f64::INFINITY } else { g.cell / dx.abs() };
-        let t_delta_y = if dy.abs() < 1e-12 { f64::INFINITY } else { g.cell / dy.abs() };
+        let next_boundary =
+            |i: isize, step: isize| (i + if step > 0 { 1 } else { 0 }) as f64 * g.cell;
+        let mut t_max_x = if dx.abs() < 1e-12 {
+            f64::INFINITY
+        } else {
+            (next_boundary(ix, step_x) - ox) / dx
+        };
+        let mut t_max_y = if dy.abs() < 1e-12 {
+            f64::INFINITY
+        } else {
+            (next_boundary(iy, step_y) - oy) / dy
+        };
+        let t_delta_x = if dx.abs() < 1e-12 {
+            f64::INFINITY
+        } else {
+            g.cell / dx.abs()
+        };
+        let t_delta_y = if dy.abs() < 1e-12 {
+            f64::INFINITY
+        } else {
+            g.cell / dy.abs()
+        };
         let mut best: Option<RayHit> = None;
         loop {
             for &i in g.cell_items(ix as usize, iy as usize) {
                 let tr = &self.trunks[i as usize];
                 if let Some(t) = ray_circle(ox, oy, dx, dy, tr.x, tr.y, tr.r) {
                     if t <= max_t && best.is_none_or(|b| t < b.t) {
-                        best = Some(RayHit { t, trunk: i as usize });
+                        best = Some(RayHit {
+                            t,
+                            trunk: i as usize,
+                        });
                     }
                 }
             }

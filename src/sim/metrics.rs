@@ -80,16 +80,27 @@ impl Totals {
         Totals {
             forests: n,
             successes,
-            success_rate: if n == 0 { 0.0 } else { successes as f64 / n as f64 },
+            success_rate: if n == 0 {
+                0.0
+            } else {
+                successes as f64 / n as f64
+            },
             mean_distance_m: mean(&|m| m.distance_x_m),
             collisions: flights.iter().map(|m| m.collisions).sum(),
             left_forest: count(Ending::LeftForest),
             timeouts: count(Ending::Timeout),
-            min_clearance_m: flights.iter().map(|m| m.min_clearance_m).fold(f64::INFINITY, f64::min),
+            min_clearance_m: flights
+                .iter()
+                .map(|m| m.min_clearance_m)
+                .fold(f64::INFINITY, f64::min),
             mean_abs_yaw: mean(&|m| m.mean_abs_yaw),
             frames: flights.iter().map(|m| m.frames).sum(),
             wall_time_s: flights.iter().map(|m| m.wall_time_s).sum(),
-            failed_seeds: flights.iter().filter(|m| !m.success).map(|m| m.seed).collect(),
+            failed_seeds: flights
+                .iter()
+                .filter(|m| !m.success)
+                .map(|m| m.seed)
+                .collect(),
         }
     }
 }

@@ -60,7 +60,10 @@ pub fn fly(
     let mut vehicle = SimVehicle::new(forest, settings)?;
     vehicle.set_render_frames(render_frames);
     flight::run(&mut vehicle, policy, recorder)?;
-    Ok(Flight { metrics: vehicle.metrics().clone(), path: vehicle.path().to_vec() })
+    Ok(Flight {
+        metrics: vehicle.metrics().clone(),
+        path: vehicle.path().to_vec(),
+    })
 }
 
 /// Flies the oracle expert through the forest of `seed`.
@@ -72,7 +75,13 @@ pub fn fly_expert(
 ) -> Result<(Arc<Forest>, Flight)> {
     let forest = Arc::new(Forest::generate(seed, settings)?);
     let mut expert = OracleExpert::new(forest.clone(), settings)?;
-    let flight = fly(forest.clone(), settings, &mut expert, recorder, render_frames)?;
+    let flight = fly(
+        forest.clone(),
+        settings,
+        &mut expert,
+        recorder,
+        render_frames,
+    )?;
     Ok((forest, flight))
 }
 
@@ -81,7 +90,11 @@ pub fn fly_expert(
 pub fn bench_render_fps(frames: usize) -> Result<f64> {
     let settings = SimSettings::default();
     let forest = Forest::generate(0, &settings)?;
-    let mut renderer = Renderer::new(&settings.camera, settings.vehicle.altitude_m, &forest.appearance)?;
+    let mut renderer = Renderer::new(
+        &settings.camera,
+        settings.vehicle.altitude_m,
+        &forest.appearance,
+    )?;
     let mut frame = GrayFrame::new(settings.camera.width, settings.camera.height);
     let frames = frames.max(1);
     let start = Instant::now();

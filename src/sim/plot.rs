@@ -23,7 +23,10 @@ pub fn write_png(
     failure: Option<(f64, f64)>,
 ) -> Result<()> {
     let img = draw(forest, path, failure);
-    img.save(path_png).map_err(|e| Error::Image { path: path_png.to_path_buf(), reason: e.to_string() })
+    img.save(path_png).map_err(|e| Error::Image {
+        path: path_png.to_path_buf(),
+        reason: e.to_string(),
+    })
 }
 
 /// The plot as an image.
@@ -47,7 +50,13 @@ pub fn draw(forest: &Forest, path: &[(f64, f64)], failure: Option<(f64, f64)>) -
     line(&mut img, (x1, y0), (x1, y1), 2.0, Rgb([40, 160, 60]));
     for t in &forest.trunks {
         let (cx, cy) = to_px(t.x, t.y);
-        disc(&mut img, cx, cy, (t.r * PX_PER_M).max(1.2), Rgb([110, 78, 48]));
+        disc(
+            &mut img,
+            cx,
+            cy,
+            (t.r * PX_PER_M).max(1.2),
+            Rgb([110, 78, 48]),
+        );
     }
     for pair in path.windows(2) {
         let a = to_px(pair[0].0, pair[0].1);
@@ -61,8 +70,20 @@ pub fn draw(forest: &Forest, path: &[(f64, f64)], failure: Option<(f64, f64)>) -
     if let Some((fx, fy)) = failure {
         let (cx, cy) = to_px(fx, fy);
         let red = Rgb([220, 30, 30]);
-        line(&mut img, (cx - 6.0, cy - 6.0), (cx + 6.0, cy + 6.0), 2.0, red);
-        line(&mut img, (cx - 6.0, cy + 6.0), (cx + 6.0, cy - 6.0), 2.0, red);
+        line(
+            &mut img,
+            (cx - 6.0, cy - 6.0),
+            (cx + 6.0, cy + 6.0),
+            2.0,
+            red,
+        );
+        line(
+            &mut img,
+            (cx - 6.0, cy + 6.0),
+            (cx + 6.0, cy - 6.0),
+            2.0,
+            red,
+        );
     }
     img
 }
@@ -88,6 +109,12 @@ fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), width: f64, color: Rgb
     let n = (len * 2.0).ceil().max(1.0) as usize;
     for i in 0..=n {
         let s = i as f64 / n as f64;
-        disc(img, a.0 + (b.0 - a.0) * s, a.1 + (b.1 - a.1) * s, width / 2.0 + 0.3, color);
+        disc(
+            img,
+            a.0 + (b.0 - a.0) * s,
+            a.1 + (b.1 - a.1) * s,
+            width / 2.0 + 0.3,
+            color,
+        );
     }
 }

@@ -93,15 +93,25 @@ impl Renderer {
     pub fn new(camera: &CameraSettings, altitude_m: f64, look: &Appearance) -> Result<Renderer> {
         let (w, h) = (camera.width, camera.height);
         if w == 0 || h == 0 || !(camera.hfov_deg > 0.0 && camera.hfov_deg < 180.0) {
-            return Err(Error::invalid("camera", format!("{w} x {h}, {} deg", camera.hfov_deg)));
+            return Err(Error::invalid(
+                "camera",
+                format!("{w} x {h}, {} deg", camera.hfov_deg),
+            ));
         }
         if !(altitude_m.is_finite() && altitude_m > 0.0) {
-            return Err(Error::invalid("vehicle.altitude_m", format!("{altitude_m}")));
+            return Err(Error::invalid(
+                "vehicle.altitude_m",
+                format!("{altitude_m}"),
+            ));
         }
         let focal = (w as f64 / 2.0) / (camera.hfov_deg.to_radians() / 2.0).tan();
         let cx = w as f64 / 2.0;
         let cy = h as f64 / 2.0;
-        let subs: &[f64] = if camera.antialias { &[0.25, 0.75] } else { &[0.5] };
+        let subs: &[f64] = if camera.antialias {
+            &[0.25, 0.75]
+        } else {
+            &[0.5]
+        };
         let mut ray_tan = Vec::with_capacity(w * subs.len());
         for c in 0..w {
             for s in subs {
@@ -119,7 +129,9 @@ impl Renderer {
             .map(|r| {
                 let s = (r as f32 + 0.5) / (cy as f32).max(1.0);
                 let s = s.clamp(0.0, 1.0).powf(1.6);
-                (look.sky_top * (1.0 - s) + fog_level * s).round().clamp(0.0, 255.0) as u8
+                (look.sky_top * (1.0 - s) + fog_level * s)
+                    .round()
+                    .clamp(0.0, 255.0) as u8
             })
             .collect();
 
@@ -129,7 +141,12 @@ impl Renderer {
             &mut rng,
             BARK_V,
             BARK_U,
-            &[(4, 16, 0.55), (8, 32, 0.35), (16, 64, 0.25), (64, 128, 0.15)],
+            &[
+                (4, 16, 0.55),
+                (8, 32, 0.35),
+                (16, 64, 0.25),
+                (64, 128, 0.15),
+            ],
         );
         // tileable_noise is row-major (u rows of v texels): bark[u * BARK_V + v].
         let mut bark = to_gray(&bark_noise, look.bark_level, look.bark_contrast);
@@ -144,12 +161,24 @@ impl Renderer {
             &mut rng,
             FINE_N,
             FINE_N,
-            &[(16, 16, 0.45), (32, 32, 0.35), (64, 64, 0.3), (128, 128, 0.2)],
+            &[
+                (16, 16, 0.45),
+                (32, 32, 0.35),
+                (64, 64, 0.3),
+                (128, 128, 0.2),
+            ],
         );
-        let fine = Mip::new(to_gray(&fine_noise, look.ground_level, look.ground_contrast), FINE_N);
+        let fine = Mip::new(
+            to_gray(&fine_noise, look.ground_level, look.ground_contrast),
+            FINE_N,
+        );
         let mut rng = texture_rng(look.texture_seed, 3);
-        let coarse_noise =
-            tileable_noise(&mut rng, COARSE_N, COARSE_N, &[(4, 4, 0.5), (8, 8, 0.35), (32, 32, 0.2)]);
+        let coarse_noise = tileable_noise(
+            &mut rng,
+            COARSE_N,
+            COARSE_N,
+            &[(4, 4, 0.5), (8, 8, 0.35), (32, 32, 0.2)],
+        );
         // Coarse: a multiplier around 1.0, stored as 128 = 1.0.
         let coarse = Mip::new(to_gray(&coarse_noise, 128.0, 0.45), COARSE_N);
 
@@ -248,7 +277,11 @@ impl Renderer {
             let (t, cs) = (self.ray_tan[k], self.ray_cos[k]);
             let dx = (fwd.0 + t * right.0) * cs;
             let dy = (fwd.1 + t * right.1) * cs;
-            let mut span = Span { trunk: usize::MAX, depth: f32::INFINITY, ..Span::default() };
+            let mut span = Span {
+                trunk: usize::MAX,
+                depth: f32::INFINITY,
+                ..Span::default()
+            };
             if let Some(hit) = forest.cast_ray(ox, oy, dx, dy, self.max_range / cs) {
                 let tr = &forest.trunks[hit.trunk];
                 let depth = (hit.t * cs).max(MIN_DEPTH_M);
@@ -256,11 +289,13 @@ impl Renderer {
                     let (px, py) = (ox + dx * hit.t, oy + dy * hit.t);
                     let (nx, ny) = ((px - tr.x) / tr.r, (py - tr.y) / tr.r);
                     let angle = ny.atan2(nx);
-                    let u = (angle / std::f64::consts::TAU * BARK_U as f64).rem_euclid(BARK_U as f64);
+                    let u =
+                        (angle / std::f64::consts::TAU * BARK_U as f64).rem_euclid(BARK_U as f64);
                     let u = (u as usize + tr.phase as usize) % BARK_U;
                     let lambert = (nx * self.light.0 + ny * self.light.1).max(0.0) as f32;
                     let facing = (-(nx * dx + ny * dy)).clamp(0.0, 1.0) as f32;
-                    let shade = (self.ambient + self.diffuse * lambert) * (0.7 + 0.3 * facing) * tr.tone;
+                    let shade =
+                        (self.ambient + self.diffuse * lambert) * (0.7 + 0.3 * facing) * tr.tone;
                     let fog = fog_factor(depth, self.fog_half, self.max_range) as f32;
                     let base_row = self.cy + self.focal * self.altitude / depth;
                     let rows = (base_row - 0.5).ceil().clamp(0.0, self.height as f64) as usize;
@@ -350,8 +385,16 @@ impl Renderer {
                     for r in 0..sa.rows.max(sb.rows) {
                         let i = r * w + c;
                         let bg = data[i] as u32;
-                        let pa = if r < sa.rows { texel(&self.bark, sa, va) } else { bg };
-                        let pb = if r < sb.rows { texel(&self.bark, sb, vb) } else { bg };
+                        let pa = if r < sa.rows {
+                            texel(&self.bark, sa, va)
+                        } else {
+                            bg
+                        };
+                        let pb = if r < sb.rows {
+                            texel(&self.bark, sb, vb)
+                        } else {
+                            bg
+                        };
                         data[i] = ((pa + pb + 1) >> 1) as u8;
                         va = va.wrapping_add(sa.dv);
                         vb = vb.wrapping_add(sb.dv);

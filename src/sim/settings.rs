@@ -201,7 +201,10 @@ impl SimSettings {
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {
-                return Err(crate::Error::invalid(name, format!("must be a positive number, not {value}")));
+                return Err(crate::Error::invalid(
+                    name,
+                    format!("must be a positive number, not {value}"),
+                ));
             }
         }
         let non_negative = [
@@ -215,19 +218,28 @@ impl SimSettings {
         ];
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
-                return Err(crate::Error::invalid(name, format!("must be a number >= 0, not {value}")));
+                return Err(crate::Error::invalid(
+                    name,
+                    format!("must be a number >= 0, not {value}"),
+                ));
             }
         }
         if !(f.radius_max_m.is_finite() && f.radius_max_m >= f.radius_min_m) {
             return Err(crate::Error::invalid(
                 "forest.radius_max_m",
-                format!("must be >= radius_min_m ({}), not {}", f.radius_min_m, f.radius_max_m),
+                format!(
+                    "must be >= radius_min_m ({}), not {}",
+                    f.radius_min_m, f.radius_max_m
+                ),
             ));
         }
         if f.radius_max_m > f.grid_cell_m {
             return Err(crate::Error::invalid(
                 "forest.grid_cell_m",
-                format!("must be >= radius_max_m ({}), not {}", f.radius_max_m, f.grid_cell_m),
+                format!(
+                    "must be >= radius_max_m ({}), not {}",
+                    f.radius_max_m, f.grid_cell_m
+                ),
             ));
         }
         for (name, value, limit) in [
@@ -235,26 +247,41 @@ impl SimSettings {
             ("forest.start_y_m", f.start_y_m, f.width_m),
         ] {
             if !(value.is_finite() && (0.0..=limit).contains(&value)) {
-                return Err(crate::Error::invalid(name, format!("must lie in 0..={limit}, not {value}")));
+                return Err(crate::Error::invalid(
+                    name,
+                    format!("must lie in 0..={limit}, not {value}"),
+                ));
             }
         }
         if !f.start_heading_deg.is_finite() {
-            return Err(crate::Error::invalid("forest.start_heading_deg", "must be finite"));
+            return Err(crate::Error::invalid(
+                "forest.start_heading_deg",
+                "must be finite",
+            ));
         }
         if !(16..=4096).contains(&c.width) || !(16..=4096).contains(&c.height) {
             return Err(crate::Error::invalid(
                 "camera size",
-                format!("{} x {} must lie within 16..=4096 on each side", c.width, c.height),
+                format!(
+                    "{} x {} must lie within 16..=4096 on each side",
+                    c.width, c.height
+                ),
             ));
         }
         if !(c.hfov_deg.is_finite() && c.hfov_deg > 1.0 && c.hfov_deg < 170.0) {
-            return Err(crate::Error::invalid("camera.hfov_deg", format!("must lie in 1..170, not {}", c.hfov_deg)));
+            return Err(crate::Error::invalid(
+                "camera.hfov_deg",
+                format!("must lie in 1..170, not {}", c.hfov_deg),
+            ));
         }
         let cells = (f.length_m / f.grid_cell_m).ceil() * (f.width_m / f.grid_cell_m).ceil();
         if cells > 4.0e6 {
             return Err(crate::Error::invalid(
                 "forest.grid_cell_m",
-                format!("{} m gives {cells} grid cells, more than 4 million", f.grid_cell_m),
+                format!(
+                    "{} m gives {cells} grid cells, more than 4 million",
+                    f.grid_cell_m
+                ),
             ));
         }
         Ok(())

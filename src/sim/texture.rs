@@ -86,5 +86,8 @@ impl Mip {
 
 /// Maps noise in about `[-1, 1]` to gray levels `level * (1 + contrast * noise)`, clamped.
 pub fn to_gray(noise: &[f32], level: f32, contrast: f32) -> Vec<u8> {
-    noise.iter().map(|&v| (level * (1.0 + contrast * v)).round().clamp(0.0, 255.0) as u8).collect()
+    noise
+        .iter()
+        .map(|&v| (level * (1.0 + contrast * v)).round().clamp(0.0, 255.0) as u8)
+        .collect()
 }

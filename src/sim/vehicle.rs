@@ -30,9 +30,17 @@ impl SimVehicle {
     /// A vehicle at the settings' start pose in `forest`.
     pub fn new(forest: Arc<Forest>, settings: &SimSettings) -> Result<SimVehicle> {
         settings.validate()?;
-        let renderer = Renderer::new(&settings.camera, settings.vehicle.altitude_m, &forest.appearance)?;
+        let renderer = Renderer::new(
+            &settings.camera,
+            settings.vehicle.altitude_m,
+            &forest.appearance,
+        )?;
         let f = &settings.forest;
-        let pose = SimPose { x_m: f.start_x_m, y_m: f.start_y_m, heading_rad: f.start_heading_deg.to_radians() };
+        let pose = SimPose {
+            x_m: f.start_x_m,
+            y_m: f.start_y_m,
+            heading_rad: f.start_heading_deg.to_radians(),
+        };
         let mut vehicle = SimVehicle {
             settings: settings.clone(),
             renderer,
@@ -103,7 +111,10 @@ impl SimVehicle {
     fn check_clearance(&mut self) -> bool {
         let r = self.settings.vehicle.radius_m;
         let reach = r + 5.0;
-        if let Some((surface, _)) = self.forest.nearest_surface(self.pose.x_m, self.pose.y_m, reach) {
+        if let Some((surface, _)) = self
+            .forest
+            .nearest_surface(self.pose.x_m, self.pose.y_m, reach)
+        {
             let clearance = surface - r;
             self.metrics.min_clearance_m = self.metrics.min_clearance_m.min(clearance);
             return clearance < 0.0;

@@ -1,0 +1,86 @@
+//! Pilots for the flight loop: a person on the keyboard or a joystick, or the oracle expert
+//! behind the same cockpit (the view and the start / pause / quit keys).
+//!
+//! - [`Steering`]: how key presses and stick positions become a smooth yaw command.
+//! - [`keyboard`]: terminal keys (crossterm) as [`PilotInput`]s.
+//! - [`joystick`]: a gamepad through `gilrs`.
+//! - [`Cockpit`]: the [`Policy`](crate::flight::Policy) a person flies through, paced at the
+//!   control rate; it shows each frame through a [`PilotView`] (drawn by `cli/`).
+//! - [`StopSwitch`]: a vehicle wrapper that ends the flight when the pilot quits.
+
+pub mod cockpit;
+pub mod joystick;
+pub mod keyboard;
+pub mod steering;
+
+pub use cockpit::{Cockpit, CockpitOptions, PilotStatus, PilotView, YawSource};
+pub use joystick::Joystick;
+pub use keyboard::{key_input, InputSource, TerminalKeys};
+pub use steering::Steering;
+
+use crate::flight::{Ending, Observation, Step, Vehicle};
+use crate::Result;
+use std::cell::Cell;
+use std::rc::Rc;
+
+/// What a person asked for with a key or a button.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PilotInput {
+    /// Turn the yaw command by this much (keyboard arrows).
+    SteerBy(f32),
+    /// Set the yaw command to this value (joystick axis).
+    SteerTo(f32),
+    /// Yaw command back to zero at once.
+    Centre,
+    /// Start the forward flight, or pause it.
+    ToggleFlight,
+    /// End the flight.
+    Quit,
+}
+
+/// A shared flag a pilot raises to end the flight (see [`StopSwitch`]).
+#[derive(Clone, Debug, Default)]
+pub struct StopFlag(Rc<Cell<bool>>);
+
+impl StopFlag {
+    /// A lowered flag.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Raises the flag.
+    pub fn raise(&self) {
+        self.0.set(true);
+    }
+
+    /// Whether the flag is raised.
+    pub fn is_raised(&self) -> bool {
+        self.0.get()
+    }
+}
+
+/// A vehicle that ends the flight with [`Ending::Stopped`] once its [`StopFlag`] is raised.
+pub struct StopSwitch<'a> {
+    inner: &'a mut dyn Vehicle,
+    flag: StopFlag,
+}
+
+impl<'a> StopSwitch<'a> {
+    /// Wraps `inner`; raising `flag` ends the flight after the current frame.
+    pub fn new(inner: &'a mut dyn Vehicle, flag: StopFlag) -> Self {
+        StopSwitch { inner, flag }
+    }
+}
+
+impl Vehicle for StopSwitch<'_> {
+    fn observe(&mut self) -> Result<Observation> {
+        self.inner.observe()
+    }
+
+    fn command(&mut self, yaw: f32) -> Result<Step> {
+        if self.flag.is_raised() {
+            return Ok(Step::Done(Ending::Stopped));
+        }
+        self.inner.command(yaw)
+    }
+}

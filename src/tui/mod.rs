@@ -1,0 +1,187 @@
+//! Terminal views as text: a gray frame as ANSI true-colour half-blocks, yaw bars, status lines.
+//!
+//! Everything here renders into strings (reusable buffers); nothing prints. `cli/term.rs` owns
+//! the terminal (raw mode, alternate screen) and writes these lines to it.
+
+use crate::image::GrayFrame;
+use std::fmt::Write as _;
+
+/// The upper half block: its foreground colour paints the top pixel, its background the bottom.
+const UPPER_HALF: char = '\u{2580}';
+
+/// The largest `(columns, rows)` of half-block cells that shows a `w x h` frame inside a
+/// `max_cols x max_rows` area with the frame's aspect ratio (a cell is one pixel wide and two
+/// tall, terminal cells being about twice as tall as wide), never enlarging the frame.
+pub fn fit_size(w: usize, h: usize, max_cols: usize, max_rows: usize) -> (usize, usize) {
+    if w == 0 || h == 0 || max_cols == 0 || max_rows == 0 {
+        return (0, 0);
+    }
+    let max_cols = max_cols.min(w);
+    let max_rows = max_rows.min(h.div_ceil(2));
+    // rows = cols * h / (2 w)
+    let cols_for_rows = max_rows * 2 * w / h;
+    let cols = max_cols.min(cols_for_rows.max(1));
+    let rows = ((cols * h) as f64 / (2 * w) as f64).round().max(1.0) as usize;
+    (cols, rows.min(max_rows))
+}
+
+/// Renders gray frames as half-block lines; keeps its buffers between frames.
+#[derive(Default)]
+pub struct HalfBlocks {
+    lines: Vec<String>,
+    col_x: Vec<(usize, usize)>,
+}
+
+impl HalfBlocks {
+    /// A renderer with empty buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Renders `frame` into `rows` lines of `cols` cells (box-filtered); returns the lines, each
+    /// ending with a colour reset. Colour codes are only emitted where they change.
+    pub fn render(&mut self, frame: &GrayFrame, cols: usize, rows: usize) -> &[String] {
+        self.lines.resize_with(rows, String::new);
+        if cols == 0 || rows == 0 || frame.width == 0 || frame.height == 0 {
+            for l in &mut self.lines {
+                l.clear();
+            }
+            return &self.lines;
+        }
+        self.col_x.clear();
+        for c in 0..cols {
+            let x0 = c * frame.width / cols;
+            let x1 = ((c + 1) * frame.width / cols).max(x0 + 1);
+            self.col_x.push((x0, x1));
+        }
+        let sub_rows = rows * 2;
+        for (r, line) in self.lines.iter_mut().enumerate() {
+            line.clear();
+            let (mut fg_prev, mut bg_prev) = (u16::MAX, u16::MAX);
+            for &(x0, x1) in &self.col_x {
+                let top = box_mean(frame, x0, x1, 2 * r, sub_rows);
+                let bottom = box_mean(frame, x0, x1, 2 * r + 1, sub_rows);
+                if u16::from(top) != fg_prev {
+                    let _ = write!(line, "\x1b[38;2;{top};{top};{top}m");
+                    fg_prev = u16::from(top);
+                }
+                if u16::from(bottom) != bg_prev {
+                    let _ = write!(line, "\x1b[48;2;{bottom};{bottom};{bottom}m");
+                    bg_prev = u16::from(bottom);
+                }
+                line.push(UPPER_HALF);
+            }
+            line.push_str("\x1b[0m");
+        }
+        &self.lines
+    }
+}
+
+/// The mean of the pixels of columns `x0..x1` in the `sub`-th of `subs` horizontal bands.
+fn box_mean(frame: &GrayFrame, x0: usize, x1: usize, sub: usize, subs: usize) -> u8 {
+    let y0 = sub * frame.height / subs;
+    let y1 = ((sub + 1) * frame.height / subs)
+        .max(y0 + 1)
+        .min(frame.height);
+    let mut sum = 0u32;
+    let mut n = 0u32;
+    for y in y0..y1 {
+        let row = &frame.data[y * frame.width..(y + 1) * frame.width];
+        for &p in &row[x0..x1.min(frame.width)] {
+            sum += u32::from(p);
+            n += 1;
+        }
+    }
+    if n == 0 {
+        0
+    } else {
+        ((sum + n / 2) / n) as u8
+    }
+}
+
+/// A yaw bar: `label  +0.35 [----------|###-------]`, filled from the centre towards the value
+/// (left of the centre for negative yaw). `None` shows `  n/a` and an empty bar. `width` is the
+/// bar's inner width in cells (made odd so there is a centre mark).
+pub fn yaw_bar(label: &str, yaw: Option<f32>, width: usize) -> String {
+    let width = (width.max(3) | 1).min(201);
+    let half = width / 2;
+    let mut cells = vec!['-'; width];
+    cells[half] = '|';
+    let value = match yaw {
+        Some(y) if y.is_finite() => {
+            let y = y.clamp(-1.0, 1.0);
+            let n = (y.abs() * half as f32).round() as usize;
+            for k in 1..=n {
+                let i = if y < 0.0 { half - k } else { half + k };
+                cells[i] = '#';
+            }
+            format!("{y:+.2}")
+        }
+        _ => "  n/a".to_string(),
+    };
+    let bar: String = cells.into_iter().collect();
+    format!("{label} {value} [{bar}]")
+}
+
+/// Truncates `s` to at most `cols` characters (for status lines on narrow terminals).
+pub fn clip(s: &str, cols: usize) -> String {
+    s.chars().take(cols).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fit_keeps_aspect_and_never_enlarges() {
+        assert_eq!(fit_size(320, 240, 400, 200), (320, 120));
+        assert_eq!(fit_size(320, 240, 80, 100), (80, 30));
+        assert_eq!(fit_size(320, 240, 200, 30), (80, 30));
+        assert_eq!(fit_size(320, 240, 0, 30), (0, 0));
+    }
+
+    #[test]
+    fn half_blocks_carry_top_and_bottom_pixels() {
+        // 2 x 2: top row 10, 20; bottom row 30, 40.
+        let f = GrayFrame {
+            width: 2,
+            height: 2,
+            data: vec![10, 20, 30, 40],
+        };
+        let mut hb = HalfBlocks::new();
+        let lines = hb.render(&f, 2, 1);
+        assert_eq!(lines.len(), 1);
+        assert_eq!(
+            lines[0],
+            "\x1b[38;2;10;10;10m\x1b[48;2;30;30;30m\u{2580}\x1b[38;2;20;20;20m\x1b[48;2;40;40;40m\u{2580}\x1b[0m"
+        );
+        // Downsampled to one cell: the box means (10+20)/2 = 15 and (30+40)/2 = 35.
+        let lines = hb.render(&f, 1, 1);
+        assert_eq!(
+            lines[0],
+            "\x1b[38;2;15;15;15m\x1b[48;2;35;35;35m\u{2580}\x1b[0m"
+        );
+    }
+
+    #[test]
+    fn repeated_colours_are_not_repeated() {
+        let f = GrayFrame {
+            width: 4,
+            height: 2,
+            data: vec![50; 8],
+        };
+        let mut hb = HalfBlocks::new();
+        let l = &hb.render(&f, 4, 1)[0];
+        assert_eq!(l.matches("\x1b[38;2").count(), 1);
+        assert_eq!(l.matches('\u{2580}').count(), 4);
+    }
+
+    #[test]
+    fn yaw_bar_fills_from_the_centre() {
+        assert_eq!(yaw_bar("y", Some(0.0), 9), "y +0.00 [----|----]");
+        assert_eq!(yaw_bar("y", Some(0.5), 9), "y +0.50 [----|##--]");
+        assert_eq!(yaw_bar("y", Some(-1.0), 9), "y -1.00 [####|----]");
+        assert_eq!(yaw_bar("y", Some(7.0), 9), "y +1.00 [----|####]");
+        assert_eq!(yaw_bar("y", None, 9), "y   n/a [----|----]");
+    }
+}
