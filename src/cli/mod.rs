@@ -1,6 +1,8 @@
 //! One file per subcommand: argument checks, progress output, calls into the library.
 
 pub mod bench;
+pub mod dagger;
+pub mod fly;
 pub mod record;
 pub mod term;
 

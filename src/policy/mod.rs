@@ -7,15 +7,18 @@
 //! - [`Cockpit`]: the [`Policy`](crate::flight::Policy) a person flies through, paced at the
 //!   control rate; it shows each frame through a [`PilotView`] (drawn by `cli/`).
 //! - [`StopSwitch`]: a vehicle wrapper that ends the flight when the pilot quits.
+//! - [`model`]: a trained model as a policy.
 
 pub mod cockpit;
 pub mod joystick;
 pub mod keyboard;
+pub mod model;
 pub mod steering;
 
 pub use cockpit::{Cockpit, CockpitOptions, PilotStatus, PilotView, YawSource};
 pub use joystick::Joystick;
 pub use keyboard::{key_input, InputSource, TerminalKeys};
+pub use model::{HeadingHold, ModelPolicy};
 pub use steering::Steering;
 
 use crate::flight::{Ending, Observation, Step, Vehicle};

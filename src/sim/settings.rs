@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 /// All simulator settings; missing fields in a JSON file take the defaults of `simulator.md`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimSettings {
     /// The forest: size, trunks, clearing, start pose.
@@ -102,18 +102,12 @@ pub struct ExpertSettings {
     pub edge_zone_m: f64,
     /// Goal heading towards the middle right at the edge, degrees.
     pub edge_heading_deg: f64,
-}
-
-impl Default for SimSettings {
-    fn default() -> Self {
-        SimSettings {
-            forest: ForestSettings::default(),
-            vehicle: VehicleSettings::default(),
-            camera: CameraSettings::default(),
-            expert: ExpertSettings::default(),
-            variation: false,
-        }
-    }
+    /// Path step of the expert's look-ahead roll-outs, metres.
+    pub rollout_step_m: f64,
+    /// Cost added to candidate headings left of the goal: a trunk near the centre is then passed
+    /// on the right unless the left is clearly freer, so the expert's choice (and the label a
+    /// model must learn) does not flip sides on small offsets.
+    pub side_bias: f64,
 }
 
 impl Default for ForestSettings {
@@ -162,15 +156,17 @@ impl Default for CameraSettings {
 impl Default for ExpertSettings {
     fn default() -> Self {
         ExpertSettings {
-            horizon_m: 6.0,
+            horizon_m: 10.0,
             margin_m: 0.30,
-            span_deg: 80.0,
-            step_deg: 2.0,
-            goal_weight: 0.5,
-            turn_weight: 0.15,
+            span_deg: 75.0,
+            step_deg: 3.0,
+            goal_weight: 0.2,
+            turn_weight: 0.1,
             gain_per_rad: 2.0,
             edge_zone_m: 12.0,
             edge_heading_deg: 35.0,
+            rollout_step_m: 0.2,
+            side_bias: 0.0,
         }
     }
 }
@@ -198,6 +194,7 @@ impl SimSettings {
             ("expert.horizon_m", e.horizon_m),
             ("expert.step_deg", e.step_deg),
             ("expert.gain_per_rad", e.gain_per_rad),
+            ("expert.rollout_step_m", e.rollout_step_m),
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {
