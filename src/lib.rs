@@ -14,6 +14,7 @@ pub mod flight;
 pub mod image;
 pub mod model;
 pub mod policy;
+pub mod relabel;
 pub mod session;
 pub mod sim;
 pub mod tui;

@@ -23,6 +23,9 @@ enum Command {
     /// A pilot (keyboard, joystick or the expert) flies the simulator from the terminal; the
     /// flight is saved as a session whose labels are the pilot's commands.
     Record(cli::record::Args),
+    /// Label a session frame by frame in the terminal, the model's yaw beside the expert's (or
+    /// with the oracle expert: --expert).
+    Relabel(cli::relabel::Args),
 }
 
 fn main() {
@@ -32,6 +35,7 @@ fn main() {
         Command::Fly(args) => cli::fly::run(args),
         Command::Dagger(args) => cli::dagger::run(args),
         Command::Record(args) => cli::record::run(args),
+        Command::Relabel(args) => cli::relabel::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

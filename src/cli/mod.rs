@@ -4,6 +4,7 @@ pub mod bench;
 pub mod dagger;
 pub mod fly;
 pub mod record;
+pub mod relabel;
 pub mod term;
 
 /// Prints an error as one line, `error: <what>`, with its causes joined by `: `.

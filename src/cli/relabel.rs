@@ -1,0 +1,276 @@
+//! `sudav relabel`: the expert's terminal. Frame by frame, the model's yaw beside the expert's;
+//! every saved label goes to `labels.csv` at once. `--expert` labels a simulator session with
+//! the oracle expert instead, without a person.
+
+use super::term::Terminal;
+use anyhow::{bail, Context};
+use crossterm::event::{self, Event};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+use sudav::image::GrayFrame;
+use sudav::model::Model;
+use sudav::policy::ModelPolicy;
+use sudav::relabel::{Entry, Outcome, RelabelState};
+use sudav::session::{LabelWriter, Session, Source};
+use sudav::sim::{Forest, OracleExpert, SimSettings};
+use sudav::tui::{clip, fit_size, yaw_bar, HalfBlocks};
+
+/// Arguments of `sudav relabel`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The session directory to label.
+    pub session: PathBuf,
+    /// The model whose yaw is shown beside the expert's (and taken with `a`).
+    #[arg(long, value_name = "MODEL", required_unless_present = "expert")]
+    pub model: Option<PathBuf>,
+    /// Label every frame of a simulator session with the oracle expert, without a person
+    /// (frames that already have an expert label are left alone, so a killed run resumes).
+    #[arg(long)]
+    pub expert: bool,
+    /// Show the frame in an OpenCV window instead of the terminal (needs a display); the keys
+    /// are still read in the terminal.
+    #[arg(long)]
+    pub window: bool,
+}
+
+const KEYS_SHORT: &str = "\u{2190}/\u{2192} \u{b1}0.1 (shift \u{b1}0.5)  0-9 type  Enter save  a accept model  s skip  \u{232b} back  j N jump  q quit  ? keys";
+const KEYS_LONG: [&str; 9] = [
+    "left / right    expert's yaw -0.1 / +0.1 (with shift -0.5 / +0.5)",
+    "0-9 - .         type a value, Enter saves it (Esc cancels)",
+    "Enter           save the expert's yaw for this frame and go on",
+    "a               accept the model's yaw as the label and go on",
+    "s               skip this frame (no label)",
+    "Backspace       back one frame",
+    "j N Enter       jump to frame N",
+    "q               quit (every label is already saved)",
+    "?               hide this help",
+];
+
+/// Labels a session.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let session = Session::open(&args.session)?;
+    for w in &session.warnings {
+        eprintln!("warning: {w}");
+    }
+    if args.expert {
+        return run_expert(&session);
+    }
+    let Some(model_dir) = &args.model else {
+        bail!("give --model MODEL, or --expert")
+    };
+    if !std::io::stdout().is_terminal() || !std::io::stdin().is_terminal() {
+        bail!(
+            "relabel needs a terminal (use --expert to label a simulator session without a person)"
+        );
+    }
+    if args.window
+        && std::env::var_os("DISPLAY").is_none()
+        && std::env::var_os("WAYLAND_DISPLAY").is_none()
+    {
+        bail!("--window needs a display (DISPLAY is not set); leave it out to see frames in the terminal");
+    }
+    let model = Model::load(model_dir)
+        .with_context(|| format!("cannot load model {}", model_dir.display()))?;
+    let mut policy = ModelPolicy::new(Arc::new(model))?;
+    let n = session.frame_count();
+    if n == 0 {
+        bail!("{}: the session has no frames", args.session.display());
+    }
+    let mut writer = LabelWriter::open(session.dir())?;
+    let labels = session.labels().iter().map(|(&i, l)| (i, l.yaw)).collect();
+    let mut state = RelabelState::new(n, labels);
+    let mut model_yaw: Vec<Option<Option<f32>>> = vec![None; n];
+    let mut loaded: Option<(usize, GrayFrame)> = None;
+    let mut blocks = HalfBlocks::new();
+    let mut lines: Vec<String> = Vec::new();
+    let window = if args.window {
+        Some(Window::open()?)
+    } else {
+        None
+    };
+    let mut term = Terminal::enter()?;
+    loop {
+        let pos = state.pos();
+        if loaded.as_ref().map(|(i, _)| *i) != Some(pos) {
+            loaded = Some((pos, session.load_frame(pos)?));
+        }
+        let frame = match &loaded {
+            Some((_, f)) => f,
+            None => bail!("frame {pos} is not loaded"),
+        };
+        let m = match model_yaw[pos] {
+            Some(v) => v,
+            None => {
+                let v = policy.yaw_of(frame).ok();
+                model_yaw[pos] = Some(v);
+                v
+            }
+        };
+        let (cols, rows) = Terminal::size();
+        lines.clear();
+        if let Some(w) = &window {
+            w.show(frame)?;
+        } else {
+            let reserve = if state.help() { 6 + KEYS_LONG.len() } else { 6 };
+            let (fc, fr) = fit_size(
+                frame.width,
+                frame.height,
+                cols,
+                rows.saturating_sub(reserve),
+            );
+            lines.extend(blocks.render(frame, fc, fr).iter().cloned());
+        }
+        let bar = cols.saturating_sub(40).clamp(3, 61);
+        lines.push(clip(&yaw_bar("model ", m, bar), cols));
+        let mut expert_line = yaw_bar("expert", Some(state.expert()), bar);
+        match state.entry() {
+            Entry::Value(t) => expert_line.push_str(&format!("  typing: {t}_")),
+            Entry::Jump(t) => expert_line.push_str(&format!("  jump to: {t}_")),
+            Entry::None => {}
+        }
+        lines.push(clip(&expert_line, cols));
+        let row = &session.flown()[pos];
+        let saved = state
+            .label(pos)
+            .map_or("none".to_string(), |y| format!("{y:+.2}"));
+        lines.push(clip(
+            &format!(
+                "frame {pos}/{}  progress {:.0}%  labelled {}/{n}  flown {:+.2}  label {saved}",
+                n - 1,
+                100.0 * (pos + 1) as f64 / n as f64,
+                state.labelled(),
+                row.yaw_flown
+            ),
+            cols,
+        ));
+        lines.push(clip(state.message(), cols));
+        if state.help() {
+            lines.extend(KEYS_LONG.iter().map(|l| clip(l, cols)));
+        } else {
+            lines.push(clip(KEYS_SHORT, cols));
+        }
+        term.draw(&lines)?;
+
+        if !event::poll(Duration::from_millis(200))? {
+            if let Some(w) = &window {
+                w.pump();
+            }
+            continue;
+        }
+        let Event::Key(key) = event::read()? else {
+            continue;
+        };
+        match state.key(&key, m) {
+            Outcome::Nothing => {}
+            Outcome::Save { frame, yaw } => writer.append(frame, yaw, "human")?,
+            Outcome::Quit => break,
+        }
+    }
+    drop(term);
+    writer.sync()?;
+    println!(
+        "{}: {} of {n} frames labelled",
+        args.session.display(),
+        state.labelled()
+    );
+    Ok(())
+}
+
+/// `--expert`: the oracle expert labels every simulator frame from its pose.
+fn run_expert(session: &Session) -> anyhow::Result<()> {
+    let dir = session.dir();
+    if session.meta.source != Source::Sim {
+        bail!(
+            "{}: --expert needs a simulator session (source is {})",
+            dir.display(),
+            session.meta.source.as_str()
+        );
+    }
+    let Some(seed) = session.meta.seed else {
+        bail!(
+            "{}: session.json has no forest seed, so the expert cannot rebuild the forest",
+            dir.display()
+        )
+    };
+    let settings: SimSettings = if session.meta.vehicle.is_null() {
+        SimSettings::default()
+    } else {
+        serde_json::from_value(session.meta.vehicle.clone()).with_context(|| {
+            format!(
+                "{}: \"vehicle\" is not simulator settings",
+                dir.join("session.json").display()
+            )
+        })?
+    };
+    let forest = Arc::new(Forest::generate(seed, &settings)?);
+    let mut expert = OracleExpert::new(forest, &settings)?;
+    let mut writer = LabelWriter::open(dir)?;
+    let bar = if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(session.frame_count() as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut added = 0;
+    for row in session.flown() {
+        bar.inc(1);
+        if session
+            .labels()
+            .get(&row.frame)
+            .is_some_and(|l| l.labeller == "expert")
+        {
+            continue;
+        }
+        let Some(pose) = row.pose else {
+            bail!(
+                "{}: frame {} has no pose, so the expert cannot label it",
+                dir.join("flown.csv").display(),
+                row.frame
+            )
+        };
+        writer.append(row.frame, expert.command_at(&pose), "expert")?;
+        added += 1;
+    }
+    bar.finish_and_clear();
+    writer.sync()?;
+    println!(
+        "{}: the expert labelled {added} frames ({} in the session)",
+        dir.display(),
+        session.frame_count()
+    );
+    Ok(())
+}
+
+/// An OpenCV window showing the frame (`--window`).
+struct Window;
+
+const WINDOW: &str = "sudav relabel";
+
+impl Window {
+    fn open() -> anyhow::Result<Window> {
+        opencv::highgui::named_window(WINDOW, opencv::highgui::WINDOW_AUTOSIZE)?;
+        Ok(Window)
+    }
+
+    fn show(&self, frame: &GrayFrame) -> anyhow::Result<()> {
+        let mat = opencv::core::Mat::new_rows_cols_with_data(
+            frame.height as i32,
+            frame.width as i32,
+            &frame.data,
+        )?;
+        opencv::highgui::imshow(WINDOW, &mat)?;
+        self.pump();
+        Ok(())
+    }
+
+    fn pump(&self) {
+        let _ = opencv::highgui::wait_key(1);
+    }
+}
+
+impl Drop for Window {
+    fn drop(&mut self) {
+        let _ = opencv::highgui::destroy_window(WINDOW);
+    }
+}
