@@ -17,7 +17,10 @@ fn a_person_flies_with_the_keyboard_in_a_pty() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("flight");
     let mut cmd = Command::new(bin());
-    cmd.args(["record", "--sim", "--seed", "5", "--pilot", "keyboard", "-o"]).arg(&dir);
+    cmd.args([
+        "record", "--sim", "--seed", "5", "--pilot", "keyboard", "-o",
+    ])
+    .arg(&dir);
     let mut p = expectrl::Session::spawn(cmd).unwrap();
     p.get_process_mut().set_window_size(100, 40).unwrap();
     p.set_expect_timeout(Some(Duration::from_secs(30)));
@@ -43,8 +46,18 @@ fn a_person_flies_with_the_keyboard_in_a_pty() {
         bytes.extend_from_slice(m);
     }
     let tail = String::from_utf8_lossy(&bytes).to_string();
-    let end: String = tail.chars().rev().take(400).collect::<Vec<_>>().into_iter().rev().collect();
-    assert!(tail.contains("\x1b[?1049l"), "left the alternate screen: {end:?}");
+    let end: String = tail
+        .chars()
+        .rev()
+        .take(400)
+        .collect::<Vec<_>>()
+        .into_iter()
+        .rev()
+        .collect();
+    assert!(
+        tail.contains("\x1b[?1049l"),
+        "left the alternate screen: {end:?}"
+    );
     assert!(tail.contains("\x1b[?25h"), "showed the cursor again");
     assert!(tail.contains("recorded "), "{tail}");
     assert!(tail.contains("stopped"), "{tail}");
@@ -53,12 +66,24 @@ fn a_person_flies_with_the_keyboard_in_a_pty() {
     assert!(s.warnings.is_empty(), "{:?}", s.warnings);
     assert_eq!(s.meta.source, Source::Sim);
     assert_eq!(s.meta.seed, Some(5));
-    assert_eq!(s.meta.pilot, Pilot::Human { device: Some("keyboard".into()) });
+    assert_eq!(
+        s.meta.pilot,
+        Pilot::Human {
+            device: Some("keyboard".into())
+        }
+    );
     let n = s.frame_count();
     assert!((20..400).contains(&n), "{n} frames");
     let first = &s.flown()[0];
-    assert!((first.yaw_flown - 0.2).abs() < 1e-6, "the command set before the start: {}", first.yaw_flown);
-    assert!(s.flown().iter().any(|r| r.yaw_flown > 0.45), "the later presses were flown");
+    assert!(
+        (first.yaw_flown - 0.2).abs() < 1e-6,
+        "the command set before the start: {}",
+        first.yaw_flown
+    );
+    assert!(
+        s.flown().iter().any(|r| r.yaw_flown > 0.45),
+        "the later presses were flown"
+    );
     // The pilot's command is the label of every frame, and the sim turned right (y grows).
     for r in s.flown() {
         assert_eq!(s.labels()[&r.frame].yaw, r.yaw_flown);
@@ -80,19 +105,33 @@ fn expert_records_without_a_person_and_keyboard_needs_a_terminal() {
         .stdin(Stdio::null())
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = Session::open(&dir).unwrap();
     assert_eq!(s.meta.pilot, Pilot::Expert);
-    assert!(s.frame_count() > 1000, "flew the forest: {}", s.frame_count());
+    assert!(
+        s.frame_count() > 1000,
+        "flew the forest: {}",
+        s.frame_count()
+    );
     assert_eq!(s.labels().len(), s.frame_count());
     assert!(s.meta.ending.is_some());
 
     // The same seed again: refused without --force, and the same flight with it.
-    let again = Command::new(bin()).args(["record", "--sim", "--seed", "2", "--pilot", "expert", "-o"]).arg(&dir).output().unwrap();
+    let again = Command::new(bin())
+        .args(["record", "--sim", "--seed", "2", "--pilot", "expert", "-o"])
+        .arg(&dir)
+        .output()
+        .unwrap();
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("already holds a session"));
     let forced = Command::new(bin())
-        .args(["record", "--sim", "--seed", "2", "--pilot", "expert", "--force", "-o"])
+        .args([
+            "record", "--sim", "--seed", "2", "--pilot", "expert", "--force", "-o",
+        ])
         .arg(&dir)
         .output()
         .unwrap();
@@ -108,7 +147,10 @@ fn expert_records_without_a_person_and_keyboard_needs_a_terminal() {
         .unwrap();
     assert!(!kb.status.success());
     let err = String::from_utf8_lossy(&kb.stderr);
-    assert!(err.starts_with("error: ") && err.contains("needs a terminal"), "{err}");
+    assert!(
+        err.starts_with("error: ") && err.contains("needs a terminal"),
+        "{err}"
+    );
 }
 
 #[test]

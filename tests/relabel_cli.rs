@@ -25,7 +25,11 @@ fn fixture(root: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
     let forest = Arc::new(Forest::generate(4, &settings).unwrap());
     let mut v = SimVehicle::new(forest, &settings).unwrap();
     let dir = root.join("flight");
-    let cam = Camera { width: 320, height: 240, hfov_deg: settings.camera.hfov_deg };
+    let cam = Camera {
+        width: 320,
+        height: 240,
+        hfov_deg: settings.camera.hfov_deg,
+    };
     let mut meta = SessionMeta::new(Source::Sim, cam, Pilot::Model { path: "m".into() });
     meta.seed = Some(4);
     meta.vehicle = serde_json::to_value(&settings).unwrap();
@@ -42,7 +46,10 @@ fn fixture(root: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
     let paths: Vec<_> = (0..FRAMES).map(|i| s.frame_path(i)).collect();
     let x = extract_paths(&paths, &spec, &indicatif::ProgressBar::hidden()).unwrap();
     let y: Vec<f64> = (0..FRAMES).map(|i| (i as f64 / 10.0) - 0.3).collect();
-    let opts = FitOptions { spec: Some(spec), ..FitOptions::default() };
+    let opts = FitOptions {
+        spec: Some(spec),
+        ..FitOptions::default()
+    };
     let (model, _) = KernelRidge::fit(&x.data, x.cols, &y, None, &opts).unwrap();
     let mdir = root.join("model");
     model.save(&mdir).unwrap();
@@ -116,22 +123,49 @@ fn an_expert_relabels_in_a_pty_and_resumes_after_a_kill() {
 fn expert_labels_every_frame_without_a_person() {
     let tmp = tempfile::tempdir().unwrap();
     let (dir, _) = fixture(tmp.path());
-    let out = Command::new(bin()).arg("relabel").arg(&dir).arg("--expert").stdin(Stdio::null()).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(bin())
+        .arg("relabel")
+        .arg(&dir)
+        .arg("--expert")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = Session::open(&dir).unwrap();
     assert_eq!(s.labels().len(), FRAMES);
     let settings = SimSettings::default();
-    let mut expert = OracleExpert::new(Arc::new(Forest::generate(4, &settings).unwrap()), &settings).unwrap();
+    let mut expert =
+        OracleExpert::new(Arc::new(Forest::generate(4, &settings).unwrap()), &settings).unwrap();
     for r in s.flown() {
         let l = &s.labels()[&r.frame];
         assert_eq!(l.labeller, "expert");
-        assert_eq!(l.yaw, expert.command_at(&r.pose.unwrap()), "frame {}", r.frame);
+        assert_eq!(
+            l.yaw,
+            expert.command_at(&r.pose.unwrap()),
+            "frame {}",
+            r.frame
+        );
     }
     // Again: nothing to add.
-    let out = Command::new(bin()).arg("relabel").arg(&dir).arg("--expert").output().unwrap();
+    let out = Command::new(bin())
+        .arg("relabel")
+        .arg(&dir)
+        .arg("--expert")
+        .output()
+        .unwrap();
     assert!(String::from_utf8_lossy(&out.stdout).contains("labelled 0 frames"));
     // Without a terminal the interactive relabel refuses clearly.
-    let out = Command::new(bin()).arg("relabel").arg(&dir).args(["--model", "nowhere"]).stdin(Stdio::null()).output().unwrap();
+    let out = Command::new(bin())
+        .arg("relabel")
+        .arg(&dir)
+        .args(["--model", "nowhere"])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("needs a terminal"));
 }

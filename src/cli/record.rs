@@ -112,8 +112,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.pilot
         );
     }
-    let mut settings = SimSettings::default();
-    settings.variation = args.variation;
+    let settings = SimSettings {
+        variation: args.variation,
+        ..SimSettings::default()
+    };
     let forest = Arc::new(Forest::generate(args.seed, &settings)?);
     let mut vehicle = SimVehicle::new(forest.clone(), &settings)?;
 
@@ -127,7 +129,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         PilotKind::Joystick => {
             let j = Joystick::open()?;
             (
-                YawSource::Joystick(j),
+                YawSource::Joystick(Box::new(j)),
                 Pilot::Human {
                     device: Some("joystick".into()),
                 },

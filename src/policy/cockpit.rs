@@ -19,7 +19,7 @@ pub enum YawSource {
     /// A person on the keyboard (arrows).
     Keyboard,
     /// A person with a gamepad (left stick; the keyboard keys still work).
-    Joystick(Joystick),
+    Joystick(Box<Joystick>),
     /// Another policy (the oracle expert); the person can only start, pause and quit.
     Auto(Box<dyn Policy>),
 }

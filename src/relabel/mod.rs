@@ -65,6 +65,10 @@ impl RelabelState {
         };
         match first {
             Some(i) => {
+                // Start from the label just before, as if the frames had been labelled in a row.
+                if let Some(prev) = i.checked_sub(1).and_then(|p| s.labels.get(&p)) {
+                    s.expert = *prev;
+                }
                 s.go_to(i);
                 if i > 0 {
                     s.message = format!("resumed at frame {i}, the first unlabelled one");

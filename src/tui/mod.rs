@@ -92,11 +92,7 @@ fn box_mean(frame: &GrayFrame, x0: usize, x1: usize, sub: usize, subs: usize) ->
             n += 1;
         }
     }
-    if n == 0 {
-        0
-    } else {
-        ((sum + n / 2) / n) as u8
-    }
+    (sum + n / 2).checked_div(n).map_or(0, |v| v as u8)
 }
 
 /// A yaw bar: `label  +0.35 [----------|###-------]`, filled from the centre towards the value
