@@ -21,6 +21,12 @@ use sudav::tui::{clip, fit_size, yaw_bar, HalfBlocks};
 #[derive(clap::Args)]
 pub struct Args {
     /// The session directory to label.
+    ///
+    /// Reading it stops with an error naming the file and line on: an unknown format version,
+    /// malformed session.json or CSV headers, unparsable or non-finite numbers, a yaw or label
+    /// outside [-1, 1], duplicate or missing frame numbers, a row whose PNG is missing, a label
+    /// for a frame that does not exist. It warns and skips on: a torn last CSV line (a killed
+    /// writer), PNGs without a flown.csv row, leftover .tmp files (docs/session-format.md).
     pub session: PathBuf,
     /// The model whose yaw is shown beside the expert's (and taken with `a`).
     #[arg(long, value_name = "MODEL", required_unless_present = "expert")]

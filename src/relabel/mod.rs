@@ -280,7 +280,7 @@ mod tests {
             Outcome::Nothing
         );
         assert!(
-            (s.expert() - (-0.2)).abs() < 1e-6,
+            (s.expert() - (-0.1)).abs() < 1e-6,
             "0.3 carried over, +0.1, -0.5"
         );
         assert_eq!(
