@@ -30,6 +30,12 @@ enum Command {
     Predict(cli::predict::Args),
     /// Emulate an AR.Drone 2.0 on loopback, flying in the simulated forest (tests, rehearsal).
     Emulate(cli::emulate::Args),
+    /// A pilot (keyboard, joystick or the expert) flies the simulator from the terminal; the
+    /// flight is saved as a session whose labels are the pilot's commands.
+    Record(cli::record::Args),
+    /// Label a session frame by frame in the terminal, the model's yaw beside the expert's (or
+    /// with the oracle expert: --expert).
+    Relabel(cli::relabel::Args),
 }
 
 fn main() {
@@ -43,6 +49,8 @@ fn main() {
         Command::Train(args) => cli::train::run(args),
         Command::Predict(args) => cli::predict::run(args),
         Command::Emulate(args) => cli::emulate::run(args),
+        Command::Record(args) => cli::record::run(args),
+        Command::Relabel(args) => cli::relabel::run(args),
     };
     if let Err(err) = result {
         cli::report_error(&err);

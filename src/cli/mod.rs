@@ -8,6 +8,9 @@ pub mod check;
 pub mod predict;
 pub mod train;
 pub mod emulate;
+pub mod record;
+pub mod relabel;
+pub mod term;
 
 /// Prints an error as one line, `error: <what>`, with its causes joined by `: `.
 pub fn report_error(err: &anyhow::Error) {
