@@ -90,10 +90,6 @@ fn time_per_frame<F: FnMut(usize) -> anyhow::Result<()>>(
             cpu.push((thread_cpu_s() - c) * 1e3);
         }
     }
-    if std::env::var_os("SUDAV_BENCH_MIN").is_some() {
-        let m = wall.iter().copied().fold(f64::INFINITY, f64::min);
-        eprintln!("min {m:.3}");
-    }
     Ok((median(wall), median(cpu)))
 }
 

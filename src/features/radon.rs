@@ -14,7 +14,7 @@ use super::windows::{Window, Windows};
 const BLOCK: usize = 32;
 
 /// Bytes of transposed pixels per tile (kept in L1 cache).
-const TILE_BYTES: usize = 20 * 1024;
+const TILE_BYTES: usize = 40 * 1024;
 
 /// A run of entries of one `(angle, bin)` group inside one tile.
 #[derive(Clone, Copy, Debug)]
