@@ -6,7 +6,7 @@
 
 use super::forest::{Appearance, Forest};
 use super::settings::CameraSettings;
-use super::texture::{texture_rng, tileable_noise, to_gray, Mip};
+use super::texture::{texture_rng, tileable_noise, to_gray, Mip, PADDED};
 use crate::flight::SimPose;
 use crate::image::GrayFrame;
 use crate::{Error, Result};
@@ -79,7 +79,7 @@ pub struct Renderer {
     horizon_row: usize,
     sky: Vec<u8>,
     ground: Vec<GroundRow>,
-    bark: Vec<u8>,
+    bark: Box<[u8; BARK_U * BARK_V]>,
     fine: Mip,
     coarse: Mip,
     spans: Vec<Span>,
@@ -180,8 +180,15 @@ impl Renderer {
             COARSE_N,
             &[(4, 4, 0.5), (8, 8, 0.35), (32, 32, 0.2)],
         );
-        // Coarse: a multiplier around 1.0, stored as 128 = 1.0.
-        let coarse = Mip::new(to_gray(&coarse_noise, 128.0, 0.45), COARSE_N);
+        // Coarse: a multiplier around 1.0, stored as 64 = 1.0, capped so that no product of a
+        // fine and a coarse texel exceeds 255 * 64 (the ground loop then needs no clamping).
+        let fine_max = fine.levels[0].iter().copied().max().unwrap_or(255).max(1) as u32;
+        let cap = (255 * 64 / fine_max).min(255) as u8;
+        let coarse_gray: Vec<u8> = to_gray(&coarse_noise, 64.0, 0.45)
+            .into_iter()
+            .map(|v| v.min(cap))
+            .collect();
+        let coarse = Mip::new(coarse_gray, COARSE_N);
 
         let fog_at = |z: f64| fog_factor(z, fog_half, max_range);
         let ground = (horizon_row..h)
@@ -200,8 +207,8 @@ impl Renderer {
                     depth,
                     fine_level: level(FINE_TEXEL_M, fine.max_level()),
                     coarse_level: level(COARSE_TEXEL_M, coarse.max_level()),
-                    a: ((1.0 - fog) * 256.0).round() as u32,
-                    b: (fog * fog_level as f64 * 256.0).round() as u32,
+                    a: ((1.0 - fog) * 256.0).floor() as u32,
+                    b: (fog * fog_level as f64 * 16384.0).floor() as u32,
                 }
             })
             .collect();
@@ -225,7 +232,7 @@ impl Renderer {
             horizon_row,
             sky,
             ground,
-            bark,
+            bark: bark_array(&bark),
             fine,
             coarse,
             spans: vec![Span::default(); n],
@@ -359,10 +366,13 @@ impl Renderer {
             let (a, b) = (row.a, row.b);
             let out = &mut data[r * w..(r + 1) * w];
             for px in out.iter_mut() {
-                let fi = ((((fv >> 16) & fmask) << fshift) | ((fu >> 16) & fmask)) as usize;
-                let ci = ((((cv >> 16) & cmask) << cshift) | ((cu >> 16) & cmask)) as usize;
-                let g = ((ftex[fi] as u32 * ctex[ci] as u32) >> 7).min(255);
-                *px = ((g * a + b) >> 8).min(255) as u8;
+                // Masked to the padded level size: no bounds checks, and no clamping (see new()).
+                let fi =
+                    (((((fv >> 16) & fmask) << fshift) | ((fu >> 16) & fmask)) & 0xffff) as usize;
+                let ci =
+                    (((((cv >> 16) & cmask) << cshift) | ((cu >> 16) & cmask)) & 0xffff) as usize;
+                let g = ftex[fi] as u32 * ctex[ci] as u32;
+                *px = ((g * a + b) >> 14) as u8;
                 fu = fu.wrapping_add(dfu);
                 fv = fv.wrapping_add(dfv);
                 cu = cu.wrapping_add(dcu);
@@ -413,15 +423,23 @@ impl Renderer {
     }
 }
 
+/// The bark texture as a fixed-size array (indices masked to it need no bounds checks).
+fn bark_array(bark: &[u8]) -> Box<[u8; BARK_U * BARK_V]> {
+    let mut out = Box::new([0u8; BARK_U * BARK_V]);
+    let n = out.len().min(bark.len());
+    out[..n].copy_from_slice(&bark[..n]);
+    out
+}
+
 /// The shaded, fogged bark value of span `s` at bark row `v` (16.16).
 #[inline]
-fn texel(bark: &[u8], s: &Span, v: u32) -> u32 {
-    let t = bark[s.ubase + ((v >> 16) as usize & (BARK_V - 1))] as u32;
+fn texel(bark: &[u8; BARK_U * BARK_V], s: &Span, v: u32) -> u32 {
+    let t = bark[(s.ubase + ((v >> 16) as usize & (BARK_V - 1))) & (BARK_U * BARK_V - 1)] as u32;
     ((t * s.a + s.b) >> 8).min(255)
 }
 
 #[inline]
-fn draw_span(bark: &[u8], s: &Span, data: &mut [u8], c: usize, w: usize) {
+fn draw_span(bark: &[u8; BARK_U * BARK_V], s: &Span, data: &mut [u8], c: usize, w: usize) {
     let mut v = s.v0;
     for r in 0..s.rows {
         data[r * w + c] = texel(bark, s, v) as u8;
@@ -429,9 +447,9 @@ fn draw_span(bark: &[u8], s: &Span, data: &mut [u8], c: usize, w: usize) {
     }
 }
 
-/// Level `l` of `mip`: its index, side and texels.
-fn level(mip: &Mip, l: usize) -> (usize, usize, &[u8]) {
-    (l, mip.n >> l, &mip.levels[l])
+/// Level `l` of `mip`: its index, side and texels (padded to 65536).
+fn level(mip: &Mip, l: usize) -> (usize, usize, &[u8; PADDED]) {
+    (l, mip.n >> l, &mip.padded[l])
 }
 
 /// `v` texels wrapped into `[0, n)` as 16.16 fixed point.

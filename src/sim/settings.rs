@@ -118,7 +118,7 @@ impl Default for ForestSettings {
             start_x_m: 2.0,
             start_y_m: 50.0,
             start_heading_deg: 0.0,
-            grid_cell_m: 2.0,
+            grid_cell_m: 3.0,
         }
     }
 }
@@ -142,7 +142,7 @@ impl Default for CameraSettings {
             width: 320,
             height: 240,
             hfov_deg: 92.0,
-            max_range_m: 60.0,
+            max_range_m: 50.0,
             fog_half_m: 14.0,
             antialias: true,
         }

@@ -45,11 +45,16 @@ pub fn texture_rng(seed: u64, salt: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed ^ salt.wrapping_mul(0x9e37_79b9_7f4a_7c15))
 }
 
-/// A square power-of-two texture with its box-filtered mip levels, 8-bit.
+/// Size every mip level is padded to, so that indices masked with `0xffff` need no bounds check.
+pub const PADDED: usize = 65536;
+
+/// A square power-of-two texture (at most 256 x 256) with its box-filtered mip levels, 8-bit.
 #[derive(Clone, Debug)]
 pub struct Mip {
     /// Level 0 side `n`, level `l` side `n >> l`.
     pub levels: Vec<Vec<u8>>,
+    /// The levels, each padded with zeros to [`PADDED`] texels.
+    pub padded: Vec<Box<[u8; PADDED]>>,
     /// Side of level 0.
     pub n: usize,
 }
@@ -75,7 +80,16 @@ impl Mip {
             levels.push(next);
             side = half;
         }
-        Mip { levels, n }
+        let padded = levels
+            .iter()
+            .map(|l| {
+                let mut p = Box::new([0u8; PADDED]);
+                let k = l.len().min(PADDED);
+                p[..k].copy_from_slice(&l[..k]);
+                p
+            })
+            .collect();
+        Mip { levels, padded, n }
     }
 
     /// The deepest level index.
