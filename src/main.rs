@@ -14,7 +14,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Time the feature extractor (and, as they land, renderer and model) on built-in frames.
+    /// Time the feature extractor, the renderer and the kernel ridge model on built-in inputs.
     Bench(cli::bench::Args),
     /// Fly a vehicle (the simulator) with a policy (the expert or a trained model) and report metrics.
     Fly(cli::fly::Args),

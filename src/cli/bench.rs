@@ -1,7 +1,7 @@
 //! `sudav bench`: times the hot paths on built-in inputs and prints a table or one JSON object.
 //!
-//! Each section (features now; renderer and model as they land) is one function that adds its
-//! figures to the JSON map and its rows to the table.
+//! Each section (features, renderer, model) is one function that adds its figures to the JSON
+//! map and its rows to the table.
 
 use anyhow::Context;
 use serde_json::{Map, Value};
@@ -17,6 +17,24 @@ pub struct Args {
     /// Threads for the multi-threaded figures (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Sections to run, comma-separated: features, render, model (the model section fits
+    /// n = 4000 and 8500 exact models on d = 2646 and takes a minute or two).
+    #[arg(long, value_delimiter = ',', default_value = "features,render,model")]
+    pub sections: Vec<Section>,
+    /// Model section at a quarter of the sizes (keys get a `_quick` suffix).
+    #[arg(long)]
+    pub quick: bool,
+}
+
+/// A part of `sudav bench`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Section {
+    /// The feature extractor.
+    Features,
+    /// The simulator's renderer.
+    Render,
+    /// Kernel ridge fit, selection, update and prediction.
+    Model,
 }
 
 /// One table row: figure, value, unit.
@@ -131,7 +149,7 @@ pub fn features_section(threads: usize, report: &mut Report) -> anyhow::Result<(
         "ms/frame",
     );
 
-    let batch: Vec<_> = (0..8).flat_map(|_| frames.iter().cloned()).collect();
+    let batch: Vec<_> = (0..32).flat_map(|_| frames.iter().cloned()).collect();
     let hidden = indicatif::ProgressBar::hidden();
     let throughput = |pool: &rayon::ThreadPool| -> anyhow::Result<f64> {
         pool.install(|| extract_frames(&batch, &spec, &hidden))?; // warm-up
@@ -174,6 +192,25 @@ pub fn features_section(threads: usize, report: &mut Report) -> anyhow::Result<(
     Ok(())
 }
 
+/// The simulator's renderer: 320 x 240 frames per second on one thread.
+pub fn render_section(report: &mut Report) -> anyhow::Result<()> {
+    sudav::sim::bench_render_fps(200)?; // warm-up
+    let fps = median((0..3).map(|_| sudav::sim::bench_render_fps(2000)).collect::<Result<_, _>>()?);
+    report.add("render_fps", "render 320x240 (1 thread)", fps, "frames/s");
+    Ok(())
+}
+
+/// Kernel ridge: exact fit, LOO selection, incremental update, prediction, frame to yaw.
+pub fn model_section(threads: usize, quick: bool, report: &mut Report) -> anyhow::Result<()> {
+    let figures = sudav::model::bench::run(threads, quick)?;
+    for (key, value) in figures {
+        let unit = if key.contains("_ms_") { "ms" } else { "s" };
+        let v = value.as_f64().unwrap_or(f64::NAN);
+        report.add(&key, &key.replace('_', " "), v, unit);
+    }
+    Ok(())
+}
+
 /// Runs the benchmarks.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let threads = match args.threads {
@@ -184,7 +221,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .unwrap_or(1),
     };
     let mut report = Report::default();
-    features_section(threads, &mut report)?;
+    if args.sections.contains(&Section::Features) {
+        features_section(threads, &mut report)?;
+    }
+    if args.sections.contains(&Section::Render) {
+        render_section(&mut report)?;
+    }
+    if args.sections.contains(&Section::Model) {
+        model_section(threads, args.quick, &mut report)?;
+    }
     if args.json {
         println!("{}", Value::Object(report.json));
     } else {

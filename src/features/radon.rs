@@ -180,7 +180,8 @@ impl RadonTable {
 /// Windows of one size and their buffers.
 #[derive(Clone, Debug)]
 struct SizeClass {
-    table: RadonTable,
+    /// Shared between clones of a workspace (it is read-only and costly to build).
+    table: std::sync::Arc<RadonTable>,
     /// Indices of the windows of this size.
     members: Vec<usize>,
     /// Transposed pixels of one tile: `x[pixel_in_tile][lane]`.
@@ -244,7 +245,7 @@ impl RadonStage {
             {
                 Some(c) => c.members.push(i),
                 None => classes.push(SizeClass {
-                    table: RadonTable::new(w.width(), w.height(), angles, bins),
+                    table: std::sync::Arc::new(RadonTable::new(w.width(), w.height(), angles, bins)),
                     members: vec![i],
                     x: Vec::new(),
                     means: Vec::new(),

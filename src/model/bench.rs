@@ -141,5 +141,30 @@ pub fn run(threads: usize, quick: bool) -> Result<Map<String, Value>> {
         format!("predict_ms_5000{tag}"),
         predict_one_ms(&model, &x[n5 * D..(n5 + 200) * D], 200).into(),
     );
+    out.insert(
+        format!("frame_to_yaw_ms_5000{tag}"),
+        frame_to_yaw_ms(&model, 200)?.into(),
+    );
     Ok(out)
+}
+
+/// Median milliseconds from a 320 x 240 frame to the model's yaw on one thread: the features
+/// (default spec) and one prediction, as the flight loop does it.
+pub fn frame_to_yaw_ms(model: &Model, reps: usize) -> Result<f64> {
+    let spec = crate::features::FeatureSpec::default();
+    let frames = crate::features::synth::forest_frames(16, spec.width, spec.height, 7);
+    let mut features = crate::features::Workspace::new(&spec)?;
+    let mut buffer = vec![0.0f32; spec.len()];
+    let mut ws = model.workspace();
+    let mut times = Vec::with_capacity(reps);
+    for i in 0..reps.max(1) + 8 {
+        let t = Instant::now();
+        features.extract(&frames[i % frames.len()], &mut buffer)?;
+        std::hint::black_box(model.predict_one(&buffer, &mut ws));
+        if i >= 8 {
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(times[times.len() / 2])
 }
