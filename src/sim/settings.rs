@@ -156,7 +156,7 @@ impl Default for CameraSettings {
 impl Default for ExpertSettings {
     fn default() -> Self {
         ExpertSettings {
-            horizon_m: 10.0,
+            horizon_m: 6.0,
             margin_m: 0.30,
             span_deg: 75.0,
             step_deg: 3.0,
