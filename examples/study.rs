@@ -7,8 +7,10 @@ use rayon::prelude::*;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let hold: f64 = args.first().map_or(Ok(2.0), |s| s.parse())?;
-    let mut opts = DaggerOptions::default();
-    opts.hold = (hold > 0.0).then_some(sudav::policy::HeadingHold { gain_per_rad: hold, goal_rad: 0.0 });
+    let opts = DaggerOptions {
+        hold: (hold > 0.0).then_some(sudav::policy::HeadingHold { gain_per_rad: hold, goal_rad: 0.0 }),
+        ..DaggerOptions::default()
+    };
     let d = opts.spec.len();
     let train: Vec<_> = (0..4u64).into_par_iter().map(|s| train_flight(s, None, &opts, &std::env::temp_dir().join(format!("study-{s}")), 0)).collect::<Result<_, _>>()?;
     let test: Vec<_> = (100..102u64).into_par_iter().map(|s| train_flight(s, None, &opts, &std::env::temp_dir().join(format!("study-{s}")), 0)).collect::<Result<_, _>>()?;
