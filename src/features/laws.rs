@@ -1,8 +1,5 @@
 //! Laws' texture energy: nine separable 3 x 3 masks, absolute response, mean per window.
 
-// Hot loops index several slices of one length by the same `x`: that form vectorises.
-#![allow(clippy::needless_range_loop)]
-
 use super::windows::Windows;
 
 /// Number of Laws' masks.

@@ -5,9 +5,6 @@
 //! applied to all windows of one size at once with the windows as SIMD lanes. The map is split
 //! into tiles of a few window rows so that the tile's transposed pixels stay in L1 cache.
 
-// Hot loops index several slices of one length by the same `x`: that form vectorises.
-#![allow(clippy::needless_range_loop)]
-
 use super::windows::{Window, Windows};
 
 /// Lanes per block: windows processed together (4 AVX vectors).
@@ -64,13 +61,12 @@ fn angle_weights(width: usize, height: usize, theta_deg: f64, edges: &[usize], d
     let (s, c) = theta_deg.to_radians().sin_cos();
     dense.fill(0.0);
     for y in 0..height {
-        for x in 0..width {
+        for (x, &b) in colbin.iter().enumerate() {
             let (dx, dy) = (x as f64 - cx, y as f64 - cy);
             let sx = cx + c * dx + s * dy;
             let sy = cy - s * dx + c * dy;
             let (x0, y0) = (sx.floor(), sy.floor());
             let (fx, fy) = (sx - x0, sy - y0);
-            let b = colbin[x];
             let norm = 1.0 / (edges[b + 1] - edges[b]) as f64;
             let taps = [
                 (x0, y0, (1.0 - fx) * (1.0 - fy)),

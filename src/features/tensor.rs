@@ -1,9 +1,6 @@
 //! Structure-tensor orientation histogram: Sobel gradients, box-averaged tensor, per-pixel larger
 //! eigenvalue added into its orientation bin, summed per cell and then per window.
 
-// Hot loops index several slices of one length by the same `x`: that form vectorises.
-#![allow(clippy::needless_range_loop)]
-
 use super::windows::Windows;
 use std::f32::consts::{FRAC_PI_2, PI};
 
