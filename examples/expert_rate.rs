@@ -15,7 +15,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|s| fly_expert(s, &settings, &mut NoRecorder, false).map(|(_, f)| f.metrics))
         .collect::<Result<_, _>>()?;
     let ok = results.iter().filter(|m| m.success).count();
-    let fails: Vec<String> = results.iter().filter(|m| !m.success).map(|m| format!("{}:{:?}@{:.0}", m.seed, m.ending, m.distance_x_m)).collect();
+    let fails: Vec<String> = results
+        .iter()
+        .filter(|m| !m.success)
+        .map(|m| format!("{}:{:?}@{:.0}", m.seed, m.ending, m.distance_x_m))
+        .collect();
     println!("{ok}/{n} success; failures {fails:?}");
     Ok(())
 }

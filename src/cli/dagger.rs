@@ -111,9 +111,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let (out, report) = match &args.resume {
-        Some(dir) => (dir.clone(), dagger::resume(dir, args.iterations, &mut on_event)),
+        Some(dir) => (
+            dir.clone(),
+            dagger::resume(dir, args.iterations, &mut on_event),
+        ),
         None => {
-            let out = args.output.clone().unwrap_or_else(|| PathBuf::from("dagger-out"));
+            let out = args
+                .output
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("dagger-out"));
             let report = dagger::run(&opts, &out, &mut on_event);
             (out, report)
         }

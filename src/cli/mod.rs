@@ -1,16 +1,16 @@
 //! One file per subcommand: argument checks, progress output, calls into the library.
 
 pub mod bench;
-pub mod features;
-pub mod dagger;
-pub mod fly;
 pub mod check;
-pub mod predict;
-pub mod train;
+pub mod dagger;
 pub mod emulate;
+pub mod features;
+pub mod fly;
+pub mod predict;
 pub mod record;
 pub mod relabel;
 pub mod term;
+pub mod train;
 
 /// Prints an error as one line, `error: <what>`, with its causes joined by `: `.
 pub fn report_error(err: &anyhow::Error) {

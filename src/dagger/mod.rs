@@ -72,7 +72,10 @@ impl Default for DaggerOptions {
             sim: SimSettings::default(),
             spec: FeatureSpec::default(),
             threads: 0,
-            hold: Some(HeadingHold { gain_per_rad: 2.0, goal_rad: 0.0 }),
+            hold: Some(HeadingHold {
+                gain_per_rad: 2.0,
+                goal_rad: 0.0,
+            }),
             lambda: Some(0.01),
             gamma_scale: 0.25,
         }
@@ -130,7 +133,8 @@ impl Recorder for Collector {
         }
         self.features.extract(&obs.frame, &mut self.buffer)?;
         self.x.extend_from_slice(&self.buffer);
-        self.y.push(training_target(label, pose.heading_rad, self.hold));
+        self.y
+            .push(training_target(label, pose.heading_rad, self.hold));
         Ok(())
     }
 }
@@ -169,7 +173,9 @@ pub fn train_flight(
     let forest = forest_for(seed, &opts.sim)?;
     let pilot = match model {
         None => Pilot::Expert,
-        Some(_) => Pilot::Model { path: format!("../iter-{}/model", iteration.saturating_sub(1)) },
+        Some(_) => Pilot::Model {
+            path: format!("../iter-{}/model", iteration.saturating_sub(1)),
+        },
     };
     let camera = Camera {
         width: opts.sim.camera.width,
@@ -179,7 +185,8 @@ pub fn train_flight(
     let mut meta = SessionMeta::new(Source::Sim, camera, pilot);
     meta.seed = Some(seed);
     meta.dagger_iteration = Some(iteration as u32);
-    meta.vehicle = serde_json::to_value(&opts.sim).map_err(|e| Error::invalid("settings", e.to_string()))?;
+    meta.vehicle =
+        serde_json::to_value(&opts.sim).map_err(|e| Error::invalid("settings", e.to_string()))?;
     let session = SessionWriter::create(dir, meta, true)?;
     let relabels = match model {
         None => None,
@@ -210,14 +217,28 @@ pub fn train_flight(
     if let Some(relabels) = &mut collector.relabels {
         relabels.sync()?;
     }
-    Ok(TrainFlight { flight, x: collector.x, y: collector.y })
+    Ok(TrainFlight {
+        flight,
+        x: collector.x,
+        y: collector.y,
+    })
 }
 
 /// Flies a model through one held-out forest.
-fn eval_flight(seed: u64, model: &Arc<Model>, opts: &DaggerOptions) -> Result<(Arc<Forest>, Flight)> {
+fn eval_flight(
+    seed: u64,
+    model: &Arc<Model>,
+    opts: &DaggerOptions,
+) -> Result<(Arc<Forest>, Flight)> {
     let forest = forest_for(seed, &opts.sim)?;
     let mut pilot = ModelPolicy::with_spec(model.clone(), &opts.spec)?.with_hold(opts.hold);
-    let flight = sim::fly(forest.clone(), &opts.sim, &mut pilot, &mut crate::flight::NoRecorder, true)?;
+    let flight = sim::fly(
+        forest.clone(),
+        &opts.sim,
+        &mut pilot,
+        &mut crate::flight::NoRecorder,
+        true,
+    )?;
     Ok((forest, flight))
 }
 
@@ -247,12 +268,20 @@ struct Evaluation {
 
 impl Evaluation {
     fn success_rate(&self) -> f64 {
-        let ok = self.flights.iter().filter(|(_, f)| f.metrics.success).count();
+        let ok = self
+            .flights
+            .iter()
+            .filter(|(_, f)| f.metrics.success)
+            .count();
         ok as f64 / self.flights.len().max(1) as f64
     }
 
     fn mean_distance(&self) -> f64 {
-        let total: f64 = self.flights.iter().map(|(_, f)| f.metrics.distance_x_m).sum();
+        let total: f64 = self
+            .flights
+            .iter()
+            .map(|(_, f)| f.metrics.distance_x_m)
+            .sum();
         total / self.flights.len().max(1) as f64
     }
 
@@ -267,8 +296,9 @@ impl Evaluation {
 }
 
 fn evaluate(model: &Arc<Model>, opts: &DaggerOptions) -> Result<Evaluation> {
-    let seeds: Vec<u64> =
-        (0..opts.eval_forests as u64).map(|j| opts.seed + EVAL_SEED_OFFSET + j).collect();
+    let seeds: Vec<u64> = (0..opts.eval_forests as u64)
+        .map(|j| opts.seed + EVAL_SEED_OFFSET + j)
+        .collect();
     let flights = seeds
         .par_iter()
         .map(|&s| eval_flight(s, model, opts))
@@ -277,19 +307,26 @@ fn evaluate(model: &Arc<Model>, opts: &DaggerOptions) -> Result<Evaluation> {
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)
-        .map_err(|e| Error::invalid("report", e.to_string()))?;
+    let text =
+        serde_json::to_string_pretty(value).map_err(|e| Error::invalid("report", e.to_string()))?;
     let tmp = path.with_extension("json.tmp");
     std::fs::write(&tmp, text + "\n").map_err(|e| Error::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
 /// Runs the loop, writing models, `report.json` and plots under `out`; `on_event` hears progress.
-pub fn run(opts: &DaggerOptions, out: &Path, on_event: &mut dyn FnMut(Event)) -> Result<DaggerReport> {
+pub fn run(
+    opts: &DaggerOptions,
+    out: &Path,
+    on_event: &mut dyn FnMut(Event),
+) -> Result<DaggerReport> {
     opts.sim.validate()?;
     opts.spec.validate()?;
     if opts.train_forests == 0 || opts.eval_forests == 0 {
-        return Err(Error::invalid("forests", "need at least one training and one held-out forest"));
+        return Err(Error::invalid(
+            "forests",
+            "need at least one training and one held-out forest",
+        ));
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     write_json(&out.join(OPTIONS_FILE), opts)?;
@@ -307,7 +344,11 @@ pub fn run(opts: &DaggerOptions, out: &Path, on_event: &mut dyn FnMut(Event)) ->
 
 /// Continues an interrupted (or finished) run in `out` up to `iterations` (default: the run's
 /// own), rebuilding the aggregated frames from its saved sessions.
-pub fn resume(out: &Path, iterations: Option<usize>, on_event: &mut dyn FnMut(Event)) -> Result<DaggerReport> {
+pub fn resume(
+    out: &Path,
+    iterations: Option<usize>,
+    on_event: &mut dyn FnMut(Event),
+) -> Result<DaggerReport> {
     let mut opts: DaggerOptions = read_json(&out.join(OPTIONS_FILE))?;
     let report: DaggerReport = read_json(&out.join(REPORT_FILE))?;
     if let Some(n) = iterations {
@@ -318,13 +359,17 @@ pub fn resume(out: &Path, iterations: Option<usize>, on_event: &mut dyn FnMut(Ev
     if done == 0 {
         return run(&opts, out, on_event);
     }
-    on_event(Event::Phase { iteration: done - 1, what: "reloading the saved sessions" });
+    on_event(Event::Phase {
+        iteration: done - 1,
+        what: "reloading the saved sessions",
+    });
     let mut data = Dataset::default();
     let mut ws = Workspace::new(&opts.spec)?;
     let mut buffer = vec![0.0; opts.spec.len()];
     for k in 0..done {
         for seed in train_seeds(&opts) {
-            let session = Session::open(out.join(format!("iter-{k}")).join(format!("train-{seed}")))?;
+            let session =
+                Session::open(out.join(format!("iter-{k}")).join(format!("train-{seed}")))?;
             data.visited += session.frame_count();
             for (i, row) in session.flown().iter().enumerate() {
                 if i % opts.keep_every.max(1) != 0 {
@@ -335,7 +380,8 @@ pub fn resume(out: &Path, iterations: Option<usize>, on_event: &mut dyn FnMut(Ev
                 };
                 ws.extract(&session.load_frame(i)?, &mut buffer)?;
                 data.x.extend_from_slice(&buffer);
-                data.y.push(training_target(label.yaw, pose.heading_rad, opts.hold));
+                data.y
+                    .push(training_target(label.yaw, pose.heading_rad, opts.hold));
             }
         }
     }
@@ -353,7 +399,9 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
 }
 
 fn train_seeds(opts: &DaggerOptions) -> Vec<u64> {
-    (0..opts.train_forests as u64).map(|i| opts.seed + i).collect()
+    (0..opts.train_forests as u64)
+        .map(|i| opts.seed + i)
+        .collect()
 }
 
 /// The iterations from `report.iterations.len()` to `opts.iterations`.
@@ -370,7 +418,11 @@ fn iterate(
     let train_seeds = train_seeds(opts);
     for iteration in report.iterations.len()..=opts.iterations {
         let t0 = Instant::now();
-        let what = if iteration == 0 { "expert flies the training forests" } else { "model flies the training forests" };
+        let what = if iteration == 0 {
+            "expert flies the training forests"
+        } else {
+            "model flies the training forests"
+        };
         on_event(Event::Phase { iteration, what });
         let iter_dir = out.join(format!("iter-{iteration}"));
         let flights = train_seeds
@@ -387,11 +439,17 @@ fn iterate(
             data.y.extend_from_slice(&f.y);
         }
         data.visited += visited;
-        on_event(Event::Phase { iteration, what: "fitting" });
+        on_event(Event::Phase {
+            iteration,
+            what: "fitting",
+        });
         let (fitted, fit_report) = fit(&data, opts, iteration)?;
         fitted.save(&iter_dir.join("model"))?;
         let fitted = Arc::new(fitted);
-        on_event(Event::Phase { iteration, what: "evaluating on held-out forests" });
+        on_event(Event::Phase {
+            iteration,
+            what: "evaluating on held-out forests",
+        });
         let eval = evaluate(&fitted, opts)?;
         let row = IterationReport {
             iteration,
@@ -418,8 +476,14 @@ fn iterate(
 }
 
 /// Writes the learning curve and the top-down paths of the latest evaluation.
-fn write_plots(report: &DaggerReport, eval: &Evaluation, out: &Path, opts: &DaggerOptions) -> Result<()> {
-    let svg = plot::learning_curve_svg(report, opts.sim.forest.length_m - opts.sim.forest.start_x_m);
+fn write_plots(
+    report: &DaggerReport,
+    eval: &Evaluation,
+    out: &Path,
+    opts: &DaggerOptions,
+) -> Result<()> {
+    let svg =
+        plot::learning_curve_svg(report, opts.sim.forest.length_m - opts.sim.forest.start_x_m);
     let path = out.join("learning-curve.svg");
     std::fs::write(&path, svg).map_err(|e| Error::io(&path, e))?;
     let dir: PathBuf = out.join("paths");
