@@ -36,7 +36,10 @@ fn expert_flies_through_the_gap_in_a_wall() {
 
 #[test]
 fn mirrored_forest_mirrored_command() {
-    let s = SimSettings::default();
+    // The side bias deliberately breaks the symmetry (near-centred trunks are passed on the
+    // right); without it the expert's command must mirror exactly.
+    let mut s = SimSettings::default();
+    s.expert.side_bias = 0.0;
     let forest = Arc::new(Forest::generate(7, &s).unwrap());
     let mirror = Arc::new(forest.mirrored_y());
     let mut a = OracleExpert::new(forest.clone(), &s).unwrap();

@@ -195,7 +195,11 @@ pub fn features_section(threads: usize, report: &mut Report) -> anyhow::Result<(
 /// The simulator's renderer: 320 x 240 frames per second on one thread.
 pub fn render_section(report: &mut Report) -> anyhow::Result<()> {
     sudav::sim::bench_render_fps(200)?; // warm-up
-    let fps = median((0..3).map(|_| sudav::sim::bench_render_fps(2000)).collect::<Result<_, _>>()?);
+    let fps = median(
+        (0..3)
+            .map(|_| sudav::sim::bench_render_fps(2000))
+            .collect::<Result<_, _>>()?,
+    );
     report.add("render_fps", "render 320x240 (1 thread)", fps, "frames/s");
     Ok(())
 }

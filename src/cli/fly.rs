@@ -93,16 +93,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("no policy selected: pass --expert or --model MODEL");
     }
     let model = match &args.policy.model {
-        Some(dir) => Some(Arc::new(
-            Model::load(dir).with_context(|| format!("cannot load the model {}", dir.display()))?,
-        )),
+        Some(dir) => {
+            Some(Arc::new(Model::load(dir).with_context(|| {
+                format!("cannot load the model {}", dir.display())
+            })?))
+        }
         None => None,
     };
     if model.is_some() && args.no_frames {
         bail!("--no-frames cannot be used with --model: the model steers from the camera frames");
     }
     let pilot = match &args.policy.model {
-        Some(dir) => Pilot::Model { path: dir.display().to_string() },
+        Some(dir) => Pilot::Model {
+            path: dir.display().to_string(),
+        },
         None => Pilot::Expert,
     };
     let settings = load_settings(&args)?;
@@ -126,7 +130,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             None => Box::new(OracleExpert::new(forest.clone(), &settings)?),
         };
         let mut writer = match &args.output {
-            Some(dir) => Some(session_writer(dir, seed, &settings, args.overwrite, pilot.clone())?),
+            Some(dir) => Some(session_writer(
+                dir,
+                seed,
+                &settings,
+                args.overwrite,
+                pilot.clone(),
+            )?),
             None => None,
         };
         let recorder: &mut dyn Recorder = match &mut writer {

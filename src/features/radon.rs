@@ -241,7 +241,12 @@ impl RadonStage {
             {
                 Some(c) => c.members.push(i),
                 None => classes.push(SizeClass {
-                    table: std::sync::Arc::new(RadonTable::new(w.width(), w.height(), angles, bins)),
+                    table: std::sync::Arc::new(RadonTable::new(
+                        w.width(),
+                        w.height(),
+                        angles,
+                        bins,
+                    )),
                     members: vec![i],
                     x: Vec::new(),
                     means: Vec::new(),
