@@ -1,14 +1,20 @@
 //! `sudav fly`: flies a vehicle with a policy and reports the flight metrics.
 //!
 //! The built-in simulator (`--sim`) with the oracle expert (`--expert`) or a trained model
-//! (`--model`) over one or many forests; vehicles and policies are selected by the two argument
+//! (`--model`) over one or many forests, or an AR.Drone 2.0 (`--drone IP`, in the `drone`
+//! submodule) with a trained model; vehicles and policies are selected by the two argument
 //! groups below.
 
+mod drone;
+
+use std::net::IpAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{bail, Context};
 use rayon::prelude::*;
+
+use super::check::PortArgs;
 
 use sudav::flight::{NoRecorder, Policy, Recorder};
 use sudav::model::Model;
@@ -24,6 +30,25 @@ pub struct Args {
     pub vehicle: VehicleArgs,
     #[command(flatten)]
     pub policy: PolicyArgs,
+    /// The drone's ports (with --drone).
+    #[command(flatten)]
+    pub ports: PortArgs,
+    /// Altitude to climb to after take-off, metres (with --drone; default 1.0; 0 = stay at the
+    /// take-off height).
+    #[arg(long, value_name = "M")]
+    pub altitude: Option<f32>,
+    /// Forward pitch in (0, 1], a fraction of the drone's maximum tilt (with --drone; default
+    /// 0.1, a slow walk).
+    #[arg(long, value_name = "P")]
+    pub pitch: Option<f32>,
+    /// Start forward flight right after the climb instead of waiting for space or Enter (with
+    /// --drone; for tests and scripted runs; needed when stdin is not a terminal).
+    #[arg(long)]
+    pub start_now: bool,
+    /// End the forward flight after this many seconds and land (with --drone; default: fly
+    /// until q, Esc, Ctrl-C or a safety rule ends it).
+    #[arg(long, value_name = "S")]
+    pub max_seconds: Option<f64>,
     /// Seed of the first forest; forest i of --forests uses seed SEED + i.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -69,6 +94,12 @@ pub struct VehicleArgs {
     /// Fly the built-in forest simulator.
     #[arg(long)]
     pub sim: bool,
+    /// Fly an AR.Drone 2.0 at this address (192.168.1.1 on its own Wi-Fi, 127.0.0.1 for
+    /// `sudav emulate`) with --model: flat trim, take-off, climb to --altitude, wait for the start
+    /// key, then forward at --pitch with the model's yaw; q, Esc or Ctrl-C land, `!` cuts the
+    /// motors. With -o the session is DIR itself, with navdata.csv beside flown.csv.
+    #[arg(long, value_name = "IP")]
+    pub drone: Option<IpAddr>,
 }
 
 /// Who steers (exactly one).
@@ -86,23 +117,39 @@ pub struct PolicyArgs {
 
 /// Runs `sudav fly`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(ip) = args.vehicle.drone {
+        return drone::run(ip, &args);
+    }
     if !args.vehicle.sim {
-        bail!("no vehicle selected: pass --sim");
+        bail!("no vehicle selected: pass --sim or --drone IP");
+    }
+    let drone_only = [
+        ("--altitude", args.altitude.is_some()),
+        ("--pitch", args.pitch.is_some()),
+        ("--start-now", args.start_now),
+        ("--max-seconds", args.max_seconds.is_some()),
+    ];
+    if let Some((flag, _)) = drone_only.iter().find(|(_, used)| *used) {
+        bail!("{flag} only applies with --drone IP");
     }
     if !args.policy.expert && args.policy.model.is_none() {
         bail!("no policy selected: pass --expert or --model MODEL");
     }
     let model = match &args.policy.model {
-        Some(dir) => Some(Arc::new(
-            Model::load(dir).with_context(|| format!("cannot load the model {}", dir.display()))?,
-        )),
+        Some(dir) => {
+            Some(Arc::new(Model::load(dir).with_context(|| {
+                format!("cannot load the model {}", dir.display())
+            })?))
+        }
         None => None,
     };
     if model.is_some() && args.no_frames {
         bail!("--no-frames cannot be used with --model: the model steers from the camera frames");
     }
     let pilot = match &args.policy.model {
-        Some(dir) => Pilot::Model { path: dir.display().to_string() },
+        Some(dir) => Pilot::Model {
+            path: dir.display().to_string(),
+        },
         None => Pilot::Expert,
     };
     let settings = load_settings(&args)?;
@@ -126,7 +173,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             None => Box::new(OracleExpert::new(forest.clone(), &settings)?),
         };
         let mut writer = match &args.output {
-            Some(dir) => Some(session_writer(dir, seed, &settings, args.overwrite, pilot.clone())?),
+            Some(dir) => Some(session_writer(
+                dir,
+                seed,
+                &settings,
+                args.overwrite,
+                pilot.clone(),
+            )?),
             None => None,
         };
         let recorder: &mut dyn Recorder = match &mut writer {

@@ -6,6 +6,7 @@ pub mod client;
 pub mod emulator;
 pub mod h264;
 pub mod navdata;
+pub mod navlog;
 pub mod pave;
 pub mod safety;
 pub mod vehicle;

@@ -1,0 +1,276 @@
+//! `sudav fly --drone 127.0.0.1 --model M` end to end against the in-process emulator on
+//! loopback ports: take-off, forward flight with a real (tiny) model steering, landing, the
+//! session with decoded frames and navdata.csv; and a landing when navdata goes silent.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use sudav::drone::emulator::state::Major;
+use sudav::drone::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Ports, Silence};
+use sudav::features::{extract_frames, FeatureSpec};
+use sudav::flight::SimPose;
+use sudav::image::GrayFrame;
+use sudav::model::{FitOptions, KernelRidge};
+use sudav::session::{Session, Source};
+use sudav::sim::{Forest, Renderer, SimSettings, Trunk};
+
+/// A temporary directory removed on drop.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> TempDir {
+        let dir = std::env::temp_dir().join(format!("sudav-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A forest with a few trunks well off the flight line (nothing to hit in a few seconds).
+fn open_forest(settings: &SimSettings) -> Forest {
+    let trunks = vec![
+        Trunk::new(12.0, 46.0, 0.3),
+        Trunk::new(15.0, 55.0, 0.3),
+        Trunk::new(20.0, 48.0, 0.25),
+    ];
+    Forest::from_trunks(trunks, settings).unwrap()
+}
+
+/// A tiny model: kernel ridge on the default features of a few rendered frames, random labels.
+fn tiny_model(dir: &Path) -> PathBuf {
+    let settings = SimSettings::default();
+    let forest = open_forest(&settings);
+    let mut r = Renderer::new(
+        &settings.camera,
+        settings.vehicle.altitude_m,
+        &forest.appearance,
+    )
+    .unwrap();
+    let frames: Vec<GrayFrame> = (0..6)
+        .map(|i| {
+            let pose = SimPose {
+                x_m: 2.0 + f64::from(i),
+                y_m: 50.0 + 0.3 * f64::from(i % 3),
+                heading_rad: 0.1 * f64::from(i - 3),
+            };
+            let mut frame = GrayFrame::new(1, 1);
+            r.render(&forest, &pose, &mut frame);
+            frame
+        })
+        .collect();
+    let spec = FeatureSpec::default();
+    let x = extract_frames(&frames, &spec, &indicatif::ProgressBar::hidden()).unwrap();
+    // Fixed "random" labels in [-0.5, 0.5] (a small LCG: the test is deterministic).
+    let mut s: u64 = 0x2545_f491_4f6c_dd1d;
+    let y: Vec<f64> = (0..frames.len())
+        .map(|_| {
+            s = s.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        })
+        .collect();
+    let opts = FitOptions {
+        spec: Some(spec),
+        ..FitOptions::default()
+    };
+    let (model, _) = KernelRidge::fit(&x.data, x.cols, &y, None, &opts).unwrap();
+    let mdir = dir.join("model");
+    model.save(&mdir).unwrap();
+    mdir
+}
+
+fn emulator(navdata_silence: Option<Silence>) -> EmulatorHandle {
+    let settings = SimSettings::default();
+    Emulator::start(EmulatorConfig {
+        ports: Ports::ephemeral(),
+        forest: Some(Arc::new(open_forest(&settings))),
+        sim: settings,
+        navdata_silence,
+        ..EmulatorConfig::default()
+    })
+    .unwrap()
+}
+
+/// `sudav fly --drone 127.0.0.1 ...` against `emu`; kills it after `limit`.
+fn fly(emu: &EmulatorHandle, model: &Path, out: &Path, extra: &[&str], limit: Duration) -> Output {
+    let p = emu.ports();
+    assert!(p.ip.is_loopback(), "loopback only");
+    let child = Command::new(env!("CARGO_BIN_EXE_sudav"))
+        .args(["fly", "--drone", "127.0.0.1"])
+        .args(["--at-port", &p.at.to_string()])
+        .args(["--navdata-port", &p.navdata.to_string()])
+        .args(["--video-port", &p.video.to_string()])
+        .arg("--model")
+        .arg(model)
+        .arg("-o")
+        .arg(out)
+        .arg("--start-now")
+        .args(extra)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_with_limit(child, limit)
+}
+
+fn wait_with_limit(mut child: Child, limit: Duration) -> Output {
+    let t0 = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "sudav fly did not finish within {limit:?}\nstdout:\n{}\nstderr:\n{}",
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Watches the emulator while `f` runs: (whether it was airborne, the furthest x reached).
+fn watching<T>(emu: &EmulatorHandle, f: impl FnOnce() -> T) -> (T, bool, f64) {
+    let done = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        let watcher = s.spawn(|| {
+            let (mut airborne, mut max_x) = (false, f64::MIN);
+            while !done.load(Ordering::SeqCst) {
+                let st = emu.status();
+                airborne |= matches!(st.major, Major::Flying | Major::Hovering);
+                max_x = max_x.max(st.pose.x_m);
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            (airborne, max_x)
+        });
+        let out = f();
+        done.store(true, Ordering::SeqCst);
+        let (airborne, max_x) = watcher.join().unwrap();
+        (out, airborne, max_x)
+    })
+}
+
+fn text(out: &Output) -> String {
+    format!(
+        "status {:?}\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+#[test]
+fn fly_drone_takes_off_flies_the_model_forward_and_lands() {
+    let tmp = TempDir::new("fly-e2e");
+    let model = tiny_model(&tmp.0);
+    let emu = emulator(None);
+    let x0 = emu.status().pose.x_m;
+    let session_dir = tmp.0.join("flight");
+    let (out, airborne, max_x) = watching(&emu, || {
+        fly(
+            &emu,
+            &model,
+            &session_dir,
+            &["--max-seconds", "4", "--altitude", "1.0", "--pitch", "0.2"],
+            Duration::from_secs(40),
+        )
+    });
+    let log = text(&out);
+    assert!(out.status.success(), "{log}");
+    let st = emu.status();
+    assert!(airborne, "the emulator never flew\n{log}");
+    assert_eq!(st.major, Major::Landed, "landed again at the end\n{log}");
+    assert!(st.flat_trims > 0, "flat trim on the ground\n{log}");
+    assert!(
+        max_x > x0 + 0.3,
+        "flew forward: x {x0:.2} -> {max_x:.2}\n{log}"
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("ending: timeout, landed"), "{log}");
+    assert!(stdout.contains("frame -> PCMD latency: mean"), "{log}");
+
+    let s = Session::open(&session_dir).unwrap();
+    assert_eq!(s.meta.source, Source::Drone);
+    assert!(s.frame_count() >= 10, "{} frames\n{log}", s.frame_count());
+    let f = s.load_frame(s.frame_count() - 1).unwrap();
+    assert_eq!((f.width, f.height), (320, 240));
+    assert!(
+        f.data.iter().any(|&p| p != f.data[0]),
+        "a decoded camera view, not a blank frame"
+    );
+    let yaws: Vec<f32> = s.flown().iter().map(|r| r.yaw_flown).collect();
+    assert!(yaws.iter().all(|y| (-1.0..=1.0).contains(y)));
+    assert!(
+        yaws.iter().any(|&y| y != 0.0),
+        "the model steered: {yaws:?}"
+    );
+    // navdata.csv: a row per recorded frame, numbered like flown.csv, flying while recorded.
+    let nav = std::fs::read_to_string(session_dir.join("navdata.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = nav
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), s.frame_count(), "{nav}");
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r[0], i.to_string());
+        assert_eq!(r.len(), 14, "{nav}");
+        let alt: f64 = r[4].parse().unwrap();
+        assert!(alt > 0.3, "airborne in row {i}: {alt} m\n{nav}");
+        assert!(
+            matches!(r[5], "FLYING" | "HOVERING"),
+            "control state in row {i}: {}",
+            r[5]
+        );
+    }
+}
+
+#[test]
+fn fly_drone_lands_when_navdata_goes_silent() {
+    let tmp = TempDir::new("fly-e2e-silent");
+    let model = tiny_model(&tmp.0);
+    // Navdata stops 4 s after the take-off command (climb done, flying forward) for 4 s: the
+    // client hovers after 0.5 s, lands after 2 s; the emulator keeps obeying AT commands.
+    let emu = emulator(Some(Silence {
+        after_takeoff_s: 4.0,
+        duration_s: Some(4.0),
+    }));
+    let session_dir = tmp.0.join("flight");
+    let (out, airborne, _) = watching(&emu, || {
+        fly(
+            &emu,
+            &model,
+            &session_dir,
+            &["--max-seconds", "20", "--altitude", "0.5"],
+            Duration::from_secs(40),
+        )
+    });
+    let log = text(&out);
+    assert!(airborne, "{log}");
+    assert!(
+        !out.status.success(),
+        "a lost link is a failed flight\n{log}"
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stdout.contains("ending: link lost"), "{log}");
+    assert!(stdout.contains("safety landing: navdata lost"), "{log}");
+    assert!(stderr.contains("link to the drone failed"), "{log}");
+    assert_eq!(emu.status().major, Major::Landed, "{log}");
+    let s = Session::open(&session_dir).unwrap();
+    assert!(s.frame_count() >= 1, "{log}");
+    let meta = std::fs::read_to_string(session_dir.join("session.json")).unwrap();
+    assert!(meta.contains("\"link_lost\""), "{meta}");
+}
