@@ -122,10 +122,7 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
         Err(_) if status.safety_landing.is_some() => Some(Ending::LinkLost),
         Err(_) => Some(Ending::Stopped),
     };
-    let saved = match &mut recording {
-        Some(r) => Some(r.finish(ending)),
-        None => None,
-    };
+    let saved = recording.as_mut().map(|r| r.finish(ending));
     print_summary(&flown, ending, &status, recording.as_ref(), args.json)?;
     result?;
     landing.context("landing")?;
@@ -384,7 +381,7 @@ fn print_summary(
             "ending": ending,
             "landed": st.landed(),
             "frame_to_pcmd_mean_ms": (lat.count > 0).then(|| lat.mean_s() * 1e3),
-            "frame_to_pcmd_max_ms": (lat.count > 0).then(|| lat.max_s * 1e3),
+            "frame_to_pcmd_max_ms": (lat.count > 0).then_some(lat.max_s * 1e3),
             "frame_to_pcmd_count": lat.count,
             "battery_pct": battery,
             "safety_landing": st.safety_landing.map(land_reason),
