@@ -9,13 +9,24 @@ fn sudav() -> Command {
 }
 
 fn write_session(dir: &Path, n: usize) -> Vec<sudav::image::GrayFrame> {
+    use sudav::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
     let frames = synth::forest_frames(n, 320, 240, 42);
-    std::fs::create_dir_all(dir.join("frames")).unwrap();
+    let meta = SessionMeta::new(
+        Source::Video,
+        Camera::default(),
+        Pilot::Human { device: None },
+    );
+    let mut writer = SessionWriter::create(dir, meta, false).unwrap();
     for (i, f) in frames.iter().enumerate() {
-        let img = image::GrayImage::from_raw(320, 240, f.data.clone()).unwrap();
-        img.save(dir.join("frames").join(format!("{i:06}.png")))
-            .unwrap();
+        let obs = sudav::flight::Observation {
+            index: i,
+            t_s: i as f64 / 15.0,
+            frame: f.clone(),
+            pose: None,
+        };
+        writer.write(&obs, 0.0, false).unwrap();
     }
+    writer.finish(None).unwrap();
     frames
 }
 
@@ -130,4 +141,23 @@ fn unreadable_or_empty_images_are_named_in_the_error() {
     // Images need an output file.
     let out = sudav().arg("features").arg(&bad).output().unwrap();
     assert!(!out.status.success());
+}
+
+#[test]
+fn a_png_without_its_flown_row_is_not_a_feature_row() {
+    // A writer killed between renaming a PNG and appending its row leaves an orphan frame.
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("s");
+    write_session(&dir, 3);
+    std::fs::copy(dir.join("frames/000000.png"), dir.join("frames/000003.png")).unwrap();
+    let out = tmp.path().join("f.npy");
+    let status = sudav()
+        .arg("features")
+        .arg(&dir)
+        .arg("-o")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert_eq!(FeatureMatrix::load_npy(&out).unwrap().rows, 3);
 }

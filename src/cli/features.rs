@@ -68,15 +68,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let session = args.inputs.len() == 1 && args.inputs[0].is_dir();
     let (matrix, what): (FeatureMatrix, String) = if session {
         let dir = &args.inputs[0];
-        let frames = cache::session_frame_paths(dir)?;
+        let frames = sudav::session::Session::open(dir)?.frame_paths();
         if frames.is_empty() {
             bail!(
-                "no frames in session ({}/frames/ has no NNNNNN.png)",
+                "no frames in session {} (flown.csv has no rows)",
                 dir.display()
             );
         }
         let pb = progress(frames.len());
-        let m = pool.install(|| cache::cached_features(dir, &spec, &pb))?;
+        let m = pool.install(|| cache::cached_features(dir, &frames, &spec, &pb))?;
         pb.finish_and_clear();
         let key = cache::cache_key(&spec, &frames)?;
         (

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
-use sudav::features::cache::{cached_features, session_frame_paths};
+use sudav::features::cache::cached_features;
 use sudav::model::format::read_feature_matrix;
 use sudav::model::Model;
 
@@ -48,19 +48,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 args.model.display()
             );
         };
-        let paths = session_frame_paths(&args.input)?;
+        let paths = sudav::session::Session::open(&args.input)?.frame_paths();
         let pb = super::train::progress(paths.len() as u64, "features");
-        let m = cached_features(&args.input, &spec, &pb)?;
+        let m = cached_features(&args.input, &paths, &spec, &pb)?;
         pb.finish_and_clear();
-        let frames = paths
-            .iter()
-            .filter_map(|p| {
-                p.file_stem()
-                    .and_then(|s| s.to_str())
-                    .and_then(|s| s.parse::<u64>().ok())
-            })
-            .collect();
-        (m.data, frames)
+        (m.data, (0..paths.len() as u64).collect())
     };
     let yaw = model.predict_batch_f64(&x)?;
     let mut csv = String::with_capacity(16 * yaw.len() + 16);

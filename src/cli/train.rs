@@ -151,7 +151,8 @@ pub fn gather(
             }
             set.dagger_iteration = set.dagger_iteration.max(it);
             let pb = progress(0, &format!("features {}", input.display()));
-            let m = cached_features(input, spec, &pb)?;
+            let frames = sudav::session::Session::open(input)?.frame_paths();
+            let m = cached_features(input, &frames, spec, &pb)?;
             pb.finish_and_clear();
             let mut x = Vec::with_capacity(lab.len() * m.cols);
             let mut y = Vec::with_capacity(lab.len());

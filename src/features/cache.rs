@@ -8,43 +8,6 @@ use indicatif::ProgressBar;
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
-/// The frame files of a session, `DIR/frames/NNNNNN.png`, in frame-number order.
-///
-/// Files whose stem is not a number are ignored; a missing `frames/` folder is an error.
-pub fn session_frame_paths(dir: &Path) -> Result<Vec<PathBuf>> {
-    let frames = dir.join("frames");
-    if !frames.is_dir() {
-        return Err(Error::parse(
-            dir,
-            0,
-            "not a session directory (no frames/ folder)",
-        ));
-    }
-    let entries = std::fs::read_dir(&frames).map_err(|e| Error::io(&frames, e))?;
-    let mut numbered = Vec::new();
-    for entry in entries {
-        let entry = entry.map_err(|e| Error::io(&frames, e))?;
-        let path = entry.path();
-        if path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(|e| e.eq_ignore_ascii_case("png"))
-            != Some(true)
-        {
-            continue;
-        }
-        if let Some(n) = path
-            .file_stem()
-            .and_then(|s| s.to_str())
-            .and_then(|s| s.parse::<u64>().ok())
-        {
-            numbered.push((n, path));
-        }
-    }
-    numbered.sort();
-    Ok(numbered.into_iter().map(|(_, p)| p).collect())
-}
-
 /// The cache key of a spec and a list of frames: sha256 over the spec JSON and each frame's
 /// name, size and modification time (hex, first 16 bytes).
 pub fn cache_key(spec: &FeatureSpec, paths: &[PathBuf]) -> Result<String> {
@@ -76,22 +39,26 @@ pub fn cache_path(dir: &Path, key: &str) -> PathBuf {
     dir.join("features").join(format!("{key}.npy"))
 }
 
-/// The feature matrix of session `dir` (one row per frame, in frame order), read from the cache
-/// when it matches the spec and the frames, else computed in parallel and cached.
+/// The feature matrix of the frames `paths` of session `dir` (one row per path, in order), read
+/// from the cache when it matches the spec and the frames, else computed in parallel and cached.
+///
+/// `paths` should come from the validated session (`Session::frame_paths`), so that a PNG a
+/// killed writer left without its `flown.csv` row never becomes a row.
 ///
 /// ```no_run
 /// use sudav::features::{cache::cached_features, FeatureSpec};
-/// let m = cached_features("session".as_ref(), &FeatureSpec::default(), &indicatif::ProgressBar::hidden()).unwrap();
+/// let paths = vec![std::path::PathBuf::from("session/frames/000000.png")];
+/// let m = cached_features("session".as_ref(), &paths, &FeatureSpec::default(), &indicatif::ProgressBar::hidden()).unwrap();
 /// println!("{} frames", m.rows);
 /// ```
 pub fn cached_features(
     dir: &Path,
+    paths: &[PathBuf],
     spec: &FeatureSpec,
     progress: &ProgressBar,
 ) -> Result<FeatureMatrix> {
     spec.validate()?;
-    let paths = session_frame_paths(dir)?;
-    let key = cache_key(spec, &paths)?;
+    let key = cache_key(spec, paths)?;
     let path = cache_path(dir, &key);
     if path.exists() {
         if let Ok(m) = FeatureMatrix::load_npy(&path) {
@@ -101,7 +68,7 @@ pub fn cached_features(
             }
         }
     }
-    let m = extract_paths(&paths, spec, progress)?;
+    let m = extract_paths(paths, spec, progress)?;
     let folder = dir.join("features");
     std::fs::create_dir_all(&folder).map_err(|e| Error::io(&folder, e))?;
     m.save_npy(&path)?;

@@ -76,6 +76,13 @@ impl Session {
         self.flown.len()
     }
 
+    /// The PNG paths of all frames, in frame order (only frames with a `flown.csv` row).
+    pub fn frame_paths(&self) -> Vec<PathBuf> {
+        (0..self.frame_count())
+            .map(|i| self.frame_path(i))
+            .collect()
+    }
+
     /// The path of frame `i`'s PNG.
     pub fn frame_path(&self, i: usize) -> PathBuf {
         frame_path_in(&self.dir, i)
