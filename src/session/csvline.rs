@@ -113,3 +113,21 @@ pub(crate) fn reason(e: &Error) -> String {
         other => other.to_string(),
     }
 }
+
+/// A name column (`labeller`, `source`): a valid token, or an error naming the file and line.
+pub(crate) fn parse_token<'a>(
+    path: &Path,
+    line: usize,
+    column: &str,
+    value: &'a str,
+) -> Result<&'a str> {
+    if super::is_valid_token(value) {
+        Ok(value)
+    } else {
+        Err(Error::parse(
+            path,
+            line,
+            format!("{column}: `{value}` is not a valid name"),
+        ))
+    }
+}

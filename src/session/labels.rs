@@ -1,6 +1,6 @@
 //! `labels.csv`: the expert's yaw per frame, append-only; a later label for a frame wins.
 
-use super::csvline::{self, parse_field, parse_yaw};
+use super::csvline::{self, parse_field, parse_token, parse_yaw};
 use super::writer::write_atomic;
 use super::{is_valid_token, Warning, LABELS_FILE, LABELS_HEADER};
 use crate::{Error, Result};
@@ -121,14 +121,8 @@ fn parse_label_fields(path: &Path, line: usize, f: &[&str]) -> Result<(usize, f3
     }
     let frame: usize = parse_field(path, line, "frame", f[0])?;
     let yaw = parse_yaw(path, line, "yaw", f[1])?;
-    if !is_valid_token(f[2]) {
-        return Err(Error::parse(
-            path,
-            line,
-            format!("labeller: `{}` is not a valid name", f[2]),
-        ));
-    }
-    Ok((frame, yaw, f[2].to_string()))
+    let labeller = parse_token(path, line, "labeller", f[2])?;
+    Ok((frame, yaw, labeller.to_string()))
 }
 
 /// Reads `labels.csv` (missing = no labels) of a session with `frame_count` frames.

@@ -1,9 +1,9 @@
 //! [`Session::open`]: reads and validates a session directory.
 
-use super::csvline::{self, parse_field, parse_finite, parse_yaw};
+use super::csvline::{self, parse_field, parse_finite, parse_token, parse_yaw};
 use super::labels::{read_labels, Label};
 use super::meta::{SessionMeta, FORMAT};
-use super::{frame_path_in, is_valid_token, Warning, FLOWN_FILE, FLOWN_HEADER, FLOWN_HEADER_SIM};
+use super::{frame_path_in, Warning, FLOWN_FILE, FLOWN_HEADER, FLOWN_HEADER_SIM};
 use super::{FRAMES_DIR, META_FILE};
 use crate::flight::SimPose;
 use crate::image::GrayFrame;
@@ -259,13 +259,7 @@ fn parse_row(path: &Path, line: usize, f: &[&str], sim: bool) -> Result<FlownRow
     let frame: usize = parse_field(path, line, "frame", f[0])?;
     let t_s = parse_finite(path, line, "t_s", f[1])?;
     let yaw_flown = parse_yaw(path, line, "yaw_flown", f[2])?;
-    if !is_valid_token(f[3]) {
-        return Err(Error::parse(
-            path,
-            line,
-            format!("source: `{}` is not a valid name", f[3]),
-        ));
-    }
+    parse_token(path, line, "source", f[3])?;
     let (pose, collided) = if sim {
         let pose = SimPose {
             x_m: parse_finite(path, line, "x_m", f[4])?,
