@@ -95,7 +95,7 @@ pub fn predict_one_ms(model: &Model, queries: &[f32], reps: usize) -> f64 {
     times[times.len() / 2]
 }
 
-/// All model figures of `sudav bench --json`: `fit_s_4000`, `select_s_4000`,
+/// All model figures of `sudav bench --json`: `fit_s_4000`, `fit_s_8000`, `select_s_4000`,
 /// `update_s_8000_500`, `predict_ms_5000` (and `refit_s_8500` for the update's ratio).
 /// `quick` shrinks every n by 4 for smoke tests (keys keep their names, with `_quick`).
 pub fn run(threads: usize, quick: bool) -> Result<Map<String, Value>> {
@@ -113,6 +113,10 @@ pub fn run(threads: usize, quick: bool) -> Result<Map<String, Value>> {
         select_seconds(&x[..n4 * D], &y[..n4], D, threads)?.into(),
     );
     let n8 = 8000 / s;
+    out.insert(
+        format!("fit_s_8000{tag}"),
+        fit_seconds(&x[..n8 * D], &y[..n8], D, threads)?.into(),
+    );
     let m = 500 / s;
     out.insert(
         format!("update_s_8000_500{tag}"),

@@ -11,6 +11,7 @@ use faer::linalg::triangular_solve::{
 use faer::{MatMut, MatRef, Par};
 
 use super::kernel::{rbf_gram_lower, Rows};
+use super::simd_state;
 use crate::{Error, Result};
 
 /// How many times a singular system may have its lambda raised tenfold before giving up.
@@ -32,15 +33,16 @@ pub fn chol_in_place(a: &mut [f64], n: usize, par: Par) -> bool {
     let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
     let stack = MemStack::new(&mut mem);
     let m = MatMut::from_column_major_slice_mut(a, n, n);
-    cholesky_in_place(
+    let ok = cholesky_in_place(
         m,
         LltRegularization::default(),
         par,
         stack,
         Default::default(),
     )
-    .is_ok()
-        && (0..n).all(|i| a[i * n + i].is_finite() && a[i * n + i] > 0.0)
+    .is_ok();
+    simd_state::after(par);
+    ok && (0..n).all(|i| a[i * n + i].is_finite() && a[i * n + i] > 0.0)
 }
 
 /// Solves `L L^T x = b` in place with the lower factor `l` (column-major, leading dimension
@@ -50,6 +52,7 @@ pub fn chol_solve(l: &[f64], ld: usize, n: usize, b: &mut [f64], par: Par) {
     let mut rhs = MatMut::from_column_major_slice_mut(b, n, 1);
     solve_lower_triangular_in_place(lm, rhs.as_mut(), par);
     solve_upper_triangular_in_place(lm.transpose(), rhs.as_mut(), par);
+    simd_state::after(par);
 }
 
 /// Builds `K + lambda W^-1` for the rows `x` and factors it, raising lambda tenfold while the

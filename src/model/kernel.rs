@@ -7,6 +7,8 @@ use faer::{Accum, MatMut, MatRef, Par};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 
+use super::simd_state;
+
 /// A block of rows widened to `f64`, stored column-major (the layout faer's GEMM is fastest
 /// with), with their squared norms.
 pub struct Rows {
@@ -103,6 +105,7 @@ pub fn rbf_block(a: &Rows, b: &Rows, gamma: f64, out: &mut [f64], par: Par) {
         let dst = MatMut::from_column_major_slice_mut(out, m, n);
         matmul(dst, Accum::Replace, a.mat(), b.mat().transpose(), -2.0, par);
     }
+    simd_state::after(par);
     finish_block(out, &a.norms, &b.norms, gamma, par);
 }
 
@@ -126,6 +129,7 @@ pub fn rbf_gram_lower(x: &Rows, gamma: f64, out: &mut [f64], par: Par) {
             par,
         );
     }
+    simd_state::after(par);
     let norms = &x.norms;
     let body = |(j, col): (usize, &mut [f64])| {
         let nj = norms[j];

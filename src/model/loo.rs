@@ -14,6 +14,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
 use super::kernel::{mirror_lower, rbf_gram_lower, Rows};
+use super::simd_state;
 use crate::{Error, Result};
 
 /// The default lambda grid: 10^-6 .. 10^2, four points per decade.
@@ -76,6 +77,7 @@ pub fn loo_curve(
             )
         })?;
     }
+    simd_state::after(par);
     drop(k);
     let s: Vec<f64> = s.column_vector().iter().map(|v| v.max(0.0)).collect();
     // c = Q^T (W^1/2 y)
@@ -90,6 +92,7 @@ pub fn loo_curve(
         1.0,
         par,
     );
+    simd_state::after(par);
     // v[k, l] = 1 / (s_k + lambda_l), b[k, l] = c_k v[k, l]
     let mut v = vec![0.0; n * nl];
     let mut b = vec![0.0; n * nl];
@@ -109,6 +112,7 @@ pub fn loo_curve(
         1.0,
         par,
     );
+    simd_state::after(par);
     q.iter_mut().for_each(|e| *e *= *e);
     let mut h = vec![0.0; n * nl];
     matmul(
@@ -119,6 +123,7 @@ pub fn loo_curve(
         1.0,
         par,
     );
+    simd_state::after(par);
     let wsum: f64 = w.iter().sum();
     let mut out = Vec::with_capacity(nl);
     for (l, &lam) in lambdas.iter().enumerate() {

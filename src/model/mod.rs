@@ -20,6 +20,7 @@ pub mod loo;
 pub mod nystroem;
 pub mod predict;
 pub mod scaler;
+pub mod simd_state;
 pub mod update;
 
 use std::time::Instant;

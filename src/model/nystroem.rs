@@ -17,6 +17,7 @@ use rand::SeedableRng;
 
 use super::fit::{check_memory, chol_in_place, chol_solve};
 use super::kernel::{rbf_block, rbf_gram_lower, Rows};
+use super::simd_state;
 use super::{
     gamma_candidates, loo, scaler_for, weighted_mean, FitOptions, FitReport, Model, Provenance,
 };
@@ -145,6 +146,7 @@ pub fn fit(
             1.0,
             par,
         );
+        simd_state::after(par);
         if w.iter().skip(start).take(c).any(|v| *v != 1.0) {
             for j in 0..m {
                 for i in 0..c {
@@ -164,6 +166,7 @@ pub fn fit(
             1.0,
             par,
         );
+        simd_state::after(par);
     }
     drop(kb);
 

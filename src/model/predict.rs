@@ -5,6 +5,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
 use super::kernel::{rbf_block, Rows};
+use super::simd_state;
 use super::Model;
 use crate::{Error, Result};
 
@@ -65,6 +66,7 @@ impl Model {
             1.0f32,
             Par::Seq,
         );
+        simd_state::after(Par::Seq);
         let g = self.gamma;
         let mut acc = 0.0f64;
         for ((&dot, &ni), &a) in ws.dots.iter().zip(&self.norms).zip(&self.alpha) {
@@ -148,6 +150,7 @@ impl Model {
                 1.0,
                 par,
             );
+            simd_state::after(par);
             ob.iter_mut().for_each(|v| *v += self.label_mean);
         }
         Ok(out)

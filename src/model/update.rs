@@ -10,6 +10,7 @@ use faer::{Accum, MatMut, MatRef, Par};
 
 use super::fit::{check_memory, chol_in_place, chol_solve};
 use super::kernel::{rbf_block, rbf_gram_lower, Rows};
+use super::simd_state;
 use super::{validate, weighted_mean, FitReport, Model};
 use crate::{Error, Result};
 
@@ -69,6 +70,7 @@ impl Model {
             MatMut::from_column_major_slice_mut(&mut l12, n, m),
             par,
         );
+        simd_state::after(par);
 
         // S = K22 + lambda W2^-1 - L12^T L12, then L22 = chol(S)
         let mut l22 = vec![0.0; m * m];
@@ -89,6 +91,7 @@ impl Model {
                 -1.0,
                 par,
             );
+            simd_state::after(par);
         }
         if !chol_in_place(&mut l22, m, par) {
             return Err(Error::invalid(
