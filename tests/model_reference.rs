@@ -45,12 +45,12 @@ fn check_case(name: &str) {
         let err = max_rel_err(&got, &want);
         eprintln!("{name}: threads {threads}: max relative error vs scikit-learn {err:e}");
         assert!(err < 1e-6, "{name}: {err:e}");
-        // predict_one (f32 GEMV) agrees closely too
+        // predict_one (support rows in f16, see model::half_rows) agrees to half precision
         let mut ws = model.workspace();
         for (i, row) in xt.chunks_exact(d).enumerate().take(10) {
             let one = f64::from(model.predict_one(row, &mut ws));
             assert!(
-                (one - want[i]).abs() < 1e-4,
+                (one - want[i]).abs() < 3e-4,
                 "{name} predict_one {i}: {one} vs {}",
                 want[i]
             );

@@ -304,6 +304,7 @@ impl Model {
             norms,
             alpha,
             exact,
+            half: Default::default(),
             provenance: Provenance {
                 sessions: j.sessions,
                 dagger_iteration: j.dagger_iteration,

@@ -15,6 +15,7 @@
 pub mod bench;
 pub mod fit;
 pub mod format;
+pub mod half_rows;
 pub mod kernel;
 pub mod loo;
 pub mod nystroem;
@@ -184,6 +185,8 @@ pub struct Model {
     pub(crate) norms: Vec<f64>,
     pub(crate) alpha: Vec<f64>,
     pub(crate) exact: Option<ExactState>,
+    /// The support in half precision for [`Model::predict_one`], made on first use.
+    pub(crate) half: std::sync::OnceLock<half_rows::HalfRows>,
     /// Sessions and DAgger iteration.
     pub provenance: Provenance,
     /// The report of the fit (or last update).
@@ -284,6 +287,7 @@ impl KernelRidge {
                 labels: y.to_vec(),
                 weights: w,
             }),
+            half: Default::default(),
             provenance: Provenance::default(),
             report: FitReport::default(),
         };

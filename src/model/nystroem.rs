@@ -211,6 +211,7 @@ pub fn fit(
         norms: zrows.norms().to_vec(),
         alpha: beta,
         exact: None,
+        half: Default::default(),
         provenance: Provenance::default(),
         report: report.clone(),
     };

@@ -1,9 +1,10 @@
-//! Prediction: one frame without allocation (f32 GEMV over the support rows, then `exp`), or
+//! Prediction: one frame without allocation (half-precision support rows, then `exp`), or
 //! batches in f64 (one GEMM per block of frames).
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
+use super::half_rows::HalfRows;
 use super::kernel::{rbf_block, Rows};
 use super::simd_state;
 use super::Model;
@@ -13,27 +14,37 @@ use crate::{Error, Result};
 #[derive(Clone, Debug)]
 pub struct PredictWorkspace {
     q: Vec<f32>,
-    dots: Vec<f32>,
+    v: Vec<f32>,
+    d2: Vec<f64>,
 }
 
 /// Frames per block in batch prediction.
 const BLOCK: usize = 512;
 
 impl Model {
-    /// Buffers sized for this model.
+    /// Buffers sized for this model (and the half-precision support made, if not yet).
     pub fn workspace(&self) -> PredictWorkspace {
+        self.half_rows();
         PredictWorkspace {
             q: vec![0.0; self.d],
-            dots: vec![0.0; self.n_support()],
+            v: vec![0.0; self.d],
+            d2: vec![0.0; self.n_support()],
         }
+    }
+
+    /// The support in half precision, made on first use.
+    fn half_rows(&self) -> &HalfRows {
+        self.half
+            .get_or_init(|| HalfRows::new(&self.support, self.d))
     }
 
     /// Yaw in `[-1, 1]` for one frame's raw features (length [`Model::dim`]); allocates nothing.
     ///
-    /// Single-threaded: an `f32` GEMV of the support rows with the standardised frame, then
-    /// `sum_i alpha_i exp(-gamma d_i^2)` in f64. Agrees with [`Model::predict_batch`] (all f64)
-    /// to about 1e-5. Returns 0 (fly straight) if the features have the wrong length or are
-    /// not finite; [`Model::try_predict_one`] reports those instead.
+    /// Single-threaded: squared distances to the support rows stored in half precision (see
+    /// [`super::half_rows`]), then `sum_i alpha_i exp(-gamma d_i^2)` in f64. Agrees with
+    /// [`Model::predict_batch`] (all f64) to about 1e-4. Returns 0 (fly straight) if the
+    /// features have the wrong length or are not finite; [`Model::try_predict_one`] reports
+    /// those instead.
     pub fn predict_one(&self, features: &[f32], ws: &mut PredictWorkspace) -> f32 {
         self.try_predict_one(features, ws).unwrap_or(0.0)
     }
@@ -47,32 +58,24 @@ impl Model {
                 format!("{} values, model expects {d}", features.len()),
             ));
         }
-        if ws.q.len() != d || ws.dots.len() != n {
+        if ws.q.len() != d || ws.v.len() != d || ws.d2.len() != n {
             *ws = self.workspace();
         }
         match &self.scaler {
             Some(s) => s.transform_into(features, &mut ws.q),
             None => ws.q.copy_from_slice(features),
         }
-        let qn: f64 = ws.q.iter().map(|&v| f64::from(v) * f64::from(v)).sum();
-        if !qn.is_finite() {
+        if !ws.q.iter().all(|v| v.is_finite()) {
             return Err(Error::invalid("features", "not finite"));
         }
-        matmul(
-            MatMut::from_column_major_slice_mut(&mut ws.dots, n, 1),
-            Accum::Replace,
-            MatRef::from_row_major_slice(&self.support, n, d),
-            MatRef::from_column_major_slice(&ws.q, d, 1),
-            1.0f32,
-            Par::Seq,
-        );
-        simd_state::after(Par::Seq);
+        self.half_rows().sq_distances(&ws.q, &mut ws.v, &mut ws.d2);
         let g = self.gamma;
-        let mut acc = 0.0f64;
-        for ((&dot, &ni), &a) in ws.dots.iter().zip(&self.norms).zip(&self.alpha) {
-            let d2 = (ni + qn - 2.0 * f64::from(dot)).max(0.0);
-            acc += a * (-g * d2).exp();
-        }
+        let acc: f64 = ws
+            .d2
+            .iter()
+            .zip(&self.alpha)
+            .map(|(&d2, &a)| a * (-g * d2).exp())
+            .sum();
         Ok(self.finish(acc + self.label_mean) as f32)
     }
 

@@ -135,6 +135,7 @@ impl Model {
         }
         self.alpha = alpha;
         self.support.extend_from_slice(&s_new);
+        self.half = Default::default();
         self.norms.extend_from_slice(new_rows.norms());
         let mut report = self.report.clone();
         report.n = big;
