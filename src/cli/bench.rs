@@ -149,17 +149,12 @@ pub fn features_section(threads: usize, report: &mut Report) -> anyhow::Result<(
         "ms/frame",
     );
 
-    let batch: Vec<_> = (0..32).flat_map(|_| frames.iter().cloned()).collect();
+    let batch: Vec<_> = (0..64).flat_map(|_| frames.iter().cloned()).collect();
     let hidden = indicatif::ProgressBar::hidden();
-    let throughput = |pool: &rayon::ThreadPool| -> anyhow::Result<f64> {
-        pool.install(|| extract_frames(&batch, &spec, &hidden))?; // warm-up
-        let mut rates = Vec::new();
-        for _ in 0..3 {
-            let t = Instant::now();
-            pool.install(|| extract_frames(&batch, &spec, &hidden))?;
-            rates.push(batch.len() as f64 / t.elapsed().as_secs_f64());
-        }
-        Ok(median(rates))
+    let rate = |pool: &rayon::ThreadPool| -> anyhow::Result<f64> {
+        let t = Instant::now();
+        pool.install(|| extract_frames(&batch, &spec, &hidden))?;
+        Ok(batch.len() as f64 / t.elapsed().as_secs_f64())
     };
     let one = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
@@ -169,8 +164,15 @@ pub fn features_section(threads: usize, report: &mut Report) -> anyhow::Result<(
         .num_threads(threads)
         .build()
         .context("thread pool")?;
-    let fps_1t = throughput(&one)?;
-    let fps_mt = throughput(&many)?;
+    rate(&one)?; // warm-up
+    rate(&many)?;
+    // Alternate the two so that a change in the machine's speed hits both alike.
+    let (mut ones, mut manys) = (Vec::new(), Vec::new());
+    for _ in 0..5 {
+        ones.push(rate(&one)?);
+        manys.push(rate(&many)?);
+    }
+    let (fps_1t, fps_mt) = (median(ones), median(manys));
     report.add(
         "features_fps_1t",
         "features batch, 1 thread",

@@ -7,6 +7,7 @@ use std::time::Instant;
 use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Accum, MatMut, MatRef, Par};
+use rayon::prelude::*;
 
 use super::fit::{check_memory, chol_in_place, chol_solve};
 use super::kernel::{rbf_block, rbf_gram_lower, Rows};
@@ -104,19 +105,25 @@ impl Model {
         }
 
         // Assemble the (n+m) x (n+m) factor [[L11, 0], [L12^T, L22]].
+        // In parallel over columns: the copy of ~n^2 values and their first touch dominate.
         let mut l = vec![0.0; big * big];
-        for j in 0..n {
-            let col = &mut l[j * big..(j + 1) * big];
-            col[j..n].copy_from_slice(&state.chol[j * n + j..(j + 1) * n]);
-            for k in 0..m {
-                col[n + k] = l12[k * n + j];
+        let old = &state.chol;
+        let assemble = |(j, col): (usize, &mut [f64])| {
+            if j < n {
+                col[j..n].copy_from_slice(&old[j * n + j..(j + 1) * n]);
+                for k in 0..m {
+                    col[n + k] = l12[k * n + j];
+                }
+            } else {
+                let k = j - n;
+                col[j..].copy_from_slice(&l22[k * m + k..(k + 1) * m]);
             }
+        };
+        match par {
+            Par::Seq => l.chunks_exact_mut(big).enumerate().for_each(assemble),
+            _ => l.par_chunks_exact_mut(big).enumerate().for_each(assemble),
         }
         drop(l12);
-        for k in 0..m {
-            let col = &mut l[(n + k) * big..(n + k + 1) * big];
-            col[n + k..].copy_from_slice(&l22[k * m + k..(k + 1) * m]);
-        }
         state.chol = l;
         state.labels.extend_from_slice(y_new);
         state.weights.extend_from_slice(&w2);
