@@ -68,6 +68,34 @@ fn handshake_at_stream_and_navdata_warnings() {
         .position(|(_, c)| matches!(c, AtCommand::Ctrl { mode: 5, .. }))
         .unwrap();
     assert!(first_ctrl < config && after > 0);
+    // §4.3: the CONFIG is immediately preceded (next sequence number, same datagram) by a
+    // CONFIG_IDS carrying the active (default) session, profile and application ids.
+    let ids = "00000000".to_string();
+    assert_eq!(
+        log[config - 1],
+        (
+            log[config].0 - 1,
+            AtCommand::ConfigIds {
+                session: ids.clone(),
+                profile: ids.clone(),
+                application: ids,
+            }
+        ),
+        "CONFIG_IDS right before CONFIG"
+    );
+    {
+        let raw = fake.ctl.log.lock().unwrap();
+        assert_eq!(raw[config - 1].0, raw[config].0, "in the same datagram");
+    }
+    assert_eq!(
+        log.iter()
+            .filter(|(_, c)| matches!(c, AtCommand::ConfigIds { .. }))
+            .count(),
+        log.iter()
+            .filter(|(_, c)| matches!(c, AtCommand::Config { .. }))
+            .count(),
+        "one CONFIG_IDS per CONFIG"
+    );
     // Every datagram starts REF, PCMD; never a 2 s gap (the watchdog), here never 0.3 s.
     let grams = fake.ctl.datagrams.lock().unwrap().clone();
     let span = grams.last().unwrap().duration_since(grams[0]).as_secs_f64();

@@ -41,6 +41,10 @@ pub struct DroneConfig {
     pub takeoff_timeout: Duration,
     /// How long landing (and the landing on drop) keeps commanding before giving up.
     pub land_timeout: Duration,
+    /// The multiconfig (session, profile, application) ids sent as `CONFIG_IDS` right before
+    /// every `CONFIG` (§4.3): the drone's active ids; `00000000` (the defaults) unless a custom
+    /// configuration was activated.
+    pub config_ids: [String; 3],
 }
 
 impl Default for DroneConfig {
@@ -56,8 +60,34 @@ impl Default for DroneConfig {
             video: true,
             takeoff_timeout: Duration::from_secs(10),
             land_timeout: Duration::from_secs(10),
+            config_ids: [DEFAULT_CONFIG_ID; 3].map(String::from),
         }
     }
+}
+
+/// The default multiconfig id of a session, profile or application (§4.3).
+pub const DEFAULT_CONFIG_ID: &str = "00000000";
+
+/// `CONFIG_IDS` with `ids` immediately followed by `CONFIG key value`, as §4.2 step 2 sends them
+/// (a drone with a custom configuration active drops a `CONFIG` without its `CONFIG_IDS`).
+pub fn config_with_ids(ids: &[String; 3], key: &str, value: &str) -> Result<[AtCommand; 2]> {
+    for id in ids {
+        if id.len() != 8 || !id.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(Error::invalid(
+                "config id",
+                format!("{id:?} (must be exactly 8 hex digits)"),
+            ));
+        }
+    }
+    let [session, profile, application] = ids.clone();
+    Ok([
+        AtCommand::ConfigIds {
+            session,
+            profile,
+            application,
+        },
+        AtCommand::config(key, value)?,
+    ])
 }
 
 /// One decoded camera frame with its timing.
@@ -760,8 +790,10 @@ fn navdata_loop(shared: &Shared, socket: UdpSocket) {
             Handshake::Idle | Handshake::Done if needs_config => Handshake::ClearBefore(now),
             Handshake::ClearBefore(t) => {
                 if !ack {
-                    if let Ok(cmd) = AtCommand::config("general:navdata_demo", "TRUE") {
-                        queue.push(cmd);
+                    // CONFIG_IDS then CONFIG, adjacent in one datagram (the queue keeps order).
+                    if let Ok(cmds) = config_with_ids(&c.config_ids, "general:navdata_demo", "TRUE")
+                    {
+                        queue.extend(cmds);
                     }
                     Handshake::WaitAck(now)
                 } else {
@@ -926,5 +958,32 @@ fn video_loop(shared: &Shared) {
             }
         }
         std::thread::sleep(Duration::from_millis(300));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_ids_precede_config_and_are_checked() {
+        let ids = ["d2e081a3", "be27e2e4", "d87f7e0c"].map(String::from);
+        let [a, b] = config_with_ids(&ids, "general:navdata_demo", "TRUE").unwrap();
+        let mut seq = AtSequencer::new();
+        let grams = seq.pack(&[a, b]);
+        assert_eq!(grams.len(), 1, "one datagram");
+        assert_eq!(
+            String::from_utf8(grams[0].clone()).unwrap(),
+            "AT*CONFIG_IDS=1,\"d2e081a3\",\"be27e2e4\",\"d87f7e0c\"\r\
+             AT*CONFIG=2,\"general:navdata_demo\",\"TRUE\"\r"
+        );
+        let bad = ["0000000", "00000000", "00000000"].map(String::from);
+        assert!(config_with_ids(&bad, "general:navdata_demo", "TRUE").is_err());
+        let bad = ["0000000g", "00000000", "00000000"].map(String::from);
+        assert!(config_with_ids(&bad, "general:navdata_demo", "TRUE").is_err());
+        assert_eq!(
+            DroneConfig::default().config_ids,
+            [DEFAULT_CONFIG_ID; 3].map(String::from)
+        );
     }
 }
