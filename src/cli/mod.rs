@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod check;
 pub mod dagger;
+pub mod drone_flight;
 pub mod emulate;
 pub mod features;
 pub mod fly;

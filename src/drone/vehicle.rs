@@ -188,6 +188,12 @@ impl DroneVehicle {
         self.forward = forward;
     }
 
+    /// Whether [`Vehicle::observe`] and [`Vehicle::command`] read q / Esc / Ctrl-C / `!` from the
+    /// terminal (off when a pilot reads the terminal itself and lands through a [`StopHandle`]).
+    pub fn set_read_keys(&mut self, read: bool) {
+        self.settings.read_keys = read;
+    }
+
     /// Lands and waits for LANDED.
     pub fn land(&mut self) -> Result<()> {
         self.drone.land()

@@ -9,7 +9,7 @@
 use super::joystick::Joystick;
 use super::keyboard::InputSource;
 use super::steering::Steering;
-use super::{PilotInput, StopFlag};
+use super::{ForwardFlag, PilotInput, StopFlag};
 use crate::flight::{Observation, Policy};
 use crate::Result;
 use std::time::{Duration, Instant};
@@ -65,6 +65,10 @@ pub struct CockpitOptions {
     pub start_flying: bool,
     /// How often the view is redrawn while waiting (paused, or between ticks after an input).
     pub redraw: Duration,
+    /// A vehicle that cannot wait for the pilot (a real drone keeps flying): the start/pause
+    /// input flips this flag (forward flight on or off, the vehicle hovers while it is off)
+    /// instead of pausing the loop, so frames keep coming and the yaw keeps steering.
+    pub forward: Option<ForwardFlag>,
 }
 
 impl Default for CockpitOptions {
@@ -74,6 +78,7 @@ impl Default for CockpitOptions {
             real_time: true,
             start_flying: false,
             redraw: Duration::from_millis(100),
+            forward: None,
         }
     }
 }
@@ -128,7 +133,10 @@ impl<'v> Cockpit<'v> {
     fn status(&self) -> PilotStatus {
         PilotStatus {
             yaw: self.steering.yaw(),
-            flying: self.flying,
+            flying: match &self.opts.forward {
+                Some(f) => f.is_on(),
+                None => self.flying,
+            },
             pilot: self.source.name(),
             frames: self.frames,
         }
@@ -141,6 +149,11 @@ impl<'v> Cockpit<'v> {
             PilotInput::SteerBy(d) if manual => self.steering.steer_by(d, t),
             PilotInput::SteerTo(y) if manual => self.steering.steer_to(y, t),
             PilotInput::Centre if manual => self.steering.centre(t),
+            PilotInput::ToggleFlight if self.opts.forward.is_some() => {
+                if let Some(f) = &self.opts.forward {
+                    f.set(!f.is_on());
+                }
+            }
             PilotInput::ToggleFlight => {
                 self.flying = !self.flying;
                 if self.flying {
@@ -236,5 +249,56 @@ impl Policy for Cockpit<'_> {
         }
         self.frames += 1;
         Ok(self.steering.yaw())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image::GrayFrame;
+    use std::collections::VecDeque;
+
+    /// Inputs from a script, one per call, without waiting.
+    struct Script(VecDeque<PilotInput>);
+
+    impl InputSource for Script {
+        fn next(&mut self, _timeout: Duration) -> Result<Option<PilotInput>> {
+            Ok(self.0.pop_front())
+        }
+    }
+
+    fn obs() -> Observation {
+        Observation {
+            index: 0,
+            t_s: 0.0,
+            frame: GrayFrame::new(4, 4),
+            pose: None,
+        }
+    }
+
+    #[test]
+    fn with_a_forward_flag_the_start_key_flips_it_and_never_pauses() {
+        let flag = ForwardFlag::new();
+        let script = Script(VecDeque::from([
+            PilotInput::SteerBy(0.2),
+            PilotInput::ToggleFlight,
+        ]));
+        let opts = CockpitOptions {
+            real_time: false,
+            start_flying: true,
+            forward: Some(flag.clone()),
+            ..CockpitOptions::default()
+        };
+        let mut c = Cockpit::new(YawSource::Keyboard, Some(Box::new(script)), None, opts);
+        let t0 = Instant::now();
+        assert!((c.yaw(&obs()).unwrap() - 0.2).abs() < 1e-6);
+        assert!(!flag.is_on(), "forward stopped");
+        assert!(!c.status().flying);
+        // Stopped forward does not pause the loop: the next frame comes at once, still steered.
+        assert!((c.yaw(&obs()).unwrap() - 0.2).abs() < 1e-6);
+        assert!(t0.elapsed() < Duration::from_millis(500));
+        c.apply(PilotInput::ToggleFlight);
+        assert!(flag.is_on());
+        assert!(c.status().flying);
     }
 }

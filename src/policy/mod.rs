@@ -62,6 +62,34 @@ impl StopFlag {
     }
 }
 
+/// A shared on/off switch of the forward flight (see [`CockpitOptions::forward`]): the pilot's
+/// start/stop key flips it, the vehicle reads it before each command. Starts on.
+#[derive(Clone, Debug)]
+pub struct ForwardFlag(Rc<Cell<bool>>);
+
+impl Default for ForwardFlag {
+    fn default() -> Self {
+        ForwardFlag(Rc::new(Cell::new(true)))
+    }
+}
+
+impl ForwardFlag {
+    /// A flag that is on (forward).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Whether the vehicle should fly forward.
+    pub fn is_on(&self) -> bool {
+        self.0.get()
+    }
+
+    /// Sets the flag.
+    pub fn set(&self, on: bool) {
+        self.0.set(on);
+    }
+}
+
 /// A vehicle that ends the flight with [`Ending::Stopped`] once its [`StopFlag`] is raised.
 pub struct StopSwitch<'a> {
     inner: &'a mut dyn Vehicle,
