@@ -30,8 +30,9 @@ enum Command {
     Predict(cli::predict::Args),
     /// Emulate an AR.Drone 2.0 on loopback, flying in the simulated forest (tests, rehearsal).
     Emulate(cli::emulate::Args),
-    /// A pilot (keyboard, joystick or the expert) flies the simulator from the terminal; the
-    /// flight is saved as a session whose labels are the pilot's commands.
+    /// A pilot (keyboard, joystick or the expert) flies the simulator or an AR.Drone 2.0 from the
+    /// terminal; the flight is saved as a session whose labels are the pilot's commands. Or
+    /// import footage recorded elsewhere with its labels (--video FILE --labels CSV).
     Record(cli::record::Args),
     /// Label a session frame by frame in the terminal, the model's yaw beside the expert's (or
     /// with the oracle expert: --expert).

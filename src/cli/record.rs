@@ -1,9 +1,16 @@
-//! `sudav record`: a pilot flies the simulator from the terminal; the flight is saved as a
-//! session whose labels are the pilot's commands.
+//! `sudav record`: a pilot flies the simulator (`--sim`) or an AR.Drone 2.0 (`--drone IP`, in
+//! the `drone` submodule) from the terminal; the flight is saved as a session whose labels are
+//! the pilot's commands. `--video FILE --labels CSV` (the `video` submodule) imports footage
+//! recorded elsewhere instead.
 
+mod drone;
+mod video;
+
+use super::check::PortArgs;
 use super::term::Terminal;
 use anyhow::{bail, Context};
 use std::io::IsTerminal;
+use std::net::IpAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
@@ -33,12 +40,54 @@ pub struct Args {
     /// Fly the built-in forest simulator.
     #[arg(long)]
     pub sim: bool,
-    /// Forest seed of the simulator.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Who flies: keyboard, joystick (a person) or expert (the oracle, no person needed).
-    #[arg(long, value_enum, default_value_t = PilotKind::Keyboard)]
-    pub pilot: PilotKind,
+    /// Fly an AR.Drone 2.0 at this address (192.168.1.1 on its own Wi-Fi, 127.0.0.1 for
+    /// `sudav emulate`) as `sudav fly --drone` does, a person steering the yaw: flat trim,
+    /// take-off, climb to --altitude, space or Enter starts forward flight at --pitch (space
+    /// again hovers / resumes), arrows steer, q / Esc / Ctrl-C land, `!` cuts the motors. The
+    /// pilot's yaw is flown and is each frame's label; navdata.csv is saved beside flown.csv.
+    #[arg(long, value_name = "IP")]
+    pub drone: Option<IpAddr>,
+    /// Import footage recorded elsewhere (any file OpenCV's VideoCapture reads) as a session:
+    /// every frame becomes a 320 x 240 gray frame, labelled from --labels.
+    #[arg(long, value_name = "FILE", requires = "labels")]
+    pub video: Option<PathBuf>,
+    /// The labels of --video: a CSV with the header `frame,yaw` (0-based video frame index) or
+    /// `t_s,yaw` (seconds from the start of the video; the nearest frame by its timestamp), then
+    /// one row per labelled frame with a yaw in [-1, 1] (-1 full left, +1 full right). Blank
+    /// lines and lines starting with `#` are skipped. Frames without a row stay unlabelled
+    /// (`sudav relabel` can label them later); a frame labelled twice, a frame past the end of
+    /// the video or a bad number is an error naming the line.
+    #[arg(long, value_name = "CSV", requires = "video")]
+    pub labels: Option<PathBuf>,
+    /// Forest seed of the simulator (with --sim; default 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Who flies: keyboard, joystick (a person) or expert (the oracle, no person needed; --sim
+    /// only). Default: keyboard.
+    #[arg(long, value_enum)]
+    pub pilot: Option<PilotKind>,
+    /// The drone's ports (with --drone).
+    #[command(flatten)]
+    pub ports: PortArgs,
+    /// Altitude to climb to after take-off, metres (with --drone; default 1.0; 0 = stay at the
+    /// take-off height).
+    #[arg(long, value_name = "M")]
+    pub altitude: Option<f32>,
+    /// Forward pitch in (0, 1], a fraction of the drone's maximum tilt (with --drone; default
+    /// 0.1, a slow walk).
+    #[arg(long, value_name = "P")]
+    pub pitch: Option<f32>,
+    /// Start forward flight right after the climb instead of waiting for space or Enter (with
+    /// --drone).
+    #[arg(long)]
+    pub start_now: bool,
+    /// End the forward flight after this many seconds and land (with --drone; default: fly
+    /// until q, Esc, Ctrl-C or a safety rule ends it).
+    #[arg(long, value_name = "S")]
+    pub max_seconds: Option<f64>,
+    /// Print the flight summary as one JSON object (with --drone).
+    #[arg(long)]
+    pub json: bool,
     /// Session directory to write (refused if it already holds a session, unless --force).
     #[arg(short = 'o', long = "output", value_name = "DIR")]
     pub output: PathBuf,
@@ -59,10 +108,15 @@ struct FlightView {
     term: Terminal,
     blocks: HalfBlocks,
     lines: Vec<String>,
+    /// A real drone: space switches forward flight, not the loop, and q lands.
+    drone: bool,
 }
 
 const HELP: &str =
     "\u{2190}/\u{2192} steer (shift: more)  \u{2193} centre  space start/pause  q end";
+const DRONE_HELP: &str =
+    "\u{2190}/\u{2192} steer (shift: more)  \u{2193} centre  space forward/hover  \
+     q/Esc land  ! cut motors";
 
 impl PilotView for FlightView {
     fn show(&mut self, obs: &Observation, s: &PilotStatus) -> sudav::Result<()> {
@@ -79,10 +133,11 @@ impl PilotView for FlightView {
         let bar = fc.max(21).min(cols.saturating_sub(14)).max(3);
         self.lines
             .push(clip(&yaw_bar("yaw", Some(s.yaw), bar), cols));
-        let state = if s.flying {
-            "FLYING"
-        } else {
-            "PAUSED (space to fly)"
+        let state = match (s.flying, self.drone) {
+            (true, false) => "FLYING",
+            (false, false) => "PAUSED (space to fly)",
+            (true, true) => "FORWARD",
+            (false, true) => "HOVERING (space: forward)",
         };
         let pos = obs.pose.map_or(String::new(), |p| {
             format!("  x {:.1} m  y {:.1} m", p.x_m, p.y_m)
@@ -92,34 +147,78 @@ impl PilotView for FlightView {
             s.frames, obs.t_s, s.pilot
         );
         self.lines.push(clip(&status, cols));
-        self.lines.push(clip(HELP, cols));
+        let help = if self.drone { DRONE_HELP } else { HELP };
+        self.lines.push(clip(help, cols));
         self.term
             .draw(&self.lines)
             .map_err(|e| sudav::Error::Link(format!("terminal output: {e}")))
     }
 }
 
-/// Records a flight.
+/// Records a flight, or imports one from a video.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if !args.sim {
-        bail!("choose the vehicle to fly: --sim (the forest simulator)");
+    let chosen = [args.sim, args.drone.is_some(), args.video.is_some()];
+    match chosen.iter().filter(|&&c| c).count() {
+        0 => bail!(
+            "choose what to record: --sim (the forest simulator), --drone IP (an AR.Drone 2.0) \
+             or --video FILE --labels CSV (footage recorded elsewhere)"
+        ),
+        1 => {}
+        _ => bail!("--sim, --drone and --video exclude each other: choose one"),
     }
+    let p = &args.ports;
+    let ports_given = p.at_port != sudav::drone::AT_PORT
+        || p.navdata_port != sudav::drone::NAVDATA_PORT
+        || p.video_port != sudav::drone::VIDEO_PORT;
+    let drone_only = [
+        ("--at-port/--navdata-port/--video-port", ports_given),
+        ("--altitude", args.altitude.is_some()),
+        ("--pitch", args.pitch.is_some()),
+        ("--start-now", args.start_now),
+        ("--max-seconds", args.max_seconds.is_some()),
+        ("--json", args.json),
+    ];
+    let sim_only = [
+        ("--seed", args.seed.is_some()),
+        ("--variation", args.variation),
+        ("--headless", args.headless),
+    ];
+    if let Some(ip) = args.drone {
+        if let Some((flag, _)) = sim_only.iter().find(|(_, used)| *used) {
+            bail!("{flag} only applies with --sim");
+        }
+        return drone::run(ip, &args);
+    }
+    if let Some(flag) = drone_only.iter().find(|(_, used)| *used).map(|(f, _)| f) {
+        bail!("{flag} only applies with --drone IP");
+    }
+    if let (Some(file), Some(labels)) = (&args.video, &args.labels) {
+        if let Some((flag, _)) = sim_only.iter().find(|(_, used)| *used) {
+            bail!("{flag} only applies with --sim");
+        }
+        if args.pilot.is_some() {
+            bail!("--pilot does not apply to --video: the labels come from --labels CSV");
+        }
+        return video::run(file, labels, &args.output, args.force);
+    }
+    let pilot_kind = args.pilot.unwrap_or(PilotKind::Keyboard);
+    let seed = args.seed.unwrap_or(0);
     let interactive =
         !args.headless && std::io::stdout().is_terminal() && std::io::stdin().is_terminal();
-    if args.pilot != PilotKind::Expert && !interactive {
+    if pilot_kind != PilotKind::Expert && !interactive {
         bail!(
-            "the {:?} pilot needs a terminal (use --pilot expert to record without a person)",
-            args.pilot
+            "the {pilot_kind:?} pilot needs a terminal (use --pilot expert to record without a \
+             person)"
         );
     }
     let settings = SimSettings {
         variation: args.variation,
         ..SimSettings::default()
     };
-    let forest = Arc::new(Forest::generate(args.seed, &settings)?);
+    let forest = Arc::new(Forest::generate(seed, &settings)?);
     let mut vehicle = SimVehicle::new(forest.clone(), &settings)?;
 
-    let (source, pilot) = match args.pilot {
+    let (source, pilot) = match pilot_kind {
         PilotKind::Keyboard => (
             YawSource::Keyboard,
             Pilot::Human {
@@ -150,7 +249,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         pilot,
     );
-    meta.seed = Some(args.seed);
+    meta.seed = Some(seed);
     meta.vehicle = serde_json::to_value(&settings)?;
     let mut writer = SessionWriter::create(&args.output, meta, args.force)
         .with_context(|| format!("cannot record to {}", args.output.display()))?;
@@ -158,7 +257,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let opts = CockpitOptions {
         dt: Duration::from_secs_f64(settings.vehicle.dt_s),
         real_time: interactive,
-        start_flying: args.pilot == PilotKind::Expert,
+        start_flying: pilot_kind == PilotKind::Expert,
         ..CockpitOptions::default()
     };
     let result = if interactive {
@@ -166,6 +265,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             term: Terminal::enter()?,
             blocks: HalfBlocks::new(),
             lines: Vec::new(),
+            drone: false,
         };
         let mut cockpit = Cockpit::new(source, Some(Box::new(TerminalKeys)), Some(&mut view), opts);
         let mut switch = StopSwitch::new(&mut vehicle, cockpit.stop_flag());

@@ -24,6 +24,8 @@ pub struct SessionWriter {
     meta: SessionMeta,
     flown: File,
     labels: Option<LabelWriter>,
+    /// The pilot is a demonstrator: [`SessionWriter::write`] labels each frame with its command.
+    auto_labels: bool,
     sim_columns: bool,
     row_source: String,
     frames: usize,
@@ -95,6 +97,7 @@ impl SessionWriter {
             dir,
             meta,
             flown,
+            auto_labels: labels.is_some(),
             labels,
             sim_columns,
             row_source,
@@ -136,6 +139,49 @@ impl SessionWriter {
     ///
     /// `collided` is the simulator's contact flag at this frame (ignored for other sources).
     pub fn write(&mut self, obs: &Observation, yaw_flown: f32, collided: bool) -> Result<usize> {
+        let label = self.auto_labels.then_some(yaw_flown);
+        let labeller = self.row_source.clone();
+        self.write_row(
+            obs,
+            yaw_flown,
+            collided,
+            label.map(|y| (y, labeller.as_str())),
+        )
+    }
+
+    /// Writes one frame with its flown command and an explicit label (`None`: the frame stays
+    /// unlabelled, whoever the pilot is), e.g. footage imported with labels for some frames.
+    /// Returns the frame's number.
+    pub fn write_with_label(
+        &mut self,
+        obs: &Observation,
+        yaw_flown: f32,
+        label: Option<(f32, &str)>,
+    ) -> Result<usize> {
+        if let Some((yaw, labeller)) = label {
+            if !yaw.is_finite() || !(-1.0..=1.0).contains(&yaw) {
+                return Err(Error::invalid("label", format!("{yaw} is outside [-1, 1]")));
+            }
+            if !is_valid_token(labeller) {
+                return Err(Error::invalid(
+                    "labeller",
+                    format!("`{labeller}` (no commas, quotes or blanks)"),
+                ));
+            }
+            if self.labels.is_none() {
+                self.labels = Some(LabelWriter::open(&self.dir)?);
+            }
+        }
+        self.write_row(obs, yaw_flown, false, label)
+    }
+
+    fn write_row(
+        &mut self,
+        obs: &Observation,
+        yaw_flown: f32,
+        collided: bool,
+        label: Option<(f32, &str)>,
+    ) -> Result<usize> {
         let frame = &obs.frame;
         let cam = self.meta.camera;
         if frame.width != cam.width
@@ -192,8 +238,8 @@ impl SessionWriter {
             .write_all(self.line.as_bytes())
             .map_err(|e| Error::io(&flown_path, e))?;
         self.flown.flush().map_err(|e| Error::io(&flown_path, e))?;
-        if let Some(labels) = &mut self.labels {
-            labels.append(i, yaw_flown, &self.row_source)?;
+        if let (Some(labels), Some((yaw, labeller))) = (&mut self.labels, label) {
+            labels.append(i, yaw, labeller)?;
         }
         self.frames += 1;
         Ok(i)

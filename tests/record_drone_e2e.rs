@@ -1,0 +1,212 @@
+//! `sudav record --drone 127.0.0.1 --pilot keyboard` end to end against the in-process emulator
+//! on loopback ports, a person at the keyboard of a real pseudo-terminal: take-off, the start key,
+//! steering right, q lands; the session's labels are the pilot's yaw. And `--pilot expert` is
+//! refused on a drone.
+
+use expectrl::{Eof, Regex};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use sudav::drone::emulator::state::Major;
+use sudav::drone::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Ports};
+use sudav::session::{Pilot, Session, Source};
+use sudav::sim::{Forest, SimSettings, Trunk};
+
+/// The binary under test (`SUDAV_BIN` overrides it, as in record_cli.rs).
+fn bin() -> String {
+    std::env::var("SUDAV_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_sudav").to_string())
+}
+
+/// The emulator in a forest with a few trunks well off the flight line.
+fn emulator() -> EmulatorHandle {
+    let settings = SimSettings::default();
+    let trunks = vec![
+        Trunk::new(12.0, 46.0, 0.3),
+        Trunk::new(15.0, 55.0, 0.3),
+        Trunk::new(20.0, 48.0, 0.25),
+    ];
+    let forest = Forest::from_trunks(trunks, &settings).unwrap();
+    Emulator::start(EmulatorConfig {
+        ports: Ports::ephemeral(),
+        forest: Some(Arc::new(forest)),
+        sim: settings,
+        ..EmulatorConfig::default()
+    })
+    .unwrap()
+}
+
+fn record_cmd(emu: &EmulatorHandle, pilot: &str, dir: &std::path::Path) -> Command {
+    let p = emu.ports();
+    assert!(p.ip.is_loopback(), "loopback only");
+    let mut cmd = Command::new(bin());
+    cmd.args(["record", "--drone", "127.0.0.1"])
+        .args(["--at-port", &p.at.to_string()])
+        .args(["--navdata-port", &p.navdata.to_string()])
+        .args(["--video-port", &p.video.to_string()])
+        .args([
+            "--pilot",
+            pilot,
+            "--altitude",
+            "0.5",
+            "--pitch",
+            "0.2",
+            "-o",
+        ])
+        .arg(dir);
+    cmd
+}
+
+#[test]
+fn a_person_flies_the_drone_with_the_keyboard_in_a_pty_and_q_lands() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("flight");
+    let emu = emulator();
+    let (x0, h0) = {
+        let st = emu.status();
+        (st.pose.x_m, st.pose.heading_rad)
+    };
+    let done = AtomicBool::new(false);
+    let (tail, airborne, max_x, max_heading) = std::thread::scope(|s| {
+        let watcher = s.spawn(|| {
+            let (mut airborne, mut max_x, mut max_h) = (false, f64::MIN, f64::MIN);
+            while !done.load(Ordering::SeqCst) {
+                let st = emu.status();
+                airborne |= matches!(st.major, Major::Flying | Major::Hovering);
+                max_x = max_x.max(st.pose.x_m);
+                max_h = max_h.max(st.pose.heading_rad);
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            (airborne, max_x, max_h)
+        });
+        let mut p = expectrl::Session::spawn(record_cmd(&emu, "keyboard", &dir)).unwrap();
+        p.get_process_mut().set_window_size(100, 40).unwrap();
+        p.set_expect_timeout(Some(Duration::from_secs(40)));
+        // Take-off and climb, then hovering until the start key.
+        p.expect("space or Enter starts forward flight").unwrap();
+        p.send(" ").unwrap();
+        // The cockpit: the camera view, the yaw bar and the status, flying forward.
+        p.expect(Regex("FORWARD  frame [1-9]")).unwrap();
+        p.expect("\u{2580}").unwrap();
+        p.send("\x1b[C\x1b[C").unwrap(); // right, right
+        p.expect("yaw +0.40").unwrap();
+        p.expect(Regex("FORWARD  frame [2-9][0-9] ")).unwrap();
+        p.send("\x1b[C").unwrap();
+        p.expect(Regex("FORWARD  frame [4-9][0-9] ")).unwrap();
+        p.send("q").unwrap();
+        let out = p.expect(Eof).unwrap();
+        let mut bytes = out.before().to_vec();
+        for m in out.matches() {
+            bytes.extend_from_slice(m);
+        }
+        done.store(true, Ordering::SeqCst);
+        let (airborne, max_x, max_h) = watcher.join().unwrap();
+        (
+            String::from_utf8_lossy(&bytes).to_string(),
+            airborne,
+            max_x,
+            max_h,
+        )
+    });
+    let end: String = {
+        let chars: Vec<char> = tail.chars().collect();
+        chars[chars.len().saturating_sub(1500)..].iter().collect()
+    };
+    assert!(airborne, "the emulator never flew: {end}");
+    assert_eq!(emu.status().major, Major::Landed, "q landed: {end}");
+    assert!(emu.status().flat_trims > 0, "flat trim on the ground");
+    assert!(max_x > x0 + 0.3, "flew forward: {x0:.2} -> {max_x:.2}");
+    assert!(
+        max_heading > h0 + 0.05,
+        "turned right: {h0:.3} -> {max_heading:.3}"
+    );
+    assert!(tail.contains("\x1b[?1049l"), "left the alternate screen");
+    assert!(tail.contains("ending: stopped, landed"), "{end}");
+
+    let s = Session::open(&dir).unwrap();
+    assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+    assert_eq!(s.meta.source, Source::Drone);
+    assert_eq!(
+        s.meta.pilot,
+        Pilot::Human {
+            device: Some("keyboard".into())
+        }
+    );
+    let n = s.frame_count();
+    assert!(n >= 40, "{n} frames");
+    let f = s.load_frame(n - 1).unwrap();
+    assert_eq!((f.width, f.height), (320, 240));
+    assert!(
+        f.data.iter().any(|&p| p != f.data[0]),
+        "a decoded camera view"
+    );
+    // Every frame is labelled with the pilot's yaw, which is what was flown.
+    assert_eq!(s.labels().len(), n);
+    for r in s.flown() {
+        let l = &s.labels()[&r.frame];
+        assert_eq!(l.yaw, r.yaw_flown, "frame {}", r.frame);
+        assert_eq!(l.labeller, "human");
+        assert_eq!(r.source, "human");
+    }
+    assert!(
+        (s.flown()[0].yaw_flown).abs() < 1e-6,
+        "no steering before the presses"
+    );
+    assert!(
+        s.flown()
+            .iter()
+            .any(|r| (r.yaw_flown - 0.4).abs() < 1e-6 || r.yaw_flown > 0.45),
+        "the presses were flown"
+    );
+    // navdata.csv: one row per frame.
+    let nav = std::fs::read_to_string(dir.join("navdata.csv")).unwrap();
+    assert_eq!(nav.lines().count() - 1, n, "{nav}");
+    let meta = std::fs::read_to_string(dir.join("session.json")).unwrap();
+    assert!(meta.contains("\"stopped\""), "{meta}");
+}
+
+#[test]
+fn the_expert_pilot_is_refused_on_a_drone() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = Command::new(bin())
+        .args([
+            "record",
+            "--drone",
+            "127.0.0.1",
+            "--pilot",
+            "expert",
+            "--at-port",
+            "9",
+            "-o",
+        ])
+        .arg(tmp.path().join("x"))
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.starts_with("error: --pilot expert") && err.contains("a real drone has none"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("x").exists(), "nothing was recorded");
+    // A person needs a terminal; without one the flight is refused before connecting.
+    let out = Command::new(bin())
+        .args([
+            "record",
+            "--drone",
+            "127.0.0.1",
+            "--pilot",
+            "keyboard",
+            "--at-port",
+            "9",
+            "-o",
+        ])
+        .arg(tmp.path().join("y"))
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("needs a terminal"), "{err}");
+}
