@@ -116,10 +116,12 @@ fn dot_kernel() -> DotFn {
 
 /// `sum z_i v_i` in plain Rust.
 pub fn dot_portable(z: &[f16], v: &[f32]) -> f32 {
+    let n = z.len().min(v.len());
+    let (z, v) = (&z[..n], &v[..n]);
     let mut acc = [0.0f32; 8];
-    let (zc, zr) = z.as_chunks::<8>();
-    let (vc, vr) = v.as_chunks::<8>();
-    for (a, b) in zc.iter().zip(vc) {
+    let (zc, vc) = (z.chunks_exact(8), v.chunks_exact(8));
+    let (zr, vr) = (zc.remainder(), vc.remainder());
+    for (a, b) in zc.zip(vc) {
         for k in 0..8 {
             acc[k] += a[k].to_f32() * b[k];
         }
