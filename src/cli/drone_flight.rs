@@ -22,6 +22,39 @@ use sudav::sim::metrics::ending_name;
 /// Horizontal field of view of the AR.Drone 2.0 front camera, degrees (as the simulator's).
 pub const HFOV_DEG: f64 = 92.0;
 
+/// The flight flags shared by `fly --drone` and `record --drone`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct FlightArgs {
+    /// Altitude to climb to after take-off, metres (with --drone; default 1.0; 0 = stay at the
+    /// take-off height).
+    #[arg(long, value_name = "M")]
+    pub altitude: Option<f32>,
+    /// Forward pitch in (0, 1], a fraction of the drone's maximum tilt (with --drone; default
+    /// 0.1, a slow walk).
+    #[arg(long, value_name = "P")]
+    pub pitch: Option<f32>,
+    /// Start forward flight right after the climb instead of waiting for space or Enter (with
+    /// --drone; for tests and scripted runs; needed when stdin is not a terminal).
+    #[arg(long)]
+    pub start_now: bool,
+    /// End the forward flight after this many seconds and land (with --drone; default: fly
+    /// until q, Esc, Ctrl-C or a safety rule ends it).
+    #[arg(long, value_name = "S")]
+    pub max_seconds: Option<f64>,
+}
+
+impl FlightArgs {
+    /// The flags given, by name, for refusing them where they do not apply.
+    pub fn given(&self) -> [(&'static str, bool); 4] {
+        [
+            ("--altitude", self.altitude.is_some()),
+            ("--pitch", self.pitch.is_some()),
+            ("--start-now", self.start_now),
+            ("--max-seconds", self.max_seconds.is_some()),
+        ]
+    }
+}
+
 /// The flight settings shared by `fly --drone` and `record --drone` (checked by [`Options::new`]).
 pub struct Options {
     /// The connection (address, ports, frame size).
@@ -46,13 +79,13 @@ pub struct Options {
 
 impl Options {
     /// Checks the flags (defaults: pitch 0.1, altitude 1.0 m) and that the start key can be read.
-    pub fn new(
-        config: DroneConfig,
-        pitch: Option<f32>,
-        altitude: Option<f32>,
-        max_seconds: Option<f64>,
-        start_now: bool,
-    ) -> anyhow::Result<Options> {
+    pub fn new(config: DroneConfig, flight: &FlightArgs) -> anyhow::Result<Options> {
+        let FlightArgs {
+            altitude,
+            pitch,
+            start_now,
+            max_seconds,
+        } = *flight;
         let pitch = pitch.unwrap_or(0.1);
         if !(pitch.is_finite() && pitch > 0.0 && pitch <= 1.0) {
             bail!("invalid --pitch: {pitch} (0 < P <= 1)");

@@ -15,6 +15,7 @@ use anyhow::{bail, Context};
 use rayon::prelude::*;
 
 use super::check::PortArgs;
+use super::drone_flight::FlightArgs;
 
 use sudav::flight::{NoRecorder, Policy, Recorder};
 use sudav::model::Model;
@@ -33,22 +34,9 @@ pub struct Args {
     /// The drone's ports (with --drone).
     #[command(flatten)]
     pub ports: PortArgs,
-    /// Altitude to climb to after take-off, metres (with --drone; default 1.0; 0 = stay at the
-    /// take-off height).
-    #[arg(long, value_name = "M")]
-    pub altitude: Option<f32>,
-    /// Forward pitch in (0, 1], a fraction of the drone's maximum tilt (with --drone; default
-    /// 0.1, a slow walk).
-    #[arg(long, value_name = "P")]
-    pub pitch: Option<f32>,
-    /// Start forward flight right after the climb instead of waiting for space or Enter (with
-    /// --drone; for tests and scripted runs; needed when stdin is not a terminal).
-    #[arg(long)]
-    pub start_now: bool,
-    /// End the forward flight after this many seconds and land (with --drone; default: fly
-    /// until q, Esc, Ctrl-C or a safety rule ends it).
-    #[arg(long, value_name = "S")]
-    pub max_seconds: Option<f64>,
+    /// The drone flight's flags.
+    #[command(flatten)]
+    pub flight: FlightArgs,
     /// Seed of the first forest; forest i of --forests uses seed SEED + i.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -123,12 +111,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !args.vehicle.sim {
         bail!("no vehicle selected: pass --sim or --drone IP");
     }
-    let drone_only = [
-        ("--altitude", args.altitude.is_some()),
-        ("--pitch", args.pitch.is_some()),
-        ("--start-now", args.start_now),
-        ("--max-seconds", args.max_seconds.is_some()),
-    ];
+    let drone_only = args.flight.given();
     if let Some((flag, _)) = drone_only.iter().find(|(_, used)| *used) {
         bail!("{flag} only applies with --drone IP");
     }

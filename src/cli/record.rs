@@ -7,6 +7,7 @@ mod drone;
 mod video;
 
 use super::check::PortArgs;
+use super::drone_flight::FlightArgs;
 use super::term::Terminal;
 use anyhow::{bail, Context};
 use std::io::IsTerminal;
@@ -69,22 +70,9 @@ pub struct Args {
     /// The drone's ports (with --drone).
     #[command(flatten)]
     pub ports: PortArgs,
-    /// Altitude to climb to after take-off, metres (with --drone; default 1.0; 0 = stay at the
-    /// take-off height).
-    #[arg(long, value_name = "M")]
-    pub altitude: Option<f32>,
-    /// Forward pitch in (0, 1], a fraction of the drone's maximum tilt (with --drone; default
-    /// 0.1, a slow walk).
-    #[arg(long, value_name = "P")]
-    pub pitch: Option<f32>,
-    /// Start forward flight right after the climb instead of waiting for space or Enter (with
-    /// --drone).
-    #[arg(long)]
-    pub start_now: bool,
-    /// End the forward flight after this many seconds and land (with --drone; default: fly
-    /// until q, Esc, Ctrl-C or a safety rule ends it).
-    #[arg(long, value_name = "S")]
-    pub max_seconds: Option<f64>,
+    /// The drone flight's flags.
+    #[command(flatten)]
+    pub flight: FlightArgs,
     /// Print the flight summary as one JSON object (with --drone).
     #[arg(long)]
     pub json: bool,
@@ -170,14 +158,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let ports_given = p.at_port != sudav::drone::AT_PORT
         || p.navdata_port != sudav::drone::NAVDATA_PORT
         || p.video_port != sudav::drone::VIDEO_PORT;
-    let drone_only = [
+    let mut drone_only = vec![
         ("--at-port/--navdata-port/--video-port", ports_given),
-        ("--altitude", args.altitude.is_some()),
-        ("--pitch", args.pitch.is_some()),
-        ("--start-now", args.start_now),
-        ("--max-seconds", args.max_seconds.is_some()),
         ("--json", args.json),
     ];
+    drone_only.extend(args.flight.given());
     let sim_only = [
         ("--seed", args.seed.is_some()),
         ("--variation", args.variation),

@@ -19,13 +19,7 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
     let Some(model_dir) = &args.policy.model else {
         bail!("--drone flies a trained model: pass --model MODEL");
     };
-    let mut opts = Options::new(
-        args.ports.config(ip),
-        args.pitch,
-        args.altitude,
-        args.max_seconds,
-        args.start_now,
-    )?;
+    let mut opts = Options::new(args.ports.config(ip), &args.flight)?;
     let model = Arc::new(
         Model::load(model_dir)
             .with_context(|| format!("cannot load the model {}", model_dir.display()))?,

@@ -31,13 +31,7 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
     if !(std::io::stdout().is_terminal() && std::io::stdin().is_terminal()) {
         bail!("the {kind:?} pilot needs a terminal (stdin and stdout) to see the camera and steer");
     }
-    let mut opts = Options::new(
-        args.ports.config(ip),
-        args.pitch,
-        args.altitude,
-        args.max_seconds,
-        args.start_now,
-    )?;
+    let mut opts = Options::new(args.ports.config(ip), &args.flight)?;
     opts.json = args.json;
     opts.output = Some(args.output.clone());
     opts.overwrite = args.force;
