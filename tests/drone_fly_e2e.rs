@@ -1,6 +1,7 @@
 //! `sudav fly --drone 127.0.0.1 --model M` end to end against the in-process emulator on
 //! loopback ports: take-off, forward flight with a real (tiny) model steering, landing, the
-//! session with decoded frames and navdata.csv; and a landing when navdata goes silent.
+//! session with decoded frames and navdata.csv; a landing when navdata goes silent, and a hover
+//! while the video is silent.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -88,12 +89,20 @@ fn tiny_model(dir: &Path) -> PathBuf {
 }
 
 fn emulator(navdata_silence: Option<Silence>) -> EmulatorHandle {
+    emulator_silent(navdata_silence, None)
+}
+
+fn emulator_silent(
+    navdata_silence: Option<Silence>,
+    video_silence: Option<Silence>,
+) -> EmulatorHandle {
     let settings = SimSettings::default();
     Emulator::start(EmulatorConfig {
         ports: Ports::ephemeral(),
         forest: Some(Arc::new(open_forest(&settings))),
         sim: settings,
         navdata_silence,
+        video_silence,
         ..EmulatorConfig::default()
     })
     .unwrap()
@@ -273,4 +282,68 @@ fn fly_drone_lands_when_navdata_goes_silent() {
     assert!(s.frame_count() >= 1, "{log}");
     let meta = std::fs::read_to_string(session_dir.join("session.json")).unwrap();
     assert!(meta.contains("\"link_lost\""), "{meta}");
+}
+
+#[test]
+fn fly_drone_hovers_while_the_video_is_silent_and_flies_on_when_it_returns() {
+    let tmp = TempDir::new("fly-e2e-video-silent");
+    let model = tiny_model(&tmp.0);
+    // The video stops 4 s after the take-off command (flying forward by then) for 2.5 s: the
+    // client hovers from 0.5 s of silence until frames come back, then flies on.
+    let emu = emulator_silent(
+        None,
+        Some(Silence {
+            after_takeoff_s: 4.0,
+            duration_s: Some(2.5),
+        }),
+    );
+    let session_dir = tmp.0.join("flight");
+    let done = AtomicBool::new(false);
+    let (out, samples) = std::thread::scope(|s| {
+        let watcher = s.spawn(|| {
+            let t0 = Instant::now();
+            let mut samples = Vec::new();
+            while !done.load(Ordering::SeqCst) {
+                samples.push((t0.elapsed().as_secs_f64(), emu.status().major));
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            samples
+        });
+        let out = fly(
+            &emu,
+            &model,
+            &session_dir,
+            &["--max-seconds", "10", "--altitude", "0.5", "--pitch", "0.2"],
+            Duration::from_secs(40),
+        );
+        done.store(true, Ordering::SeqCst);
+        (out, watcher.join().unwrap())
+    });
+    let log = text(&out);
+    assert!(out.status.success(), "{log}");
+    assert_eq!(emu.status().major, Major::Landed, "{log}");
+    // After forward flight began: a hover of at least a second (the silence), then flight again.
+    let first_flying = samples
+        .iter()
+        .position(|s| s.1 == Major::Flying)
+        .expect("never flew forward");
+    let (mut longest, mut start, mut flying_after) = (0.0f64, None, false);
+    for &(t, major) in &samples[first_flying..] {
+        match (major, start) {
+            (Major::Hovering, None) => start = Some(t),
+            (Major::Hovering, Some(_)) => {}
+            (m, Some(t0)) => {
+                longest = longest.max(t - t0);
+                start = None;
+                flying_after |= m == Major::Flying && t - t0 >= 1.0;
+            }
+            (m, None) => flying_after |= m == Major::Flying && longest >= 1.0,
+        }
+    }
+    assert!(
+        longest >= 1.0,
+        "no hover of a second during the video silence (longest {longest:.2} s)\n{log}"
+    );
+    assert!(longest < 4.0, "hovered too long: {longest:.2} s\n{log}");
+    assert!(flying_after, "flew on when the video returned\n{log}");
 }
