@@ -119,3 +119,155 @@ fn train_update_and_predict_a_session() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).starts_with("error: "));
 }
+
+/// A simulator-like session of stripe frames with poses: frame i has heading `heading(i)` and
+/// the label `tilt(i) + 2.0 * (0 - heading(i))` (a learnable part plus a heading hold's).
+fn make_posed_session(dir: &Path, n: usize) -> Vec<(f64, f64)> {
+    let cam = Camera {
+        width: 320,
+        height: 240,
+        hfov_deg: 92.0,
+    };
+    let meta = SessionMeta::new(Source::Sim, cam, Pilot::Expert);
+    let mut w = SessionWriter::create(dir, meta, false).unwrap();
+    let mut truth = Vec::new();
+    for i in 0..n {
+        let mut frame = GrayFrame::new(320, 240);
+        let tilt = i as f64 / n as f64 - 0.5;
+        for y in 0..240 {
+            for x in 0..320 {
+                let v = ((x as f64 + tilt * 2.0 * y as f64) / (6.0 + i as f64)).sin();
+                frame.data[y * 320 + x] = (127.0 + 100.0 * v) as u8;
+            }
+        }
+        let heading = if i % 2 == 0 { 0.15 } else { -0.15 };
+        let obs = Observation {
+            index: i,
+            t_s: i as f64 * 0.1,
+            frame,
+            pose: Some(sudav::flight::SimPose {
+                x_m: 2.0 + i as f64 * 0.1,
+                y_m: 50.0,
+                heading_rad: heading,
+            }),
+        };
+        w.write(&obs, 0.0, false).unwrap();
+        truth.push((tilt * 0.6, heading));
+    }
+    w.finish(None).unwrap();
+    let mut labels = LabelWriter::open(dir).unwrap();
+    for (i, &(t, h)) in truth.iter().enumerate() {
+        labels.append(i, (t - 2.0 * h) as f32, "expert").unwrap();
+    }
+    truth
+}
+
+#[test]
+fn a_model_with_a_heading_hold_flies_it_and_updates_on_the_label_less_the_hold() {
+    use std::sync::Arc;
+    use sudav::flight::{Policy, SimPose};
+    use sudav::model::Model;
+    use sudav::policy::ModelPolicy;
+
+    let tmp = tempfile::tempdir().unwrap();
+    let s = tmp.path().join("s1");
+    make_session(&s);
+    let m = tmp.path().join("m");
+    let out = sudav(&["train", s.to_str().unwrap(), "-o", m.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Mark it as flown with a hold of 2.0 per radian, as `sudav dagger` does.
+    let mut model = Model::load(&m).unwrap();
+    model.provenance.heading_hold_gain = Some(2.0);
+    model.save(&m).unwrap();
+
+    // Flying: the command is the model's yaw plus the hold at the pose's heading.
+    let model = Arc::new(Model::load(&m).unwrap());
+    let mut with = ModelPolicy::new(model.clone()).unwrap();
+    let mut without = ModelPolicy::new(model).unwrap().with_hold(None);
+    let frame = sudav::session::Session::open(&s)
+        .unwrap()
+        .load_frame(3)
+        .unwrap();
+    let obs = Observation {
+        index: 0,
+        t_s: 0.0,
+        frame,
+        pose: Some(SimPose {
+            x_m: 10.0,
+            y_m: 50.0,
+            heading_rad: 0.1,
+        }),
+    };
+    let (a, b) = (with.yaw(&obs).unwrap(), without.yaw(&obs).unwrap());
+    assert!(
+        ((a - b) - (-0.2)).abs() < 1e-5 || a == -1.0,
+        "hold -0.2: {a} vs {b}"
+    );
+
+    // Updating: the new rows are the labels less the hold, so prediction + hold = label.
+    let s2 = tmp.path().join("s2");
+    let truth = make_posed_session(&s2, 12);
+    let m2 = tmp.path().join("m2");
+    let out = sudav(&[
+        "train",
+        "--update",
+        m.to_str().unwrap(),
+        s2.to_str().unwrap(),
+        "-o",
+        m2.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = tmp.path().join("p2.csv");
+    let out = sudav(&[
+        "predict",
+        m2.to_str().unwrap(),
+        s2.to_str().unwrap(),
+        "-o",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let preds: Vec<f64> = std::fs::read_to_string(&csv)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split_once(',').unwrap().1.parse().unwrap())
+        .collect();
+    let (mut with_hold, mut raw) = (0.0, 0.0);
+    for (p, &(t, h)) in preds.iter().zip(&truth) {
+        let label = t - 2.0 * h;
+        with_hold += (p + 2.0 * -h - label).abs();
+        raw += (p - label).abs();
+    }
+    assert!(
+        with_hold < 0.5 * raw,
+        "the update learned label - hold: error {with_hold:.3} with the hold, {raw:.3} without"
+    );
+
+    // A session without headings cannot update a model flown with a hold.
+    let out = sudav(&[
+        "train",
+        "--update",
+        m.to_str().unwrap(),
+        s.to_str().unwrap(),
+        "-o",
+        tmp.path().join("m3").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("heading hold") && err.contains("no heading"),
+        "{err}"
+    );
+}

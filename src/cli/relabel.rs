@@ -109,7 +109,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let m = match model_yaw[pos] {
             Some(v) => v,
             None => {
-                let v = policy.yaw_of(frame).ok();
+                // The command the model flew: with its heading hold where the session knows
+                // the heading (simulator sessions).
+                let heading = session
+                    .flown()
+                    .get(pos)
+                    .and_then(|r| r.pose)
+                    .map(|p| p.heading_rad);
+                let v = policy.command_of(frame, heading).ok();
                 model_yaw[pos] = Some(v);
                 v
             }

@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use sudav::policy::HeadingHold;
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -70,6 +71,8 @@ pub struct TrainingSet {
     pub sources: Vec<String>,
     /// Highest DAgger iteration seen in the sessions.
     pub dagger_iteration: Option<u32>,
+    /// The simulator's heading at each labelled frame, where the session records it.
+    pub headings: Vec<Option<f64>>,
 }
 
 /// A progress bar on stderr (hidden when stderr is not a terminal).
@@ -86,8 +89,8 @@ fn is_npy(p: &Path) -> bool {
     p.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy"))
 }
 
-/// `(frame, yaw)` pairs and the DAgger iteration of a session.
-type SessionLabels = (Vec<(usize, f64)>, Option<u32>);
+/// `(frame, yaw, heading)` of the labelled frames and the DAgger iteration of a session.
+type SessionLabels = (Vec<(usize, f64, Option<f64>)>, Option<u32>);
 
 /// The labelled frames of a session: `(frame, yaw)` from `labels.csv` (a later row for the same
 /// frame replaces an earlier one), and the session's DAgger iteration.
@@ -96,10 +99,14 @@ fn session_labels(dir: &Path) -> anyhow::Result<SessionLabels> {
     for w in &session.warnings {
         eprintln!("warning: {w}");
     }
+    let flown = session.flown();
     let labels = session
         .labels()
         .iter()
-        .map(|(&f, l)| (f, f64::from(l.yaw)))
+        .map(|(&f, l)| {
+            let heading = flown.get(f).and_then(|r| r.pose).map(|p| p.heading_rad);
+            (f, f64::from(l.yaw), heading)
+        })
         .collect();
     Ok((labels, session.meta.dagger_iteration))
 }
@@ -123,10 +130,12 @@ pub fn gather(
         y: Vec::new(),
         sources: Vec::new(),
         dagger_iteration: None,
+        headings: Vec::new(),
     };
     let mut label_files = labels.iter();
     for input in args_inputs {
-        let (rows, d, y): (Vec<f32>, usize, Vec<f64>) = if is_npy(input) {
+        let (rows, d, y, headings): (Vec<f32>, usize, Vec<f64>, Vec<Option<f64>>) = if is_npy(input)
+        {
             let (x, d) = read_feature_matrix(input)?;
             let lp = label_files.next().context("missing --labels")?;
             let y = read_vector(lp)?;
@@ -139,7 +148,8 @@ pub fn gather(
                     lp.display()
                 );
             }
-            (x, d, y)
+            let headings = vec![None; y.len()];
+            (x, d, y, headings)
         } else {
             let (lab, it) = session_labels(input)?;
             if lab.is_empty() {
@@ -156,7 +166,8 @@ pub fn gather(
             pb.finish_and_clear();
             let mut x = Vec::with_capacity(lab.len() * m.cols);
             let mut y = Vec::with_capacity(lab.len());
-            for (frame, yaw) in lab {
+            let mut headings = Vec::with_capacity(lab.len());
+            for (frame, yaw, heading) in lab {
                 if frame >= m.rows {
                     bail!(
                         "{}: label for frame {frame}, but the session has {} frames",
@@ -166,8 +177,9 @@ pub fn gather(
                 }
                 x.extend_from_slice(m.row(frame));
                 y.push(yaw);
+                headings.push(heading);
             }
-            (x, m.cols, y)
+            (x, m.cols, y, headings)
         };
         if set.d != 0 && d != set.d {
             bail!("{} has {d} features per frame, earlier inputs {} (made with another feature spec?)", input.display(), set.d);
@@ -175,6 +187,7 @@ pub fn gather(
         set.d = d;
         set.x.extend_from_slice(&rows);
         set.y.extend_from_slice(&y);
+        set.headings.extend(headings);
         set.sources.push(input.display().to_string());
     }
     Ok(set)
@@ -231,8 +244,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 model.dim()
             );
         }
+        // A model flown with a heading hold learned the label less that hold: so do the new rows.
+        let mut y = set.y.clone();
+        if let Some(gain_per_rad) = model.provenance.heading_hold_gain {
+            let hold = HeadingHold {
+                gain_per_rad,
+                goal_rad: 0.0,
+            };
+            for (i, (v, h)) in y.iter_mut().zip(&set.headings).enumerate() {
+                let Some(h) = h else {
+                    bail!(
+                        "{} is flown with a heading hold (gain {gain_per_rad}) and learns each label less the hold, but new frame {i} has no heading (only simulator sessions record it)",
+                        base.display()
+                    );
+                };
+                *v -= f64::from(hold.command(*h));
+            }
+        }
         let report = model
-            .update(&set.x, &set.y, None)
+            .update(&set.x, &y, None)
             .with_context(|| format!("updating {}", base.display()))?;
         model.provenance.sessions.extend(set.sources);
         if let Some(it) = args.dagger_iteration.or(set.dagger_iteration) {

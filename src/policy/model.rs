@@ -27,22 +27,31 @@ impl ModelPolicy {
         Self::with_spec(model, &spec)
     }
 
-    /// A pilot for `model` with features made by `spec` (checked against the model's).
+    /// A pilot for `model` with features made by `spec` (checked against the model's), with
+    /// the heading hold the model was trained for (`heading_hold_gain` of its provenance,
+    /// towards heading 0), if any.
     pub fn with_spec(model: Arc<Model>, spec: &FeatureSpec) -> Result<ModelPolicy> {
         model.check_spec(spec)?;
         let features = Workspace::new(spec)?;
         let predict = model.workspace();
+        let hold = model
+            .provenance
+            .heading_hold_gain
+            .map(|gain_per_rad| HeadingHold {
+                gain_per_rad,
+                goal_rad: 0.0,
+            });
         Ok(ModelPolicy {
             buffer: vec![0.0; spec.len()],
             model,
-            hold: None,
+            hold,
             features,
             predict,
         })
     }
 
-    /// Adds a heading hold: the command becomes `clamp(model + hold(heading))`, for models
-    /// trained on the expert's command minus the same hold.
+    /// Sets the heading hold: the command becomes `clamp(model + hold(heading))`, for models
+    /// trained on the expert's command minus the same hold (`None`: no hold).
     pub fn with_hold(mut self, hold: Option<HeadingHold>) -> ModelPolicy {
         self.hold = hold;
         self
@@ -54,6 +63,22 @@ impl ModelPolicy {
         self.model.try_predict_one(&self.buffer, &mut self.predict)
     }
 
+    /// The command flown for `frame` at `heading` (radians; `None` where it is not known, which
+    /// leaves the hold out): the model's yaw plus the hold, clamped to `[-1, 1]`.
+    pub fn command_of(&mut self, frame: &GrayFrame, heading: Option<f64>) -> Result<f32> {
+        let learned = self.yaw_of(frame)?;
+        let hold = match (&self.hold, heading) {
+            (Some(h), Some(heading)) => h.command(heading),
+            _ => 0.0,
+        };
+        Ok((learned + hold).clamp(-1.0, 1.0))
+    }
+
+    /// The heading hold flown with, if any.
+    pub fn hold(&self) -> Option<HeadingHold> {
+        self.hold
+    }
+
     /// The features of the last frame flown (for recording them beside the command).
     pub fn last_features(&self) -> &[f32] {
         &self.buffer
@@ -62,12 +87,7 @@ impl ModelPolicy {
 
 impl Policy for ModelPolicy {
     fn yaw(&mut self, obs: &Observation) -> Result<f32> {
-        let learned = self.yaw_of(&obs.frame)?;
-        let hold = match (&self.hold, obs.pose) {
-            (Some(h), Some(p)) => h.command(p.heading_rad),
-            _ => 0.0,
-        };
-        Ok((learned + hold).clamp(-1.0, 1.0))
+        self.command_of(&obs.frame, obs.pose.map(|p| p.heading_rad))
     }
 }
 
