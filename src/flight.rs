@@ -28,6 +28,10 @@ pub struct Observation {
     pub frame: GrayFrame,
     /// The simulator's pose, when the vehicle is simulated.
     pub pose: Option<SimPose>,
+    /// The heading from the flight's goal direction, radians, positive to the right, where the
+    /// vehicle knows it: the simulator's pose heading (from `+x`); on a drone, the navdata psi
+    /// less the psi of the flight's first frame.
+    pub heading_rad: Option<f64>,
 }
 
 /// Why a flight ended.

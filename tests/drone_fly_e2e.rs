@@ -347,3 +347,54 @@ fn fly_drone_hovers_while_the_video_is_silent_and_flies_on_when_it_returns() {
     assert!(longest < 4.0, "hovered too long: {longest:.2} s\n{log}");
     assert!(flying_after, "flew on when the video returned\n{log}");
 }
+
+#[test]
+fn drone_observations_carry_the_navdata_heading_from_the_first_frame() {
+    use sudav::drone::client::DroneConfig;
+    use sudav::drone::vehicle::{DroneSettings, DroneVehicle};
+    use sudav::flight::{Step, Vehicle};
+
+    let emu = emulator(None);
+    let p = emu.ports();
+    assert!(p.ip.is_loopback(), "loopback only");
+    let settings = DroneSettings {
+        config: DroneConfig {
+            address: p.ip,
+            at_port: p.at,
+            navdata_port: p.navdata,
+            video_port: p.video,
+            ..DroneConfig::default()
+        },
+        forward_pitch: 0.05,
+        altitude_m: 0.0,
+        read_keys: false,
+        ..DroneSettings::default()
+    };
+    let mut v = DroneVehicle::connect(settings).unwrap();
+    v.takeoff().unwrap();
+    let first = v.observe().unwrap();
+    let emu_h0 = emu.status().pose.heading_rad;
+    assert_eq!(first.heading_rad, Some(0.0), "heading 0 at the first frame");
+    // Turn right at half the yaw rate for about a second: the heading grows, clockwise positive
+    // like the simulator's, in radians.
+    let t0 = Instant::now();
+    let mut last = first;
+    while t0.elapsed() < Duration::from_millis(1000) {
+        assert_eq!(v.command(0.5).unwrap(), Step::Continue);
+        last = v.observe().unwrap();
+    }
+    let h = last.heading_rad.expect("a heading");
+    let turned = wrap(emu.status().pose.heading_rad - emu_h0);
+    assert!(h > 0.3 && h < 1.5, "heading after a right turn: {h}");
+    // navdata lags the emulator's pose by up to a packet (1/15 s of turning at 0.75 rad/s).
+    assert!(
+        (turned - h).abs() < 0.15,
+        "emulator turned {turned}, navdata heading {h}"
+    );
+    assert!(last.pose.is_none());
+    v.land().unwrap();
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}

@@ -23,6 +23,7 @@ fn write_session(dir: &Path, n: usize) -> Vec<sudav::image::GrayFrame> {
             t_s: i as f64 / 15.0,
             frame: f.clone(),
             pose: None,
+            heading_rad: None,
         };
         writer.write(&obs, 0.0, false).unwrap();
     }

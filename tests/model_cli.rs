@@ -32,6 +32,7 @@ fn make_session(dir: &Path) {
             t_s: i as f64 * 0.1,
             frame,
             pose: None,
+            heading_rad: None,
         };
         w.write(&obs, 0.0, false).unwrap();
     }
@@ -150,6 +151,7 @@ fn make_posed_session(dir: &Path, n: usize) -> Vec<(f64, f64)> {
                 y_m: 50.0,
                 heading_rad: heading,
             }),
+            heading_rad: None,
         };
         w.write(&obs, 0.0, false).unwrap();
         truth.push((tilt * 0.6, heading));
@@ -201,6 +203,7 @@ fn a_model_with_a_heading_hold_flies_it_and_updates_on_the_label_less_the_hold()
             y_m: 50.0,
             heading_rad: 0.1,
         }),
+        heading_rad: None,
     };
     let (a, b) = (with.yaw(&obs).unwrap(), without.yaw(&obs).unwrap());
     assert!(

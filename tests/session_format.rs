@@ -33,6 +33,7 @@ fn obs(i: usize) -> Observation {
             y_m: 50.0 - 0.01 * i as f64,
             heading_rad: 0.003 * i as f64,
         }),
+        heading_rad: None,
     }
 }
 

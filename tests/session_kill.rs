@@ -53,6 +53,7 @@ fn child_writer() {
                 y_m: 50.0,
                 heading_rad: 0.0,
             }),
+            heading_rad: None,
         };
         w.write(&obs, yaw(i), false).unwrap();
         // A second writer on the same labels.csv, like a relabel running beside it.

@@ -78,6 +78,7 @@ fn label_depends_on_the_pose_only() {
         t_s: 0.0,
         frame: GrayFrame::new(0, 0),
         pose: Some(pose),
+        heading_rad: None,
     };
     let p = SimPose {
         x_m: 60.0,

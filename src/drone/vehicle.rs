@@ -107,6 +107,8 @@ pub struct DroneVehicle {
     last_frame: Option<VideoFrame>,
     forward: bool,
     ending: Option<Ending>,
+    /// Navdata psi (millidegrees) at the flight's first frame: heading 0.
+    psi_ref: Option<f32>,
 }
 
 impl DroneVehicle {
@@ -123,6 +125,7 @@ impl DroneVehicle {
             last_serial: 0,
             last_frame: None,
             forward: true,
+            psi_ref: None,
             ending: None,
         })
     }
@@ -308,6 +311,18 @@ impl Vehicle for DroneVehicle {
 }
 
 impl DroneVehicle {
+    /// The heading from the first frame's (navdata psi, clockwise positive like the
+    /// simulator's), radians in `(-pi, pi]`; `None` without demo navdata.
+    fn heading(&mut self) -> Option<f64> {
+        let psi = self.drone.status().navdata.and_then(|n| n.demo)?.psi_mdeg;
+        if !psi.is_finite() {
+            return None;
+        }
+        let reference = *self.psi_ref.get_or_insert(psi);
+        let mdeg = f64::from(psi - reference);
+        Some(crate::sim::expert::wrap_angle((mdeg / 1000.0).to_radians()))
+    }
+
     fn observation(&mut self, f: VideoFrame) -> Observation {
         let obs = Observation {
             index: self.index,
@@ -317,6 +332,7 @@ impl DroneVehicle {
                 .as_secs_f64(),
             frame: f.gray,
             pose: None,
+            heading_rad: self.heading(),
         };
         self.index += 1;
         obs

@@ -273,6 +273,7 @@ mod tests {
             t_s: 0.0,
             frame: GrayFrame::new(4, 4),
             pose: None,
+            heading_rad: None,
         }
     }
 

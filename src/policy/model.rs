@@ -87,7 +87,8 @@ impl ModelPolicy {
 
 impl Policy for ModelPolicy {
     fn yaw(&mut self, obs: &Observation) -> Result<f32> {
-        self.command_of(&obs.frame, obs.pose.map(|p| p.heading_rad))
+        let heading = obs.heading_rad.or(obs.pose.map(|p| p.heading_rad));
+        self.command_of(&obs.frame, heading)
     }
 }
 

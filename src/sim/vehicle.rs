@@ -150,6 +150,7 @@ impl Vehicle for SimVehicle {
             t_s: self.steps as f64 * self.settings.vehicle.dt_s,
             frame,
             pose: Some(self.pose),
+            heading_rad: Some(self.pose.heading_rad),
         })
     }
 

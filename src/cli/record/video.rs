@@ -277,6 +277,7 @@ pub fn run(video: &Path, csv: &Path, out: &Path, force: bool) -> anyhow::Result<
             t_s,
             frame,
             pose: None,
+            heading_rad: None,
         };
         let label = labels.get(&i).map(|&(yaw, _)| yaw);
         // What was flown in the footage is unknown: the label stands for it, 0 without one.
