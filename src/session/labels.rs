@@ -30,6 +30,20 @@ pub struct LabelWriter {
     line: String,
 }
 
+/// Checks a label before it is written: `yaw` finite in `[-1, 1]`, `labeller` a valid token.
+pub(crate) fn check_label(yaw: f32, labeller: &str) -> Result<()> {
+    if !yaw.is_finite() || !(-1.0..=1.0).contains(&yaw) {
+        return Err(Error::invalid("label", format!("{yaw} is outside [-1, 1]")));
+    }
+    if !is_valid_token(labeller) {
+        return Err(Error::invalid(
+            "labeller",
+            format!("`{labeller}` (no commas, quotes or blanks)"),
+        ));
+    }
+    Ok(())
+}
+
 impl LabelWriter {
     /// Opens `labels.csv` of the session in `dir` for appending (created with its header if
     /// missing). A torn last line left by a killed writer is cut off first (kept, with a line end
@@ -54,15 +68,7 @@ impl LabelWriter {
 
     /// Appends the label `yaw` of `frame` by `labeller` and flushes it to the file.
     pub fn append(&mut self, frame: usize, yaw: f32, labeller: &str) -> Result<()> {
-        if !yaw.is_finite() || !(-1.0..=1.0).contains(&yaw) {
-            return Err(Error::invalid("label", format!("{yaw} is outside [-1, 1]")));
-        }
-        if !is_valid_token(labeller) {
-            return Err(Error::invalid(
-                "labeller",
-                format!("`{labeller}` (no commas, quotes or blanks)"),
-            ));
-        }
+        check_label(yaw, labeller)?;
         self.line.clear();
         self.line.push_str(&format!("{frame},{yaw},{labeller}\n"));
         self.file

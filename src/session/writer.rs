@@ -159,15 +159,7 @@ impl SessionWriter {
         label: Option<(f32, &str)>,
     ) -> Result<usize> {
         if let Some((yaw, labeller)) = label {
-            if !yaw.is_finite() || !(-1.0..=1.0).contains(&yaw) {
-                return Err(Error::invalid("label", format!("{yaw} is outside [-1, 1]")));
-            }
-            if !is_valid_token(labeller) {
-                return Err(Error::invalid(
-                    "labeller",
-                    format!("`{labeller}` (no commas, quotes or blanks)"),
-                ));
-            }
+            super::labels::check_label(yaw, labeller)?;
             if self.labels.is_none() {
                 self.labels = Some(LabelWriter::open(&self.dir)?);
             }
