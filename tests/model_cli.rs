@@ -9,6 +9,18 @@ use sudav::session::{Camera, LabelWriter, Pilot, SessionMeta, SessionWriter, Sou
 
 const FRAMES: usize = 12;
 
+/// Frame `i` of a stripe session: stripes tilted by `tilt`, their period growing with `i`.
+fn stripes(i: usize, tilt: f64) -> GrayFrame {
+    let mut frame = GrayFrame::new(320, 240);
+    for y in 0..240 {
+        for x in 0..320 {
+            let v = ((x as f64 + tilt * 2.0 * y as f64) / (6.0 + i as f64)).sin();
+            frame.data[y * 320 + x] = (127.0 + 100.0 * v) as u8;
+        }
+    }
+    frame
+}
+
 /// A session of stripe patterns whose tilt is the label.
 fn make_session(dir: &Path) {
     let cam = Camera {
@@ -19,14 +31,8 @@ fn make_session(dir: &Path) {
     let meta = SessionMeta::new(Source::Video, cam, Pilot::Human { device: None });
     let mut w = SessionWriter::create(dir, meta, false).unwrap();
     for i in 0..FRAMES {
-        let mut frame = GrayFrame::new(320, 240);
         let tilt = i as f64 / FRAMES as f64 - 0.5;
-        for y in 0..240 {
-            for x in 0..320 {
-                let v = ((x as f64 + tilt * 2.0 * y as f64) / (6.0 + i as f64)).sin();
-                frame.data[y * 320 + x] = (127.0 + 100.0 * v) as u8;
-            }
-        }
+        let frame = stripes(i, tilt);
         let obs = Observation {
             index: i,
             t_s: i as f64 * 0.1,
@@ -133,14 +139,8 @@ fn make_posed_session(dir: &Path, n: usize) -> Vec<(f64, f64)> {
     let mut w = SessionWriter::create(dir, meta, false).unwrap();
     let mut truth = Vec::new();
     for i in 0..n {
-        let mut frame = GrayFrame::new(320, 240);
         let tilt = i as f64 / n as f64 - 0.5;
-        for y in 0..240 {
-            for x in 0..320 {
-                let v = ((x as f64 + tilt * 2.0 * y as f64) / (6.0 + i as f64)).sin();
-                frame.data[y * 320 + x] = (127.0 + 100.0 * v) as u8;
-            }
-        }
+        let frame = stripes(i, tilt);
         let heading = if i % 2 == 0 { 0.15 } else { -0.15 };
         let obs = Observation {
             index: i,

@@ -165,24 +165,22 @@ fn a_person_flies_the_drone_with_the_keyboard_in_a_pty_and_q_lands() {
     assert!(meta.contains("\"stopped\""), "{meta}");
 }
 
+/// `sudav record --drone 127.0.0.1 --pilot PILOT -o DIR` without a terminal (port 9: nothing
+/// answers, and nothing should be sent before the refusal).
+fn record_refused(dir: &std::path::Path, pilot: &str) -> std::process::Output {
+    Command::new(bin())
+        .args(["record", "--drone", "127.0.0.1", "--pilot", pilot])
+        .args(["--at-port", "9", "-o"])
+        .arg(dir)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn the_expert_pilot_is_refused_on_a_drone() {
     let tmp = tempfile::tempdir().unwrap();
-    let out = Command::new(bin())
-        .args([
-            "record",
-            "--drone",
-            "127.0.0.1",
-            "--pilot",
-            "expert",
-            "--at-port",
-            "9",
-            "-o",
-        ])
-        .arg(tmp.path().join("x"))
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
+    let out = record_refused(&tmp.path().join("x"), "expert");
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -191,21 +189,7 @@ fn the_expert_pilot_is_refused_on_a_drone() {
     );
     assert!(!tmp.path().join("x").exists(), "nothing was recorded");
     // A person needs a terminal; without one the flight is refused before connecting.
-    let out = Command::new(bin())
-        .args([
-            "record",
-            "--drone",
-            "127.0.0.1",
-            "--pilot",
-            "keyboard",
-            "--at-port",
-            "9",
-            "-o",
-        ])
-        .arg(tmp.path().join("y"))
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
+    let out = record_refused(&tmp.path().join("y"), "keyboard");
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("needs a terminal"), "{err}");
