@@ -8,7 +8,15 @@ use sudav::sim::{self, Forest, OracleExpert, SimSettings, Trunk};
 
 #[test]
 fn expert_flies_through_the_gap_in_a_wall() {
-    let mut s = SimSettings::default();
+    let visible = SimSettings::default();
+    let mut lookahead = SimSettings::default();
+    lookahead.expert.visible = None;
+    for s in [visible, lookahead] {
+        through_the_gap(s);
+    }
+}
+
+fn through_the_gap(mut s: SimSettings) {
     s.forest.length_m = 30.0;
     // A wall of trunks across x = 15 from y = 35 to 65, with a 2.6 m gap centred on y = 54.
     let trunks: Vec<Trunk> = (0..=60)
@@ -38,8 +46,19 @@ fn expert_flies_through_the_gap_in_a_wall() {
 fn mirrored_forest_mirrored_command() {
     // The side bias deliberately breaks the symmetry (near-centred trunks are passed on the
     // right); without it the expert's command must mirror exactly.
-    let mut s = SimSettings::default();
-    s.expert.side_bias = 0.0;
+    let mut visible = SimSettings::default();
+    if let Some(v) = visible.expert.visible.as_mut() {
+        v.side_bias = 0.0;
+    }
+    let mut lookahead = SimSettings::default();
+    lookahead.expert.visible = None;
+    lookahead.expert.side_bias = 0.0;
+    for s in [visible, lookahead] {
+        mirrored(s);
+    }
+}
+
+fn mirrored(s: SimSettings) {
     let forest = Arc::new(Forest::generate(7, &s).unwrap());
     let mirror = Arc::new(forest.mirrored_y());
     let mut a = OracleExpert::new(forest.clone(), &s).unwrap();
@@ -66,6 +85,57 @@ fn mirrored_forest_mirrored_command() {
         }
     }
     assert!(nonzero > 10, "only {nonzero} poses steered");
+}
+
+#[test]
+fn visible_expert_judges_only_what_the_camera_sees() {
+    let s = SimSettings::default();
+    assert!(
+        s.expert.visible.is_some(),
+        "the visible expert is the default"
+    );
+    let pose = SimPose {
+        x_m: 20.0,
+        y_m: 50.0,
+        heading_rad: 0.2,
+    };
+    let parts = |trunks: Vec<Trunk>| {
+        let forest = Arc::new(Forest::from_trunks(trunks, &s).unwrap());
+        let mut e = OracleExpert::new(forest, &s).unwrap();
+        let p = e.visible_parts(&pose).unwrap();
+        assert_eq!(p.command() as f32, e.command_at(&pose));
+        p
+    };
+    // Open space: no avoidance, the whole hold back towards +x (2.0 per radian of heading).
+    let open = parts(vec![]);
+    assert!(
+        open.avoid.abs() < 1e-9 && (open.gate - 1.0).abs() < 1e-9,
+        "{open:?}"
+    );
+    assert!((open.hold + 0.4).abs() < 1e-9, "{open:?}");
+    // A trunk behind the vehicle, or beside it out of the field of view, changes nothing.
+    let unseen = parts(vec![
+        Trunk::new(17.0, 50.0, 0.3),
+        Trunk::new(20.3, 52.0, 0.2),
+    ]);
+    assert_eq!(unseen, open);
+    // A trunk dead ahead at 3 m: avoid it (to the right, the side bias), and hold back less
+    // towards the goal direction, which it blocks.
+    let ahead = parts(vec![Trunk::new(
+        20.0 + 3.0 * 0.2f64.cos(),
+        50.0 + 3.0 * 0.2f64.sin(),
+        0.2,
+    )]);
+    assert!(ahead.avoid > 0.1, "{ahead:?}");
+    assert!(ahead.gate < 0.9, "{ahead:?}");
+    // The look-ahead expert has no parts.
+    let mut l = s.clone();
+    l.expert.visible = None;
+    let forest = Arc::new(Forest::from_trunks(vec![], &l).unwrap());
+    assert!(OracleExpert::new(forest, &l)
+        .unwrap()
+        .visible_parts(&pose)
+        .is_none());
 }
 
 #[test]

@@ -20,7 +20,7 @@ pub struct Args {
     #[arg(long)]
     pub iterations: Option<usize>,
     /// Training forests flown each iteration (seeds SEED, SEED+1, ...).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 8)]
     pub train_forests: usize,
     /// Held-out forests each model is evaluated on (seeds SEED+1000000, ...; never trained on).
     #[arg(long, default_value_t = 20)]

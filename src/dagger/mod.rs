@@ -5,6 +5,13 @@
 //! the end or to its failure), the expert relabels every visited frame from the state at that
 //! frame, the frames join all earlier ones, and the model is refitted. Every model is evaluated on
 //! held-out forests whose seeds are never used for training.
+//!
+//! With the visible-only expert (the default) and a heading hold the run is *gated*: the expert's
+//! command is `clamp(gate * hold + avoid)`, where the avoidance and the gate depend on the view
+//! alone and the hold on the heading, so two kernel ridge models are fitted on the same frames
+//! and landmarks, one to the avoidance and one to the gate (saved as the model's `gate/`), and the
+//! model flies `clamp(avoid + clamp(gate, 0, 1) * hold)`. Learning the command less the hold in
+//! one model instead asks the image for the heading whenever the gate closes (BENCHMARKS.md).
 
 pub mod plot;
 pub mod report;
@@ -64,7 +71,7 @@ impl Default for DaggerOptions {
     fn default() -> Self {
         DaggerOptions {
             iterations: 5,
-            train_forests: 4,
+            train_forests: 8,
             eval_forests: 20,
             seed: 0,
             keep_every: 3,
@@ -100,6 +107,8 @@ pub enum Event<'a> {
 struct Dataset {
     x: Vec<f32>,
     y: Vec<f64>,
+    /// Gated runs: the expert's gate of each frame.
+    gate: Vec<f64>,
     /// Frames visited by all training flights (every one labelled; only some kept).
     visited: usize,
 }
@@ -116,6 +125,9 @@ struct Collector {
     hold: Option<HeadingHold>,
     x: Vec<f32>,
     y: Vec<f64>,
+    /// Gated runs: the avoidance is the target and the gate is learned beside it.
+    gated: bool,
+    gate: Vec<f64>,
 }
 
 impl Recorder for Collector {
@@ -133,8 +145,15 @@ impl Recorder for Collector {
         }
         self.features.extract(&obs.frame, &mut self.buffer)?;
         self.x.extend_from_slice(&self.buffer);
-        self.y
-            .push(training_target(label, pose.heading_rad, self.hold));
+        match self.expert.visible_parts(&pose).filter(|_| self.gated) {
+            Some(parts) => {
+                self.y.push(parts.avoid);
+                self.gate.push(parts.gate);
+            }
+            None => self
+                .y
+                .push(training_target(label, pose.heading_rad, self.hold)),
+        }
         Ok(())
     }
 }
@@ -150,8 +169,17 @@ pub struct TrainFlight {
     pub flight: Flight,
     /// Features of the kept frames, row-major.
     pub x: Vec<f32>,
-    /// The expert's labels of the kept frames.
+    /// The model's targets for the kept frames (the expert's label less the hold, or in a gated
+    /// run the expert's avoidance).
     pub y: Vec<f64>,
+    /// Gated runs: the expert's gate of the kept frames.
+    pub gate: Vec<f64>,
+}
+
+/// Whether a run learns the visible expert's avoidance and gate apart (it has a heading hold and
+/// the expert is the visible-only one): the model flies `avoid + gate * hold`.
+pub fn is_gated(opts: &DaggerOptions) -> bool {
+    opts.hold.is_some() && opts.sim.expert.visible.is_some()
 }
 
 /// The settings of the forest of `seed`, with variation applied by the simulator.
@@ -202,6 +230,8 @@ pub fn train_flight(
         hold: opts.hold,
         x: Vec::new(),
         y: Vec::new(),
+        gated: is_gated(opts),
+        gate: Vec::new(),
     };
     let flight = match model {
         None => {
@@ -221,6 +251,7 @@ pub fn train_flight(
         flight,
         x: collector.x,
         y: collector.y,
+        gate: collector.gate,
     })
 }
 
@@ -256,6 +287,12 @@ fn fit(data: &Dataset, opts: &DaggerOptions, iteration: usize) -> Result<(Model,
         ..FitOptions::default()
     };
     let (mut model, report) = KernelRidge::fit(&data.x, d, &data.y, None, &fit_opts)?;
+    if is_gated(opts) {
+        // Same frames, seed and options: the same landmarks, scaler and kernel width.
+        let (mut gate, _) = KernelRidge::fit(&data.x, d, &data.gate, None, &fit_opts)?;
+        gate.provenance.dagger_iteration = Some(iteration as u32);
+        model.gate = Some(Arc::new(gate));
+    }
     model.provenance.dagger_iteration = Some(iteration as u32);
     model.provenance.heading_hold_gain = opts.hold.map(|h| h.gain_per_rad);
     Ok((model, report))
@@ -366,8 +403,10 @@ pub fn resume(
     let mut data = Dataset::default();
     let mut ws = Workspace::new(&opts.spec)?;
     let mut buffer = vec![0.0; opts.spec.len()];
+    let gated = is_gated(&opts);
     for k in 0..done {
         for seed in train_seeds(&opts) {
+            let mut expert = OracleExpert::new(forest_for(seed, &opts.sim)?, &opts.sim)?;
             let session =
                 Session::open(out.join(format!("iter-{k}")).join(format!("train-{seed}")))?;
             data.visited += session.frame_count();
@@ -380,8 +419,16 @@ pub fn resume(
                 };
                 ws.extract(&session.load_frame(i)?, &mut buffer)?;
                 data.x.extend_from_slice(&buffer);
-                data.y
-                    .push(training_target(label.yaw, pose.heading_rad, opts.hold));
+                // The expert's parts depend on the pose alone, so they are recomputed.
+                match expert.visible_parts(&pose).filter(|_| gated) {
+                    Some(parts) => {
+                        data.y.push(parts.avoid);
+                        data.gate.push(parts.gate);
+                    }
+                    None => data
+                        .y
+                        .push(training_target(label.yaw, pose.heading_rad, opts.hold)),
+                }
             }
         }
     }
@@ -437,6 +484,7 @@ fn iterate(
         for f in &flights {
             data.x.extend_from_slice(&f.x);
             data.y.extend_from_slice(&f.y);
+            data.gate.extend_from_slice(&f.gate);
         }
         data.visited += visited;
         on_event(Event::Phase {
@@ -455,7 +503,7 @@ fn iterate(
             iteration,
             frames: data.visited,
             train_frames: data.y.len(),
-            loo_error: fit_report.loo_rmse.unwrap_or(f64::NAN),
+            loo_error: fit_report.loo_rmse,
             gamma: fitted.gamma(),
             lambda: fitted.lambda(),
             success_rate: eval.success_rate(),

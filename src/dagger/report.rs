@@ -11,8 +11,10 @@ pub struct IterationReport {
     pub frames: usize,
     /// Frames the model was trained on (after subsampling).
     pub train_frames: usize,
-    /// Leave-one-out RMSE of the fitted model, in yaw units.
-    pub loo_error: f64,
+    /// Leave-one-out RMSE of the fitted model, in yaw units (`null` where the ridge was given,
+    /// so no leave-one-out ran).
+    #[serde(default)]
+    pub loo_error: Option<f64>,
     /// Kernel width of the fitted model.
     pub gamma: f64,
     /// Ridge of the fitted model.
@@ -62,11 +64,11 @@ pub fn table_header() -> String {
 /// One row of the per-iteration table.
 pub fn table_row(r: &IterationReport) -> String {
     format!(
-        "{:>4} {:>7} {:>7} {:>7.3} {:>8.0}% {:>8.1} {:>10.1} {:>8.0}% {:>7.1}",
+        "{:>4} {:>7} {:>7} {:>7} {:>8.0}% {:>8.1} {:>10.1} {:>8.0}% {:>7.1}",
         r.iteration,
         r.frames,
         r.train_frames,
-        r.loo_error,
+        r.loo_error.map_or("-".to_string(), |e| format!("{e:.3}")),
         100.0 * r.success_rate,
         r.mean_distance_m,
         r.mean_distance_between_collisions_m,

@@ -48,6 +48,9 @@ struct ModelJson {
     /// Heading-hold gain the model is flown with (see `Provenance::heading_hold_gain`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     heading_hold_gain: Option<f64>,
+    /// Directory (relative) of the gate model of a gated DAgger model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    gate: Option<String>,
     fit: FitReport,
     files: Files,
     notes: String,
@@ -161,6 +164,7 @@ impl Model {
             sessions: self.provenance.sessions.clone(),
             dagger_iteration: self.provenance.dagger_iteration,
             heading_hold_gain: self.provenance.heading_hold_gain,
+            gate: self.gate.as_ref().map(|_| GATE_DIR.to_string()),
             fit: self.report.clone(),
             files: Files {
                 support: "support.npy".into(),
@@ -175,6 +179,9 @@ impl Model {
                     (W = weights), stored so that `sudav train --update` adds frames in O(n^2 m)"
                 .into(),
         };
+        if let Some(gate) = &self.gate {
+            gate.save(&dir.join(GATE_DIR))?;
+        }
         let path = dir.join("model.json");
         let tmp = tmp_name(&path);
         let text = serde_json::to_string_pretty(&json)
@@ -291,6 +298,20 @@ impl Model {
             .chunks_exact(j.d.max(1))
             .map(|r| r.iter().map(|&v| f64::from(v) * f64::from(v)).sum())
             .collect();
+        let gate = match &j.gate {
+            None => None,
+            Some(name) => {
+                let gate = Model::load(&dir.join(name))?;
+                if gate.d != j.d {
+                    return Err(Error::parse(
+                        &path,
+                        0,
+                        format!("the gate model has d = {}, this model {}", gate.d, j.d),
+                    ));
+                }
+                Some(std::sync::Arc::new(gate))
+            }
+        };
         Ok(Model {
             d: j.d,
             spec: j.feature_spec,
@@ -305,6 +326,7 @@ impl Model {
             alpha,
             exact,
             half: Default::default(),
+            gate,
             provenance: Provenance {
                 sessions: j.sessions,
                 dagger_iteration: j.dagger_iteration,
@@ -380,3 +402,6 @@ pub fn read_vector(path: &Path) -> Result<Vec<f64>> {
             .map_err(|e| Error::parse(path, 0, e.to_string())),
     }
 }
+
+/// Subdirectory of a gated model holding its gate model.
+pub const GATE_DIR: &str = "gate";

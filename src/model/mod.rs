@@ -187,6 +187,9 @@ pub struct Model {
     pub(crate) exact: Option<ExactState>,
     /// The support in half precision for [`Model::predict_one`], made on first use.
     pub(crate) half: std::sync::OnceLock<half_rows::HalfRows>,
+    /// The gate model of a gated DAgger model (saved in `gate/` beside it): the heading hold
+    /// is scaled by its prediction, clamped to `[0, 1]`, before it is added to this model's.
+    pub gate: Option<std::sync::Arc<Model>>,
     /// Sessions and DAgger iteration.
     pub provenance: Provenance,
     /// The report of the fit (or last update).
@@ -288,6 +291,7 @@ impl KernelRidge {
                 weights: w,
             }),
             half: Default::default(),
+            gate: None,
             provenance: Provenance::default(),
             report: FitReport::default(),
         };

@@ -212,6 +212,7 @@ pub fn fit(
         alpha: beta,
         exact: None,
         half: Default::default(),
+        gate: None,
         provenance: Provenance::default(),
         report: report.clone(),
     };

@@ -79,6 +79,32 @@ impl Model {
         Ok(self.finish(acc + self.label_mean) as f32)
     }
 
+    /// The prediction for the frame [`Model::try_predict_one`] of `other` last saw in `ws`,
+    /// reusing its distances: valid only where [`Model::shares_support`] holds.
+    pub fn predict_again(&self, ws: &PredictWorkspace) -> f32 {
+        let g = self.gamma;
+        let acc: f64 = ws
+            .d2
+            .iter()
+            .zip(&self.alpha)
+            .map(|(&d2, &a)| a * (-g * d2).exp())
+            .sum();
+        self.finish(acc + self.label_mean) as f32
+    }
+
+    /// Whether `other` has this model's support rows, scaler and kernel width (the gate model
+    /// of a gated DAgger model does: same frames, landmarks and options).
+    pub fn shares_support(&self, other: &Model) -> bool {
+        self.d == other.d
+            && self.gamma == other.gamma
+            && self.support == other.support
+            && match (&self.scaler, &other.scaler) {
+                (Some(a), Some(b)) => a.mean == b.mean && a.std == b.std,
+                (None, None) => true,
+                _ => false,
+            }
+    }
+
     /// Clamps to `[-1, 1]` when the model does.
     fn finish(&self, v: f64) -> f64 {
         if self.clamp {

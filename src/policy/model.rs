@@ -16,6 +16,9 @@ pub struct ModelPolicy {
     features: Workspace,
     buffer: Vec<f32>,
     predict: PredictWorkspace,
+    /// The gate model of a gated model, its prediction workspace, and whether it shares the
+    /// model's support (then its prediction reuses the model's kernel distances).
+    gate: Option<(Arc<Model>, PredictWorkspace, bool)>,
 }
 
 impl ModelPolicy {
@@ -41,7 +44,13 @@ impl ModelPolicy {
                 gain_per_rad,
                 goal_rad: 0.0,
             });
+        let gate = model.gate.clone().map(|g| {
+            let ws = g.workspace();
+            let shared = g.shares_support(&model);
+            (g, ws, shared)
+        });
         Ok(ModelPolicy {
+            gate,
             buffer: vec![0.0; spec.len()],
             model,
             hold,
@@ -64,14 +73,22 @@ impl ModelPolicy {
     }
 
     /// The command flown for `frame` at `heading` (radians; `None` where it is not known, which
-    /// leaves the hold out): the model's yaw plus the hold, clamped to `[-1, 1]`.
+    /// leaves the hold out): the model's yaw plus the hold (scaled by the gate model's
+    /// prediction, clamped to `[0, 1]`, for a gated model), clamped to `[-1, 1]`.
     pub fn command_of(&mut self, frame: &GrayFrame, heading: Option<f64>) -> Result<f32> {
         let learned = self.yaw_of(frame)?;
         let hold = match (&self.hold, heading) {
             (Some(h), Some(heading)) => h.command(heading),
             _ => 0.0,
         };
-        Ok((learned + hold).clamp(-1.0, 1.0))
+        let gate = match &mut self.gate {
+            Some((g, _, true)) if hold != 0.0 => g.predict_again(&self.predict).clamp(0.0, 1.0),
+            Some((g, ws, false)) if hold != 0.0 => {
+                g.try_predict_one(&self.buffer, ws)?.clamp(0.0, 1.0)
+            }
+            _ => 1.0,
+        };
+        Ok((learned + gate * hold).clamp(-1.0, 1.0))
     }
 
     /// The heading hold flown with, if any.

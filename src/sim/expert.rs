@@ -1,11 +1,27 @@
 //! The oracle expert: knows the trunks and steers to the free direction nearest the goal.
 //!
-//! Candidate headings around the goal heading (`+x`, bent towards the middle near the side edges)
-//! are scored by how far the vehicle could fly along each before its disc, grown by a safety
-//! margin, touches a trunk (clipped at a short horizon), minus penalties for leaving the goal
-//! heading and for turning away from the current heading. The command turns towards the best
-//! heading in proportion to the heading error. It depends on the pose only, so it can relabel any
-//! recorded simulator frame.
+//! Two rules, chosen by [`ExpertSettings::visible`](super::settings::ExpertSettings):
+//!
+//! - **Visible-only (the default).** The expert judges what the camera sees: a depth profile
+//!   of `columns` rays across the field of view. Candidate directions within `+-span_deg` of
+//!   straight ahead are scored by how far the vehicle's disc, grown by the safety margin, could
+//!   fly straight along each before touching a seen trunk surface (clipped at the horizon), plus
+//!   a cost for leaving straight ahead and, when straight ahead is blocked, for the left side
+//!   (so a centred trunk is passed on the right). The avoidance is the soft-min of those
+//!   candidates (a smooth function of the view), less the same soft-min in open space; the hold
+//!   back towards the goal heading is scaled by a *gate*, how free the goal direction is in the
+//!   view (to the power `gate_power`). The command is `clamp(gate * hold + avoid)`: its parts
+//!   depend on the view (and the hold on the heading), which is what makes it learnable from
+//!   images (`dagger` learns the avoidance and the gate apart; see `crate::dagger`).
+//! - **Look-ahead.** Candidate headings around the goal heading (`+x`, bent towards the middle
+//!   near the side edges) are scored by how far the vehicle could fly along each, steering with
+//!   its own turn law, before its grown disc touches any trunk (clipped at a short horizon),
+//!   minus penalties for leaving the goal heading and for turning away from the current heading.
+//!   The command turns towards the best heading in proportion to the heading error. It also
+//!   uses trunks the camera cannot see, and its choice of side flips on small changes, so models
+//!   learn it badly (BENCHMARKS.md).
+//!
+//! Both depend on the pose only, so they can relabel any recorded simulator frame.
 
 use std::f64::consts::PI;
 use std::sync::Arc;
@@ -27,6 +43,12 @@ pub struct OracleExpert {
     offsets: Vec<f64>,
     /// The largest trunk radius of the forest.
     max_r: f64,
+    /// Workspace of the visible-only rule: obstacle points `(ahead, right)` in the body frame.
+    points: Vec<(f64, f64)>,
+    /// Workspace of the visible-only rule: candidate angles from straight ahead, radians.
+    rel: Vec<f64>,
+    /// Workspace of the visible-only rule: candidate costs.
+    costs: Vec<f64>,
 }
 
 impl OracleExpert {
@@ -48,6 +70,9 @@ impl OracleExpert {
             limit2: Vec::new(),
             offsets,
             max_r,
+            points: Vec::new(),
+            rel: Vec::new(),
+            costs: Vec::new(),
         })
     }
 
@@ -97,6 +122,9 @@ impl OracleExpert {
 
     /// The expert's yaw command in `[-1, 1]` at `pose`.
     pub fn command_at(&mut self, pose: &SimPose) -> f32 {
+        if self.settings.expert.visible.is_some() {
+            return self.visible_command(pose);
+        }
         let e = &self.settings.expert;
         let grow = self.settings.vehicle.radius_m + e.margin_m;
         let horizon = e.horizon_m;
@@ -135,6 +163,142 @@ impl OracleExpert {
         let error = wrap_angle(best.1 - heading);
         (e.gain_per_rad * error).clamp(-1.0, 1.0) as f32
     }
+}
+
+impl OracleExpert {
+    /// The visible-only rule: the heading hold towards the goal plus an avoidance that depends
+    /// on the camera's depth profile alone (the soft-min over candidate directions of how far
+    /// each is free, less the same soft-min in open space).
+    fn visible_command(&mut self, pose: &SimPose) -> f32 {
+        let Some(parts) = self.visible_parts(pose) else {
+            return 0.0;
+        };
+        parts.command() as f32
+    }
+
+    /// The visible-only rule's parts at `pose` (`None` for the look-ahead expert).
+    pub fn visible_parts(&mut self, pose: &SimPose) -> Option<VisibleParts> {
+        let vis = self.settings.expert.visible.clone()?;
+        let e = &self.settings.expert;
+        let cam = &self.settings.camera;
+        let grow = self.settings.vehicle.radius_m + e.margin_m;
+        let horizon = e.horizon_m;
+        let tan_half = (cam.hfov_deg.to_radians() / 2.0).tan();
+        let (x, y, h) = (pose.x_m, pose.y_m, pose.heading_rad);
+        self.points.clear();
+        let columns = vis.columns.max(2);
+        let range = horizon + grow;
+        for c in 0..columns {
+            let px = (c as f64 + 0.5) / columns as f64 * 2.0 - 1.0;
+            let a = (px * tan_half).atan();
+            let (dx, dy) = ((h + a).cos(), (h + a).sin());
+            if let Some(hit) = self.forest.cast_ray(x, y, dx, dy, range) {
+                self.points.push((hit.t * a.cos(), hit.t * a.sin()));
+            }
+        }
+        if vis.peripheral_m > 0.0 {
+            let reach = vis.peripheral_m + self.max_r;
+            let (ch, sh) = (h.cos(), h.sin());
+            let points = &mut self.points;
+            self.forest.for_each_near(x, y, reach, |_, t| {
+                let (wx, wy) = (t.x - x, t.y - y);
+                let d = wx.hypot(wy);
+                if d - t.r < vis.peripheral_m && d > 1e-9 {
+                    let s = (d - t.r) / d;
+                    let (ax, ay) = (wx * s, wy * s);
+                    points.push((ax * ch + ay * sh, -ax * sh + ay * ch));
+                }
+            });
+        }
+        let k = (vis.span_deg / e.step_deg).floor() as i64;
+        self.rel.clear();
+        self.rel
+            .extend((-k..=k).map(|i| (i as f64 * e.step_deg).to_radians()));
+        let straight_free = free_along(&self.points, 0.0, grow, horizon);
+        let blocked = 1.0 - straight_free / horizon;
+        self.costs.clear();
+        for &a in &self.rel {
+            let free = free_along(&self.points, a, grow, horizon);
+            let side = if a < 0.0 {
+                vis.side_bias * blocked
+            } else {
+                0.0
+            };
+            self.costs
+                .push(-free / horizon + vis.straight_weight * a.abs() + side);
+        }
+        let best = soft_min(&self.rel, &self.costs, vis.temperature);
+        // The same rule in open space (every direction free) gives the offset to take away.
+        for (c, &a) in self.costs.iter_mut().zip(&self.rel) {
+            *c = -1.0 + vis.straight_weight * a.abs();
+        }
+        let open = soft_min(&self.rel, &self.costs, vis.temperature);
+        let goal = self.goal_heading(pose);
+        let to_goal = wrap_angle(goal - h);
+        let span = vis.span_deg.to_radians();
+        let goal_free = free_along(&self.points, to_goal.clamp(-span, span), grow, horizon);
+        let gate = (goal_free / horizon).powf(vis.gate_power);
+        Some(VisibleParts {
+            avoid: e.gain_per_rad * (best - open),
+            gate,
+            hold: e.gain_per_rad * to_goal,
+        })
+    }
+}
+
+/// The visible-only expert's command in parts: `clamp(gate * hold + avoid)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VisibleParts {
+    /// The avoidance, a function of the depth profile alone (command units).
+    pub avoid: f64,
+    /// How much of the hold towards the goal is let through, in `[0, 1]`.
+    pub gate: f64,
+    /// The hold towards the goal heading (command units, unclamped).
+    pub hold: f64,
+}
+
+impl VisibleParts {
+    /// The command these parts make, clamped to `[-1, 1]`.
+    pub fn command(&self) -> f64 {
+        (self.gate * self.hold + self.avoid).clamp(-1.0, 1.0)
+    }
+}
+
+/// How far the vehicle's grown disc can fly straight along body angle `a` before it touches an
+/// obstacle point, clipped at `horizon`.
+fn free_along(points: &[(f64, f64)], a: f64, grow: f64, horizon: f64) -> f64 {
+    let (ca, sa) = (a.cos(), a.sin());
+    let g2 = grow * grow;
+    let mut free = horizon;
+    for &(px, py) in points {
+        let along = px * ca + py * sa;
+        let lat = -px * sa + py * ca;
+        if along > 0.0 && lat * lat < g2 {
+            free = free.min((along - (g2 - lat * lat).sqrt()).max(0.0));
+        }
+    }
+    free
+}
+
+/// The cost-weighted mean of `values`: weights `exp(-(cost - min) / t)` (the minimum's value
+/// when `t` is 0).
+fn soft_min(values: &[f64], costs: &[f64], t: f64) -> f64 {
+    let (mut best, mut at) = (f64::INFINITY, 0.0);
+    for (&v, &c) in values.iter().zip(costs) {
+        if c < best {
+            (best, at) = (c, v);
+        }
+    }
+    if t <= 0.0 {
+        return at;
+    }
+    let (mut num, mut den) = (0.0, 0.0);
+    for (&v, &c) in values.iter().zip(costs) {
+        let w = (-(c - best) / t).exp();
+        num += w * v;
+        den += w;
+    }
+    num / den
 }
 
 impl Policy for OracleExpert {

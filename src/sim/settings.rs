@@ -108,6 +108,43 @@ pub struct ExpertSettings {
     /// on the right unless the left is clearly freer, so the expert's choice (and the label a
     /// model must learn) does not flip sides on small offsets.
     pub side_bias: f64,
+    /// Judge only what the camera sees (a depth profile across the field of view) and steer
+    /// by a smooth rule on it, with the heading hold added; `None`: the look-ahead expert above.
+    pub visible: Option<VisibleExpertSettings>,
+}
+
+/// The visible-only expert: its avoidance depends on the camera's depth profile alone.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VisibleExpertSettings {
+    /// Depth samples (rays) across the field of view.
+    pub columns: usize,
+    /// Candidate directions span +-this around the current heading, degrees.
+    pub span_deg: f64,
+    /// Soft-min temperature over candidate costs (0: hard minimum).
+    pub temperature: f64,
+    /// Cost per radian of a candidate's angle from straight ahead.
+    pub straight_weight: f64,
+    /// Cost added to candidates left of straight ahead, times how blocked straight ahead is.
+    pub side_bias: f64,
+    /// Trunk surfaces nearer than this count even outside the view, metres (0: none).
+    pub peripheral_m: f64,
+    /// The hold towards the goal is scaled by (free fraction of the goal direction)^this.
+    pub gate_power: f64,
+}
+
+impl Default for VisibleExpertSettings {
+    fn default() -> Self {
+        VisibleExpertSettings {
+            columns: 128,
+            span_deg: 40.0,
+            temperature: 0.1,
+            straight_weight: 0.5,
+            side_bias: 0.15,
+            peripheral_m: 0.0,
+            gate_power: 3.0,
+        }
+    }
 }
 
 impl Default for ForestSettings {
@@ -167,6 +204,7 @@ impl Default for ExpertSettings {
             edge_heading_deg: 35.0,
             rollout_step_m: 0.2,
             side_bias: 0.15,
+            visible: Some(VisibleExpertSettings::default()),
         }
     }
 }

@@ -1,0 +1,117 @@
+//! Failure study: flies a model through held-out forests and, for every collision, reports where
+//! the trunk it hit was in the camera's view over the last seconds and what the expert would
+//! have commanded. `cargo run --release --example failures -- MODEL_DIR [FORESTS] [GAIN]`
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use rayon::prelude::*;
+use sudav::flight::{Ending, NoRecorder, Observation, Policy};
+use sudav::model::Model;
+use sudav::policy::ModelPolicy;
+use sudav::sim::{self, Forest, OracleExpert, SimSettings};
+
+struct Spy {
+    inner: ModelPolicy,
+    expert: OracleExpert,
+    gain: f32,
+    log: Vec<(sudav::flight::SimPose, f32, f32)>,
+    parts: Vec<(f64, f64, f32, f64)>,
+    gates: Vec<f32>,
+    gate: Option<Arc<Model>>,
+    gate_ws: sudav::model::PredictWorkspace,
+}
+
+impl Policy for Spy {
+    fn yaw(&mut self, obs: &Observation) -> sudav::Result<f32> {
+        let pose = obs.pose.expect("sim pose");
+        let learned = self.inner.yaw_of(&obs.frame)?;
+        let hold = self
+            .inner
+            .hold()
+            .map_or(0.0, |h| h.command(pose.heading_rad));
+        let e = self.expert.command_at(&pose);
+        if let Some(p) = self.expert.visible_parts(&pose) {
+            self.parts.push((p.avoid, p.gate, learned, p.hold));
+        }
+        let g = match &self.gate {
+            Some(g) => g
+                .try_predict_one(self.inner.last_features(), &mut self.gate_ws)?
+                .clamp(0.0, 1.0),
+            None => 1.0,
+        };
+        self.gates.push(g);
+        let m = (learned * self.gain + g * hold).clamp(-1.0, 1.0);
+        self.log.push((pose, m, e));
+        Ok(m)
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let dir = PathBuf::from(&args[0]);
+    let n: u64 = args.get(1).map_or(Ok(20), |s| s.parse())?;
+    let gain: f32 = args.get(2).map_or(Ok(1.0), |s| s.parse())?;
+    let model = Arc::new(Model::load(&dir)?);
+    let settings: SimSettings = match std::env::var("SETTINGS") {
+        Ok(p) => serde_json::from_str(&std::fs::read_to_string(p)?)?,
+        Err(_) => SimSettings::default(),
+    };
+    let half_fov = (settings.camera.hfov_deg / 2.0).to_radians();
+    let rows: Vec<String> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let seed = 1_000_000 + i;
+            let forest = Arc::new(Forest::generate(seed, &settings).unwrap());
+            let mut spy = Spy {
+                inner: ModelPolicy::new(model.clone()).unwrap(),
+                expert: OracleExpert::new(forest.clone(), &settings).unwrap(),
+                gain,
+                log: Vec::new(),
+                parts: Vec::new(),
+                gates: Vec::new(),
+                gate: model.gate.clone(),
+                gate_ws: model.gate.as_ref().unwrap_or(&model).workspace(),
+            };
+            let flight = sim::fly(forest.clone(), &settings, &mut spy, &mut NoRecorder, true).unwrap();
+            let end = flight.metrics.ending;
+            let mut s = format!(
+                "seed {seed} {:?} x={:.1}",
+                end.unwrap_or(Ending::Stopped),
+                flight.path.last().map_or(0.0, |p| p.0)
+            );
+            if end == Some(Ending::Collision) {
+                let last = flight.path.last().copied().unwrap();
+                let (_, ti) = forest.nearest_surface(last.0, last.1, 2.0).unwrap();
+                let t = &forest.trunks[ti];
+                s += &format!(" trunk r={:.2}\n", t.r);
+                let k = spy.log.len();
+                for (j, (p, m, e)) in spy.log.iter().enumerate().skip(k.saturating_sub(40)) {
+                    if (k - j) % 4 != 1 {
+                        continue;
+                    }
+                    let d = (t.x - p.x_m).hypot(t.y - p.y_m);
+                    let bearing = sim::expert::wrap_angle((t.y - p.y_m).atan2(t.x - p.x_m) - p.heading_rad);
+                    let edge = bearing.abs() - (t.r / d).asin();
+                    let vis = if edge < half_fov { "in " } else { "OUT" };
+                    s += &format!(
+                        "   t-{:.2}s d={:.2} bearing={:+5.1} {vis} heading={:+5.1} model={:+.2} expert={:+.2}\n",
+                        (k - 1 - j) as f64 / 15.0,
+                        d,
+                        bearing.to_degrees(),
+                        p.heading_rad.to_degrees(),
+                        m,
+                        e
+                    );
+                    if let Some((a, g, l, h)) = spy.parts.get(j) {
+                        s += &format!("        expert: avoid={a:+.2} gate={g:.2} hold={h:+.2} | model: avoid={l:+.2} gate={:.2}\n", spy.gates[j]);
+                    }
+                }
+            }
+            s
+        })
+        .collect();
+    for r in rows {
+        println!("{r}");
+    }
+    Ok(())
+}

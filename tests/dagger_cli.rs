@@ -1,0 +1,143 @@
+//! End-to-end test of `sudav dagger --sim` on short forests: the JSON report, the gated models
+//! on disk (avoidance model plus its gate model), sessions, plots and `--resume`.
+
+use std::path::Path;
+use std::process::Command;
+use std::sync::Arc;
+
+use sudav::model::Model;
+use sudav::policy::ModelPolicy;
+use sudav::session::Session;
+
+fn sudav() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_sudav"))
+}
+
+fn report(out: &std::process::Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn check_iterations(v: &serde_json::Value, n: usize) {
+    let its = v["iterations"].as_array().unwrap();
+    assert_eq!(its.len(), n, "{v}");
+    let mut frames = 0;
+    for (i, it) in its.iter().enumerate() {
+        assert_eq!(it["iteration"].as_u64(), Some(i as u64));
+        for key in ["success_rate", "mean_distance_m", "seconds"] {
+            assert!(it[key].as_f64().is_some(), "{key} in {it}");
+        }
+        assert!(it.get("loo_error").is_some(), "{it}");
+        // Frames aggregate: never fewer than the iteration before.
+        let f = it["frames"].as_u64().unwrap();
+        assert!(f > frames, "{it}");
+        frames = f;
+        let rate = it["success_rate"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&rate));
+    }
+}
+
+fn gated_model(dir: &Path) -> Arc<Model> {
+    let model = Model::load(dir).unwrap();
+    let gate = model.gate.clone().expect("a gated model has a gate model");
+    assert!(dir.join("gate").join("model.json").is_file());
+    assert!(gate.shares_support(&model), "the gate shares the landmarks");
+    assert_eq!(model.provenance.heading_hold_gain, Some(2.0));
+    Arc::new(model)
+}
+
+#[test]
+fn dagger_runs_resumes_and_saves_gated_models() {
+    let tmp = tempfile::tempdir().unwrap();
+    let settings = tmp.path().join("sim.json");
+    std::fs::write(
+        &settings,
+        r#"{"forest": {"length_m": 22.0, "trunks": 110}}"#,
+    )
+    .unwrap();
+    let out_dir = tmp.path().join("run");
+    let common = [
+        "--train-forests",
+        "2",
+        "--eval-forests",
+        "2",
+        "--landmarks",
+        "60",
+    ];
+    let out = sudav()
+        .args(["dagger", "--sim", "--iterations", "1", "--json"])
+        .args(common)
+        .arg("--sim-settings")
+        .arg(&settings)
+        .arg("-o")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let v = report(&out);
+    check_iterations(&v, 2);
+    let on_disk: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
+            .unwrap();
+    assert_eq!(on_disk["iterations"], v["iterations"]);
+    assert!(out_dir.join("learning-curve.svg").is_file());
+    assert!(out_dir.join("paths").join("forest-1000000.png").is_file());
+    // Iteration 1's training flights were flown by iteration 0's model and relabelled by the
+    // expert: every frame has a label.
+    let s = Session::open(out_dir.join("iter-1").join("train-0")).unwrap();
+    assert!(s.frame_count() > 0);
+    assert_eq!(s.labels().len(), s.frame_count());
+    let model = gated_model(&out_dir.join("iter-1").join("model"));
+
+    // The gate matters: the command flown is the avoidance plus the gated hold, and with the
+    // shared kernel distances it equals the gate model's own full prediction.
+    let spec = model.spec().unwrap().clone();
+    let mut policy = ModelPolicy::new(model.clone()).unwrap();
+    let frame = s.load_frame(0).unwrap();
+    let learned = policy.yaw_of(&frame).unwrap();
+    let gate = model
+        .gate
+        .as_ref()
+        .unwrap()
+        .try_predict_one(
+            policy.last_features(),
+            &mut model.gate.as_ref().unwrap().workspace(),
+        )
+        .unwrap()
+        .clamp(0.0, 1.0);
+    let heading = 0.3;
+    let hold = policy.hold().unwrap().command(heading);
+    let flown = policy.command_of(&frame, Some(heading)).unwrap();
+    assert!(
+        (flown - (learned + gate * hold).clamp(-1.0, 1.0)).abs() < 1e-5,
+        "{flown} vs {learned} + {gate} * {hold}"
+    );
+    assert_eq!(spec.len(), policy.last_features().len());
+
+    // Resume to one more iteration: the saved frames are rebuilt and the loop goes on.
+    let out = sudav()
+        .args(["dagger", "--sim", "--iterations", "2", "--json", "--resume"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let v2 = report(&out);
+    check_iterations(&v2, 3);
+    assert_eq!(v2["iterations"][0], v["iterations"][0]);
+    gated_model(&out_dir.join("iter-2").join("model"));
+
+    // A gated model cannot be updated with plain labels.
+    let out = sudav()
+        .args(["train", "--update"])
+        .arg(out_dir.join("iter-2").join("model"))
+        .arg(out_dir.join("iter-2").join("train-0"))
+        .arg("-o")
+        .arg(tmp.path().join("updated"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("error:") && err.contains("gated"), "{err}");
+}
