@@ -176,7 +176,8 @@ impl Model {
             },
             notes: "f(x) = sum_i alpha_i exp(-gamma ||(x - mean)/std - support_i||^2) + label_mean, clamped to [-1, 1] if clamp; \
                     support.npy is standardised already; chol.npy (Fortran order) is the lower Cholesky factor of K + lambda W^-1 \
-                    (W = weights), stored so that `sudav train --update` adds frames in O(n^2 m)"
+                    (W = weights), stored so that `sudav train --update` adds frames in O(n^2 m); gate (if present) names the gate model \
+                    directory of a gated DAgger model: the command flown is f(x) + clamp(gate(x), 0, 1) * hold(heading)"
                 .into(),
         };
         if let Some(gate) = &self.gate {
