@@ -136,7 +136,12 @@ impl Recorder for Collector {
             .pose
             .ok_or_else(|| Error::invalid("observation", "a simulator frame without its pose"))?;
         let frame = self.session.write(obs, yaw, false)?;
-        let label = self.expert.command_at(&pose);
+        // One evaluation of the expert: its parts in a gated run, else its command.
+        let parts = self.expert.visible_parts(&pose).filter(|_| self.gated);
+        let label = match parts {
+            Some(p) => p.command() as f32,
+            None => self.expert.command_at(&pose),
+        };
         if let Some(relabels) = &mut self.relabels {
             relabels.append(frame, label, "expert")?;
         }
@@ -145,7 +150,7 @@ impl Recorder for Collector {
         }
         self.features.extract(&obs.frame, &mut self.buffer)?;
         self.x.extend_from_slice(&self.buffer);
-        match self.expert.visible_parts(&pose).filter(|_| self.gated) {
+        match parts {
             Some(parts) => {
                 self.y.push(parts.avoid);
                 self.gate.push(parts.gate);

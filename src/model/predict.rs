@@ -69,18 +69,12 @@ impl Model {
             return Err(Error::invalid("features", "not finite"));
         }
         self.half_rows().sq_distances(&ws.q, &mut ws.v, &mut ws.d2);
-        let g = self.gamma;
-        let acc: f64 = ws
-            .d2
-            .iter()
-            .zip(&self.alpha)
-            .map(|(&d2, &a)| a * (-g * d2).exp())
-            .sum();
-        Ok(self.finish(acc + self.label_mean) as f32)
+        Ok(self.predict_again(ws))
     }
 
-    /// The prediction for the frame [`Model::try_predict_one`] of `other` last saw in `ws`,
-    /// reusing its distances: valid only where [`Model::shares_support`] holds.
+    /// The prediction for the frame whose support distances `ws` holds (from the last
+    /// [`Model::try_predict_one`] on `ws`, by this model or by one it
+    /// [shares its support](Model::shares_support) with), without computing them again.
     pub fn predict_again(&self, ws: &PredictWorkspace) -> f32 {
         let g = self.gamma;
         let acc: f64 = ws
