@@ -36,12 +36,6 @@ impl FeatureMatrix {
     }
 }
 
-/// Rows per parallel task: enough that cloning a workspace per task costs little.
-fn rows_per_task(rows: usize) -> usize {
-    let threads = rayon::current_num_threads().max(1);
-    (rows / (threads * 4)).clamp(1, 64)
-}
-
 /// Runs `frame(i)` -> features for every row in parallel.
 fn extract_with<F>(
     rows: usize,
@@ -56,17 +50,16 @@ where
     let cols = spec.len();
     let mut data = vec![0.0f32; rows * cols];
     if rows > 0 {
-        let per = rows_per_task(rows);
-        data.par_chunks_mut(per * cols)
-            .enumerate()
-            .try_for_each(|(task, chunk)| {
-                let mut ws = proto.clone();
-                for (k, out) in chunk.chunks_mut(cols).enumerate() {
-                    frame(task * per + k, &mut ws, out)?;
-                    progress.inc(1);
-                }
+        // One frame per item, so rayon balances the threads frame by frame; a workspace is
+        // cloned once per piece of work rayon splits off, not per frame.
+        data.par_chunks_mut(cols).enumerate().try_for_each_init(
+            || proto.clone(),
+            |ws, (i, out)| {
+                frame(i, ws, out)?;
+                progress.inc(1);
                 Ok::<(), Error>(())
-            })?;
+            },
+        )?;
     }
     Ok(FeatureMatrix { rows, cols, data })
 }
