@@ -58,21 +58,29 @@ fn sudav(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
-#[test]
-fn train_update_and_predict_a_session() {
-    let tmp = tempfile::tempdir().unwrap();
-    let s = tmp.path().join("s1");
+/// A session `s1` under `dir` and a model `m` trained on it by `sudav train` (which must succeed).
+fn trained_session(
+    dir: &std::path::Path,
+) -> (std::path::PathBuf, std::path::PathBuf, std::process::Output) {
+    let s = dir.join("s1");
     make_session(&s);
-    let m = tmp.path().join("m");
-    let s_str = s.to_str().unwrap();
-    let m_str = m.to_str().unwrap();
-    let out = sudav(&["train", s_str, "-o", m_str]);
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let m = dir.join("m");
+    let out = sudav(&["train", s.to_str().unwrap(), "-o", m.to_str().unwrap()]);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    (s, m, out)
+}
+
+#[test]
+fn train_update_and_predict_a_session() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (s, m, out) = trained_session(tmp.path());
+    let s_str = s.to_str().unwrap();
+    let m_str = m.to_str().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         stdout.contains("n 12") && stdout.contains("d 2646") && stdout.contains("LOO RMSE"),
         "{stdout}"
@@ -172,15 +180,7 @@ fn a_model_with_a_heading_hold_flies_it_and_updates_on_the_label_less_the_hold()
     use sudav::policy::ModelPolicy;
 
     let tmp = tempfile::tempdir().unwrap();
-    let s = tmp.path().join("s1");
-    make_session(&s);
-    let m = tmp.path().join("m");
-    let out = sudav(&["train", s.to_str().unwrap(), "-o", m.to_str().unwrap()]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (s, m, _) = trained_session(tmp.path());
     // Mark it as flown with a hold of 2.0 per radian, as `sudav dagger` does.
     let mut model = Model::load(&m).unwrap();
     model.provenance.heading_hold_gain = Some(2.0);
