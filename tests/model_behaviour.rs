@@ -86,6 +86,45 @@ fn nystroem_with_all_frames_equals_exact() {
 }
 
 #[test]
+fn fitting_two_targets_at_once_equals_fitting_each() {
+    let d = 30;
+    let (x, y) = synthetic(600, d, 13);
+    // A second target that is not a multiple of the first.
+    let y2: Vec<f64> = y
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v.sin() + (i % 5) as f64 * 0.1)
+        .collect();
+    let w: Vec<f64> = (0..y.len()).map(|i| 1.0 + (i % 3) as f64 * 0.5).collect();
+    let (xt, _) = synthetic(40, d, 17);
+    // Nystroem (shared kernel blocks) with the median gamma, and the exact fit (in turn).
+    for landmarks in [Some(150), None] {
+        let opts = FitOptions {
+            lambda: Some(0.05),
+            landmarks,
+            ..FitOptions::default()
+        };
+        let both = KernelRidge::fit_targets(&x, d, &[&y, &y2], Some(&w), &opts).unwrap();
+        assert_eq!(both.len(), 2);
+        for ((model, _), target) in both.iter().zip([&y, &y2]) {
+            let (alone, _) = KernelRidge::fit(&x, d, target, Some(&w), &opts).unwrap();
+            assert_eq!(model.gamma(), alone.gamma());
+            let err = rel(
+                &model.raw_batch(&xt).unwrap(),
+                &alone.raw_batch(&xt).unwrap(),
+            );
+            assert!(err < 1e-9, "{landmarks:?}: {err:e}");
+        }
+        let (a, b) = (&both[0].0, &both[1].0);
+        assert!(a.shares_support(b) || landmarks.is_none());
+        assert!(rel(&a.raw_batch(&xt).unwrap(), &b.raw_batch(&xt).unwrap()) > 0.01);
+    }
+    // Targets of different lengths are refused.
+    let e = KernelRidge::fit_targets(&x, d, &[&y, &y2[..10]], None, &FitOptions::default());
+    assert!(e.is_err());
+}
+
+#[test]
 fn save_load_round_trip_and_checks() {
     let spec = FeatureSpec {
         grid: 1,

@@ -46,10 +46,10 @@ pub fn chol_in_place(a: &mut [f64], n: usize, par: Par) -> bool {
 }
 
 /// Solves `L L^T x = b` in place with the lower factor `l` (column-major, leading dimension
-/// `ld`, order `n`).
+/// `ld`, order `n`); `b` holds one or more right-hand sides, `n` values each, column-major.
 pub fn chol_solve(l: &[f64], ld: usize, n: usize, b: &mut [f64], par: Par) {
     let lm = MatRef::from_column_major_slice_with_stride(l, n, n, ld);
-    let mut rhs = MatMut::from_column_major_slice_mut(b, n, 1);
+    let mut rhs = MatMut::from_column_major_slice_mut(b, n, b.len() / n.max(1));
     solve_lower_triangular_in_place(lm, rhs.as_mut(), par);
     solve_upper_triangular_in_place(lm.transpose(), rhs.as_mut(), par);
     simd_state::after(par);

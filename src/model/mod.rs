@@ -303,6 +303,40 @@ impl KernelRidge {
     }
 }
 
+impl KernelRidge {
+    /// Fits one model per target in `ys` on the same frames `x` (as [`KernelRidge::fit`] would
+    /// one by one, with the same landmarks, scaler, gamma and lambda). A Nystroem fit with a
+    /// given lambda shares the kernel blocks and the factorisation, so each further target costs
+    /// one more right-hand side; otherwise the targets are fitted in turn.
+    pub fn fit_targets(
+        x: &[f32],
+        d: usize,
+        ys: &[&[f64]],
+        weights: Option<&[f64]>,
+        opts: &FitOptions,
+    ) -> Result<Vec<(Model, FitReport)>> {
+        let t0 = Instant::now();
+        let Some(first) = ys.first() else {
+            return Err(Error::invalid("labels", "no target to fit"));
+        };
+        let mut w = Vec::new();
+        for y in ys {
+            w = validate(x, d, y, weights, opts.spec.as_ref(), 2)?;
+        }
+        let shared = match opts.landmarks {
+            Some(m) if m < first.len() && opts.lambda.is_some() => Some(m),
+            _ => None,
+        };
+        match shared {
+            Some(m) => nystroem::fit_targets(x, d, ys, &w, opts, m, t0),
+            None => ys
+                .iter()
+                .map(|y| KernelRidge::fit(x, d, y, weights, opts))
+                .collect(),
+        }
+    }
+}
+
 /// The scaler a fit uses: the given one, a learnt one, or none.
 fn scaler_for(x: &[f32], d: usize, opts: &FitOptions) -> Option<Scaler> {
     if let Some(s) = &opts.scaler {

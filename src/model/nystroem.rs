@@ -37,7 +37,32 @@ pub fn fit(
     m: usize,
     t0: Instant,
 ) -> Result<(Model, FitReport)> {
+    let mut fits = fit_targets(x, d, &[y], w, opts, m, t0)?;
+    Ok(fits.remove(0))
+}
+
+/// Fits one model per target in `ys` (each of `n` labels) on the same frames, landmarks, gamma
+/// and lambda (chosen on the first target): `K_nm`, `A` and its Cholesky are computed once, so
+/// a second target costs one more right-hand side.
+pub fn fit_targets(
+    x: &[f32],
+    d: usize,
+    ys: &[&[f64]],
+    w: &[f64],
+    opts: &FitOptions,
+    m: usize,
+    t0: Instant,
+) -> Result<Vec<(Model, FitReport)>> {
+    let y = *ys
+        .first()
+        .ok_or_else(|| Error::invalid("labels", "no target to fit"))?;
     let n = y.len();
+    if ys.iter().any(|t| t.len() != n) {
+        return Err(Error::invalid(
+            "labels",
+            "every target needs one label per frame",
+        ));
+    }
     let m = m.clamp(1, n);
     let par = opts.par();
     let mm = (m as u64) * (m as u64) * 8;
@@ -60,12 +85,22 @@ pub fn fit(
         None => raw_z,
     };
     let zrows = Rows::from_f32(&support, d);
-    let label_mean = if opts.center {
-        weighted_mean(y, w)
-    } else {
-        0.0
-    };
-    let yc: Vec<f64> = y.iter().map(|v| v - label_mean).collect();
+    let label_means: Vec<f64> = ys
+        .iter()
+        .map(|t| {
+            if opts.center {
+                weighted_mean(t, w)
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let ycs: Vec<Vec<f64>> = ys
+        .iter()
+        .zip(&label_means)
+        .map(|(t, mean)| t.iter().map(|v| v - mean).collect())
+        .collect();
+    let yc = &ycs[0];
 
     // gamma (median heuristic over a sample of all frames, standardised) and lambda.
     let mut report = FitReport {
@@ -125,7 +160,9 @@ pub fn fit(
     let mut a = vec![0.0; m * m];
     rbf_gram_lower(&zrows, gamma, &mut a, par);
     a.iter_mut().for_each(|v| *v *= lambda_req);
-    let mut b = vec![0.0; m];
+    let k = ys.len();
+    let mut b = vec![0.0; m * k];
+    let mut wy = vec![0.0; BLOCK.min(n) * k];
     let mut kb = vec![0.0; BLOCK.min(n) * m];
     for start in (0..n).step_by(BLOCK) {
         let c = BLOCK.min(n - start);
@@ -137,12 +174,17 @@ pub fn fit(
         let qrows = Rows::from_f32(&st, d);
         let kc = &mut kb[..c * m];
         rbf_block(&qrows, &zrows, gamma, kc, par);
-        let wy: Vec<f64> = (0..c).map(|i| w[start + i] * yc[start + i]).collect();
+        // W y for every target, one column each.
+        for (t, yc) in ycs.iter().enumerate() {
+            for i in 0..c {
+                wy[t * c + i] = w[start + i] * yc[start + i];
+            }
+        }
         matmul(
-            MatMut::from_column_major_slice_mut(&mut b, m, 1),
+            MatMut::from_column_major_slice_mut(&mut b, m, k),
             Accum::Add,
             MatRef::from_column_major_slice(kc, c, m).transpose(),
-            MatRef::from_column_major_slice(&wy, c, 1),
+            MatRef::from_column_major_slice(&wy[..c * k], c, k),
             1.0,
             par,
         );
@@ -198,23 +240,31 @@ pub fn fit(
     report.lambda = lam;
     report.lambda_requested = lambda_req;
     report.seconds = t0.elapsed().as_secs_f64();
-    let model = Model {
-        d,
-        spec: opts.spec.clone(),
-        gamma,
-        lambda: lam,
-        scaler,
-        label_mean,
-        center: opts.center,
-        clamp: opts.clamp,
-        support,
-        norms: zrows.norms().to_vec(),
-        alpha: beta,
-        exact: None,
-        half: Default::default(),
-        gate: None,
-        provenance: Provenance::default(),
-        report: report.clone(),
-    };
-    Ok((model, report))
+    let norms = zrows.norms().to_vec();
+    let fits = beta
+        .chunks_exact(m)
+        .zip(&label_means)
+        .map(|(alpha, &label_mean)| {
+            let model = Model {
+                d,
+                spec: opts.spec.clone(),
+                gamma,
+                lambda: lam,
+                scaler: scaler.clone(),
+                label_mean,
+                center: opts.center,
+                clamp: opts.clamp,
+                support: support.clone(),
+                norms: norms.clone(),
+                alpha: alpha.to_vec(),
+                exact: None,
+                half: Default::default(),
+                gate: None,
+                provenance: Provenance::default(),
+                report: report.clone(),
+            };
+            (model, report.clone())
+        })
+        .collect();
+    Ok(fits)
 }
