@@ -35,7 +35,7 @@ pub struct Args {
     #[arg(long, default_value_t = 3)]
     pub keep_every: usize,
     /// Nystroem landmarks per model (bounds the per-frame cost); 0 fits the exact model.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 2000)]
     pub landmarks: usize,
     /// Heading-hold gain per radian added to the model's command (0: the model learns the
     /// expert's whole command from the image alone).

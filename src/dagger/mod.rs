@@ -75,7 +75,7 @@ impl Default for DaggerOptions {
             eval_forests: 20,
             seed: 0,
             keep_every: 3,
-            landmarks: Some(1000),
+            landmarks: Some(2000),
             sim: SimSettings::default(),
             spec: FeatureSpec::default(),
             threads: 0,
@@ -291,13 +291,23 @@ fn fit(data: &Dataset, opts: &DaggerOptions, iteration: usize) -> Result<(Model,
         clamp: opts.hold.is_none(),
         ..FitOptions::default()
     };
-    let (mut model, report) = KernelRidge::fit(&data.x, d, &data.y, None, &fit_opts)?;
-    if is_gated(opts) {
-        // Same frames, seed and options: the same landmarks, scaler and kernel width.
-        let (mut gate, _) = KernelRidge::fit(&data.x, d, &data.gate, None, &fit_opts)?;
+    let (mut model, report) = if is_gated(opts) {
+        // Same frames, seed and options: the same landmarks, scaler and kernel width, and the
+        // kernel blocks computed once for both targets.
+        let mut fits =
+            KernelRidge::fit_targets(&data.x, d, &[&data.y, &data.gate], None, &fit_opts)?;
+        let (mut gate, _) = fits
+            .pop()
+            .ok_or_else(|| Error::invalid("fit", "no gate model"))?;
+        let (mut model, report) = fits
+            .pop()
+            .ok_or_else(|| Error::invalid("fit", "no avoidance model"))?;
         gate.provenance.dagger_iteration = Some(iteration as u32);
         model.gate = Some(Arc::new(gate));
-    }
+        (model, report)
+    } else {
+        KernelRidge::fit(&data.x, d, &data.y, None, &fit_opts)?
+    };
     model.provenance.dagger_iteration = Some(iteration as u32);
     model.provenance.heading_hold_gain = opts.hold.map(|h| h.gain_per_rad);
     Ok((model, report))
