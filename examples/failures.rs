@@ -34,9 +34,9 @@ impl Policy for Spy {
             self.parts.push((p.avoid, p.gate, learned, p.hold));
         }
         let g = match &self.gate {
-            Some(g) => g
-                .try_predict_one(self.inner.last_features(), &mut self.gate_ws)?
-                .clamp(0.0, 1.0),
+            Some(g) => {
+                g.gate_value(g.try_predict_one(self.inner.last_features(), &mut self.gate_ws)?)
+            }
             None => 1.0,
         };
         self.gates.push(g);

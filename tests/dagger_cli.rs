@@ -98,16 +98,13 @@ fn dagger_runs_resumes_and_saves_gated_models() {
     let mut policy = ModelPolicy::new(model.clone()).unwrap();
     let frame = s.load_frame(0).unwrap();
     let learned = policy.yaw_of(&frame).unwrap();
-    let gate = model
-        .gate
-        .as_ref()
-        .unwrap()
-        .try_predict_one(
-            policy.last_features(),
-            &mut model.gate.as_ref().unwrap().workspace(),
-        )
-        .unwrap()
-        .clamp(0.0, 1.0);
+    let gate_model = model.gate.as_ref().unwrap();
+    let free = gate_model
+        .try_predict_one(policy.last_features(), &mut gate_model.workspace())
+        .unwrap();
+    // The gate model learns how free the goal direction is; the gate is that cubed.
+    assert_eq!(gate_model.provenance.gate_power, Some(3.0));
+    let gate = free.clamp(0.0, 1.0).powi(3);
     let heading = 0.3;
     let hold = policy.hold().unwrap().command(heading);
     let flown = policy.command_of(&frame, Some(heading)).unwrap();

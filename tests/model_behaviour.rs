@@ -180,6 +180,26 @@ fn save_load_round_trip_and_checks() {
     .unwrap();
     let e = Model::load(&path).unwrap_err().to_string();
     assert!(e.contains("shape"), "{e}");
+
+    // A gate model's power survives the round trip and shapes its gate; a bad one is refused.
+    model.provenance.gate_power = Some(3.0);
+    model.save(&path).unwrap();
+    let back = Model::load(&path).unwrap();
+    assert_eq!(back.provenance.gate_power, Some(3.0));
+    assert_eq!(back.gate_value(0.5), 0.125);
+    assert_eq!(back.gate_value(1.7), 1.0);
+    assert_eq!(back.gate_value(-0.2), 0.0);
+    model.provenance.gate_power = None;
+    assert_eq!(model.gate_value(0.5), 0.5);
+    let json = std::fs::read_to_string(path.join("model.json")).unwrap();
+    assert!(json.contains("\"gate_power\": 3.0"), "{json}");
+    std::fs::write(
+        path.join("model.json"),
+        json.replace("\"gate_power\": 3.0", "\"gate_power\": -1.0"),
+    )
+    .unwrap();
+    let e = Model::load(&path).unwrap_err().to_string();
+    assert!(e.contains("gate_power") && e.contains("model.json"), "{e}");
 }
 
 #[test]

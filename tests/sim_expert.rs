@@ -128,6 +128,9 @@ fn visible_expert_judges_only_what_the_camera_sees() {
     )]);
     assert!(ahead.avoid > 0.1, "{ahead:?}");
     assert!(ahead.gate < 0.9, "{ahead:?}");
+    // The gate is how free the goal direction is, to the gate power (3 by default).
+    assert!(open.free == 1.0 && ahead.free < 1.0, "{ahead:?}");
+    assert!((ahead.gate - ahead.free.powi(3)).abs() < 1e-12, "{ahead:?}");
     // The look-ahead expert has no parts.
     let mut l = s.clone();
     l.expert.visible = None;

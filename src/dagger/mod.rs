@@ -9,8 +9,10 @@
 //! With the visible-only expert (the default) and a heading hold the run is *gated*: the expert's
 //! command is `clamp(gate * hold + avoid)`, where the avoidance and the gate depend on the view
 //! alone and the hold on the heading, so two kernel ridge models are fitted on the same frames
-//! and landmarks, one to the avoidance and one to the gate (saved as the model's `gate/`), and the
-//! model flies `clamp(avoid + clamp(gate, 0, 1) * hold)`. Learning the command less the hold in
+//! and landmarks, one to the avoidance and one to how free the goal direction is (the gate
+//! model, saved as the model's `gate/`), and the model flies
+//! `clamp(avoid + clamp(free, 0, 1)^gate_power * hold)`: the free fraction is smoother in the
+//! view than its cube, so a ridge model learns it with less error where the gate is nearly shut. Learning the command less the hold in
 //! one model instead asks the image for the heading whenever the gate closes (BENCHMARKS.md).
 
 pub mod plot;
@@ -107,7 +109,7 @@ pub enum Event<'a> {
 struct Dataset {
     x: Vec<f32>,
     y: Vec<f64>,
-    /// Gated runs: the expert's gate of each frame.
+    /// Gated runs: how free the goal direction is in each frame (the gate before its power).
     gate: Vec<f64>,
     /// Frames visited by all training flights (every one labelled; only some kept).
     visited: usize,
@@ -153,7 +155,7 @@ impl Recorder for Collector {
         match parts {
             Some(parts) => {
                 self.y.push(parts.avoid);
-                self.gate.push(parts.gate);
+                self.gate.push(parts.free);
             }
             None => self
                 .y
@@ -177,7 +179,7 @@ pub struct TrainFlight {
     /// The model's targets for the kept frames (the expert's label less the hold, or in a gated
     /// run the expert's avoidance).
     pub y: Vec<f64>,
-    /// Gated runs: the expert's gate of the kept frames.
+    /// Gated runs: how free the goal direction is in the kept frames (the gate model's target).
     pub gate: Vec<f64>,
 }
 
@@ -303,6 +305,7 @@ fn fit(data: &Dataset, opts: &DaggerOptions, iteration: usize) -> Result<(Model,
             .pop()
             .ok_or_else(|| Error::invalid("fit", "no avoidance model"))?;
         gate.provenance.dagger_iteration = Some(iteration as u32);
+        gate.provenance.gate_power = opts.sim.expert.visible.as_ref().map(|v| v.gate_power);
         model.gate = Some(Arc::new(gate));
         (model, report)
     } else {
@@ -438,7 +441,7 @@ pub fn resume(
                 match expert.visible_parts(&pose).filter(|_| gated) {
                     Some(parts) => {
                         data.y.push(parts.avoid);
-                        data.gate.push(parts.gate);
+                        data.gate.push(parts.free);
                     }
                     None => data
                         .y

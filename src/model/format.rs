@@ -48,6 +48,9 @@ struct ModelJson {
     /// Heading-hold gain the model is flown with (see `Provenance::heading_hold_gain`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     heading_hold_gain: Option<f64>,
+    /// Power a gate model's clamped prediction is raised to (see `Provenance::gate_power`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    gate_power: Option<f64>,
     /// Directory (relative) of the gate model of a gated DAgger model.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     gate: Option<String>,
@@ -164,6 +167,7 @@ impl Model {
             sessions: self.provenance.sessions.clone(),
             dagger_iteration: self.provenance.dagger_iteration,
             heading_hold_gain: self.provenance.heading_hold_gain,
+            gate_power: self.provenance.gate_power,
             gate: self.gate.as_ref().map(|_| GATE_DIR.to_string()),
             fit: self.report.clone(),
             files: Files {
@@ -177,7 +181,7 @@ impl Model {
             notes: "f(x) = sum_i alpha_i exp(-gamma ||(x - mean)/std - support_i||^2) + label_mean, clamped to [-1, 1] if clamp; \
                     support.npy is standardised already; chol.npy (Fortran order) is the lower Cholesky factor of K + lambda W^-1 \
                     (W = weights), stored so that `sudav train --update` adds frames in O(n^2 m); gate (if present) names the gate model \
-                    directory of a gated DAgger model: the command flown is f(x) + clamp(gate(x), 0, 1) * hold(heading)"
+                    directory of a gated DAgger model: the command flown is f(x) + clamp(gate(x), 0, 1)^p * hold(heading), with p the gate model's provenance.gate_power (1 if absent)"
                 .into(),
         };
         if let Some(gate) = &self.gate {
@@ -299,6 +303,15 @@ impl Model {
             .chunks_exact(j.d.max(1))
             .map(|r| r.iter().map(|&v| f64::from(v) * f64::from(v)).sum())
             .collect();
+        if let Some(k) = j.gate_power {
+            if !(k.is_finite() && k > 0.0) {
+                return Err(Error::parse(
+                    &path,
+                    0,
+                    format!("gate_power must be a positive number, not {k}"),
+                ));
+            }
+        }
         let gate = match &j.gate {
             None => None,
             Some(name) => {
@@ -332,6 +345,7 @@ impl Model {
                 sessions: j.sessions,
                 dagger_iteration: j.dagger_iteration,
                 heading_hold_gain: j.heading_hold_gain,
+                gate_power: j.gate_power,
             },
             report: j.fit,
         })

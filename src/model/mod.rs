@@ -155,6 +155,10 @@ pub struct Provenance {
     /// trained on the expert's command less that hold); absent: the model's command alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heading_hold_gain: Option<f64>,
+    /// A gate model predicting how free the goal direction is: the gate is that prediction,
+    /// clamped to `[0, 1]`, to this power; absent: the clamped prediction is the gate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate_power: Option<f64>,
 }
 
 /// State kept by exact models so frames can be added later.
@@ -447,6 +451,16 @@ impl Model {
     /// Support rows (training frames, or landmarks of a Nystroem model).
     pub fn n_support(&self) -> usize {
         self.alpha.len()
+    }
+
+    /// The gate a gate model's raw `prediction` makes: clamped to `[0, 1]`, then raised to the
+    /// model's `gate_power` if it records one.
+    pub fn gate_value(&self, prediction: f32) -> f32 {
+        let p = prediction.clamp(0.0, 1.0);
+        match self.provenance.gate_power {
+            Some(k) => p.powf(k as f32),
+            None => p,
+        }
     }
 
     /// Kernel width.

@@ -74,7 +74,7 @@ impl ModelPolicy {
 
     /// The command flown for `frame` at `heading` (radians; `None` where it is not known, which
     /// leaves the hold out): the model's yaw plus the hold (scaled by the gate model's
-    /// prediction, clamped to `[0, 1]`, for a gated model), clamped to `[-1, 1]`.
+    /// gate, [`Model::gate_value`], for a gated model), clamped to `[-1, 1]`.
     pub fn command_of(&mut self, frame: &GrayFrame, heading: Option<f64>) -> Result<f32> {
         let learned = self.yaw_of(frame)?;
         let hold = match (&self.hold, heading) {
@@ -82,9 +82,9 @@ impl ModelPolicy {
             _ => 0.0,
         };
         let gate = match &mut self.gate {
-            Some((g, _, true)) if hold != 0.0 => g.predict_again(&self.predict).clamp(0.0, 1.0),
+            Some((g, _, true)) if hold != 0.0 => g.gate_value(g.predict_again(&self.predict)),
             Some((g, ws, false)) if hold != 0.0 => {
-                g.try_predict_one(&self.buffer, ws)?.clamp(0.0, 1.0)
+                g.gate_value(g.try_predict_one(&self.buffer, ws)?)
             }
             _ => 1.0,
         };

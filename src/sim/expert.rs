@@ -237,10 +237,11 @@ impl OracleExpert {
         let to_goal = wrap_angle(goal - h);
         let span = vis.span_deg.to_radians();
         let goal_free = free_along(&self.points, to_goal.clamp(-span, span), grow, horizon);
-        let gate = (goal_free / horizon).powf(vis.gate_power);
+        let free = (goal_free / horizon).clamp(0.0, 1.0);
         Some(VisibleParts {
             avoid: e.gain_per_rad * (best - open),
-            gate,
+            gate: free.powf(vis.gate_power),
+            free,
             hold: e.gain_per_rad * to_goal,
         })
     }
@@ -251,8 +252,11 @@ impl OracleExpert {
 pub struct VisibleParts {
     /// The avoidance, a function of the depth profile alone (command units).
     pub avoid: f64,
-    /// How much of the hold towards the goal is let through, in `[0, 1]`.
+    /// How much of the hold towards the goal is let through, in `[0, 1]`: `free` to the power
+    /// `gate_power`.
     pub gate: f64,
+    /// How free the goal direction is in the view, in `[0, 1]` (free distance over the horizon).
+    pub free: f64,
     /// The hold towards the goal heading (command units, unclamped).
     pub hold: f64,
 }
