@@ -166,19 +166,14 @@ fn save_load_round_trip_and_checks() {
     back.update(&xt, &[0.1; 10], None).unwrap();
     // wrong version and wrong shape are refused
     let json = std::fs::read_to_string(path.join("model.json")).unwrap();
-    std::fs::write(
-        path.join("model.json"),
-        json.replace("sudav-model/1", "sudav-model/9"),
-    )
-    .unwrap();
-    let e = Model::load(&path).unwrap_err().to_string();
+    // The error of loading the model with `from` replaced by `to` in `text` (its model.json).
+    let load_edited = |text: &str, from: &str, to: &str| {
+        std::fs::write(path.join("model.json"), text.replace(from, to)).unwrap();
+        Model::load(&path).unwrap_err().to_string()
+    };
+    let e = load_edited(&json, "sudav-model/1", "sudav-model/9");
     assert!(e.contains("sudav-model/9"), "{e}");
-    std::fs::write(
-        path.join("model.json"),
-        json.replace("\"n_support\": 50", "\"n_support\": 49"),
-    )
-    .unwrap();
-    let e = Model::load(&path).unwrap_err().to_string();
+    let e = load_edited(&json, "\"n_support\": 50", "\"n_support\": 49");
     assert!(e.contains("shape"), "{e}");
 
     // A gate model's power survives the round trip and shapes its gate; a bad one is refused.
@@ -193,12 +188,7 @@ fn save_load_round_trip_and_checks() {
     assert_eq!(model.gate_value(0.5), 0.5);
     let json = std::fs::read_to_string(path.join("model.json")).unwrap();
     assert!(json.contains("\"gate_power\": 3.0"), "{json}");
-    std::fs::write(
-        path.join("model.json"),
-        json.replace("\"gate_power\": 3.0", "\"gate_power\": -1.0"),
-    )
-    .unwrap();
-    let e = Model::load(&path).unwrap_err().to_string();
+    let e = load_edited(&json, "\"gate_power\": 3.0", "\"gate_power\": -1.0");
     assert!(e.contains("gate_power") && e.contains("model.json"), "{e}");
 }
 
