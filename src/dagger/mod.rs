@@ -12,8 +12,9 @@
 //! and landmarks, one to the avoidance and one to how free the goal direction is (the gate
 //! model, saved as the model's `gate/`), and the model flies
 //! `clamp(avoid + clamp(free, 0, 1)^gate_power * hold)`: the free fraction is smoother in the
-//! view than its cube, so a ridge model learns it with less error where the gate is nearly shut. Learning the command less the hold in
-//! one model instead asks the image for the heading whenever the gate closes (BENCHMARKS.md).
+//! view than its cube, so a ridge model learns it with less error where the gate is nearly
+//! shut. Learning the command less the hold in one model instead asks the image for the
+//! heading whenever the gate closes (BENCHMARKS.md).
 
 pub mod plot;
 pub mod report;

@@ -305,9 +305,7 @@ impl KernelRidge {
         model.report = report.clone();
         Ok((model, report))
     }
-}
 
-impl KernelRidge {
     /// Fits one model per target in `ys` on the same frames `x` (as [`KernelRidge::fit`] would
     /// one by one, with the same landmarks, scaler, gamma and lambda). A Nystroem fit with a
     /// given lambda shares the kernel blocks and the factorisation, so each further target costs
@@ -323,21 +321,27 @@ impl KernelRidge {
         let Some(first) = ys.first() else {
             return Err(Error::invalid("labels", "no target to fit"));
         };
-        let mut w = Vec::new();
-        for y in ys {
-            w = validate(x, d, y, weights, opts.spec.as_ref(), 2)?;
-        }
         let shared = match opts.landmarks {
-            Some(m) if m < first.len() && opts.lambda.is_some() => Some(m),
-            _ => None,
+            Some(m) if m < first.len() && opts.lambda.is_some() => m,
+            _ => {
+                return ys
+                    .iter()
+                    .map(|y| KernelRidge::fit(x, d, y, weights, opts))
+                    .collect()
+            }
         };
-        match shared {
-            Some(m) => nystroem::fit_targets(x, d, ys, &w, opts, m, t0),
-            None => ys
-                .iter()
-                .map(|y| KernelRidge::fit(x, d, y, weights, opts))
-                .collect(),
+        // The frames are checked once; the other targets need only finite labels (their
+        // lengths are checked by the fit).
+        let w = validate(x, d, first, weights, opts.spec.as_ref(), 2)?;
+        for (t, y) in ys.iter().enumerate().skip(1) {
+            if let Some(p) = y.iter().position(|v| !v.is_finite()) {
+                return Err(Error::invalid(
+                    "labels",
+                    format!("target {t}: label of frame {p} is {}", y[p]),
+                ));
+            }
         }
+        nystroem::fit_targets(x, d, ys, &w, opts, shared, t0)
     }
 }
 
