@@ -6,6 +6,7 @@
 //! simulator ([`sim`]) and a Parrot AR.Drone 2.0 ([`drone`]); every flight runs through one loop
 //! ([`flight`]) and is recorded as a session directory ([`session`]).
 
+pub mod atomic;
 pub mod dagger;
 pub mod drone;
 pub mod error;

@@ -343,6 +343,26 @@ fn labels_outside_range_or_for_missing_frames_are_errors() {
 }
 
 #[test]
+fn a_killed_writers_temporary_frame_is_a_leftover_warning() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("s");
+    write_session(&dir, 2);
+    // The name the one atomic writer gives frame 2 while it is being written.
+    let t = sudav::atomic::temporary_path(&dir.join("frames/000002.png"));
+    fs::write(&t, b"half").unwrap();
+    let s = Session::open(&dir).unwrap();
+    assert_eq!(s.frame_count(), 2);
+    let w: Vec<String> = s.warnings.iter().map(|w| w.to_string()).collect();
+    let name = t.file_name().unwrap().to_string_lossy().into_owned();
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(
+        w[0].contains(&format!("1 leftover temporary file(s) ignored ({name})")),
+        "{w:?}"
+    );
+    assert!(name.starts_with(".000002.png.tmp-"), "{name}");
+}
+
+#[test]
 fn torn_last_lines_are_warnings_and_the_rows_skipped() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("s");

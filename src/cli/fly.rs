@@ -270,10 +270,7 @@ fn save_flight(sub: &Path, forest: &Forest, flight: &sim::Flight) -> anyhow::Res
         flight.failure_point(),
     )?;
     let json = serde_json::to_string_pretty(&flight.metrics)?;
-    let tmp = sub.join("metrics.json.tmp");
-    std::fs::write(&tmp, json + "\n").with_context(|| format!("cannot write {}", tmp.display()))?;
-    let dst = sub.join("metrics.json");
-    std::fs::rename(&tmp, &dst).with_context(|| format!("cannot write {}", dst.display()))?;
+    sudav::atomic::write(&sub.join("metrics.json"), (json + "\n").as_bytes())?;
     Ok(())
 }
 

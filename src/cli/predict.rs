@@ -62,9 +62,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     match &args.output {
         Some(path) => {
-            let tmp = path.with_extension("csv.tmp");
-            std::fs::write(&tmp, &csv).with_context(|| format!("writing {}", tmp.display()))?;
-            std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+            sudav::atomic::write(path, csv.as_bytes())?;
         }
         None => {
             let mut out = std::io::stdout().lock();

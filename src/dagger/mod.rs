@@ -365,9 +365,7 @@ fn evaluate(model: &Arc<Model>, opts: &DaggerOptions) -> Result<Evaluation> {
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     let text =
         serde_json::to_string_pretty(value).map_err(|e| Error::invalid("report", e.to_string()))?;
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, text + "\n").map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    crate::atomic::write(path, (text + "\n").as_bytes())
 }
 
 /// Runs the loop, writing models, `report.json` and plots under `out`; `on_event` hears progress.

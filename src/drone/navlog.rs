@@ -52,9 +52,7 @@ impl NavdataLog {
     /// as the session writer does, whether `dir` may be written).
     pub fn create(dir: impl AsRef<Path>) -> Result<NavdataLog> {
         let path = dir.as_ref().join(NAVDATA_FILE);
-        let tmp = dir.as_ref().join(format!("{NAVDATA_FILE}.tmp"));
-        std::fs::write(&tmp, format!("{NAVDATA_HEADER}\n")).map_err(|e| Error::io(&tmp, e))?;
-        std::fs::rename(&tmp, &path).map_err(|e| Error::io(&path, e))?;
+        crate::atomic::write(&path, format!("{NAVDATA_HEADER}\n").as_bytes())?;
         let file = OpenOptions::new()
             .append(true)
             .open(&path)

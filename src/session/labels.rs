@@ -1,9 +1,8 @@
 //! `labels.csv`: the expert's yaw per frame, append-only; a later label for a frame wins.
 
 use super::csvline::{self, parse_field, parse_token, parse_yaw};
-use super::writer::write_atomic;
 use super::{is_valid_token, Warning, LABELS_FILE, LABELS_HEADER};
-use crate::{Error, Result};
+use crate::{atomic, Error, Result};
 use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -51,7 +50,7 @@ impl LabelWriter {
     pub fn open(dir: impl AsRef<Path>) -> Result<Self> {
         let path = dir.as_ref().join(LABELS_FILE);
         if !path.exists() {
-            write_atomic(&path, LABEL_FILE_START.as_bytes())?;
+            atomic::write(&path, LABEL_FILE_START.as_bytes())?;
         }
         let mut file = OpenOptions::new()
             .read(true)

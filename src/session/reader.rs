@@ -304,7 +304,8 @@ fn scan_frames(dir: &Path, rows: usize, warnings: &mut Vec<Warning>) -> Result<(
     for entry in entries {
         let entry = entry.map_err(|e| Error::io(&frames, e))?;
         let name = entry.file_name().to_string_lossy().into_owned();
-        if name.ends_with(".tmp") {
+        // `.NAME.tmp-PID` from a killed writer; `NAME.tmp` from sudav before the one scheme.
+        if crate::atomic::is_temporary(&name) || name.ends_with(".tmp") {
             temps.push(name);
         } else if let Some(stem) = name.strip_suffix(".png") {
             if let Ok(i) = stem.parse::<usize>() {

@@ -6,7 +6,7 @@ use super::{frame_path_in, is_valid_token, FLOWN_FILE, FLOWN_HEADER, FLOWN_HEADE
 use super::{FRAMES_DIR, LABELS_FILE, META_FILE};
 use crate::flight::{Ending, Observation, Recorder};
 use crate::image::GrayFrame;
-use crate::{Error, Result};
+use crate::{atomic, Error, Result};
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use image::{ExtendedColorType, ImageEncoder};
 use std::fmt::Write as _;
@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 /// Writes a session: one PNG and one `flown.csv` row per frame, and `session.json`.
 ///
-/// Order per frame: the PNG is written as `frames/NNNNNN.png.tmp` and renamed to its name, then
+/// Order per frame: the PNG is written as `frames/.NNNNNN.png.tmp-PID` and renamed to its name, then
 /// its `flown.csv` row is appended in one write (and, when the pilot is a demonstrator, its label
 /// to `labels.csv`). A row therefore exists only for a complete frame.
 pub struct SessionWriter {
@@ -80,8 +80,8 @@ impl SessionWriter {
             FLOWN_HEADER
         };
         let flown_path = dir.join(FLOWN_FILE);
-        write_atomic(&flown_path, format!("{header}\n").as_bytes())?;
-        write_atomic(&dir.join(LABELS_FILE), LABEL_FILE_START.as_bytes())?;
+        atomic::write(&flown_path, format!("{header}\n").as_bytes())?;
+        atomic::write(&dir.join(LABELS_FILE), LABEL_FILE_START.as_bytes())?;
         let flown = OpenOptions::new()
             .append(true)
             .open(&flown_path)
@@ -224,7 +224,8 @@ impl SessionWriter {
             path: path.clone(),
             reason,
         })?;
-        write_atomic(&path, &self.png)?;
+        // The frames directory is new or was emptied by `create`: no leftovers to sweep.
+        atomic::write_opts(&path, &self.png, atomic::Options::FRESH)?;
         let flown_path = self.dir.join(FLOWN_FILE);
         self.flown
             .write_all(self.line.as_bytes())
@@ -277,16 +278,7 @@ pub(crate) fn write_meta(dir: &Path, meta: &SessionMeta) -> Result<()> {
     let mut text = serde_json::to_string_pretty(meta)
         .map_err(|e| Error::invalid("session.json", e.to_string()))?;
     text.push('\n');
-    write_atomic(&path, text.as_bytes())
-}
-
-/// Writes `bytes` to `path.tmp` and renames it to `path`, so `path` is never half-written.
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, e))?;
-    fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    atomic::write(&path, text.as_bytes())
 }
 
 fn dir_has_entries(dir: &Path) -> Result<bool> {
@@ -297,9 +289,11 @@ fn dir_has_entries(dir: &Path) -> Result<bool> {
     }
 }
 
-/// Removes a session's own files (and their temporaries) from `dir`, nothing else.
+/// Removes a session's own files (and their temporaries, also those of older sudav versions,
+/// `NAME.tmp`) from `dir`, nothing else.
 fn remove_session_files(dir: &Path) -> Result<()> {
     for name in [META_FILE, FLOWN_FILE, LABELS_FILE] {
+        atomic::sweep(&dir.join(name));
         for suffix in ["", ".tmp"] {
             let p = dir.join(format!("{name}{suffix}"));
             match fs::remove_file(&p) {
