@@ -40,9 +40,8 @@ fn bench_features(c: &mut Criterion) {
     let mut group = c.benchmark_group("features_batch");
     group.throughput(Throughput::Elements(batch.len() as u64));
     group.sample_size(20);
-    let hidden = indicatif::ProgressBar::hidden();
     group.bench_function("all_threads", |b| {
-        b.iter(|| extract_frames(black_box(&batch), &spec, &hidden).expect("batch"))
+        b.iter(|| extract_frames(black_box(&batch), &spec, &|_| {}).expect("batch"))
     });
     group.finish();
 }

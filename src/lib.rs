@@ -14,6 +14,7 @@ pub mod features;
 pub mod flight;
 pub mod image;
 pub mod model;
+pub mod npy;
 pub mod policy;
 pub mod relabel;
 pub mod session;

@@ -69,7 +69,7 @@ fn tiny_model(dir: &Path) -> PathBuf {
         })
         .collect();
     let spec = FeatureSpec::default();
-    let x = extract_frames(&frames, &spec, &indicatif::ProgressBar::hidden()).unwrap();
+    let x = extract_frames(&frames, &spec, &|_| {}).unwrap();
     // Fixed "random" labels in [-0.5, 0.5] (a small LCG: the test is deterministic).
     let mut s: u64 = 0x2545_f491_4f6c_dd1d;
     let y: Vec<f64> = (0..frames.len())

@@ -50,7 +50,7 @@ fn session_features_are_cached_and_exported() {
     let expected = extract_frames(
         &frames,
         &FeatureSpec::default(),
-        &indicatif::ProgressBar::hidden(),
+        &|_| {},
     )
     .unwrap();
     assert_eq!((m.rows, m.cols), (12, 2646));

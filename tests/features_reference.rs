@@ -28,7 +28,7 @@ fn reference_frames() -> Vec<GrayFrame> {
 
 fn reference_features() -> Vec<f32> {
     let (rows, cols, data) =
-        sudav::features::npy::read_f32_2d(&data("features20.npy")).expect("features20.npy");
+        sudav::npy::read_f32_2d(&data("features20.npy")).expect("features20.npy");
     assert_eq!((rows, cols), (20, 2646));
     data
 }

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use sudav::model::format::{read_feature_matrix, read_vector};
+use sudav::npy::{read_matrix_f32, read_vector_f64};
 use sudav::model::kernel::Rows;
 use sudav::model::{loo, FitOptions, KernelRidge};
 
@@ -29,10 +29,10 @@ fn max_rel_err(a: &[f64], b: &[f64]) -> f64 {
 
 fn check_case(name: &str) {
     let (gamma, alpha) = params(name);
-    let (x, d) = read_feature_matrix(&data(&format!("krr_{name}_x_train.npy"))).unwrap();
-    let y = read_vector(&data(&format!("krr_{name}_y.npy"))).unwrap();
-    let (xt, dt) = read_feature_matrix(&data(&format!("krr_{name}_x_test.npy"))).unwrap();
-    let want = read_vector(&data(&format!("krr_{name}_pred.npy"))).unwrap();
+    let (x, d) = read_matrix_f32(&data(&format!("krr_{name}_x_train.npy"))).unwrap();
+    let y = read_vector_f64(&data(&format!("krr_{name}_y.npy"))).unwrap();
+    let (xt, dt) = read_matrix_f32(&data(&format!("krr_{name}_x_test.npy"))).unwrap();
+    let want = read_vector_f64(&data(&format!("krr_{name}_pred.npy"))).unwrap();
     assert_eq!(d, dt);
     for threads in [1, 0] {
         let opts = FitOptions {
@@ -92,8 +92,8 @@ fn brute_loo(x: &[f32], d: usize, y: &[f64], w: &[f64], gamma: f64, lambda: f64)
 
 #[test]
 fn loo_shortcut_equals_brute_force_refits() {
-    let (x, d) = read_feature_matrix(&data("krr_small_x_train.npy")).unwrap();
-    let y = read_vector(&data("krr_small_y.npy")).unwrap();
+    let (x, d) = read_matrix_f32(&data("krr_small_x_train.npy")).unwrap();
+    let y = read_vector_f64(&data("krr_small_y.npy")).unwrap();
     let n = 40;
     let (x, y) = (&x[..n * d], &y[..n]);
     let weights: Vec<f64> = (0..n).map(|i| 0.5 + (i % 3) as f64).collect();
@@ -115,9 +115,9 @@ fn loo_shortcut_equals_brute_force_refits() {
 
 #[test]
 fn default_fit_picks_a_sensible_lambda_and_generalises() {
-    let (x, d) = read_feature_matrix(&data("krr_wide_x_train.npy")).unwrap();
-    let y = read_vector(&data("krr_wide_y.npy")).unwrap();
-    let (xt, _) = read_feature_matrix(&data("krr_wide_x_test.npy")).unwrap();
+    let (x, d) = read_matrix_f32(&data("krr_wide_x_train.npy")).unwrap();
+    let y = read_vector_f64(&data("krr_wide_y.npy")).unwrap();
+    let (xt, _) = read_matrix_f32(&data("krr_wide_x_test.npy")).unwrap();
     // Labels with noise of sd ~0.17 (a deterministic pseudo-random sequence): the LOO choice
     // must then regularise (lambda inside the grid) and its error stay near the noise level.
     let y: Vec<f64> = y

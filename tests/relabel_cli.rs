@@ -44,7 +44,7 @@ fn fixture(root: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
     let s = Session::open(&dir).unwrap();
     let spec = FeatureSpec::default();
     let paths: Vec<_> = (0..FRAMES).map(|i| s.frame_path(i)).collect();
-    let x = extract_paths(&paths, &spec, &indicatif::ProgressBar::hidden()).unwrap();
+    let x = extract_paths(&paths, &spec, &|_| {}).unwrap();
     let y: Vec<f64> = (0..FRAMES).map(|i| (i as f64 / 10.0) - 0.3).collect();
     let opts = FitOptions {
         spec: Some(spec),

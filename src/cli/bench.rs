@@ -150,10 +150,9 @@ pub fn features_section(threads: usize, report: &mut Report) -> anyhow::Result<(
     );
 
     let batch: Vec<_> = (0..64).flat_map(|_| frames.iter().cloned()).collect();
-    let hidden = indicatif::ProgressBar::hidden();
     let rate = |pool: &rayon::ThreadPool| -> anyhow::Result<f64> {
         let t = Instant::now();
-        pool.install(|| extract_frames(&batch, &spec, &hidden))?;
+        pool.install(|| extract_frames(&batch, &spec, &|_| {}))?;
         Ok(batch.len() as f64 / t.elapsed().as_secs_f64())
     };
     let one = rayon::ThreadPoolBuilder::new()

@@ -76,7 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         let pb = progress(frames.len());
-        let m = pool.install(|| cache::cached_features(dir, &frames, &spec, &pb))?;
+        let m = pool.install(|| cache::cached_features(dir, &frames, &spec, &|n| pb.inc(n as u64)))?;
         pb.finish_and_clear();
         let key = cache::cache_key(&spec, &frames)?;
         (
@@ -96,7 +96,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             bail!("-o OUT.npy is required when the inputs are images");
         }
         let pb = progress(args.inputs.len());
-        let m = pool.install(|| extract_paths(&args.inputs, &spec, &pb))?;
+        let m = pool.install(|| extract_paths(&args.inputs, &spec, &|n| pb.inc(n as u64)))?;
         pb.finish_and_clear();
         (m, String::new())
     };

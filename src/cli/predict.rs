@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use sudav::features::cache::cached_features;
-use sudav::model::format::read_feature_matrix;
+use sudav::npy::read_matrix_f32;
 use sudav::model::Model;
 
 /// Arguments of `sudav predict`.
@@ -30,7 +30,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("npy"));
     let (x, frames): (Vec<f32>, Vec<u64>) = if is_npy {
-        let (x, d) = read_feature_matrix(&args.input)?;
+        let (x, d) = read_matrix_f32(&args.input)?;
         if d != model.dim() {
             bail!(
                 "{} has {d} features per frame, the model {} expects {}",
@@ -50,7 +50,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         };
         let paths = sudav::session::Session::open(&args.input)?.frame_paths();
         let pb = super::train::progress(paths.len() as u64, "features");
-        let m = cached_features(&args.input, &paths, &spec, &pb)?;
+        let m = cached_features(&args.input, &paths, &spec, &|n| pb.inc(n as u64))?;
         pb.finish_and_clear();
         (m.data, (0..paths.len() as u64).collect())
     };

@@ -7,7 +7,7 @@ use sudav::policy::HeadingHold;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use sudav::features::{cache::cached_features, FeatureSpec};
-use sudav::model::format::{read_feature_matrix, read_vector};
+use sudav::npy::{read_matrix_f32, read_vector_f64};
 use sudav::model::{FitOptions, FitReport, KernelRidge, Model};
 
 /// Arguments of `sudav train`.
@@ -136,9 +136,9 @@ pub fn gather(
     for input in args_inputs {
         let (rows, d, y, headings): (Vec<f32>, usize, Vec<f64>, Vec<Option<f64>>) = if is_npy(input)
         {
-            let (x, d) = read_feature_matrix(input)?;
+            let (x, d) = read_matrix_f32(input)?;
             let lp = label_files.next().context("missing --labels")?;
-            let y = read_vector(lp)?;
+            let y = read_vector_f64(lp)?;
             if y.len() * d != x.len() {
                 bail!(
                     "{} frames in {} but {} labels in {}",
@@ -162,7 +162,7 @@ pub fn gather(
             set.dagger_iteration = set.dagger_iteration.max(it);
             let pb = progress(0, &format!("features {}", input.display()));
             let frames = sudav::session::Session::open(input)?.frame_paths();
-            let m = cached_features(input, &frames, spec, &pb)?;
+            let m = cached_features(input, &frames, spec, &|n| pb.inc(n as u64))?;
             pb.finish_and_clear();
             let mut x = Vec::with_capacity(lab.len() * m.cols);
             let mut y = Vec::with_capacity(lab.len());

@@ -3,7 +3,6 @@
 use super::{FeatureSpec, Workspace};
 use crate::error::{Error, Result};
 use crate::image::{load_spec_frame, GrayFrame};
-use indicatif::ProgressBar;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -26,21 +25,21 @@ impl FeatureMatrix {
 
     /// Writes the matrix as a `rows x cols` `float32` `.npy` file (atomically).
     pub fn save_npy(&self, path: &Path) -> Result<()> {
-        super::npy::write_f32_2d(path, self.rows, self.cols, &self.data)
+        crate::npy::write_f32_2d(path, self.rows, self.cols, &self.data)
     }
 
     /// Reads a matrix from a 2-D `float32` `.npy` file.
     pub fn load_npy(path: &Path) -> Result<Self> {
-        let (rows, cols, data) = super::npy::read_f32_2d(path)?;
+        let (rows, cols, data) = crate::npy::read_f32_2d(path)?;
         Ok(FeatureMatrix { rows, cols, data })
     }
 }
 
-/// Runs `frame(i)` -> features for every row in parallel.
+/// Runs `frame(i)` -> features for every row in parallel, telling `progress` of each row.
 fn extract_with<F>(
     rows: usize,
     spec: &FeatureSpec,
-    progress: &ProgressBar,
+    progress: &(dyn Fn(usize) + Sync),
     frame: F,
 ) -> Result<FeatureMatrix>
 where
@@ -56,7 +55,7 @@ where
             || proto.clone(),
             |ws, (i, out)| {
                 frame(i, ws, out)?;
-                progress.inc(1);
+                progress(1);
                 Ok::<(), Error>(())
             },
         )?;
@@ -64,19 +63,20 @@ where
     Ok(FeatureMatrix { rows, cols, data })
 }
 
-/// Features of in-memory frames (each of the spec's size), in parallel.
+/// Features of in-memory frames (each of the spec's size), in parallel; `progress(n)` hears
+/// that `n` more frames are done (from the worker threads).
 ///
 /// ```
 /// use sudav::features::{extract_frames, FeatureSpec};
 /// use sudav::image::GrayFrame;
 /// let frames = vec![GrayFrame::new(320, 240); 3];
-/// let m = extract_frames(&frames, &FeatureSpec::default(), &indicatif::ProgressBar::hidden()).unwrap();
+/// let m = extract_frames(&frames, &FeatureSpec::default(), &|_| {}).unwrap();
 /// assert_eq!((m.rows, m.cols), (3, 2646));
 /// ```
 pub fn extract_frames(
     frames: &[GrayFrame],
     spec: &FeatureSpec,
-    progress: &ProgressBar,
+    progress: &(dyn Fn(usize) + Sync),
 ) -> Result<FeatureMatrix> {
     extract_with(frames.len(), spec, progress, |i, ws, out| {
         ws.extract(&frames[i], out)
@@ -84,18 +84,18 @@ pub fn extract_frames(
 }
 
 /// Features of image files (any size or colour, converted per the spec), in parallel; an
-/// unreadable or empty file is an error naming it.
+/// unreadable or empty file is an error naming it. `progress(n)` hears that `n` more are done.
 ///
 /// ```no_run
 /// use sudav::features::{extract_paths, FeatureSpec};
 /// let paths = vec![std::path::PathBuf::from("frame.png")];
-/// let m = extract_paths(&paths, &FeatureSpec::default(), &indicatif::ProgressBar::hidden()).unwrap();
+/// let m = extract_paths(&paths, &FeatureSpec::default(), &|_| {}).unwrap();
 /// println!("{} x {}", m.rows, m.cols);
 /// ```
 pub fn extract_paths(
     paths: &[PathBuf],
     spec: &FeatureSpec,
-    progress: &ProgressBar,
+    progress: &(dyn Fn(usize) + Sync),
 ) -> Result<FeatureMatrix> {
     extract_with(paths.len(), spec, progress, |i, ws, out| {
         let frame = load_spec_frame(&paths[i], spec)?;

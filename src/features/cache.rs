@@ -4,7 +4,6 @@
 use super::batch::{extract_paths, FeatureMatrix};
 use super::FeatureSpec;
 use crate::error::{Error, Result};
-use indicatif::ProgressBar;
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
@@ -40,7 +39,8 @@ pub fn cache_path(dir: &Path, key: &str) -> PathBuf {
 }
 
 /// The feature matrix of the frames `paths` of session `dir` (one row per path, in order), read
-/// from the cache when it matches the spec and the frames, else computed in parallel and cached.
+/// from the cache when it matches the spec and the frames, else computed in parallel and cached;
+/// `progress(n)` hears that `n` more frames are done (all of them at once on a cache hit).
 ///
 /// `paths` should come from the validated session (`Session::frame_paths`), so that a PNG a
 /// killed writer left without its `flown.csv` row never becomes a row.
@@ -48,14 +48,14 @@ pub fn cache_path(dir: &Path, key: &str) -> PathBuf {
 /// ```no_run
 /// use sudav::features::{cache::cached_features, FeatureSpec};
 /// let paths = vec![std::path::PathBuf::from("session/frames/000000.png")];
-/// let m = cached_features("session".as_ref(), &paths, &FeatureSpec::default(), &indicatif::ProgressBar::hidden()).unwrap();
+/// let m = cached_features("session".as_ref(), &paths, &FeatureSpec::default(), &|_| {}).unwrap();
 /// println!("{} frames", m.rows);
 /// ```
 pub fn cached_features(
     dir: &Path,
     paths: &[PathBuf],
     spec: &FeatureSpec,
-    progress: &ProgressBar,
+    progress: &(dyn Fn(usize) + Sync),
 ) -> Result<FeatureMatrix> {
     spec.validate()?;
     let key = cache_key(spec, paths)?;
@@ -63,7 +63,7 @@ pub fn cached_features(
     if path.exists() {
         if let Ok(m) = FeatureMatrix::load_npy(&path) {
             if m.rows == paths.len() && m.cols == spec.len() {
-                progress.inc(m.rows as u64);
+                progress(m.rows);
                 return Ok(m);
             }
         }

@@ -4,7 +4,6 @@
 pub mod batch;
 pub mod cache;
 pub mod laws;
-pub mod npy;
 pub mod radon;
 pub mod synth;
 pub mod tensor;

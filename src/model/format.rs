@@ -13,16 +13,14 @@
 //! `O(n^2 m)` instead of refactoring in `O(n^3)`; it costs `8 n^2` bytes on disk. Every file is
 //! written to a temporary name and renamed, `model.json` last.
 
-use std::fs::File;
-use std::io::{BufReader, BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use npyz::WriterBuilder;
 use serde::{Deserialize, Serialize};
 
 use super::{ExactState, FitReport, Model, Provenance, Scaler};
 use crate::features::FeatureSpec;
-use crate::{Error, Result};
+use crate::npy::{self, Order};
+use crate::{atomic, Error, Result};
 
 /// The format string of `model.json`.
 pub const FORMAT: &str = "sudav-model/1";
@@ -75,79 +73,21 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     move |e| Error::io(path, e)
 }
 
-fn tmp_name(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
-}
-
-/// Writes an array of `shape` (C order, or Fortran order if `fortran`) atomically.
-fn write_npy<T: npyz::AutoSerialize + Copy>(
-    path: &Path,
-    shape: &[u64],
-    data: &[T],
-    fortran: bool,
-) -> Result<()> {
-    let tmp = tmp_name(path);
-    {
-        let file = File::create(&tmp).map_err(io(&tmp))?;
-        let mut buf = BufWriter::with_capacity(1 << 20, file);
-        let order = if fortran {
-            npyz::Order::Fortran
-        } else {
-            npyz::Order::C
-        };
-        let mut w = npyz::WriteOptions::new()
-            .default_dtype()
-            .shape(shape)
-            .order(order)
-            .writer(&mut buf)
-            .begin_nd()
-            .map_err(io(&tmp))?;
-        w.extend(data.iter().copied()).map_err(io(&tmp))?;
-        w.finish().map_err(io(&tmp))?;
-        buf.flush().map_err(io(&tmp))?;
-        buf.get_ref().sync_all().map_err(io(&tmp))?;
-    }
-    std::fs::rename(&tmp, path).map_err(io(path))
-}
-
-/// Reads an array, checking its shape; Fortran-order 2-D arrays come back column-major.
-fn read_npy<T: npyz::Deserialize>(path: &Path, shape: &[u64]) -> Result<(Vec<T>, bool)> {
-    let file = File::open(path).map_err(io(path))?;
-    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file))
-        .map_err(|e| Error::parse(path, 0, e.to_string()))?;
-    if npy.shape() != shape {
-        return Err(Error::parse(
-            path,
-            0,
-            format!("shape {:?}, expected {:?}", npy.shape(), shape),
-        ));
-    }
-    let fortran = npy.order() == npyz::Order::Fortran;
-    let v = npy
-        .into_vec::<T>()
-        .map_err(|e| Error::parse(path, 0, e.to_string()))?;
-    Ok((v, fortran))
-}
-
 impl Model {
     /// Writes the model directory `dir` (created if needed).
     pub fn save(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
         let (n, d) = (self.n_support() as u64, self.d as u64);
-        write_npy(&dir.join("support.npy"), &[n, d], &self.support, false)?;
-        write_npy(&dir.join("alpha.npy"), &[n], &self.alpha, false)?;
+        npy::write(&dir.join("support.npy"), &[n, d], &self.support, Order::C)?;
+        npy::write(&dir.join("alpha.npy"), &[n], &self.alpha, Order::C)?;
         if let Some(s) = &self.scaler {
             let both: Vec<f64> = s.mean.iter().chain(&s.std).copied().collect();
-            write_npy(&dir.join("scaler.npy"), &[2, d], &both, false)?;
+            npy::write(&dir.join("scaler.npy"), &[2, d], &both, Order::C)?;
         }
         if let Some(e) = &self.exact {
-            write_npy(&dir.join("chol.npy"), &[n, n], &e.chol, true)?;
-            write_npy(&dir.join("labels.npy"), &[n], &e.labels, false)?;
-            write_npy(&dir.join("weights.npy"), &[n], &e.weights, false)?;
+            npy::write(&dir.join("chol.npy"), &[n, n], &e.chol, Order::Fortran)?;
+            npy::write(&dir.join("labels.npy"), &[n], &e.labels, Order::C)?;
+            npy::write(&dir.join("weights.npy"), &[n], &e.weights, Order::C)?;
         }
         let exact = self.exact.is_some();
         let some = |b: bool, s: &str| b.then(|| s.to_string());
@@ -187,12 +127,13 @@ impl Model {
         if let Some(gate) = &self.gate {
             gate.save(&dir.join(GATE_DIR))?;
         }
-        let path = dir.join("model.json");
-        let tmp = tmp_name(&path);
         let text = serde_json::to_string_pretty(&json)
             .map_err(|e| Error::invalid("model.json", e.to_string()))?;
-        std::fs::write(&tmp, text + "\n").map_err(io(&tmp))?;
-        std::fs::rename(&tmp, &path).map_err(io(&path))
+        atomic::write_opts(
+            &dir.join("model.json"),
+            (text + "\n").as_bytes(),
+            atomic::Options::DURABLE,
+        )
     }
 
     /// Reads a model directory, checking the format version and every array's shape.
@@ -237,8 +178,8 @@ impl Model {
         }
         let (n, d) = (j.n_support as u64, j.d as u64);
         let file = |name: &str| dir.join(name);
-        let (support, _) = read_npy::<f32>(&file(&j.files.support), &[n, d])?;
-        let (alpha, _) = read_npy::<f64>(&file(&j.files.alpha), &[n])?;
+        let (support, _) = npy::read::<f32>(&file(&j.files.support), &[n, d])?;
+        let (alpha, _) = npy::read::<f64>(&file(&j.files.alpha), &[n])?;
         if support.iter().any(|v| !v.is_finite()) || alpha.iter().any(|v| !v.is_finite()) {
             return Err(Error::parse(
                 file(&j.files.support),
@@ -248,7 +189,7 @@ impl Model {
         }
         let scaler = match (&j.files.scaler, j.standardized) {
             (Some(name), true) => {
-                let (v, _) = read_npy::<f64>(&file(name), &[2, d])?;
+                let (v, _) = npy::read::<f64>(&file(name), &[2, d])?;
                 let (mean, std) = v.split_at(j.d);
                 if std.iter().any(|s| !(s.is_finite() && *s > 0.0))
                     || mean.iter().any(|m| !m.is_finite())
@@ -276,16 +217,16 @@ impl Model {
         let exact =
             match (&j.files.chol, &j.files.labels, &j.files.weights) {
                 (Some(c), Some(l), Some(w)) => {
-                    let (chol, fortran) = read_npy::<f64>(&file(c), &[n, n])?;
-                    if !fortran {
+                    let (chol, order) = npy::read::<f64>(&file(c), &[n, n])?;
+                    if order != Order::Fortran {
                         return Err(Error::parse(
                             file(c),
                             0,
                             "expected a Fortran-order (column-major) factor",
                         ));
                     }
-                    let (labels, _) = read_npy::<f64>(&file(l), &[n])?;
-                    let (weights, _) = read_npy::<f64>(&file(w), &[n])?;
+                    let (labels, _) = npy::read::<f64>(&file(l), &[n])?;
+                    let (weights, _) = npy::read::<f64>(&file(w), &[n])?;
                     Some(ExactState {
                         chol,
                         labels,
@@ -349,72 +290,6 @@ impl Model {
             },
             report: j.fit,
         })
-    }
-}
-
-/// Reads a 2-D f32 feature matrix `(n, d)` from a `.npy` file (f32 or f64, C or Fortran order),
-/// returned row-major with `d`.
-pub fn read_feature_matrix(path: &Path) -> Result<(Vec<f32>, usize)> {
-    let file = File::open(path).map_err(io(path))?;
-    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file))
-        .map_err(|e| Error::parse(path, 0, e.to_string()))?;
-    let shape = npy.shape().to_vec();
-    if shape.len() != 2 {
-        return Err(Error::parse(
-            path,
-            0,
-            format!("shape {shape:?}, expected (frames, features)"),
-        ));
-    }
-    let (n, d) = (shape[0] as usize, shape[1] as usize);
-    let fortran = npy.order() == npyz::Order::Fortran;
-    let v: Vec<f32> = match npy.dtype() {
-        npyz::DType::Plain(t) if t.to_string().ends_with("f8") => npy
-            .into_vec::<f64>()
-            .map_err(|e| Error::parse(path, 0, e.to_string()))?
-            .into_iter()
-            .map(|x| x as f32)
-            .collect(),
-        _ => npy
-            .into_vec::<f32>()
-            .map_err(|e| Error::parse(path, 0, e.to_string()))?,
-    };
-    let v = if fortran {
-        let mut r = vec![0.0f32; n * d];
-        for j in 0..d {
-            for i in 0..n {
-                r[i * d + j] = v[j * n + i];
-            }
-        }
-        r
-    } else {
-        v
-    };
-    Ok((v, d))
-}
-
-/// Reads a 1-D vector of f64 (from f32 or f64) from a `.npy` file.
-pub fn read_vector(path: &Path) -> Result<Vec<f64>> {
-    let file = File::open(path).map_err(io(path))?;
-    let npy = npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file))
-        .map_err(|e| Error::parse(path, 0, e.to_string()))?;
-    if npy.shape().len() != 1 {
-        return Err(Error::parse(
-            path,
-            0,
-            format!("shape {:?}, expected a vector", npy.shape()),
-        ));
-    }
-    match npy.dtype() {
-        npyz::DType::Plain(t) if t.to_string().ends_with("f4") => Ok(npy
-            .into_vec::<f32>()
-            .map_err(|e| Error::parse(path, 0, e.to_string()))?
-            .into_iter()
-            .map(f64::from)
-            .collect()),
-        _ => npy
-            .into_vec::<f64>()
-            .map_err(|e| Error::parse(path, 0, e.to_string())),
     }
 }
 
