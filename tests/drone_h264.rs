@@ -1,9 +1,8 @@
 //! H.264 round trip through the real encoder and decoder, wrapped in PaVE as the drone sends it.
 
-use sudav::drone::h264::{
-    contains_idr, nal_types, AreaResize, H264Decoder, H264Encoder, NAL_PPS, NAL_SPS,
-};
+use sudav::drone::h264::{contains_idr, nal_types, H264Decoder, H264Encoder, NAL_PPS, NAL_SPS};
 use sudav::drone::pave::{build_record, PaveHeader, PaveReader, FRAME_IDR, FRAME_P};
+use sudav::image::resize::AreaResize;
 use sudav::image::GrayFrame;
 
 const W: usize = 640;

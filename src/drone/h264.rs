@@ -2,6 +2,7 @@
 //! crops to the displayed size and area-averages the luma to the feature frame size; and an
 //! encoder (both via the `openh264` crate) that the emulator streams with.
 
+use crate::image::resize::AreaResize;
 use crate::image::GrayFrame;
 use crate::{Error, Result};
 use openh264::decoder::Decoder;
@@ -34,68 +35,6 @@ pub fn nal_types(annex_b: &[u8]) -> impl Iterator<Item = u8> + '_ {
 /// Whether an Annex-B buffer holds an IDR slice.
 pub fn contains_idr(annex_b: &[u8]) -> bool {
     nal_types(annex_b).any(|t| t == NAL_IDR)
-}
-
-/// Area-averaging resize of 8-bit gray pixels by arbitrary factors (OpenCV INTER_AREA semantics
-/// for shrinking; each output pixel is the coverage-weighted mean of the source pixels under it).
-/// Keeps its weight tables and row buffer, so repeated calls of one size allocate nothing.
-#[derive(Debug, Default)]
-pub struct AreaResize {
-    key: (usize, usize, usize, usize),
-    xs: Vec<Vec<(usize, f32)>>,
-    ys: Vec<Vec<(usize, f32)>>,
-    row: Vec<f32>,
-}
-
-fn spans(src: usize, dst: usize) -> Vec<Vec<(usize, f32)>> {
-    let scale = src as f64 / dst as f64;
-    (0..dst)
-        .map(|o| {
-            let (a, b) = (o as f64 * scale, (o + 1) as f64 * scale);
-            let mut v = Vec::new();
-            let mut i = a.floor() as usize;
-            while (i as f64) < b && i < src {
-                let w = (b.min(i as f64 + 1.0) - a.max(i as f64)) / scale;
-                if w > 1e-9 {
-                    v.push((i, w as f32));
-                }
-                i += 1;
-            }
-            v
-        })
-        .collect()
-}
-
-impl AreaResize {
-    /// Resizes the `sw` x `sh` image `src` (rows `stride` bytes apart) into `dst` (its size is the
-    /// target size).
-    pub fn resize(&mut self, src: &[u8], sw: usize, sh: usize, stride: usize, dst: &mut GrayFrame) {
-        let (dw, dh) = (dst.width, dst.height);
-        if sw == 0 || sh == 0 || dw == 0 || dh == 0 || src.len() < (sh - 1) * stride + sw {
-            dst.data.iter_mut().for_each(|p| *p = 0);
-            return;
-        }
-        if self.key != (sw, sh, dw, dh) {
-            self.key = (sw, sh, dw, dh);
-            self.xs = spans(sw, dw);
-            self.ys = spans(sh, dh);
-        }
-        dst.data.resize(dw * dh, 0);
-        self.row.resize(dw, 0.0);
-        for (oy, ys) in self.ys.iter().enumerate() {
-            self.row.iter_mut().for_each(|v| *v = 0.0);
-            for &(sy, wy) in ys {
-                let line = &src[sy * stride..sy * stride + sw];
-                for (acc, xs) in self.row.iter_mut().zip(&self.xs) {
-                    let s: f32 = xs.iter().map(|&(sx, wx)| wx * f32::from(line[sx])).sum();
-                    *acc += wy * s;
-                }
-            }
-            for (p, v) in dst.data[oy * dw..(oy + 1) * dw].iter_mut().zip(&self.row) {
-                *p = v.round().clamp(0.0, 255.0) as u8;
-            }
-        }
-    }
 }
 
 /// Decodes PaVE payloads: waits for an IDR, then decodes each access unit at once (no delay).
@@ -355,28 +294,5 @@ impl H264Encoder {
     /// Forces the next frame to be an IDR.
     pub fn force_idr(&mut self) {
         self.encoder.force_intra_frame();
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn area_resize_hand_computed() {
-        // 4x3 -> 2x2: factor 2 horizontally, 1.5 vertically.
-        let src = [0u8, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100, 110];
-        let mut out = GrayFrame::new(2, 2);
-        AreaResize::default().resize(&src, 4, 3, 4, &mut out);
-        // Top-left: rows 0 (w 1) and 1 (w .5) over cols 0,1: (1*(0+10)/2 + .5*(40+50)/2)/1.5 = 18.33
-        assert_eq!(out.data, vec![18, 38, 72, 92]);
-    }
-
-    #[test]
-    fn area_resize_identity() {
-        let src: Vec<u8> = (0..=255).collect();
-        let mut out = GrayFrame::new(16, 16);
-        AreaResize::default().resize(&src, 16, 16, 16, &mut out);
-        assert_eq!(out.data, src);
     }
 }

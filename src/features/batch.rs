@@ -2,7 +2,7 @@
 
 use super::{FeatureSpec, Workspace};
 use crate::error::{Error, Result};
-use crate::image::{load_spec_frame, GrayFrame};
+use crate::image::{load_frame, GrayFrame};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -98,7 +98,7 @@ pub fn extract_paths(
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<FeatureMatrix> {
     extract_with(paths.len(), spec, progress, |i, ws, out| {
-        let frame = load_spec_frame(&paths[i], spec)?;
+        let frame = load_frame(&paths[i], spec.width, spec.height)?;
         ws.extract(&frame, out)
     })
 }

@@ -102,7 +102,7 @@ impl Workspace {
             return Err(Error::invalid(
                 "frame size",
                 format!(
-                    "{} x {} ({} bytes), the feature spec needs {} x {} (convert with image::to_spec_frame)",
+                    "{} x {} ({} bytes), the feature spec needs {} x {} (convert with image::convert)",
                     frame.width,
                     frame.height,
                     frame.data.len(),

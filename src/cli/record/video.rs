@@ -12,9 +12,9 @@ use opencv::prelude::*;
 use opencv::videoio::{self, VideoCapture};
 use std::collections::BTreeMap;
 use std::path::Path;
-use sudav::drone::h264::AreaResize;
 use sudav::features::FeatureSpec;
 use sudav::flight::Observation;
+use sudav::image::mat::MatToFrame;
 use sudav::image::GrayFrame;
 use sudav::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
 
@@ -170,38 +170,6 @@ fn assign(
     Ok(labels)
 }
 
-/// Converts a decoded frame (BGR, BGRA or gray) to the session's gray frame: 8-bit BT.601 luma,
-/// then the area-averaging resize the drone's video uses.
-fn to_gray(mat: &Mat, resize: &mut AreaResize, out: &mut GrayFrame) -> anyhow::Result<()> {
-    let code = match mat.channels() {
-        1 => None,
-        3 => Some(opencv::imgproc::COLOR_BGR2GRAY),
-        4 => Some(opencv::imgproc::COLOR_BGRA2GRAY),
-        n => bail!("a frame with {n} channels (expected 1, 3 or 4)"),
-    };
-    let mut gray = Mat::default();
-    let src = match code {
-        Some(code) => {
-            opencv::imgproc::cvt_color_def(mat, &mut gray, code)?;
-            &gray
-        }
-        None => mat,
-    };
-    if src.depth() != opencv::core::CV_8U {
-        bail!("a frame of depth {} (expected 8-bit)", src.depth());
-    }
-    let owned;
-    let src = if src.is_continuous() {
-        src
-    } else {
-        owned = src.try_clone()?;
-        &owned
-    };
-    let (w, h) = (src.cols() as usize, src.rows() as usize);
-    resize.resize(src.data_bytes()?, w, h, w, out);
-    Ok(())
-}
-
 /// Imports `video` with the labels of `csv` as the session `out`.
 pub fn run(video: &Path, csv: &Path, out: &Path, force: bool) -> anyhow::Result<()> {
     let rows = read_csv(csv)?;
@@ -257,7 +225,7 @@ pub fn run(video: &Path, csv: &Path, out: &Path, force: bool) -> anyhow::Result<
     // Second pass: decode, convert and write every frame.
     let mut cap = open(video)?;
     let mut mat = Mat::default();
-    let mut resize = AreaResize::default();
+    let mut to_frame = MatToFrame::default();
     for i in 0..frames {
         let got = cap
             .read(&mut mat)
@@ -266,7 +234,8 @@ pub fn run(video: &Path, csv: &Path, out: &Path, force: bool) -> anyhow::Result<
             bail!("cannot read the video {v}: it ended at frame {i} on the second pass ({frames} frames on the first)");
         }
         let mut frame = GrayFrame::new(spec.width, spec.height);
-        to_gray(&mat, &mut resize, &mut frame)
+        to_frame
+            .convert(&mat, &mut frame)
             .with_context(|| format!("the video {v}, frame {i}"))?;
         let t_s = match fps {
             Some(fps) => i as f64 / fps,

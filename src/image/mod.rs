@@ -1,4 +1,11 @@
-//! The 8-bit gray frame type that vehicles produce, sessions store and features read.
+//! The 8-bit gray frame type that vehicles produce, sessions store and features read, and the
+//! conversion of any image to it.
+//!
+//! - [`resize`]: the one area-averaging resize.
+//! - [`mat`]: OpenCV `Mat`s (decoded video) to gray frames, the one Mat-to-gray conversion.
+
+pub mod mat;
+pub mod resize;
 
 /// An 8-bit gray image, row-major, `width * height` bytes.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -28,12 +35,12 @@ impl GrayFrame {
 }
 
 use crate::error::{Error, Result};
-use crate::features::FeatureSpec;
-use opencv::core::{Mat, Size, CV_8UC1, CV_8UC3, CV_8UC4};
+use opencv::core::{Mat, Size};
 use opencv::prelude::*;
+use resize::AreaResize;
 use std::path::{Path, PathBuf};
 
-/// Something that can become a frame of a feature spec's size (see [`to_spec_frame`]).
+/// Something that can become a gray frame of a given size (see [`convert`]).
 pub trait FrameSource {
     /// Gray luma in `0.0 ..= 255.0`, row-major, with its width and height.
     fn luma(&self) -> Result<(usize, usize, Vec<f32>)>;
@@ -108,43 +115,6 @@ impl FrameSource for image::DynamicImage {
     }
 }
 
-impl FrameSource for Mat {
-    fn luma(&self) -> Result<(usize, usize, Vec<f32>)> {
-        let cv = |e: opencv::Error| Error::invalid("OpenCV Mat", e.to_string());
-        if self.empty() {
-            return Err(Error::invalid("OpenCV Mat", "empty"));
-        }
-        let channels = match self.typ() {
-            t if t == CV_8UC1 => 1,
-            t if t == CV_8UC3 => 3,
-            t if t == CV_8UC4 => 4,
-            t => {
-                return Err(Error::invalid(
-                    "OpenCV Mat",
-                    format!("type {t} (need 8UC1, 8UC3 BGR or 8UC4 BGRA)"),
-                ))
-            }
-        };
-        let (w, h) = (self.cols() as usize, self.rows() as usize);
-        let owned;
-        let mat = if self.is_continuous() {
-            self
-        } else {
-            owned = self.try_clone().map_err(cv)?;
-            &owned
-        };
-        let bytes = mat.data_bytes().map_err(cv)?;
-        let data = match channels {
-            1 => bytes.iter().map(|&v| v as f32).collect(),
-            _ => bytes
-                .chunks_exact(channels)
-                .map(|p| bt601(p[2] as f32, p[1] as f32, p[0] as f32))
-                .collect(),
-        };
-        Ok((w, h, data))
-    }
-}
-
 /// Decodes an image file; errors name the file.
 fn decode(path: &Path) -> Result<image::DynamicImage> {
     let err = |reason: String| Error::Image {
@@ -173,9 +143,18 @@ impl FrameSource for Path {
     }
 }
 
-/// Converts any source to an 8-bit gray frame of `width x height`: BT.601 luma, then area
-/// averaging when shrinking (OpenCV `INTER_AREA`), bilinear when growing in either direction
-/// (`INTER_LINEAR`), rounded to 8 bits. A source already of that size and 8-bit gray is copied.
+/// Converts an image (`image` crate buffer, OpenCV `Mat`, [`GrayFrame`], or a PNG/JPEG file path)
+/// to an 8-bit gray frame of `width x height`: BT.601 luma, then area averaging when shrinking
+/// ([`AreaResize`], OpenCV `INTER_AREA` semantics), bilinear when growing in either direction
+/// (OpenCV `INTER_LINEAR`), rounded to 8 bits. A source already of that size and 8-bit gray is
+/// copied.
+///
+/// ```
+/// let rgb = image::DynamicImage::ImageRgb8(image::RgbImage::from_pixel(640, 480, image::Rgb([255, 0, 0])));
+/// let frame = sudav::image::convert(&rgb, 320, 240).unwrap();
+/// assert_eq!((frame.width, frame.height), (320, 240));
+/// assert_eq!(frame.get(10, 10), 76); // 0.299 * 255
+/// ```
 pub fn convert<S: FrameSource + ?Sized>(src: &S, width: usize, height: usize) -> Result<GrayFrame> {
     if let Some(f) = src.as_gray_frame(width, height) {
         return Ok(f);
@@ -189,8 +168,12 @@ pub fn convert<S: FrameSource + ?Sized>(src: &S, width: usize, height: usize) ->
     }
     let resized = if (sw, sh) == (width, height) {
         luma
+    } else if width <= sw && height <= sh {
+        let mut out = Vec::new();
+        AreaResize::default().resize_f32(&luma, (sw, sh), (width, height), &mut out);
+        out
     } else {
-        resize(&luma, sw, sh, width, height)?
+        bilinear(&luma, sw, sh, width, height)?
     };
     Ok(GrayFrame {
         width,
@@ -202,48 +185,29 @@ pub fn convert<S: FrameSource + ?Sized>(src: &S, width: usize, height: usize) ->
     })
 }
 
-fn resize(luma: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) -> Result<Vec<f32>> {
+/// Bilinear resize (OpenCV `INTER_LINEAR`) of row-major luma, for growing.
+fn bilinear(luma: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) -> Result<Vec<f32>> {
     let cv = |e: opencv::Error| Error::invalid("image resize", e.to_string());
     let src = Mat::new_rows_cols_with_data(sh as i32, sw as i32, luma).map_err(cv)?;
     let mut dst = Mat::default();
-    let interp = if dw <= sw && dh <= sh {
-        opencv::imgproc::INTER_AREA
-    } else {
-        opencv::imgproc::INTER_LINEAR
-    };
     opencv::imgproc::resize(
         &src,
         &mut dst,
         Size::new(dw as i32, dh as i32),
         0.0,
         0.0,
-        interp,
+        opencv::imgproc::INTER_LINEAR,
     )
     .map_err(cv)?;
     let out: &[f32] = dst.data_typed().map_err(cv)?;
     Ok(out.to_vec())
 }
 
-/// Converts an image (`image` crate buffer, OpenCV `Mat`, [`GrayFrame`], or a PNG/JPEG file path)
-/// to the 8-bit gray frame that `spec` reads: BT.601 luma, resized to the spec's size by area
-/// averaging when shrinking and bilinearly when growing.
-///
-/// ```
-/// use sudav::features::FeatureSpec;
-/// let rgb = image::DynamicImage::ImageRgb8(image::RgbImage::from_pixel(640, 480, image::Rgb([255, 0, 0])));
-/// let frame = sudav::image::to_spec_frame(&rgb, &FeatureSpec::default()).unwrap();
-/// assert_eq!((frame.width, frame.height), (320, 240));
-/// assert_eq!(frame.get(10, 10), 76); // 0.299 * 255
-/// ```
-pub fn to_spec_frame<S: FrameSource + ?Sized>(src: &S, spec: &FeatureSpec) -> Result<GrayFrame> {
-    convert(src, spec.width, spec.height)
-}
-
-/// Reads a PNG/JPEG file as a frame of the spec's size; an unreadable or empty file is an
-/// [`Error::Image`] or [`Error::Io`] naming the file.
-pub fn load_spec_frame(path: &Path, spec: &FeatureSpec) -> Result<GrayFrame> {
+/// Reads a PNG/JPEG file as a `width x height` frame ([`convert`]); an unreadable or empty file is
+/// an [`Error::Image`] or [`Error::Io`] naming the file.
+pub fn load_frame(path: &Path, width: usize, height: usize) -> Result<GrayFrame> {
     let img = decode(path)?;
-    convert(&img, spec.width, spec.height).map_err(|e| Error::Image {
+    convert(&img, width, height).map_err(|e| Error::Image {
         path: path.to_path_buf(),
         reason: e.to_string(),
     })

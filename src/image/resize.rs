@@ -1,0 +1,153 @@
+//! The one area-averaging resize: each output pixel is the coverage-weighted mean of the source
+//! pixels under it (OpenCV `INTER_AREA` semantics when shrinking), for 8-bit gray and `f32` luma.
+
+use super::GrayFrame;
+
+/// Area-averaging resize by arbitrary factors. Keeps its weight tables and row buffer, so
+/// repeated calls of one size allocate nothing (the drone's and the video's per-frame path).
+#[derive(Debug, Default)]
+pub struct AreaResize {
+    key: (usize, usize, usize, usize),
+    xs: Vec<Vec<(usize, f32)>>,
+    ys: Vec<Vec<(usize, f32)>>,
+    row: Vec<f32>,
+}
+
+/// For each output index, the source indices under it and their coverage weights.
+fn spans(src: usize, dst: usize) -> Vec<Vec<(usize, f32)>> {
+    let scale = src as f64 / dst as f64;
+    (0..dst)
+        .map(|o| {
+            let (a, b) = (o as f64 * scale, (o + 1) as f64 * scale);
+            let mut v = Vec::new();
+            let mut i = a.floor() as usize;
+            while (i as f64) < b && i < src {
+                let w = (b.min(i as f64 + 1.0) - a.max(i as f64)) / scale;
+                if w > 1e-9 {
+                    v.push((i, w as f32));
+                }
+                i += 1;
+            }
+            v
+        })
+        .collect()
+}
+
+impl AreaResize {
+    /// Resizes the `sw` x `sh` image `src` (rows `stride` bytes apart) into `dst` (its size is the
+    /// target size), rounding to 8 bits. A source too small for its size gives a black frame.
+    pub fn resize(&mut self, src: &[u8], sw: usize, sh: usize, stride: usize, dst: &mut GrayFrame) {
+        let (dw, dh) = (dst.width, dst.height);
+        if sw == 0 || sh == 0 || dw == 0 || dh == 0 || src.len() < (sh - 1) * stride + sw {
+            dst.data.iter_mut().for_each(|p| *p = 0);
+            return;
+        }
+        dst.data.resize(dw * dh, 0);
+        self.rows(src, (sw, sh, stride), (dw, dh), |oy, row| {
+            for (p, v) in dst.data[oy * dw..(oy + 1) * dw].iter_mut().zip(row) {
+                *p = v.round().clamp(0.0, 255.0) as u8;
+            }
+        });
+    }
+
+    /// Resizes the row-major `sw` x `sh` luma `src` to `dw` x `dh` into `out` (replaced),
+    /// unrounded.
+    pub fn resize_f32(
+        &mut self,
+        src: &[f32],
+        (sw, sh): (usize, usize),
+        (dw, dh): (usize, usize),
+        out: &mut Vec<f32>,
+    ) {
+        out.clear();
+        if sw == 0 || sh == 0 || dw == 0 || dh == 0 || src.len() < sw * sh {
+            out.resize(dw * dh, 0.0);
+            return;
+        }
+        out.reserve(dw * dh);
+        let (fx, fy) = (sw / dw, sh / dh);
+        if fx * dw == sw && fy * dh == sh && (fx, fy) != (2, 2) {
+            // Whole blocks: summed in OpenCV's order (row by row, four at a time) and scaled
+            // once, as its INTER_AREA does, so the f32 results are bit for bit the same (2 x 2
+            // blocks already are, by the weights).
+            let scale = 1.0f32 / (fx * fy) as f32;
+            for oy in 0..dh {
+                for ox in 0..dw {
+                    let mut block = (oy * fy..(oy + 1) * fy)
+                        .flat_map(|sy| &src[sy * sw + ox * fx..sy * sw + (ox + 1) * fx]);
+                    let mut sum = 0.0f32;
+                    let mut k = 0;
+                    while k + 4 <= fx * fy {
+                        let mut four = || block.next().copied().unwrap_or(0.0);
+                        sum += four() + four() + four() + four();
+                        k += 4;
+                    }
+                    for &v in block {
+                        sum += v;
+                    }
+                    out.push(sum * scale);
+                }
+            }
+            return;
+        }
+        self.rows(src, (sw, sh, sw), (dw, dh), |_, row| {
+            out.extend_from_slice(row)
+        });
+    }
+
+    /// Computes the output rows in order and hands each to `emit` (row index, values).
+    fn rows<T: Copy + Into<f32>>(
+        &mut self,
+        src: &[T],
+        (sw, sh, stride): (usize, usize, usize),
+        (dw, dh): (usize, usize),
+        mut emit: impl FnMut(usize, &[f32]),
+    ) {
+        if self.key != (sw, sh, dw, dh) {
+            self.key = (sw, sh, dw, dh);
+            self.xs = spans(sw, dw);
+            self.ys = spans(sh, dh);
+        }
+        self.row.resize(dw, 0.0);
+        for (oy, ys) in self.ys.iter().enumerate() {
+            self.row.iter_mut().for_each(|v| *v = 0.0);
+            for &(sy, wy) in ys {
+                let line = &src[sy * stride..sy * stride + sw];
+                for (acc, xs) in self.row.iter_mut().zip(&self.xs) {
+                    let s: f32 = xs.iter().map(|&(sx, wx)| wx * Into::<f32>::into(line[sx])).sum();
+                    *acc += wy * s;
+                }
+            }
+            emit(oy, &self.row);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn area_resize_hand_computed() {
+        // 4x3 -> 2x2: factor 2 horizontally, 1.5 vertically.
+        let src = [0u8, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100, 110];
+        let mut out = GrayFrame::new(2, 2);
+        AreaResize::default().resize(&src, 4, 3, 4, &mut out);
+        // Top-left: rows 0 (w 1) and 1 (w .5) over cols 0,1: (1*(0+10)/2 + .5*(40+50)/2)/1.5 = 18.33
+        assert_eq!(out.data, vec![18, 38, 72, 92]);
+        let luma: Vec<f32> = src.iter().map(|&v| f32::from(v)).collect();
+        let mut f = Vec::new();
+        AreaResize::default().resize_f32(&luma, (4, 3), (2, 2), &mut f);
+        assert!((f[0] - 18.333_334).abs() < 1e-4, "{f:?}");
+        let rounded: Vec<u8> = f.iter().map(|v| v.round() as u8).collect();
+        assert_eq!(rounded, out.data);
+    }
+
+    #[test]
+    fn area_resize_identity() {
+        let src: Vec<u8> = (0..=255).collect();
+        let mut out = GrayFrame::new(16, 16);
+        AreaResize::default().resize(&src, 16, 16, 16, &mut out);
+        assert_eq!(out.data, src);
+    }
+}
