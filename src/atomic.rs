@@ -269,7 +269,10 @@ mod tests {
         }
         write(&path, b"{}").unwrap();
         assert!(!stale.exists(), "the dead writer's temporary is removed");
-        assert!(other.exists(), "another file's temporary is not this writer's");
+        assert!(
+            other.exists(),
+            "another file's temporary is not this writer's"
+        );
         assert!(live.exists(), "a running writer's temporary stays");
         fs::write(&stale, b"half").unwrap();
         write_opts(&path, b"{}", Options::FRESH).unwrap();

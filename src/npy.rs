@@ -61,9 +61,7 @@ pub fn write_to<T: Element, W: Write>(
 
 /// Writes `data` as an array of `shape` in `order` to `path`, atomically and fsynced.
 pub fn write<T: Element>(path: &Path, shape: &[u64], data: &[T], order: Order) -> Result<()> {
-    atomic::write_with(path, Options::DURABLE, |w| {
-        write_to(w, shape, data, order)
-    })
+    atomic::write_with(path, Options::DURABLE, |w| write_to(w, shape, data, order))
 }
 
 /// Writes a `rows x cols` `f32` matrix in C order to `path` (atomically).
@@ -243,7 +241,10 @@ mod tests {
         let p = dir.path().join("m.npy");
         let m: Vec<f64> = (0..6).map(f64::from).collect();
         write(&p, &[2, 3], &m, Order::Fortran).unwrap();
-        assert_eq!(read::<f64>(&p, &[2, 3]).unwrap(), (m.clone(), Order::Fortran));
+        assert_eq!(
+            read::<f64>(&p, &[2, 3]).unwrap(),
+            (m.clone(), Order::Fortran)
+        );
         // Column-major (0 2 4 / 1 3 5) comes back row-major from the lenient reader.
         let (rows, d) = read_matrix_f32(&p).unwrap();
         assert_eq!((rows, d), (vec![0.0, 2.0, 4.0, 1.0, 3.0, 5.0], 3));

@@ -47,12 +47,7 @@ fn session_features_are_cached_and_exported() {
         .unwrap();
     assert!(status.success());
     let m = FeatureMatrix::load_npy(&out).unwrap();
-    let expected = extract_frames(
-        &frames,
-        &FeatureSpec::default(),
-        &|_| {},
-    )
-    .unwrap();
+    let expected = extract_frames(&frames, &FeatureSpec::default(), &|_| {}).unwrap();
     assert_eq!((m.rows, m.cols), (12, 2646));
     assert_eq!(m, expected, "rows must be the frames in order");
 

@@ -52,17 +52,13 @@ fn shrinking_averages_areas() {
     let img = image::GrayImage::from_fn(640, 480, |x, y| {
         image::Luma([if (x + y) % 2 == 0 { 0 } else { 200 }])
     });
-    let f = convert(
-        &image::DynamicImage::ImageLuma8(img), 320, 240)
-    .unwrap();
+    let f = convert(&image::DynamicImage::ImageLuma8(img), 320, 240).unwrap();
     assert!(f.data.iter().all(|&v| v == 100), "{:?}", &f.data[..8]);
     // Two-by-two blocks: each output pixel is one block's mean.
     let img = image::GrayImage::from_fn(640, 480, |x, y| {
         image::Luma([((x / 2 + y / 2) % 2 * 100) as u8])
     });
-    let f = convert(
-        &image::DynamicImage::ImageLuma8(img), 320, 240)
-    .unwrap();
+    let f = convert(&image::DynamicImage::ImageLuma8(img), 320, 240).unwrap();
     assert_eq!((f.get(0, 0), f.get(1, 0), f.get(1, 1)), (0, 100, 0));
 }
 
@@ -70,9 +66,7 @@ fn shrinking_averages_areas() {
 fn growing_is_bilinear() {
     // A horizontal ramp stays a monotone ramp between its end values.
     let img = image::GrayImage::from_fn(160, 120, |x, _| image::Luma([(x * 255 / 159) as u8]));
-    let f = convert(
-        &image::DynamicImage::ImageLuma8(img), 320, 240)
-    .unwrap();
+    let f = convert(&image::DynamicImage::ImageLuma8(img), 320, 240).unwrap();
     assert_eq!((f.width, f.height), (320, 240));
     for y in [0, 100, 239] {
         let row: Vec<u8> = (0..320).map(|x| f.get(x, y)).collect();
@@ -116,8 +110,7 @@ fn files_are_read_and_converted() {
     assert!(f.data.iter().all(|&v| v == 150));
     let g = sudav::image::load_frame(&path, 320, 240).unwrap();
     assert_eq!(f, g);
-    let err = sudav::image::load_frame(&tmp.path().join("nope.png"), 320, 240)
-        .unwrap_err();
+    let err = sudav::image::load_frame(&tmp.path().join("nope.png"), 320, 240).unwrap_err();
     assert!(err.to_string().contains("nope.png"), "{err}");
 }
 
@@ -136,7 +129,14 @@ fn noise(n: usize, seed: u32) -> Vec<u8> {
 fn the_area_resize_is_opencvs_inter_area_bit_for_bit() {
     use opencv::core::Size;
     use sudav::image::resize::AreaResize;
-    for (sw, sh) in [(640, 480), (640, 360), (1280, 720), (960, 720), (400, 300), (321, 241)] {
+    for (sw, sh) in [
+        (640, 480),
+        (640, 360),
+        (1280, 720),
+        (960, 720),
+        (400, 300),
+        (321, 241),
+    ] {
         let b = noise(3 * sw * sh, 7);
         // Non-integer luma, as colour images give.
         let luma: Vec<f32> = b
@@ -157,7 +157,10 @@ fn the_area_resize_is_opencvs_inter_area_bit_for_bit() {
         let mut got = Vec::new();
         AreaResize::default().resize_f32(&luma, (sw, sh), (320, 240), &mut got);
         let want: &[f32] = want.data_typed().unwrap();
-        let same = want.iter().zip(&got).all(|(a, b)| a.to_bits() == b.to_bits());
+        let same = want
+            .iter()
+            .zip(&got)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
         assert!(same, "{sw} x {sh}");
     }
 }
@@ -190,12 +193,10 @@ fn decoded_frames_become_gray_by_cvtcolor_then_the_area_resize() {
         height: 48,
         data: gray.data_bytes().unwrap().to_vec(),
     };
-    assert_eq!(
-        convert(&bgr, 32, 24).unwrap(),
-        convert(&g, 32, 24).unwrap()
-    );
+    assert_eq!(convert(&bgr, 32, 24).unwrap(), convert(&g, 32, 24).unwrap());
     // Not 8-bit gray, BGR or BGRA: errors saying what was wrong.
-    let two = Mat::new_rows_cols_with_default(4, 4, opencv::core::CV_8UC2, Scalar::all(0.0)).unwrap();
+    let two =
+        Mat::new_rows_cols_with_default(4, 4, opencv::core::CV_8UC2, Scalar::all(0.0)).unwrap();
     let e = conv.convert(&two, &mut a).unwrap_err().to_string();
     assert!(e.contains("2 channels"), "{e}");
     let deep =

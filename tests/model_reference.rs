@@ -3,9 +3,9 @@
 
 use std::path::PathBuf;
 
-use sudav::npy::{read_matrix_f32, read_vector_f64};
 use sudav::model::kernel::Rows;
 use sudav::model::{loo, FitOptions, KernelRidge};
+use sudav::npy::{read_matrix_f32, read_vector_f64};
 
 fn data(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -76,7 +76,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         let pb = progress(frames.len());
-        let m = pool.install(|| cache::cached_features(dir, &frames, &spec, &|n| pb.inc(n as u64)))?;
+        let m =
+            pool.install(|| cache::cached_features(dir, &frames, &spec, &|n| pb.inc(n as u64)))?;
         pb.finish_and_clear();
         let key = cache::cache_key(&spec, &frames)?;
         (

@@ -6,8 +6,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use sudav::features::cache::cached_features;
-use sudav::npy::read_matrix_f32;
 use sudav::model::Model;
+use sudav::npy::read_matrix_f32;
 
 /// Arguments of `sudav predict`.
 #[derive(clap::Args)]

@@ -7,8 +7,8 @@ use sudav::policy::HeadingHold;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use sudav::features::{cache::cached_features, FeatureSpec};
-use sudav::npy::{read_matrix_f32, read_vector_f64};
 use sudav::model::{FitOptions, FitReport, KernelRidge, Model};
+use sudav::npy::{read_matrix_f32, read_vector_f64};
 
 /// Arguments of `sudav train`.
 #[derive(clap::Args)]

@@ -65,7 +65,8 @@ impl MatToFrame {
     pub fn convert(&mut self, mat: &Mat, out: &mut GrayFrame) -> Result<()> {
         let src = gray(mat, &mut self.gray)?;
         let (w, h) = (src.cols() as usize, src.rows() as usize);
-        self.resize.resize(src.data_bytes().map_err(cv)?, w, h, w, out);
+        self.resize
+            .resize(src.data_bytes().map_err(cv)?, w, h, w, out);
         Ok(())
     }
 }
@@ -75,7 +76,12 @@ impl FrameSource for Mat {
         let mut buf = Mat::default();
         let g = gray(self, &mut buf)?;
         let (w, h) = (g.cols() as usize, g.rows() as usize);
-        let data = g.data_bytes().map_err(cv)?.iter().map(|&v| v as f32).collect();
+        let data = g
+            .data_bytes()
+            .map_err(cv)?
+            .iter()
+            .map(|&v| v as f32)
+            .collect();
         Ok((w, h, data))
     }
 }

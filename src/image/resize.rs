@@ -114,7 +114,10 @@ impl AreaResize {
             for &(sy, wy) in ys {
                 let line = &src[sy * stride..sy * stride + sw];
                 for (acc, xs) in self.row.iter_mut().zip(&self.xs) {
-                    let s: f32 = xs.iter().map(|&(sx, wx)| wx * Into::<f32>::into(line[sx])).sum();
+                    let s: f32 = xs
+                        .iter()
+                        .map(|&(sx, wx)| wx * Into::<f32>::into(line[sx]))
+                        .sum();
                     *acc += wy * s;
                 }
             }
