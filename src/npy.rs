@@ -131,17 +131,22 @@ pub fn read<T: Element>(path: &Path, shape: &[u64]) -> Result<(Vec<T>, Order)> {
     Ok((values(path, npy)?, order))
 }
 
+/// The `(rows, cols)` of a file that must hold a 2-D matrix.
+fn matrix_shape<R: io::Read>(path: &Path, npy: &npyz::NpyFile<R>) -> Result<(usize, usize)> {
+    match *npy.shape() {
+        [rows, cols] => Ok((rows as usize, cols as usize)),
+        ref shape => Err(Error::parse(
+            path,
+            0,
+            format!("shape {shape:?}, expected a 2-D (frames, features) matrix"),
+        )),
+    }
+}
+
 /// Reads a 2-D `f32` (`<f4`) C-order file: `(rows, cols, data)`.
 pub fn read_f32_2d(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
     let npy = open(path)?;
-    let shape = npy.shape().to_vec();
-    if shape.len() != 2 {
-        return Err(Error::parse(
-            path,
-            0,
-            format!("expected a 2-D array, found shape {shape:?}"),
-        ));
-    }
+    let (rows, cols) = matrix_shape(path, &npy)?;
     if npy.order() != npyz::Order::C {
         return Err(Error::parse(
             path,
@@ -149,7 +154,6 @@ pub fn read_f32_2d(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
             "expected C order, found Fortran order",
         ));
     }
-    let (rows, cols) = (shape[0] as usize, shape[1] as usize);
     let data: Vec<f32> = values(path, npy)?;
     if data.len() != rows * cols {
         return Err(Error::parse(
@@ -165,15 +169,7 @@ pub fn read_f32_2d(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
 /// row-major `f32` with `d`.
 pub fn read_matrix_f32(path: &Path) -> Result<(Vec<f32>, usize)> {
     let npy = open(path)?;
-    let shape = npy.shape().to_vec();
-    if shape.len() != 2 {
-        return Err(Error::parse(
-            path,
-            0,
-            format!("shape {shape:?}, expected (frames, features)"),
-        ));
-    }
-    let (n, d) = (shape[0] as usize, shape[1] as usize);
+    let (n, d) = matrix_shape(path, &npy)?;
     let order = order_of(&npy);
     let v: Vec<f32> = if is_f8(&npy) {
         values::<f64, _>(path, npy)?
@@ -310,8 +306,12 @@ mod tests {
         assert!(err(read_f32_2d(&p).unwrap_err()).contains("Fortran order"));
         assert!(err(read_vector_f64(&p).unwrap_err()).contains("expected a vector"));
         write(&p, &[4], &[0.0f64; 4], Order::C).unwrap();
-        assert!(err(read_f32_2d(&p).unwrap_err()).contains("2-D"));
-        assert!(err(read_matrix_f32(&p).unwrap_err()).contains("(frames, features)"));
+        for e in [
+            read_f32_2d(&p).unwrap_err(),
+            read_matrix_f32(&p).unwrap_err(),
+        ] {
+            assert!(err(e).contains("shape [4], expected a 2-D (frames, features) matrix"));
+        }
         std::fs::write(&p, b"not numpy").unwrap();
         assert!(err(read_f32_2d(&p).unwrap_err()).contains("not a .npy file"));
         let e = write(&p, &[3], &[0.0f32; 2], Order::C).unwrap_err();
