@@ -6,8 +6,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 use sudav::flight::{Ending, NoRecorder, Observation, Policy};
-use sudav::model::Model;
-use sudav::policy::ModelPolicy;
+use sudav::policy::{ComposedPolicy, Gate, ModelPolicy};
 use sudav::sim::{self, Forest, OracleExpert, SimSettings};
 
 struct Spy {
@@ -17,7 +16,7 @@ struct Spy {
     log: Vec<(sudav::flight::SimPose, f32, f32)>,
     parts: Vec<(f64, f64, f32, f64)>,
     gates: Vec<f32>,
-    gate: Option<Arc<Model>>,
+    gate: Option<Gate>,
     gate_ws: sudav::model::PredictWorkspace,
 }
 
@@ -35,7 +34,7 @@ impl Policy for Spy {
         }
         let g = match &self.gate {
             Some(g) => {
-                g.gate_value(g.try_predict_one(self.inner.last_features(), &mut self.gate_ws)?)
+                g.value(g.model.try_predict_one(self.inner.last_features(), &mut self.gate_ws)?)
             }
             None => 1.0,
         };
@@ -51,7 +50,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = PathBuf::from(&args[0]);
     let n: u64 = args.get(1).map_or(Ok(20), |s| s.parse())?;
     let gain: f32 = args.get(2).map_or(Ok(1.0), |s| s.parse())?;
-    let model = Arc::new(Model::load(&dir)?);
+    let model = ComposedPolicy::load(&dir)?;
     let settings: SimSettings = match std::env::var("SETTINGS") {
         Ok(p) => serde_json::from_str(&std::fs::read_to_string(p)?)?,
         Err(_) => SimSettings::default(),
@@ -70,7 +69,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 parts: Vec::new(),
                 gates: Vec::new(),
                 gate: model.gate.clone(),
-                gate_ws: model.gate.as_ref().unwrap_or(&model).workspace(),
+                gate_ws: model.gate.as_ref().map_or(&model.avoid, |g| &g.model).workspace(),
             };
             let flight = sim::fly(forest.clone(), &settings, &mut spy, &mut NoRecorder, true).unwrap();
             let end = flight.metrics.ending;

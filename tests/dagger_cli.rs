@@ -1,12 +1,10 @@
 //! End-to-end test of `sudav dagger --sim` on short forests: the JSON report, the gated models
-//! on disk (avoidance model plus its gate model), sessions, plots and `--resume`.
+//! on disk (policy.json beside the avoidance and gate models), sessions, plots and `--resume`.
 
 use std::path::Path;
 use std::process::Command;
-use std::sync::Arc;
 
-use sudav::model::Model;
-use sudav::policy::ModelPolicy;
+use sudav::policy::{ComposedPolicy, ModelPolicy};
 use sudav::session::Session;
 
 fn sudav() -> Command {
@@ -41,13 +39,18 @@ fn check_iterations(v: &serde_json::Value, n: usize) {
     }
 }
 
-fn gated_model(dir: &Path) -> Arc<Model> {
-    let model = Model::load(dir).unwrap();
-    let gate = model.gate.clone().expect("a gated model has a gate model");
+fn gated_model(dir: &Path) -> ComposedPolicy {
+    let policy = ComposedPolicy::load(dir).unwrap();
+    let gate = policy.gate.clone().expect("a gated policy has a gate model");
+    assert!(dir.join("policy.json").is_file());
+    assert!(dir.join("avoid").join("model.json").is_file());
     assert!(dir.join("gate").join("model.json").is_file());
-    assert!(gate.shares_support(&model), "the gate shares the landmarks");
-    assert_eq!(model.provenance.heading_hold_gain, Some(2.0));
-    Arc::new(model)
+    assert!(
+        gate.model.shares_support(&policy.avoid),
+        "the gate shares the landmarks"
+    );
+    assert_eq!(policy.hold.map(|h| h.gain_per_rad), Some(2.0));
+    policy
 }
 
 #[test]
@@ -98,12 +101,13 @@ fn dagger_runs_resumes_and_saves_gated_models() {
     let mut policy = ModelPolicy::new(model.clone()).unwrap();
     let frame = s.load_frame(0).unwrap();
     let learned = policy.yaw_of(&frame).unwrap();
-    let gate_model = model.gate.as_ref().unwrap();
-    let free = gate_model
-        .try_predict_one(policy.last_features(), &mut gate_model.workspace())
+    let gate = model.gate.as_ref().unwrap();
+    let free = gate
+        .model
+        .try_predict_one(policy.last_features(), &mut gate.model.workspace())
         .unwrap();
     // The gate model learns how free the goal direction is; the gate is that cubed.
-    assert_eq!(gate_model.provenance.gate_power, Some(3.0));
+    assert_eq!(gate.power, 3.0);
     let gate = free.clamp(0.0, 1.0).powi(3);
     let heading = 0.3;
     let hold = policy.hold().unwrap().command(heading);

@@ -175,20 +175,12 @@ fn save_load_round_trip_and_checks() {
     assert!(e.contains("sudav-model/9"), "{e}");
     let e = load_edited(&json, "\"n_support\": 50", "\"n_support\": 49");
     assert!(e.contains("shape"), "{e}");
-
-    // A gate model's power survives the round trip and shapes its gate; a bad one is refused.
-    model.provenance.gate_power = Some(3.0);
-    model.save(&path).unwrap();
-    let back = Model::load(&path).unwrap();
-    assert_eq!(back.provenance.gate_power, Some(3.0));
-    assert_eq!(back.gate_value(0.5), 0.125);
-    assert_eq!(back.gate_value(1.7), 1.0);
-    assert_eq!(back.gate_value(-0.2), 0.0);
-    model.provenance.gate_power = None;
-    assert_eq!(model.gate_value(0.5), 0.5);
-    let json = std::fs::read_to_string(path.join("model.json")).unwrap();
-    assert!(json.contains("\"gate_power\": 3.0"), "{json}");
-    let e = load_edited(&json, "\"gate_power\": 3.0", "\"gate_power\": -1.0");
+    // model.json is the regressor's alone: a field about flying is not one of its own.
+    let e = load_edited(
+        &json,
+        "\"dagger_iteration\": 2",
+        "\"dagger_iteration\": 2, \"gate_power\": 3.0",
+    );
     assert!(e.contains("gate_power") && e.contains("model.json"), "{e}");
 }
 
@@ -249,6 +241,14 @@ fn bad_input_gets_clear_errors() {
     let (m, rep) = KernelRidge::fit(&dup, d, &yd, None, &FitOptions::exact(0.1, 0.0)).unwrap();
     assert!(rep.lambda > 0.0 && rep.lambda_requested == 0.0, "{rep:?}");
     assert!(m.raw_batch(&x).unwrap().iter().all(|v| v.is_finite()));
+    // so does a singular Nystroem system (duplicate landmarks), by the same recovery
+    let o = FitOptions {
+        landmarks: Some(8),
+        ..FitOptions::exact(0.1, 0.0)
+    };
+    let (mn, rep) = KernelRidge::fit(&dup, d, &yd, None, &o).unwrap();
+    assert!(rep.lambda > 0.0 && rep.lambda_requested == 0.0, "{rep:?}");
+    assert!(mn.raw_batch(&x).unwrap().iter().all(|v| v.is_finite()));
     // predict_one on wrong-length or non-finite features steers straight, try_ says why
     let mut ws = m.workspace();
     assert_eq!(m.predict_one(&[1.0; 3], &mut ws), 0.0);

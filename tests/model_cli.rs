@@ -174,20 +174,23 @@ fn make_posed_session(dir: &Path, n: usize) -> Vec<(f64, f64)> {
 
 #[test]
 fn a_model_with_a_heading_hold_flies_it_and_updates_on_the_label_less_the_hold() {
-    use std::sync::Arc;
     use sudav::flight::{Policy, SimPose};
     use sudav::model::Model;
-    use sudav::policy::ModelPolicy;
+    use sudav::policy::{ComposedPolicy, HeadingHold, ModelPolicy};
 
     let tmp = tempfile::tempdir().unwrap();
     let (s, m, _) = trained_session(tmp.path());
-    // Mark it as flown with a hold of 2.0 per radian, as `sudav dagger` does.
-    let mut model = Model::load(&m).unwrap();
-    model.provenance.heading_hold_gain = Some(2.0);
-    model.save(&m).unwrap();
+    // Make it a policy flown with a hold of 2.0 per radian, as `sudav dagger` does.
+    let mut policy = ComposedPolicy::from(Model::load(&m).unwrap());
+    policy.hold = Some(HeadingHold {
+        gain_per_rad: 2.0,
+        goal_rad: 0.0,
+    });
+    policy.save(&m).unwrap();
 
     // Flying: the command is the model's yaw plus the hold at the pose's heading.
-    let model = Arc::new(Model::load(&m).unwrap());
+    let model = ComposedPolicy::load(&m).unwrap();
+    assert_eq!(model.hold, policy.hold);
     let mut with = ModelPolicy::new(model.clone()).unwrap();
     let mut without = ModelPolicy::new(model).unwrap().with_hold(None);
     let frame = sudav::session::Session::open(&s)

@@ -18,8 +18,7 @@ use super::check::PortArgs;
 use super::drone_flight::FlightArgs;
 
 use sudav::flight::{NoRecorder, Policy, Recorder};
-use sudav::model::Model;
-use sudav::policy::ModelPolicy;
+use sudav::policy::{ComposedPolicy, ModelPolicy};
 use sudav::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
 use sudav::sim::metrics::ending_name;
 use sudav::sim::{self, plot, FlightMetrics, Forest, OracleExpert, SimSettings, Totals};
@@ -120,9 +119,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let model = match &args.policy.model {
         Some(dir) => {
-            Some(Arc::new(Model::load(dir).with_context(|| {
+            Some(ComposedPolicy::load(dir).with_context(|| {
                 format!("cannot load the model {}", dir.display())
-            })?))
+            })?)
         }
         None => None,
     };

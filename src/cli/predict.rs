@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use sudav::features::cache::cached_features;
 use sudav::model::format::read_feature_matrix;
-use sudav::model::Model;
+use sudav::policy::ComposedPolicy;
 
 /// Arguments of `sudav predict`.
 #[derive(clap::Args)]
@@ -24,7 +24,8 @@ pub struct Args {
 /// Runs `sudav predict`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = Instant::now();
-    let model = Model::load(&args.model)?;
+    // The avoidance model of a flight policy (a gate and a hold need the heading, not known here).
+    let model = ComposedPolicy::load(&args.model)?.avoid;
     let is_npy = args
         .input
         .extension()

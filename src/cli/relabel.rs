@@ -10,8 +10,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 use sudav::image::GrayFrame;
-use sudav::model::Model;
-use sudav::policy::ModelPolicy;
+use sudav::policy::{ComposedPolicy, ModelPolicy};
 use sudav::relabel::{Entry, Outcome, RelabelState};
 use sudav::session::{LabelWriter, Session, Source};
 use sudav::sim::{Forest, OracleExpert, SimSettings};
@@ -77,9 +76,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     {
         bail!("--window needs a display (DISPLAY is not set); leave it out to see frames in the terminal");
     }
-    let model = Model::load(model_dir)
+    let model = ComposedPolicy::load(model_dir)
         .with_context(|| format!("cannot load model {}", model_dir.display()))?;
-    let mut policy = ModelPolicy::new(Arc::new(model))?;
+    let mut policy = ModelPolicy::new(model)?;
     let n = session.frame_count();
     if n == 0 {
         bail!("{}: the session has no frames", args.session.display());

@@ -2,13 +2,13 @@
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use sudav::policy::HeadingHold;
+use sudav::policy::ComposedPolicy;
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use sudav::features::{cache::cached_features, FeatureSpec};
 use sudav::model::format::{read_feature_matrix, read_vector};
-use sudav::model::{FitOptions, FitReport, KernelRidge, Model};
+use sudav::model::{FitOptions, FitReport, KernelRidge};
 
 /// Arguments of `sudav train`.
 #[derive(clap::Args)]
@@ -230,27 +230,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("invalid --landmarks 0: need at least one landmark");
     }
     if let Some(base) = &args.update {
-        let mut model = Model::load(base)?;
+        let mut policy = ComposedPolicy::load(base)?;
         if args.gamma.is_some() || args.lambda.is_some() || args.landmarks.is_some() {
             bail!("--update keeps the model's gamma, lambda and kind; drop --gamma/--lambda/--landmarks or refit");
         }
-        let spec = model.spec().cloned().unwrap_or_default();
+        let spec = policy.spec().cloned().unwrap_or_default();
         let set = gather(&args.inputs, &args.labels, &spec)?;
-        if set.d != model.dim() {
+        if set.d != policy.avoid.dim() {
             bail!(
                 "new frames have {} features, {} has {} (another feature spec?)",
                 set.d,
                 base.display(),
-                model.dim()
+                policy.avoid.dim()
             );
         }
         // A model flown with a heading hold learned the label less that hold: so do the new rows.
         let mut y = set.y.clone();
-        if let Some(gain_per_rad) = model.provenance.heading_hold_gain {
-            let hold = HeadingHold {
-                gain_per_rad,
-                goal_rad: 0.0,
-            };
+        if let Some(hold) = policy.hold {
+            let gain_per_rad = hold.gain_per_rad;
             for (i, (v, h)) in y.iter_mut().zip(&set.headings).enumerate() {
                 let Some(h) = h else {
                     bail!(
@@ -261,14 +258,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 *v -= f64::from(hold.command(*h));
             }
         }
-        let report = model
+        let report = policy
             .update(&set.x, &y, None)
             .with_context(|| format!("updating {}", base.display()))?;
+        let model = std::sync::Arc::make_mut(&mut policy.avoid);
         model.provenance.sessions.extend(set.sources);
         if let Some(it) = args.dagger_iteration.or(set.dagger_iteration) {
             model.provenance.dagger_iteration = Some(it);
         }
-        model.save(&args.output)?;
+        policy.save(&args.output)?;
         print_report(&args.output, &report, t0.elapsed().as_secs_f64());
         return Ok(());
     }

@@ -10,7 +10,7 @@
 //! command is `clamp(gate * hold + avoid)`, where the avoidance and the gate depend on the view
 //! alone and the hold on the heading, so two kernel ridge models are fitted on the same frames
 //! and landmarks, one to the avoidance and one to how free the goal direction is (the gate
-//! model, saved as the model's `gate/`), and the model flies
+//! model, saved beside it in the policy directory), and the policy flies
 //! `clamp(avoid + clamp(free, 0, 1)^gate_power * hold)`: the free fraction is smoother in the
 //! view than its cube, so a ridge model learns it with less error where the gate is nearly
 //! shut. Learning the command less the hold in one model instead asks the image for the
@@ -28,8 +28,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::features::{FeatureSpec, Workspace};
 use crate::flight::{Observation, Recorder};
-use crate::model::{FitOptions, FitReport, KernelRidge, Model};
-use crate::policy::{HeadingHold, ModelPolicy};
+use crate::model::{FitOptions, FitReport, KernelRidge};
+use crate::policy::{ComposedPolicy, Gate, HeadingHold, ModelPolicy};
 use crate::session::{Camera, LabelWriter, Pilot, Session, SessionMeta, SessionWriter, Source};
 use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings};
 use crate::{Error, Result};
@@ -201,7 +201,7 @@ fn forest_for(seed: u64, settings: &SimSettings) -> Result<Arc<Forest>> {
 /// kept frames.
 pub fn train_flight(
     seed: u64,
-    model: Option<&Arc<Model>>,
+    model: Option<&ComposedPolicy>,
     opts: &DaggerOptions,
     dir: &Path,
     iteration: usize,
@@ -266,7 +266,7 @@ pub fn train_flight(
 /// Flies a model through one held-out forest.
 fn eval_flight(
     seed: u64,
-    model: &Arc<Model>,
+    model: &ComposedPolicy,
     opts: &DaggerOptions,
 ) -> Result<(Arc<Forest>, Flight)> {
     let forest = forest_for(seed, &opts.sim)?;
@@ -281,8 +281,12 @@ fn eval_flight(
     Ok((forest, flight))
 }
 
-/// Fits a model on everything aggregated so far.
-fn fit(data: &Dataset, opts: &DaggerOptions, iteration: usize) -> Result<(Model, FitReport)> {
+/// Fits a policy on everything aggregated so far.
+fn fit(
+    data: &Dataset,
+    opts: &DaggerOptions,
+    iteration: usize,
+) -> Result<(ComposedPolicy, FitReport)> {
     let d = opts.spec.len();
     let fit_opts = FitOptions {
         spec: Some(opts.spec.clone()),
@@ -294,7 +298,7 @@ fn fit(data: &Dataset, opts: &DaggerOptions, iteration: usize) -> Result<(Model,
         clamp: opts.hold.is_none(),
         ..FitOptions::default()
     };
-    let (mut model, report) = if is_gated(opts) {
+    let (mut model, report, gate) = if is_gated(opts) {
         // Same frames, seed and options: the same landmarks, scaler and kernel width, and the
         // kernel blocks computed once for both targets.
         let mut fits =
@@ -302,19 +306,26 @@ fn fit(data: &Dataset, opts: &DaggerOptions, iteration: usize) -> Result<(Model,
         let (mut gate, _) = fits
             .pop()
             .ok_or_else(|| Error::invalid("fit", "no gate model"))?;
-        let (mut model, report) = fits
+        let (model, report) = fits
             .pop()
             .ok_or_else(|| Error::invalid("fit", "no avoidance model"))?;
         gate.provenance.dagger_iteration = Some(iteration as u32);
-        gate.provenance.gate_power = opts.sim.expert.visible.as_ref().map(|v| v.gate_power);
-        model.gate = Some(Arc::new(gate));
-        (model, report)
+        let gate = Gate {
+            model: Arc::new(gate),
+            power: opts.sim.expert.visible.as_ref().map_or(1.0, |v| v.gate_power),
+        };
+        (model, report, Some(gate))
     } else {
-        KernelRidge::fit(&data.x, d, &data.y, None, &fit_opts)?
+        let (model, report) = KernelRidge::fit(&data.x, d, &data.y, None, &fit_opts)?;
+        (model, report, None)
     };
     model.provenance.dagger_iteration = Some(iteration as u32);
-    model.provenance.heading_hold_gain = opts.hold.map(|h| h.gain_per_rad);
-    Ok((model, report))
+    let policy = ComposedPolicy {
+        avoid: Arc::new(model),
+        gate,
+        hold: opts.hold,
+    };
+    Ok((policy, report))
 }
 
 /// The held-out evaluation of one model.
@@ -351,7 +362,7 @@ impl Evaluation {
     }
 }
 
-fn evaluate(model: &Arc<Model>, opts: &DaggerOptions) -> Result<Evaluation> {
+fn evaluate(model: &ComposedPolicy, opts: &DaggerOptions) -> Result<Evaluation> {
     let seeds: Vec<u64> = (0..opts.eval_forests as u64)
         .map(|j| opts.seed + EVAL_SEED_OFFSET + j)
         .collect();
@@ -451,8 +462,8 @@ pub fn resume(
             }
         }
     }
-    let model = Model::load(&out.join(format!("iter-{}", done - 1)).join("model"))?;
-    iterate(&opts, out, report, data, Some(Arc::new(model)), on_event)
+    let model = ComposedPolicy::load(&out.join(format!("iter-{}", done - 1)).join("model"))?;
+    iterate(&opts, out, report, data, Some(model), on_event)
 }
 
 const OPTIONS_FILE: &str = "options.json";
@@ -476,7 +487,7 @@ fn iterate(
     out: &Path,
     mut report: DaggerReport,
     mut data: Dataset,
-    mut model: Option<Arc<Model>>,
+    mut model: Option<ComposedPolicy>,
     on_event: &mut dyn FnMut(Event),
 ) -> Result<DaggerReport> {
     let start = Instant::now();
@@ -512,7 +523,6 @@ fn iterate(
         });
         let (fitted, fit_report) = fit(&data, opts, iteration)?;
         fitted.save(&iter_dir.join("model"))?;
-        let fitted = Arc::new(fitted);
         on_event(Event::Phase {
             iteration,
             what: "evaluating on held-out forests",
@@ -523,8 +533,8 @@ fn iterate(
             frames: data.visited,
             train_frames: data.y.len(),
             loo_error: fit_report.loo_rmse,
-            gamma: fitted.gamma(),
-            lambda: fitted.lambda(),
+            gamma: fitted.avoid.gamma(),
+            lambda: fitted.avoid.lambda(),
             success_rate: eval.success_rate(),
             mean_distance_m: eval.mean_distance(),
             mean_distance_between_collisions_m: eval.distance_between_collisions(),

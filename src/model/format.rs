@@ -45,15 +45,6 @@ struct ModelJson {
     loo_rmse: Option<f64>,
     sessions: Vec<String>,
     dagger_iteration: Option<u32>,
-    /// Heading-hold gain the model is flown with (see `Provenance::heading_hold_gain`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    heading_hold_gain: Option<f64>,
-    /// Power a gate model's clamped prediction is raised to (see `Provenance::gate_power`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    gate_power: Option<f64>,
-    /// Directory (relative) of the gate model of a gated DAgger model.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    gate: Option<String>,
     fit: FitReport,
     files: Files,
     notes: String,
@@ -166,9 +157,6 @@ impl Model {
             loo_rmse: self.report.loo_rmse,
             sessions: self.provenance.sessions.clone(),
             dagger_iteration: self.provenance.dagger_iteration,
-            heading_hold_gain: self.provenance.heading_hold_gain,
-            gate_power: self.provenance.gate_power,
-            gate: self.gate.as_ref().map(|_| GATE_DIR.to_string()),
             fit: self.report.clone(),
             files: Files {
                 support: "support.npy".into(),
@@ -180,27 +168,21 @@ impl Model {
             },
             notes: "f(x) = sum_i alpha_i exp(-gamma ||(x - mean)/std - support_i||^2) + label_mean, clamped to [-1, 1] if clamp; \
                     support.npy is standardised already; chol.npy (Fortran order) is the lower Cholesky factor of K + lambda W^-1 \
-                    (W = weights), stored so that `sudav train --update` adds frames in O(n^2 m); gate (if present) names the gate model \
-                    directory of a gated DAgger model: the command flown is f(x) + clamp(gate(x), 0, 1)^p * hold(heading), with p the gate model's provenance.gate_power (1 if absent)"
+                    (W = weights), stored so that `sudav train --update` adds frames in O(n^2 m)"
                 .into(),
         };
-        if let Some(gate) = &self.gate {
-            gate.save(&dir.join(GATE_DIR))?;
-        }
-        let path = dir.join("model.json");
-        let tmp = tmp_name(&path);
-        let text = serde_json::to_string_pretty(&json)
-            .map_err(|e| Error::invalid("model.json", e.to_string()))?;
-        std::fs::write(&tmp, text + "\n").map_err(io(&tmp))?;
-        std::fs::rename(&tmp, &path).map_err(io(&path))
+        write_json(&dir.join("model.json"), &json)
     }
 
     /// Reads a model directory, checking the format version and every array's shape.
     pub fn load(dir: &Path) -> Result<Model> {
+        Model::load_json(dir, read_json(&dir.join("model.json"))?)
+    }
+
+    /// Reads the model directory `dir` whose `model.json` the caller has parsed into `value`
+    /// already (a reader of older directories takes out the fields it owns first).
+    pub fn load_json(dir: &Path, value: serde_json::Value) -> Result<Model> {
         let path = dir.join("model.json");
-        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
-        let value: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| Error::parse(&path, e.line(), e.to_string()))?;
         let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
         if format != FORMAT {
             return Err(Error::parse(
@@ -303,29 +285,6 @@ impl Model {
             .chunks_exact(j.d.max(1))
             .map(|r| r.iter().map(|&v| f64::from(v) * f64::from(v)).sum())
             .collect();
-        if let Some(k) = j.gate_power {
-            if !(k.is_finite() && k > 0.0) {
-                return Err(Error::parse(
-                    &path,
-                    0,
-                    format!("gate_power must be a positive number, not {k}"),
-                ));
-            }
-        }
-        let gate = match &j.gate {
-            None => None,
-            Some(name) => {
-                let gate = Model::load(&dir.join(name))?;
-                if gate.d != j.d {
-                    return Err(Error::parse(
-                        &path,
-                        0,
-                        format!("the gate model has d = {}, this model {}", gate.d, j.d),
-                    ));
-                }
-                Some(std::sync::Arc::new(gate))
-            }
-        };
         Ok(Model {
             d: j.d,
             spec: j.feature_spec,
@@ -340,12 +299,9 @@ impl Model {
             alpha,
             exact,
             half: Default::default(),
-            gate,
             provenance: Provenance {
                 sessions: j.sessions,
                 dagger_iteration: j.dagger_iteration,
-                heading_hold_gain: j.heading_hold_gain,
-                gate_power: j.gate_power,
             },
             report: j.fit,
         })
@@ -418,5 +374,20 @@ pub fn read_vector(path: &Path) -> Result<Vec<f64>> {
     }
 }
 
-/// Subdirectory of a gated model holding its gate model.
-pub const GATE_DIR: &str = "gate";
+/// Reads a JSON file into a value, naming the file (and the line) when it cannot.
+pub fn read_json(path: &Path) -> Result<serde_json::Value> {
+    let text = std::fs::read_to_string(path).map_err(io(path))?;
+    serde_json::from_str(&text).map_err(|e| Error::parse(path, e.line(), e.to_string()))
+}
+
+/// Writes `value` as pretty JSON to `path` atomically (temporary name, then rename).
+pub(crate) fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    let name = path
+        .file_name()
+        .map_or_else(|| "json".into(), |s| s.to_string_lossy().into_owned());
+    let text =
+        serde_json::to_string_pretty(value).map_err(|e| Error::invalid(name, e.to_string()))?;
+    let tmp = tmp_name(path);
+    std::fs::write(&tmp, text + "\n").map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}

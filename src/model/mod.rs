@@ -151,14 +151,6 @@ pub struct Provenance {
     pub sessions: Vec<String>,
     /// DAgger iteration that produced the model, if any.
     pub dagger_iteration: Option<u32>,
-    /// Gain per radian of the heading hold the model's command is flown with (the model was
-    /// trained on the expert's command less that hold); absent: the model's command alone.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub heading_hold_gain: Option<f64>,
-    /// A gate model predicting how free the goal direction is: the gate is that prediction,
-    /// clamped to `[0, 1]`, to this power; absent: the clamped prediction is the gate.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub gate_power: Option<f64>,
 }
 
 /// State kept by exact models so frames can be added later.
@@ -191,9 +183,6 @@ pub struct Model {
     pub(crate) exact: Option<ExactState>,
     /// The support in half precision for [`Model::predict_one`], made on first use.
     pub(crate) half: std::sync::OnceLock<half_rows::HalfRows>,
-    /// The gate model of a gated DAgger model (saved in `gate/` beside it): the heading hold
-    /// is scaled by its prediction, clamped to `[0, 1]`, before it is added to this model's.
-    pub gate: Option<std::sync::Arc<Model>>,
     /// Sessions and DAgger iteration.
     pub provenance: Provenance,
     /// The report of the fit (or last update).
@@ -295,7 +284,6 @@ impl KernelRidge {
                 weights: w,
             }),
             half: Default::default(),
-            gate: None,
             provenance: Provenance::default(),
             report: FitReport::default(),
         };
@@ -455,16 +443,6 @@ impl Model {
     /// Support rows (training frames, or landmarks of a Nystroem model).
     pub fn n_support(&self) -> usize {
         self.alpha.len()
-    }
-
-    /// The gate a gate model's raw `prediction` makes: clamped to `[0, 1]`, then raised to the
-    /// model's `gate_power` if it records one.
-    pub fn gate_value(&self, prediction: f32) -> f32 {
-        let p = prediction.clamp(0.0, 1.0);
-        match self.provenance.gate_power {
-            Some(k) => p.powf(k as f32),
-            None => p,
-        }
     }
 
     /// Kernel width.

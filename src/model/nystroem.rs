@@ -259,7 +259,6 @@ pub fn fit_targets(
                 alpha: alpha.to_vec(),
                 exact: None,
                 half: Default::default(),
-                gate: None,
                 provenance: Provenance::default(),
                 report: report.clone(),
             };

@@ -86,8 +86,9 @@ impl Model {
         self.finish(acc + self.label_mean) as f32
     }
 
-    /// Whether `other` has this model's support rows, scaler and kernel width (the gate model
-    /// of a gated DAgger model does: same frames, landmarks and options).
+    /// Whether `other` has this model's support rows, scaler and kernel width (models fitted
+    /// together by [`KernelRidge::fit_targets`](super::KernelRidge::fit_targets) do), so one's
+    /// kernel distances serve the other's [`Model::predict_again`].
     pub fn shares_support(&self, other: &Model) -> bool {
         self.d == other.d
             && self.gamma == other.gamma

@@ -41,13 +41,6 @@ impl Model {
         if y_new.is_empty() {
             return Err(Error::invalid("update", "no new labelled frames"));
         }
-        if self.gate.is_some() {
-            return Err(Error::invalid(
-                "update",
-                "this is a gated DAgger model (its gate/ model scales the heading hold), which \
-                 plain labels cannot update; rerun `sudav dagger --resume` or refit",
-            ));
-        }
         let w2 = validate(x_new, d, y_new, w_new, None, 1)?;
         let n = self.n_support();
         let m = y_new.len();

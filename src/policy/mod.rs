@@ -7,15 +7,20 @@
 //! - [`Cockpit`]: the [`Policy`](crate::flight::Policy) a person flies through, paced at the
 //!   control rate; it shows each frame through a [`PilotView`] (drawn by `cli/`).
 //! - [`StopSwitch`]: a vehicle wrapper that ends the flight when the pilot quits.
-//! - [`model`]: a trained model as a policy.
+//! - [`composed`]: how a trained flight policy is composed (avoidance model, gate model and
+//!   its power, heading hold); [`store`] keeps it on disk beside its model directories.
+//! - [`model`]: a composed policy as a pilot.
 
 pub mod cockpit;
+pub mod composed;
 pub mod joystick;
 pub mod keyboard;
 pub mod model;
 pub mod steering;
+pub mod store;
 
 pub use cockpit::{Cockpit, CockpitOptions, PilotStatus, PilotView, YawSource};
+pub use composed::{ComposedPolicy, Gate};
 pub use joystick::Joystick;
 pub use keyboard::{key_input, InputSource, TerminalKeys};
 pub use model::{HeadingHold, ModelPolicy};

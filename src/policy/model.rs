@@ -1,52 +1,52 @@
-//! A trained kernel ridge model as a pilot: frame, features, prediction, yaw.
+//! A composed flight policy as a pilot: frame, features, predictions, yaw.
 
 use std::sync::Arc;
 
+use super::composed::{ComposedPolicy, Gate};
 use crate::features::{FeatureSpec, Workspace};
 use crate::flight::{Observation, Policy};
 use crate::image::GrayFrame;
 use crate::model::{Model, PredictWorkspace};
 use crate::{Error, Result};
 
-/// Flies a model: extracts the frame's features and predicts the yaw, allocating nothing per
-/// frame (feature and prediction buffers live here).
+/// Flies a [`ComposedPolicy`]: extracts the frame's features and predicts the yaw, allocating
+/// nothing per frame (feature and prediction buffers live here).
 pub struct ModelPolicy {
     model: Arc<Model>,
     hold: Option<HeadingHold>,
     features: Workspace,
     buffer: Vec<f32>,
     predict: PredictWorkspace,
-    /// The gate model of a gated model, its prediction workspace, and whether it shares the
-    /// model's support (then its prediction reuses the model's kernel distances).
-    gate: Option<(Arc<Model>, PredictWorkspace, bool)>,
+    /// The gate, its model's prediction workspace, and whether its model shares the avoidance
+    /// model's support (then its prediction reuses the avoidance model's kernel distances).
+    gate: Option<(Gate, PredictWorkspace, bool)>,
 }
 
 impl ModelPolicy {
-    /// A pilot for `model`; fails when the model records no feature spec.
-    pub fn new(model: Arc<Model>) -> Result<ModelPolicy> {
-        let spec = model.spec().cloned().ok_or_else(|| {
+    /// A pilot for `policy` (a [`ComposedPolicy`], or a bare model flown alone); fails when
+    /// its avoidance model records no feature spec.
+    pub fn new(policy: impl Into<ComposedPolicy>) -> Result<ModelPolicy> {
+        let policy = policy.into();
+        let spec = policy.spec().cloned().ok_or_else(|| {
             Error::invalid("model", "it records no feature spec, so it cannot fly")
         })?;
-        Self::with_spec(model, &spec)
+        Self::with_spec(policy, &spec)
     }
 
-    /// A pilot for `model` with features made by `spec` (checked against the model's), with
-    /// the heading hold the model was trained for (`heading_hold_gain` of its provenance,
-    /// towards heading 0), if any.
-    pub fn with_spec(model: Arc<Model>, spec: &FeatureSpec) -> Result<ModelPolicy> {
+    /// A pilot for `policy` with features made by `spec` (checked against the avoidance
+    /// model's), with the policy's gate and heading hold.
+    pub fn with_spec(policy: impl Into<ComposedPolicy>, spec: &FeatureSpec) -> Result<ModelPolicy> {
+        let ComposedPolicy {
+            avoid: model,
+            gate,
+            hold,
+        } = policy.into();
         model.check_spec(spec)?;
         let features = Workspace::new(spec)?;
         let predict = model.workspace();
-        let hold = model
-            .provenance
-            .heading_hold_gain
-            .map(|gain_per_rad| HeadingHold {
-                gain_per_rad,
-                goal_rad: 0.0,
-            });
-        let gate = model.gate.clone().map(|g| {
-            let ws = g.workspace();
-            let shared = g.shares_support(&model);
+        let gate = gate.map(|g| {
+            let ws = g.model.workspace();
+            let shared = g.model.shares_support(&model);
             (g, ws, shared)
         });
         Ok(ModelPolicy {
@@ -66,15 +66,15 @@ impl ModelPolicy {
         self
     }
 
-    /// The yaw the model gives a frame.
+    /// The yaw the avoidance model gives a frame.
     pub fn yaw_of(&mut self, frame: &GrayFrame) -> Result<f32> {
         self.features.extract(frame, &mut self.buffer)?;
         self.model.try_predict_one(&self.buffer, &mut self.predict)
     }
 
     /// The command flown for `frame` at `heading` (radians; `None` where it is not known, which
-    /// leaves the hold out): the model's yaw plus the hold (scaled by the gate model's
-    /// gate, [`Model::gate_value`], for a gated model), clamped to `[-1, 1]`.
+    /// leaves the hold out): the avoidance model's yaw plus the hold (scaled by the gate,
+    /// [`Gate::value`], for a gated policy), clamped to `[-1, 1]`.
     pub fn command_of(&mut self, frame: &GrayFrame, heading: Option<f64>) -> Result<f32> {
         let learned = self.yaw_of(frame)?;
         let hold = match (&self.hold, heading) {
@@ -82,9 +82,9 @@ impl ModelPolicy {
             _ => 0.0,
         };
         let gate = match &mut self.gate {
-            Some((g, _, true)) if hold != 0.0 => g.gate_value(g.predict_again(&self.predict)),
+            Some((g, _, true)) if hold != 0.0 => g.value(g.model.predict_again(&self.predict)),
             Some((g, ws, false)) if hold != 0.0 => {
-                g.gate_value(g.try_predict_one(&self.buffer, ws)?)
+                g.value(g.model.try_predict_one(&self.buffer, ws)?)
             }
             _ => 1.0,
         };

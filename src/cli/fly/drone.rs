@@ -7,10 +7,8 @@ use crate::cli::drone_flight::{self, DronePilot, Forward, Options};
 use anyhow::{bail, Context};
 use std::net::IpAddr;
 use std::path::PathBuf;
-use std::sync::Arc;
 use sudav::flight::{self, Ending};
-use sudav::model::Model;
-use sudav::policy::ModelPolicy;
+use sudav::policy::{ComposedPolicy, ModelPolicy};
 use sudav::session::Pilot;
 
 /// Runs the drone flight.
@@ -20,10 +18,8 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
         bail!("--drone flies a trained model: pass --model MODEL");
     };
     let mut opts = Options::new(args.ports.config(ip), &args.flight)?;
-    let model = Arc::new(
-        Model::load(model_dir)
-            .with_context(|| format!("cannot load the model {}", model_dir.display()))?,
-    );
+    let model = ComposedPolicy::load(model_dir)
+        .with_context(|| format!("cannot load the model {}", model_dir.display()))?;
     let policy = ModelPolicy::new(model.clone())
         .with_context(|| format!("model {}", model_dir.display()))?;
     let spec = model

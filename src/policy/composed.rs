@@ -1,0 +1,132 @@
+//! How a flight policy is composed of kernel ridge models: an avoidance model, an optional gate
+//! model with its power, and an optional heading hold.
+//!
+//! The command flown for a frame `x` at heading `h` is
+//! `clamp(avoid(x) + gate(x) * hold(h), -1, 1)`, with `gate(x) = clamp(g(x), 0, 1)^power` for a
+//! gate model `g` (1 without one) and `hold(h) = gain * wrap(goal - h)` (0 without a hold or a
+//! known heading). [`ModelPolicy`](super::ModelPolicy) flies it; [`super::store`] keeps it on
+//! disk.
+
+use std::sync::Arc;
+
+use crate::features::FeatureSpec;
+use crate::model::{FitReport, Model};
+use crate::policy::HeadingHold;
+use crate::{Error, Result};
+
+/// A gate model and the power its clamped prediction is raised to.
+#[derive(Clone, Debug)]
+pub struct Gate {
+    /// Predicts how free the goal direction is in the view (fitted beside the avoidance model).
+    pub model: Arc<Model>,
+    /// The gate is the clamped prediction to this power (1: the clamped prediction itself).
+    pub power: f64,
+}
+
+impl Gate {
+    /// The gate a raw `prediction` of the gate model makes: clamped to `[0, 1]`, then raised to
+    /// the power.
+    pub fn value(&self, prediction: f32) -> f32 {
+        let p = prediction.clamp(0.0, 1.0);
+        // A power of 1 leaves the clamped prediction as it is (what models without a recorded
+        // power have always flown).
+        if self.power == 1.0 {
+            p
+        } else {
+            p.powf(self.power as f32)
+        }
+    }
+}
+
+/// A flight policy: the models it flies and how their predictions make the command.
+#[derive(Clone, Debug)]
+pub struct ComposedPolicy {
+    /// The avoidance model: the command less the gated heading hold.
+    pub avoid: Arc<Model>,
+    /// The gate scaling the heading hold; `None`: the hold is added whole.
+    pub gate: Option<Gate>,
+    /// The heading hold added to the avoidance; `None`: the avoidance model's yaw alone.
+    pub hold: Option<HeadingHold>,
+}
+
+impl From<Arc<Model>> for ComposedPolicy {
+    fn from(avoid: Arc<Model>) -> Self {
+        ComposedPolicy {
+            avoid,
+            gate: None,
+            hold: None,
+        }
+    }
+}
+
+impl From<Model> for ComposedPolicy {
+    fn from(avoid: Model) -> Self {
+        Arc::new(avoid).into()
+    }
+}
+
+impl ComposedPolicy {
+    /// The feature spec the avoidance model was trained on.
+    pub fn spec(&self) -> Option<&FeatureSpec> {
+        self.avoid.spec()
+    }
+
+    /// Whether a gate model scales the heading hold.
+    pub fn is_gated(&self) -> bool {
+        self.gate.is_some()
+    }
+
+    /// Refuses parts that cannot fly together: a gate model of another feature width, a gate
+    /// power that is not a positive number, a hold with a non-finite gain or goal.
+    pub fn check(&self) -> Result<()> {
+        if let Some(g) = &self.gate {
+            if g.model.dim() != self.avoid.dim() {
+                return Err(Error::invalid(
+                    "policy",
+                    format!(
+                        "the gate model has d = {}, the avoidance model {}",
+                        g.model.dim(),
+                        self.avoid.dim()
+                    ),
+                ));
+            }
+            if !(g.power.is_finite() && g.power > 0.0) {
+                return Err(Error::invalid(
+                    "policy",
+                    format!("gate power must be a positive number, not {}", g.power),
+                ));
+            }
+        }
+        if let Some(h) = &self.hold {
+            if !(h.gain_per_rad.is_finite() && h.goal_rad.is_finite()) {
+                return Err(Error::invalid(
+                    "policy",
+                    format!(
+                        "heading hold gain {} and goal {} must be finite",
+                        h.gain_per_rad, h.goal_rad
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Adds frames to the avoidance model ([`Model::update`]); `y_new` are its targets (the
+    /// labels less the hold for a policy with one). A gated policy is refused: its gate model
+    /// has no targets in plain labels.
+    pub fn update(
+        &mut self,
+        x_new: &[f32],
+        y_new: &[f64],
+        w_new: Option<&[f64]>,
+    ) -> Result<FitReport> {
+        if self.is_gated() {
+            return Err(Error::invalid(
+                "update",
+                "this is a gated flight policy (its gate model scales the heading hold), which \
+                 plain labels cannot update; rerun `sudav dagger --resume` or refit",
+            ));
+        }
+        Arc::make_mut(&mut self.avoid).update(x_new, y_new, w_new)
+    }
+}

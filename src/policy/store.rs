@@ -1,0 +1,223 @@
+//! A [`ComposedPolicy`] on disk, and the reader of the directories older sudav versions wrote.
+//!
+//! A policy with a gate or a heading hold is a directory holding `policy.json` (format
+//! `sudav-policy/1`) beside its model directories:
+//!
+//! ```text
+//! DIR/policy.json   {"format": "sudav-policy/1", "avoid": "avoid",
+//!                    "gate": {"model": "gate", "power": 3.0},
+//!                    "hold": {"gain_per_rad": 2.0, "goal_rad": 0.0}, "command": "..."}
+//! DIR/avoid/        the avoidance model (model.json and its arrays, see crate::model::format)
+//! DIR/gate/         the gate model
+//! ```
+//!
+//! A policy of the avoidance model alone is that model's directory, as `sudav train` writes it.
+//! [`ComposedPolicy::load`] reads both, and the model directories written before policies had
+//! their own file: there the avoidance model's `model.json` carried `heading_hold_gain` (the
+//! hold's gain, goal heading 0) and `gate` (the gate model's directory, relative), and the gate
+//! model's `model.json` carried `gate_power` (absent: 1).
+
+use std::path::Path;
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::composed::{ComposedPolicy, Gate};
+use super::HeadingHold;
+use crate::model::format::{read_json, write_json};
+use crate::model::Model;
+use crate::{Error, Result};
+
+/// The file naming a directory's policy.
+pub const POLICY_FILE: &str = "policy.json";
+/// The format string of `policy.json`.
+pub const FORMAT: &str = "sudav-policy/1";
+/// Directory of the avoidance model inside a policy directory.
+pub const AVOID_DIR: &str = "avoid";
+/// Directory of the gate model inside a policy directory (and inside the older gated models).
+pub const GATE_DIR: &str = "gate";
+
+/// The command formula, written into `policy.json` for whoever reads it without sudav.
+const COMMAND: &str = "clamp(avoid(x) + g * hold(heading), -1, 1), where avoid is the avoidance model's \
+    prediction for the frame's features x, g = clamp(gate(x), 0, 1)^power with a gate (1 without), \
+    hold(heading) = gain_per_rad * wrap(goal_rad - heading) into [-pi, pi) with a hold (0 without, \
+    or where the heading is unknown)";
+
+/// `policy.json`.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PolicyJson {
+    format: String,
+    /// Directory of the avoidance model, relative to the policy's.
+    avoid: String,
+    #[serde(default)]
+    gate: Option<GateJson>,
+    #[serde(default)]
+    hold: Option<HeadingHold>,
+    /// The command formula (informative; not read).
+    #[serde(default)]
+    command: String,
+}
+
+/// The gate of `policy.json`.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GateJson {
+    /// Directory of the gate model, relative to the policy's.
+    model: String,
+    /// Power of the clamped prediction.
+    power: f64,
+}
+
+impl ComposedPolicy {
+    /// Writes the policy to `dir` (created if needed): the avoidance model's directory alone
+    /// for a policy of that model alone, else `policy.json` beside `avoid/` and `gate/`,
+    /// `policy.json` last so a reader never sees it before its models.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        let policy_file = dir.join(POLICY_FILE);
+        if self.gate.is_none() && self.hold.is_none() {
+            // A policy file left from an earlier save would hide the model written here.
+            match std::fs::remove_file(&policy_file) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(Error::io(&policy_file, e))
+                }
+                _ => {}
+            }
+            return self.avoid.save(dir);
+        }
+        self.check()?;
+        self.avoid.save(&dir.join(AVOID_DIR))?;
+        if let Some(g) = &self.gate {
+            g.model.save(&dir.join(GATE_DIR))?;
+        }
+        let json = PolicyJson {
+            format: FORMAT.into(),
+            avoid: AVOID_DIR.into(),
+            gate: self.gate.as_ref().map(|g| GateJson {
+                model: GATE_DIR.into(),
+                power: g.power,
+            }),
+            hold: self.hold,
+            command: COMMAND.into(),
+        };
+        write_json(&policy_file, &json)
+    }
+
+    /// Reads the policy in `dir`: a policy directory (`policy.json`), a model directory (the
+    /// model alone), or a model directory of an older sudav with its hold and gate in
+    /// `model.json`.
+    pub fn load(dir: &Path) -> Result<ComposedPolicy> {
+        let path = dir.join(POLICY_FILE);
+        if !path.exists() {
+            return load_model_dir(dir);
+        }
+        let value = read_json(&path)?;
+        let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
+        if format != FORMAT {
+            return Err(Error::parse(
+                &path,
+                0,
+                format!("format {format:?}, this sudav reads {FORMAT:?}"),
+            ));
+        }
+        let j: PolicyJson =
+            serde_json::from_value(value).map_err(|e| Error::parse(&path, 0, e.to_string()))?;
+        let avoid = Arc::new(Model::load(&dir.join(&j.avoid))?);
+        let gate = match j.gate {
+            None => None,
+            Some(g) => Some(Gate {
+                model: Arc::new(Model::load(&dir.join(&g.model))?),
+                power: g.power,
+            }),
+        };
+        let policy = ComposedPolicy {
+            avoid,
+            gate,
+            hold: j.hold,
+        };
+        policy
+            .check()
+            .map_err(|e| Error::parse(&path, 0, e.to_string()))?;
+        Ok(policy)
+    }
+}
+
+/// The fields an older `model.json` held about flying, taken out of it.
+struct Legacy {
+    heading_hold_gain: Option<f64>,
+    gate_power: Option<f64>,
+    gate: Option<String>,
+}
+
+/// Reads the model in `dir`, taking the older flight fields out of its `model.json` first.
+fn load_legacy_model(dir: &Path) -> Result<(Model, Legacy)> {
+    let path = dir.join("model.json");
+    let mut value = read_json(&path)?;
+    let mut take = |key: &str| value.as_object_mut().and_then(|o| o.remove(key));
+    let number = |key: &str, v: Option<serde_json::Value>| match v {
+        None | Some(serde_json::Value::Null) => Ok(None),
+        Some(v) => v.as_f64().map(Some).ok_or_else(|| {
+            Error::parse(&path, 0, format!("{key} must be a number, not {v}"))
+        }),
+    };
+    let heading_hold_gain = number("heading_hold_gain", take("heading_hold_gain"))?;
+    let gate_power = number("gate_power", take("gate_power"))?;
+    let gate = match take("gate") {
+        None | Some(serde_json::Value::Null) => None,
+        Some(serde_json::Value::String(s)) => Some(s),
+        Some(v) => {
+            return Err(Error::parse(
+                &path,
+                0,
+                format!("gate must name the gate model's directory, not {v}"),
+            ))
+        }
+    };
+    if let Some(k) = gate_power {
+        if !(k.is_finite() && k > 0.0) {
+            return Err(Error::parse(
+                &path,
+                0,
+                format!("gate_power must be a positive number, not {k}"),
+            ));
+        }
+    }
+    let model = Model::load_json(dir, value)?;
+    Ok((
+        model,
+        Legacy {
+            heading_hold_gain,
+            gate_power,
+            gate,
+        },
+    ))
+}
+
+/// A model directory as a policy: the model alone, or with the hold and the gate its older
+/// `model.json` names.
+fn load_model_dir(dir: &Path) -> Result<ComposedPolicy> {
+    let (avoid, legacy) = load_legacy_model(dir)?;
+    let gate = match &legacy.gate {
+        None => None,
+        Some(name) => {
+            // The gate model's own gate, if any, was never flown.
+            let (model, gate_legacy) = load_legacy_model(&dir.join(name))?;
+            Some(Gate {
+                model: Arc::new(model),
+                power: gate_legacy.gate_power.unwrap_or(1.0),
+            })
+        }
+    };
+    let policy = ComposedPolicy {
+        avoid: Arc::new(avoid),
+        gate,
+        hold: legacy.heading_hold_gain.map(|gain_per_rad| HeadingHold {
+            gain_per_rad,
+            goal_rad: 0.0,
+        }),
+    };
+    policy
+        .check()
+        .map_err(|e| Error::parse(dir.join("model.json"), 0, e.to_string()))?;
+    Ok(policy)
+}

@@ -1,0 +1,241 @@
+//! Flight policies on disk: the directories older sudav versions wrote (gate and hold inside
+//! `model.json`) still load and fly the same commands, and the `policy.json` layout round-trips.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use sudav::features::{FeatureSpec, Workspace};
+use sudav::image::GrayFrame;
+use sudav::model::{FitOptions, KernelRidge, Model};
+use sudav::policy::{ComposedPolicy, Gate, HeadingHold, ModelPolicy};
+
+/// The fixture: `model/` exactly as sudav 3edfc58 wrote a gated DAgger model with a heading
+/// hold (its README has the program), and the commands that version flew with it.
+fn fixture() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/legacy-gated-policy")
+}
+
+/// The feature spec of the fixture's models.
+fn spec() -> FeatureSpec {
+    FeatureSpec {
+        width: 48,
+        height: 36,
+        grid: 2,
+        tensor_bins: 4,
+        radon_angles: 2,
+        radon_bins: 2,
+        ..FeatureSpec::default()
+    }
+}
+
+/// Frame `k` of the fixture: three dark bars whose places depend on `k`, on a noisy bright
+/// background (the same function as in the fixture's README).
+fn frame(k: u64) -> GrayFrame {
+    let (w, h) = (48usize, 36usize);
+    let mut state = k.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(1);
+    let mut data = Vec::with_capacity(w * h);
+    for _y in 0..h {
+        for x in 0..w {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let noise = (state >> 59) as u8;
+            let bar = (0..3u64).any(|j| {
+                let x0 = ((k * 17 + j * 13) % 48) as usize;
+                x >= x0 && x < x0 + 3 + j as usize
+            });
+            data.push(if bar { 40 + noise } else { 180 + noise });
+        }
+    }
+    GrayFrame {
+        width: w,
+        height: h,
+        data,
+    }
+}
+
+/// (frame, heading, command bits) the fixture's sudav flew.
+fn expected() -> Vec<(u64, Option<f64>, u32)> {
+    let text = std::fs::read_to_string(fixture().join("expected-commands.json")).unwrap();
+    let rows: Vec<serde_json::Value> = serde_json::from_str(&text).unwrap();
+    rows.iter()
+        .map(|r| {
+            (
+                r["frame"].as_u64().unwrap(),
+                r["heading_rad"].as_f64(),
+                r["command_bits"].as_u64().unwrap() as u32,
+            )
+        })
+        .collect()
+}
+
+/// The commands `policy` flies for the expected rows' frames and headings.
+fn commands(policy: &ComposedPolicy) -> Vec<u32> {
+    let mut pilot = ModelPolicy::new(policy.clone()).unwrap();
+    expected()
+        .iter()
+        .map(|&(k, heading, _)| pilot.command_of(&frame(k), heading).unwrap().to_bits())
+        .collect()
+}
+
+#[test]
+fn a_gated_model_directory_of_the_older_layout_loads_and_flies_the_same_commands() {
+    let dir = fixture().join("model");
+    assert!(!dir.join("policy.json").exists());
+    let policy = ComposedPolicy::load(&dir).unwrap();
+    let hold = policy.hold.expect("the fixture has a heading hold");
+    assert_eq!((hold.gain_per_rad, hold.goal_rad), (2.0, 0.0));
+    let gate = policy.gate.as_ref().expect("the fixture is gated");
+    assert_eq!(gate.power, 3.0);
+    assert!(gate.model.shares_support(&policy.avoid));
+    assert_eq!(policy.spec(), Some(&spec()));
+    let want: Vec<u32> = expected().iter().map(|r| r.2).collect();
+    assert_eq!(want.len(), 72);
+    assert_eq!(commands(&policy), want, "bit-identical commands");
+    // Some commands are gated holds, some clamped: the fixture exercises every part.
+    let distinct: std::collections::BTreeSet<u32> = want.iter().copied().collect();
+    assert!(distinct.len() > 40, "{distinct:?}");
+
+    // Saved again it is the new layout, and flies the same.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("p");
+    policy.save(&out).unwrap();
+    for f in ["policy.json", "avoid/model.json", "gate/model.json"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let back = ComposedPolicy::load(&out).unwrap();
+    assert_eq!(commands(&back), want);
+    // model.json is the regressor's alone now.
+    let json = std::fs::read_to_string(out.join("avoid/model.json")).unwrap();
+    for field in ["heading_hold_gain", "gate_power", "\"gate\""] {
+        assert!(!json.contains(field), "{field} in {json}");
+    }
+}
+
+#[test]
+fn the_older_layout_names_its_bad_fields() {
+    let tmp = tempfile::tempdir().unwrap();
+    let copy = |to: &Path| {
+        for sub in ["", "gate"] {
+            std::fs::create_dir_all(to.join(sub)).unwrap();
+            for e in std::fs::read_dir(fixture().join("model").join(sub)).unwrap() {
+                let e = e.unwrap();
+                if e.file_type().unwrap().is_file() {
+                    std::fs::copy(e.path(), to.join(sub).join(e.file_name())).unwrap();
+                }
+            }
+        }
+    };
+    let dir = tmp.path().join("m");
+    copy(&dir);
+    let gate_json = dir.join("gate/model.json");
+    let text = std::fs::read_to_string(&gate_json).unwrap();
+    assert!(text.contains("\"gate_power\": 3.0"), "{text}");
+    std::fs::write(
+        &gate_json,
+        text.replace("\"gate_power\": 3.0", "\"gate_power\": -1.0"),
+    )
+    .unwrap();
+    let e = ComposedPolicy::load(&dir).unwrap_err().to_string();
+    assert!(
+        e.contains("gate_power") && e.contains("gate/model.json"),
+        "{e}"
+    );
+    // The plain model loader knows nothing of flying.
+    let e = Model::load(&dir).unwrap_err().to_string();
+    assert!(
+        e.contains("unknown field `gate`") && e.contains("model.json"),
+        "{e}"
+    );
+}
+
+/// A gated policy with a hold on synthetic frames, fitted as `sudav dagger` fits one.
+fn gated_policy() -> ComposedPolicy {
+    let spec = spec();
+    let d = spec.len();
+    let mut ws = Workspace::new(&spec).unwrap();
+    let mut buf = vec![0.0f32; d];
+    let (mut x, mut y, mut free) = (Vec::new(), Vec::new(), Vec::new());
+    for k in 0..50u64 {
+        ws.extract(&frame(k + 100), &mut buf).unwrap();
+        x.extend_from_slice(&buf);
+        y.push((k as f64 * 0.4).cos() * 0.3);
+        free.push(0.4 + 0.8 * (k as f64 * 0.2).sin());
+    }
+    let opts = FitOptions {
+        spec: Some(spec),
+        landmarks: Some(20),
+        lambda: Some(0.02),
+        clamp: false,
+        ..FitOptions::default()
+    };
+    let mut fits = KernelRidge::fit_targets(&x, d, &[&y, &free], None, &opts).unwrap();
+    let (gate, _) = fits.pop().unwrap();
+    let (avoid, _) = fits.pop().unwrap();
+    ComposedPolicy {
+        avoid: Arc::new(avoid),
+        gate: Some(Gate {
+            model: Arc::new(gate),
+            power: 2.5,
+        }),
+        hold: Some(HeadingHold {
+            gain_per_rad: 1.5,
+            goal_rad: 0.25,
+        }),
+    }
+}
+
+#[test]
+fn the_policy_layout_round_trips_and_a_bare_model_stays_a_model_directory() {
+    let policy = gated_policy();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("p");
+    policy.save(&dir).unwrap();
+    let text = std::fs::read_to_string(dir.join("policy.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["format"], "sudav-policy/1");
+    assert_eq!(v["avoid"], "avoid");
+    assert_eq!(v["gate"]["model"], "gate");
+    assert_eq!(v["gate"]["power"], 2.5);
+    assert_eq!(v["hold"]["goal_rad"], 0.25);
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
+    let back = ComposedPolicy::load(&dir).unwrap();
+    assert_eq!(back.hold, policy.hold);
+    assert_eq!(back.gate.as_ref().map(|g| g.power), Some(2.5));
+    assert_eq!(commands(&back), commands(&policy));
+
+    // A gated policy cannot be updated with plain labels (its gate has no targets in them).
+    let mut p = back.clone();
+    let e = p.update(&vec![0.0; spec().len()], &[0.1], None).unwrap_err();
+    assert!(e.to_string().contains("gated"), "{e}");
+
+    // A bad policy.json names itself and what is wrong.
+    let edit = |from: &str, to: &str| {
+        std::fs::write(dir.join("policy.json"), text.replace(from, to)).unwrap();
+        ComposedPolicy::load(&dir).unwrap_err().to_string()
+    };
+    let e = edit("sudav-policy/1", "sudav-policy/7");
+    assert!(e.contains("sudav-policy/7") && e.contains("policy.json"), "{e}");
+    let e = edit("\"power\": 2.5", "\"power\": 0.0");
+    assert!(e.contains("power") && e.contains("policy.json"), "{e}");
+    std::fs::write(dir.join("policy.json"), &text).unwrap();
+
+    // The avoidance model alone is saved as its bare model directory (over an earlier policy).
+    let bare = ComposedPolicy::from(policy.avoid.clone());
+    bare.save(&dir).unwrap();
+    assert!(!dir.join("policy.json").exists());
+    assert!(Model::load(&dir).is_ok());
+    let back = ComposedPolicy::load(&dir).unwrap();
+    assert!(back.gate.is_none() && back.hold.is_none());
+    let mut a = ModelPolicy::new(back).unwrap();
+    let mut b = ModelPolicy::new(policy.avoid.clone()).unwrap();
+    let f = frame(7);
+    assert_eq!(
+        a.command_of(&f, Some(0.3)).unwrap(),
+        b.command_of(&f, Some(0.3)).unwrap()
+    );
+}
