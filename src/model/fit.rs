@@ -1,5 +1,6 @@
 //! The exact fit: the kernel matrix `K + lambda W^-1` built in place and factored in place by
-//! faer's Cholesky (LLT), so the fit holds one `n x n` matrix; a singular system raises lambda.
+//! faer's Cholesky (LLT), so the fit holds one `n x n` matrix; a singular system raises lambda
+//! by a growing jitter ([`with_jitter`], the one recovery of every fit).
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{
@@ -14,8 +15,8 @@ use super::kernel::{rbf_gram_lower, Rows};
 use super::simd_state;
 use crate::{Error, Result};
 
-/// How many times a singular system may have its lambda raised tenfold before giving up.
-const MAX_RAISES: usize = 12;
+/// How many growing jitters a singular system is retried with before giving up.
+const JITTERS: i32 = 9;
 
 /// The lower Cholesky factor of `K + lambda W^-1` and the lambda actually used.
 pub struct Factor {
@@ -55,9 +56,30 @@ pub fn chol_solve(l: &[f64], ld: usize, n: usize, b: &mut [f64], par: Par) {
     simd_state::after(par);
 }
 
-/// Builds `K + lambda W^-1` for the rows `x` and factors it, raising lambda tenfold while the
-/// system is numerically singular (Cholesky fails, or the solution is not finite).
-/// Returns the factor and `alpha = (K + lambda W^-1)^-1 y`.
+/// Solves a ridge system as it is (`attempt(0.0)`) and, while `attempt` finds it numerically
+/// singular (returns `None`), with a jitter of `scale * 1e-12 * 10^k` added to its ridge for
+/// `k = 0 .. JITTERS` (`scale`: the system's mean diagonal). Returns the solution and the jitter
+/// it needed, or the last jitter tried.
+pub fn with_jitter<T>(
+    scale: f64,
+    mut attempt: impl FnMut(f64) -> Option<T>,
+) -> std::result::Result<(T, f64), f64> {
+    let mut jitter = 0.0;
+    for k in 0..=JITTERS {
+        if let Some(t) = attempt(jitter) {
+            return Ok((t, jitter));
+        }
+        if k == JITTERS {
+            break;
+        }
+        jitter = scale * 1e-12 * 10f64.powi(k);
+    }
+    Err(jitter)
+}
+
+/// Builds `K + lambda W^-1` for the rows `x` and factors it, raising lambda by a growing jitter
+/// while the system is numerically singular (Cholesky fails, or the solution is not finite;
+/// [`with_jitter`]). Returns the factor and `alpha = (K + lambda W^-1)^-1 y`.
 pub fn factor_and_solve(
     x: &Rows,
     gamma: f64,
@@ -69,39 +91,43 @@ pub fn factor_and_solve(
 ) -> Result<(Factor, Vec<f64>)> {
     let n = x.nrows();
     let mut buf = reuse.unwrap_or_default();
-    let mut lam = lambda;
     let mut fresh = buf.len() == n * n;
     if !fresh {
         buf = vec![0.0; n * n];
     }
-    for _ in 0..=MAX_RAISES {
+    // The mean diagonal of K + lambda W^-1 (the kernel's diagonal is 1).
+    let scale = 1.0 + w.iter().map(|wi| lambda / wi).sum::<f64>() / n.max(1) as f64;
+    let solved = with_jitter(scale, |jitter| {
+        // The factorisation overwrote the kernel of a failed attempt: build it again.
         if !fresh {
             rbf_gram_lower(x, gamma, &mut buf, par);
         }
         fresh = false;
+        let lam = lambda + jitter;
         for i in 0..n {
             buf[i * n + i] += lam / w[i];
         }
-        if chol_in_place(&mut buf, n, par) {
-            let mut alpha = y.to_vec();
-            chol_solve(&buf, n, n, &mut alpha, par);
-            if alpha.iter().all(|a| a.is_finite()) {
-                return Ok((
-                    Factor {
-                        l: buf,
-                        n,
-                        lambda: lam,
-                    },
-                    alpha,
-                ));
-            }
+        if !chol_in_place(&mut buf, n, par) {
+            return None;
         }
-        lam = if lam > 0.0 { lam * 10.0 } else { 1e-10 };
+        let mut alpha = y.to_vec();
+        chol_solve(&buf, n, n, &mut alpha, par);
+        alpha.iter().all(|a| a.is_finite()).then_some(alpha)
+    });
+    match solved {
+        Ok((alpha, jitter)) => Ok((
+            Factor {
+                l: buf,
+                n,
+                lambda: lambda + jitter,
+            },
+            alpha,
+        )),
+        Err(jitter) => Err(Error::invalid(
+            "lambda",
+            format!("K + lambda I stays singular up to lambda = {:e} (gamma = {gamma:e}); check for NaN-free, varied features", lambda + jitter),
+        )),
     }
-    Err(Error::invalid(
-        "lambda",
-        format!("K + lambda I stays singular up to lambda = {lam:e} (gamma = {gamma:e}); check for NaN-free, varied features"),
-    ))
 }
 
 /// Bytes of memory available to this process according to `/proc/meminfo` (`MemAvailable`).

@@ -15,6 +15,7 @@ use faer::{Accum, MatMut, MatRef, Par};
 
 use super::kernel::{mirror_lower, rbf_gram_lower, Rows};
 use super::simd_state;
+use super::{FitOptions, FitReport};
 use crate::{Error, Result};
 
 /// The default lambda grid: 10^-6 .. 10^2, four points per decade.
@@ -145,6 +146,45 @@ pub fn loo_curve(
         });
     }
     Ok(out)
+}
+
+/// The (gamma, lambda) of a fit, with where they came from in `report`: the given pair, or the
+/// pair of smallest LOO error over `gammas` x (the given lambda, or the grid) on `rows` with
+/// weights `w` and centred labels `y` — the training frames of an exact fit, the landmarks of a
+/// Nystroem fit, which `on` names in the sources (`""` or `" on landmarks"`). `gamma_source`
+/// says where a single gamma came from.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn choose(
+    rows: &Rows,
+    gammas: &[f64],
+    gamma_source: &str,
+    opts: &FitOptions,
+    w: &[f64],
+    y: &[f64],
+    on: &str,
+    report: &mut FitReport,
+) -> Result<(f64, f64)> {
+    report.gamma_source = if gammas.len() > 1 {
+        format!("loo{on}")
+    } else {
+        gamma_source.into()
+    };
+    report.lambda_source = match opts.lambda {
+        Some(_) => "given".into(),
+        None => format!("loo{on}"),
+    };
+    match opts.lambda {
+        Some(l) if gammas.len() == 1 => Ok((gammas[0], l)),
+        _ => {
+            let lambdas = opts
+                .lambda
+                .map_or_else(|| opts.lambda_grid.clone(), |l| vec![l]);
+            let (best, table) = select(rows, gammas, &lambdas, w, y, opts.par())?;
+            report.loo_rmse = Some(best.rmse);
+            report.loo_table = table;
+            Ok((best.gamma, best.lambda))
+        }
+    }
 }
 
 /// Picks the (gamma, lambda) with the smallest LOO RMSE over `gammas x lambdas`.

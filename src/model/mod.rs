@@ -234,32 +234,8 @@ impl KernelRidge {
             d,
             ..FitReport::default()
         };
-        let (gamma, lambda_req) = match opts.lambda {
-            Some(l) if gammas.len() == 1 => {
-                report.lambda_source = "given".into();
-                (gammas[0], l)
-            }
-            _ => {
-                let lambdas = match opts.lambda {
-                    Some(l) => vec![l],
-                    None => opts.lambda_grid.clone(),
-                };
-                let (best, table) = loo::select(&rows, &gammas, &lambdas, &w, &yc, par)?;
-                report.loo_rmse = Some(best.rmse);
-                report.loo_table = table;
-                report.lambda_source = if opts.lambda.is_some() {
-                    "given".into()
-                } else {
-                    "loo".into()
-                };
-                (best.gamma, best.lambda)
-            }
-        };
-        report.gamma_source = if gammas.len() > 1 {
-            "loo".into()
-        } else {
-            gamma_source
-        };
+        let (gamma, lambda_req) =
+            loo::choose(&rows, &gammas, &gamma_source, opts, &w, &yc, "", &mut report)?;
         let (factor, alpha) = fit::factor_and_solve(&rows, gamma, lambda_req, &w, &yc, par, None)?;
         let norms = rows.norms().to_vec();
         drop(rows);

@@ -15,7 +15,7 @@ use faer::{Accum, MatMut, MatRef};
 use rand::seq::index::sample;
 use rand::SeedableRng;
 
-use super::fit::{check_memory, chol_in_place, chol_solve};
+use super::fit::{check_memory, chol_in_place, chol_solve, with_jitter};
 use super::kernel::{rbf_block, rbf_gram_lower, Rows};
 use super::simd_state;
 use super::{
@@ -109,9 +109,8 @@ pub fn fit_targets(
         landmarks: Some(m),
         ..FitReport::default()
     };
-    let gammas = if opts.gamma.is_some() {
-        report.gamma_source = "given".into();
-        gamma_candidates(&[], d, opts)?.0
+    let (gammas, gamma_source) = if opts.gamma.is_some() {
+        gamma_candidates(&[], d, opts)?
     } else {
         let sample_rows: Vec<usize> = {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
@@ -127,34 +126,20 @@ pub fn fit_targets(
             Some(s) => s.transform_rows(&raw),
             None => raw,
         };
-        report.gamma_source = "median".into();
-        gamma_candidates(&st, d, opts)?.0
+        gamma_candidates(&st, d, opts)?
     };
-    let (gamma, lambda_req) = match opts.lambda {
-        Some(l) if gammas.len() == 1 => {
-            report.lambda_source = "given".into();
-            (gammas[0], l)
-        }
-        _ => {
-            let lambdas = opts
-                .lambda
-                .map_or_else(|| opts.lambda_grid.clone(), |l| vec![l]);
-            let zy: Vec<f64> = idx.iter().map(|&i| yc[i]).collect();
-            let zw: Vec<f64> = idx.iter().map(|&i| w[i]).collect();
-            let (best, table) = loo::select(&zrows, &gammas, &lambdas, &zw, &zy, par)?;
-            report.loo_rmse = Some(best.rmse);
-            report.loo_table = table;
-            report.lambda_source = if opts.lambda.is_some() {
-                "given".into()
-            } else {
-                "loo on landmarks".into()
-            };
-            if gammas.len() > 1 {
-                report.gamma_source = "loo on landmarks".into();
-            }
-            (best.gamma, best.lambda)
-        }
-    };
+    let zy: Vec<f64> = idx.iter().map(|&i| yc[i]).collect();
+    let zw: Vec<f64> = idx.iter().map(|&i| w[i]).collect();
+    let (gamma, lambda_req) = loo::choose(
+        &zrows,
+        &gammas,
+        &gamma_source,
+        opts,
+        &zw,
+        &zy,
+        " on landmarks",
+        &mut report,
+    )?;
 
     // A = lambda K_mm + sum_blocks Kb^T W Kb, b = sum_blocks Kb^T W y (lower triangles).
     let mut a = vec![0.0; m * m];
@@ -212,30 +197,26 @@ pub fn fit_targets(
     }
     drop(kb);
 
-    // Cholesky, adding a growing jitter if A is numerically singular.
-    let mut lam = lambda_req;
+    // Cholesky; a numerically singular A gets a growing jitter on its diagonal (the one
+    // recovery of every fit), where `lambda K_mm` has lambda (`k(z, z) = 1`): a multiple of
+    // K_mm alone could not separate duplicate landmarks.
     let scale: f64 = (0..m).map(|i| a[i * m + i]).sum::<f64>() / m as f64;
-    let mut jitter = 0.0;
-    let mut beta = None;
-    for k in 0..10 {
+    let solved = with_jitter(scale, |jitter| {
         let mut f = a.clone();
         for i in 0..m {
             f[i * m + i] += jitter;
         }
-        if chol_in_place(&mut f, m, par) {
-            let mut sol = b.clone();
-            chol_solve(&f, m, m, &mut sol, par);
-            if sol.iter().all(|v| v.is_finite()) {
-                beta = Some(sol);
-                break;
-            }
+        if !chol_in_place(&mut f, m, par) {
+            return None;
         }
-        jitter = scale * 1e-12 * 10f64.powi(k);
-        lam = lambda_req + jitter;
-    }
-    let beta = beta.ok_or_else(|| {
+        let mut sol = b.clone();
+        chol_solve(&f, m, m, &mut sol, par);
+        sol.iter().all(|v| v.is_finite()).then_some(sol)
+    });
+    let (beta, jitter) = solved.map_err(|_| {
         Error::invalid("lambda", format!("the Nystroem system stays singular (lambda = {lambda_req:e}, gamma = {gamma:e}); raise --lambda"))
     })?;
+    let lam = lambda_req + jitter;
     report.gamma = gamma;
     report.lambda = lam;
     report.lambda_requested = lambda_req;
