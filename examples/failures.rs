@@ -33,9 +33,10 @@ impl Policy for Spy {
             self.parts.push((p.avoid, p.gate, learned, p.hold));
         }
         let g = match &self.gate {
-            Some(g) => {
-                g.value(g.model.try_predict_one(self.inner.last_features(), &mut self.gate_ws)?)
-            }
+            Some(g) => g.value(
+                g.model
+                    .try_predict_one(self.inner.last_features(), &mut self.gate_ws)?,
+            ),
             None => 1.0,
         };
         self.gates.push(g);

@@ -41,7 +41,10 @@ fn check_iterations(v: &serde_json::Value, n: usize) {
 
 fn gated_model(dir: &Path) -> ComposedPolicy {
     let policy = ComposedPolicy::load(dir).unwrap();
-    let gate = policy.gate.clone().expect("a gated policy has a gate model");
+    let gate = policy
+        .gate
+        .clone()
+        .expect("a gated policy has a gate model");
     assert!(dir.join("policy.json").is_file());
     assert!(dir.join("avoid").join("model.json").is_file());
     assert!(dir.join("gate").join("model.json").is_file());

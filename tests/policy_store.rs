@@ -210,7 +210,9 @@ fn the_policy_layout_round_trips_and_a_bare_model_stays_a_model_directory() {
 
     // A gated policy cannot be updated with plain labels (its gate has no targets in them).
     let mut p = back.clone();
-    let e = p.update(&vec![0.0; spec().len()], &[0.1], None).unwrap_err();
+    let e = p
+        .update(&vec![0.0; spec().len()], &[0.1], None)
+        .unwrap_err();
     assert!(e.to_string().contains("gated"), "{e}");
 
     // A bad policy.json names itself and what is wrong.
@@ -219,7 +221,10 @@ fn the_policy_layout_round_trips_and_a_bare_model_stays_a_model_directory() {
         ComposedPolicy::load(&dir).unwrap_err().to_string()
     };
     let e = edit("sudav-policy/1", "sudav-policy/7");
-    assert!(e.contains("sudav-policy/7") && e.contains("policy.json"), "{e}");
+    assert!(
+        e.contains("sudav-policy/7") && e.contains("policy.json"),
+        "{e}"
+    );
     let e = edit("\"power\": 2.5", "\"power\": 0.0");
     assert!(e.contains("power") && e.contains("policy.json"), "{e}");
     std::fs::write(dir.join("policy.json"), &text).unwrap();

@@ -118,11 +118,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("no policy selected: pass --expert or --model MODEL");
     }
     let model = match &args.policy.model {
-        Some(dir) => {
-            Some(ComposedPolicy::load(dir).with_context(|| {
-                format!("cannot load the model {}", dir.display())
-            })?)
-        }
+        Some(dir) => Some(
+            ComposedPolicy::load(dir)
+                .with_context(|| format!("cannot load the model {}", dir.display()))?,
+        ),
         None => None,
     };
     if model.is_some() && args.no_frames {

@@ -312,7 +312,12 @@ fn fit(
         gate.provenance.dagger_iteration = Some(iteration as u32);
         let gate = Gate {
             model: Arc::new(gate),
-            power: opts.sim.expert.visible.as_ref().map_or(1.0, |v| v.gate_power),
+            power: opts
+                .sim
+                .expert
+                .visible
+                .as_ref()
+                .map_or(1.0, |v| v.gate_power),
         };
         (model, report, Some(gate))
     } else {

@@ -234,8 +234,16 @@ impl KernelRidge {
             d,
             ..FitReport::default()
         };
-        let (gamma, lambda_req) =
-            loo::choose(&rows, &gammas, &gamma_source, opts, &w, &yc, "", &mut report)?;
+        let (gamma, lambda_req) = loo::choose(
+            &rows,
+            &gammas,
+            &gamma_source,
+            opts,
+            &w,
+            &yc,
+            "",
+            &mut report,
+        )?;
         let (factor, alpha) = fit::factor_and_solve(&rows, gamma, lambda_req, &w, &yc, par, None)?;
         let norms = rows.norms().to_vec();
         drop(rows);

@@ -38,7 +38,8 @@ pub const AVOID_DIR: &str = "avoid";
 pub const GATE_DIR: &str = "gate";
 
 /// The command formula, written into `policy.json` for whoever reads it without sudav.
-const COMMAND: &str = "clamp(avoid(x) + g * hold(heading), -1, 1), where avoid is the avoidance model's \
+const COMMAND: &str =
+    "clamp(avoid(x) + g * hold(heading), -1, 1), where avoid is the avoidance model's \
     prediction for the frame's features x, g = clamp(gate(x), 0, 1)^power with a gate (1 without), \
     hold(heading) = gain_per_rad * wrap(goal_rad - heading) into [-pi, pi) with a hold (0 without, \
     or where the heading is unknown)";
@@ -156,9 +157,10 @@ fn load_legacy_model(dir: &Path) -> Result<(Model, Legacy)> {
     let mut take = |key: &str| value.as_object_mut().and_then(|o| o.remove(key));
     let number = |key: &str, v: Option<serde_json::Value>| match v {
         None | Some(serde_json::Value::Null) => Ok(None),
-        Some(v) => v.as_f64().map(Some).ok_or_else(|| {
-            Error::parse(&path, 0, format!("{key} must be a number, not {v}"))
-        }),
+        Some(v) => v
+            .as_f64()
+            .map(Some)
+            .ok_or_else(|| Error::parse(&path, 0, format!("{key} must be a number, not {v}"))),
     };
     let heading_hold_gain = number("heading_hold_gain", take("heading_hold_gain"))?;
     let gate_power = number("gate_power", take("gate_power"))?;
