@@ -1,5 +1,5 @@
-//! The extractor against the Python/OpenCV reference (`tests/data`, from `shared/pyref`), within
-//! the tolerances of `docs/features.md`.
+//! The extractor against the Python/OpenCV reference implementation of `docs/features.md` (its
+//! frames and features in `tests/data`), within the tolerances of that page.
 
 use sudav::features::{extract, FeatureSpec, Workspace};
 use sudav::image::GrayFrame;

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// All simulator settings; missing fields in a JSON file take the defaults of `simulator.md`.
+/// All simulator settings; missing fields in a JSON file take the defaults of `docs/simulator.md`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimSettings {
