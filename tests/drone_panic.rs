@@ -1,7 +1,9 @@
 //! A panic while flying lands the drone (the panic hook and the Drop impl), in its own process
 //! because the interrupt it raises is process-wide.
 
-mod drone_fake;
+mod common;
+
+use common::drone_fake;
 
 use drone_fake::{wait_until, Fake};
 use std::time::Duration;

@@ -1,6 +1,8 @@
 //! Ctrl-C (SIGINT) while flying lands the drone, in its own process (the signal is process-wide).
 
-mod drone_fake;
+mod common;
+
+use common::drone_fake;
 
 use drone_fake::{wait_until, Fake};
 use std::time::Duration;

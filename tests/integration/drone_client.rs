@@ -1,7 +1,7 @@
 //! The drone client against an in-test fake drone on 127.0.0.1: handshake, AT stream, video,
 //! take-off / flight / landing, and every safety rule.
 
-mod drone_fake;
+use crate::common::drone_fake;
 
 use drone_fake::{wait_until, Fake};
 use std::sync::atomic::Ordering;

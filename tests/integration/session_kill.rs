@@ -105,6 +105,17 @@ fn check(dir: &Path) -> usize {
     n
 }
 
+/// The full name of the `child_writer` test in this binary (the module path without the crate).
+fn child_test_name() -> String {
+    let module = module_path!();
+    let module = module.split_once("::").map_or("", |(_, rest)| rest);
+    if module.is_empty() {
+        "child_writer".to_string()
+    } else {
+        format!("{module}::child_writer")
+    }
+}
+
 #[test]
 fn session_survives_sigkill() {
     let exe = std::env::current_exe().unwrap();
@@ -114,7 +125,12 @@ fn session_survives_sigkill() {
     for round in 0..6 {
         let dir = tmp.path().join(format!("s{round}"));
         let mut child = Command::new(&exe)
-            .args(["child_writer", "--exact", "--ignored", "--test-threads=1"])
+            .args([
+                &child_test_name(),
+                "--exact",
+                "--ignored",
+                "--test-threads=1",
+            ])
             .env(ENV_DIR, &dir)
             .stdout(Stdio::null())
             .stderr(Stdio::null())

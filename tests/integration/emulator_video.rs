@@ -1,8 +1,7 @@
 //! The emulator's video stream over loopback TCP: PaVE records of real H.264 that the drone
 //! codecs' decoder decodes, starting at an IDR for every client.
 
-#[path = "emulator_common.rs"]
-mod common;
+use crate::common::emulator as common;
 
 use std::io::Read;
 use std::net::TcpStream;

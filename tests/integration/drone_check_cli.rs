@@ -1,6 +1,6 @@
 //! `sudav check` against the in-test fake drone on 127.0.0.1, and its failures.
 
-mod drone_fake;
+use crate::common::drone_fake;
 
 use drone_fake::Fake;
 use std::process::Command;

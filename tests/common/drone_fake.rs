@@ -1,7 +1,6 @@
 //! A tiny fake AR.Drone 2.0 on 127.0.0.1 built from sudav's own codecs, for client tests: it
 //! answers the wake-up, does the demo handshake, follows REF/PCMD with a toy state machine, and
 //! streams openh264-encoded PaVE video. Switches stop navdata or video to trigger safety rules.
-#![allow(dead_code)]
 
 use std::io::Write;
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};

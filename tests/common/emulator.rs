@@ -1,5 +1,4 @@
-//! Shared loopback client for the emulator tests (included with `#[path]`; not a test by itself).
-#![allow(dead_code)]
+//! A loopback client for the emulator tests: wake-up, AT commands, navdata until a condition.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};

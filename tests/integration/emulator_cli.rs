@@ -1,7 +1,6 @@
 //! `sudav emulate` as a process: prints its ports, answers a raw client, one status line a second.
 
-#[path = "emulator_common.rs"]
-mod common;
+use crate::common::emulator as common;
 
 use std::io::{BufRead, BufReader};
 use std::net::{IpAddr, Ipv4Addr};

@@ -1,7 +1,6 @@
 //! Emulator navdata and AT handling over loopback UDP (std::net clients only).
 
-#[path = "emulator_common.rs"]
-mod common;
+use crate::common::emulator as common;
 
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};

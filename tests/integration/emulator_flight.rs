@@ -1,7 +1,6 @@
 //! The emulator flying in a forest: collisions, battery, control dump and FTP over loopback.
 
-#[path = "emulator_common.rs"]
-mod common;
+use crate::common::emulator as common;
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
