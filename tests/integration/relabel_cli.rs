@@ -12,7 +12,7 @@ use sudav::model::{FitOptions, KernelRidge};
 use sudav::session::{Camera, Pilot, Session, SessionMeta, SessionWriter, Source};
 use sudav::sim::{Forest, OracleExpert, SimSettings, SimVehicle};
 
-/// The binary under test (`SUDAV_BIN` overrides it: see tests/record_cli.rs).
+/// The binary under test (`SUDAV_BIN` overrides it: see tests/integration/record_cli.rs).
 fn bin() -> String {
     std::env::var("SUDAV_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_sudav").to_string())
 }
