@@ -1,4 +1,4 @@
-//! Kernel ridge timings at d = 2646 on synthetic data (see `pyref/bench_krr.py` for scikit-learn's):
+//! Kernel ridge timings at d = 2646 on synthetic data (scikit-learn's on such data: BENCHMARKS.md):
 //! exact fit with fixed gamma and lambda at n = 1000, 2000, 4000, 8000; the default fit with LOO
 //! selection; the incremental update 8000 + 500; one-frame prediction at n = 5000.
 //!

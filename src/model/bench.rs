@@ -16,8 +16,9 @@ fn normal(rng: &mut impl Rng) -> f64 {
     rng.gen_range(-1.0..1.0) * 3f64.sqrt()
 }
 
-/// Synthetic, structured data like `pyref/bench_krr.py`: rank-40 latent factors mapped to `d`
-/// features plus (uniform, unit-variance) noise, `y = tanh(...)` in (-1, 1). Row-major features and labels.
+/// Synthetic, structured data (as in the scikit-learn baseline of BENCHMARKS.md): rank-40 latent
+/// factors mapped to `d` features plus (uniform, unit-variance) noise, `y = tanh(...)` in (-1, 1).
+/// Row-major features and labels.
 pub fn synthetic(n: usize, d: usize, seed: u64) -> (Vec<f32>, Vec<f64>) {
     const RANK: usize = 40;
     let mut world = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
