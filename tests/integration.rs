@@ -26,6 +26,7 @@ mod integration {
     mod model_behaviour;
     mod model_cli;
     mod model_reference;
+    mod policy_store;
     mod record_cli;
     mod record_drone_e2e;
     mod record_video;
