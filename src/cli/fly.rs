@@ -18,8 +18,7 @@ use super::check::PortArgs;
 use super::drone_flight::FlightArgs;
 
 use sudav::flight::{NoRecorder, Policy, Recorder};
-use sudav::model::Model;
-use sudav::policy::ModelPolicy;
+use sudav::policy::{ComposedPolicy, ModelPolicy};
 use sudav::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
 use sudav::sim::metrics::ending_name;
 use sudav::sim::{self, plot, FlightMetrics, Forest, OracleExpert, SimSettings, Totals};
@@ -119,11 +118,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("no policy selected: pass --expert or --model MODEL");
     }
     let model = match &args.policy.model {
-        Some(dir) => {
-            Some(Arc::new(Model::load(dir).with_context(|| {
-                format!("cannot load the model {}", dir.display())
-            })?))
-        }
+        Some(dir) => Some(
+            ComposedPolicy::load(dir)
+                .with_context(|| format!("cannot load the model {}", dir.display()))?,
+        ),
         None => None,
     };
     if model.is_some() && args.no_frames {

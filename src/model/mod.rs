@@ -151,14 +151,6 @@ pub struct Provenance {
     pub sessions: Vec<String>,
     /// DAgger iteration that produced the model, if any.
     pub dagger_iteration: Option<u32>,
-    /// Gain per radian of the heading hold the model's command is flown with (the model was
-    /// trained on the expert's command less that hold); absent: the model's command alone.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub heading_hold_gain: Option<f64>,
-    /// A gate model predicting how free the goal direction is: the gate is that prediction,
-    /// clamped to `[0, 1]`, to this power; absent: the clamped prediction is the gate.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub gate_power: Option<f64>,
 }
 
 /// State kept by exact models so frames can be added later.
@@ -191,9 +183,6 @@ pub struct Model {
     pub(crate) exact: Option<ExactState>,
     /// The support in half precision for [`Model::predict_one`], made on first use.
     pub(crate) half: std::sync::OnceLock<half_rows::HalfRows>,
-    /// The gate model of a gated DAgger model (saved in `gate/` beside it): the heading hold
-    /// is scaled by its prediction, clamped to `[0, 1]`, before it is added to this model's.
-    pub gate: Option<std::sync::Arc<Model>>,
     /// Sessions and DAgger iteration.
     pub provenance: Provenance,
     /// The report of the fit (or last update).
@@ -245,32 +234,16 @@ impl KernelRidge {
             d,
             ..FitReport::default()
         };
-        let (gamma, lambda_req) = match opts.lambda {
-            Some(l) if gammas.len() == 1 => {
-                report.lambda_source = "given".into();
-                (gammas[0], l)
-            }
-            _ => {
-                let lambdas = match opts.lambda {
-                    Some(l) => vec![l],
-                    None => opts.lambda_grid.clone(),
-                };
-                let (best, table) = loo::select(&rows, &gammas, &lambdas, &w, &yc, par)?;
-                report.loo_rmse = Some(best.rmse);
-                report.loo_table = table;
-                report.lambda_source = if opts.lambda.is_some() {
-                    "given".into()
-                } else {
-                    "loo".into()
-                };
-                (best.gamma, best.lambda)
-            }
-        };
-        report.gamma_source = if gammas.len() > 1 {
-            "loo".into()
-        } else {
-            gamma_source
-        };
+        let (gamma, lambda_req) = loo::choose(
+            &rows,
+            &gammas,
+            &gamma_source,
+            opts,
+            &w,
+            &yc,
+            "",
+            &mut report,
+        )?;
         let (factor, alpha) = fit::factor_and_solve(&rows, gamma, lambda_req, &w, &yc, par, None)?;
         let norms = rows.norms().to_vec();
         drop(rows);
@@ -295,7 +268,6 @@ impl KernelRidge {
                 weights: w,
             }),
             half: Default::default(),
-            gate: None,
             provenance: Provenance::default(),
             report: FitReport::default(),
         };
@@ -455,16 +427,6 @@ impl Model {
     /// Support rows (training frames, or landmarks of a Nystroem model).
     pub fn n_support(&self) -> usize {
         self.alpha.len()
-    }
-
-    /// The gate a gate model's raw `prediction` makes: clamped to `[0, 1]`, then raised to the
-    /// model's `gate_power` if it records one.
-    pub fn gate_value(&self, prediction: f32) -> f32 {
-        let p = prediction.clamp(0.0, 1.0);
-        match self.provenance.gate_power {
-            Some(k) => p.powf(k as f32),
-            None => p,
-        }
     }
 
     /// Kernel width.
