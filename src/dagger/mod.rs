@@ -148,7 +148,7 @@ impl Recorder for Collector {
         if let Some(relabels) = &mut self.relabels {
             relabels.append(frame, label, "expert")?;
         }
-        if obs.index % self.keep_every != 0 {
+        if !obs.index.is_multiple_of(self.keep_every) {
             return Ok(());
         }
         self.features.extract(&obs.frame, &mut self.buffer)?;

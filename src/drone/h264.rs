@@ -190,7 +190,7 @@ impl H264Encoder {
         bitrate_bps: u32,
         idr_every: u32,
     ) -> Result<Self> {
-        if width == 0 || height == 0 || width % 2 != 0 || height % 2 != 0 {
+        if width == 0 || height == 0 || !width.is_multiple_of(2) || !height.is_multiple_of(2) {
             return Err(Error::invalid(
                 "encoder size",
                 format!("{width}x{height} must be even and non-zero"),
@@ -259,7 +259,7 @@ impl H264Encoder {
         idr_every: u32,
         src: &YUVSlices<'_>,
     ) -> Result<EncodedFrame> {
-        if *count > 0 && *count % u64::from(idr_every) == 0 {
+        if *count > 0 && (*count).is_multiple_of(u64::from(idr_every)) {
             encoder.force_intra_frame();
         }
         *count += 1;

@@ -119,7 +119,7 @@ impl FeatureSpec {
                 format!("{} (must be 1 ..= 360)", self.tensor_bins),
             );
         }
-        if self.tensor_neighbourhood % 2 == 0
+        if self.tensor_neighbourhood.is_multiple_of(2)
             || self.tensor_neighbourhood / 2 >= self.width.min(self.height)
         {
             return bad(

@@ -130,7 +130,7 @@ impl Model {
     /// Unclamped `f(x)` in f64 for many frames (what scikit-learn's `predict` returns).
     pub fn raw_batch(&self, x: &[f32]) -> Result<Vec<f64>> {
         let d = self.d;
-        if x.len() % d != 0 {
+        if !x.len().is_multiple_of(d) {
             return Err(Error::invalid(
                 "features",
                 format!(
