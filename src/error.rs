@@ -22,6 +22,14 @@ pub enum Error {
         /// What was wrong.
         reason: String,
     },
+    /// A video file that cannot be opened or decoded.
+    #[error("cannot read the video {path}: {reason}")]
+    Video {
+        /// The video file.
+        path: PathBuf,
+        /// What was wrong.
+        reason: String,
+    },
     /// Malformed content at a place in a file (line 0 when not line-based).
     #[error("{path}:{line}: {reason}")]
     Parse {
@@ -43,6 +51,21 @@ pub enum Error {
     /// A failure of the vehicle link (drone network, video decoder, ...).
     #[error("{0}")]
     Link(String),
+    /// The terminal could not be read or drawn on (keys, raw mode, the pilot's view).
+    #[error("{0}")]
+    Terminal(String),
+    /// A failure while flying the simulator forest of a seed.
+    #[error("forest {seed}: {source}")]
+    InForest {
+        /// The forest's seed.
+        seed: u64,
+        /// What went wrong.
+        #[source]
+        source: Box<Error>,
+    },
+    /// The process's signal handlers could not be installed.
+    #[error("{0}")]
+    Signal(String),
 }
 
 /// The library's result type.

@@ -6,6 +6,7 @@
 //! simulator ([`sim`]) and a Parrot AR.Drone 2.0 ([`drone`]); every flight runs through one loop
 //! ([`flight`]) and is recorded as a session directory ([`session`]).
 
+pub mod app;
 pub mod dagger;
 pub mod drone;
 pub mod error;
@@ -17,6 +18,7 @@ pub mod policy;
 pub mod relabel;
 pub mod session;
 pub mod sim;
+pub mod stop;
 pub mod tui;
 
 pub use error::{Error, Result};

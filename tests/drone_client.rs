@@ -212,7 +212,9 @@ fn vehicle_takes_off_flies_with_yaw_and_lands() {
     assert!(lat.count >= 1 && lat.max_s < 1.0, "{lat:?}");
     // q lands and ends the flight.
     let key = crossterm::event::KeyEvent::from(crossterm::event::KeyCode::Char('q'));
-    assert!(v.stop_handle().key(&key));
+    let action = sudav::policy::keyboard::drone_key(&key);
+    assert_eq!(action, Some(sudav::drone::vehicle::KeyAction::Land));
+    v.stop_handle().land();
     let obs = v.observe().unwrap();
     assert!(obs.index >= 5);
     assert_eq!(v.command(0.0).unwrap(), Step::Done(Ending::Stopped));

@@ -367,7 +367,6 @@ fn drone_observations_carry_the_navdata_heading_from_the_first_frame() {
         },
         forward_pitch: 0.05,
         altitude_m: 0.0,
-        read_keys: false,
         ..DroneSettings::default()
     };
     let mut v = DroneVehicle::connect(settings).unwrap();

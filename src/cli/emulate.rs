@@ -1,8 +1,6 @@
 //! `sudav emulate`: an AR.Drone 2.0 on loopback that flies in the simulated forest.
 
 use std::net::IpAddr;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
@@ -221,15 +219,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "sudav emulate: AR.Drone 2.0 on {}: AT udp {}, navdata udp {}, video tcp {}, control tcp {}, ftp {} (forest seed {}); Ctrl-C stops",
         p.ip, p.at, p.navdata, p.video, p.control, ftp, args.seed
     );
-    let interrupted = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, interrupted.clone())
-            .context("cannot install the Ctrl-C handler")?;
-    }
+    sudav::stop::install_signal_handlers().context("cannot install the Ctrl-C handler")?;
     let start = Instant::now();
     let mut next_line = Duration::from_secs(1);
     let mut last_error = None;
-    while !interrupted.load(Ordering::Relaxed) {
+    while !sudav::stop::signalled() {
         if args
             .exit_after
             .is_some_and(|t| start.elapsed().as_secs_f64() >= t)

@@ -8,21 +8,21 @@
 mod drone;
 
 use std::net::IpAddr;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::{bail, Context};
-use rayon::prelude::*;
+use anyhow::Context;
 
 use super::check::PortArgs;
 use super::drone_flight::FlightArgs;
 
-use sudav::flight::{NoRecorder, Policy, Recorder};
+use sudav::app::fly_forests;
+use sudav::flight::Policy;
 use sudav::model::Model;
 use sudav::policy::ModelPolicy;
-use sudav::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
+use sudav::session::Pilot;
 use sudav::sim::metrics::ending_name;
-use sudav::sim::{self, plot, FlightMetrics, Forest, OracleExpert, SimSettings, Totals};
+use sudav::sim::{FlightMetrics, Forest, SimSettings, Totals};
 
 /// Arguments of `sudav fly`.
 #[derive(clap::Args)]
@@ -41,23 +41,23 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Number of forests to fly (seeds SEED, SEED + 1, ...), in parallel.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    #[arg(long, default_value_t = 1, requires = "sim", value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     pub forests: u64,
     /// Randomise textures, light and trunk radii per forest (drawn from each forest's seed).
-    #[arg(long)]
+    #[arg(long, requires = "sim")]
     pub variation: bool,
     /// Simulator settings as JSON (fields of SimSettings; missing fields keep their defaults).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", requires = "sim")]
     pub sim_settings: Option<PathBuf>,
     /// Number of trunks per forest (overrides the settings file).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", requires = "sim")]
     pub trunks: Option<usize>,
     /// Forward speed in m/s (overrides the settings file).
-    #[arg(long, value_name = "M_PER_S")]
+    #[arg(long, value_name = "M_PER_S", requires = "sim")]
     pub speed: Option<f64>,
     /// Do not render camera frames (faster; only for policies that steer from the simulator's
     /// pose, such as --expert; not with -o).
-    #[arg(long, conflicts_with = "output")]
+    #[arg(long, requires = "sim", conflicts_with_all = ["output", "model"])]
     pub no_frames: bool,
     /// Directory to save the flights in: each as a session DIR/forest-SEED/ (session.json,
     /// frames/, flown.csv, labels.csv) with the flight's metrics.json and a top-down plot.png
@@ -71,7 +71,7 @@ pub struct Args {
     #[arg(long)]
     pub json: bool,
     /// Threads for flying forests in parallel (default: all cores).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", requires = "sim")]
     pub threads: Option<usize>,
 }
 
@@ -80,7 +80,7 @@ pub struct Args {
 #[group(required = true, multiple = false)]
 pub struct VehicleArgs {
     /// Fly the built-in forest simulator.
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["at_port", "navdata_port", "video_port"])]
     pub sim: bool,
     /// Fly an AR.Drone 2.0 at this address (192.168.1.1 on its own Wi-Fi, 127.0.0.1 for
     /// `sudav emulate`) with --model: flat trim, take-off, climb to --altitude, wait for the start
@@ -95,7 +95,7 @@ pub struct VehicleArgs {
 #[group(required = true, multiple = false)]
 pub struct PolicyArgs {
     /// The simulator's oracle expert (knows the trunks; needs --sim).
-    #[arg(long)]
+    #[arg(long, requires = "sim")]
     pub expert: bool,
     /// A trained model directory (`sudav train` / `sudav dagger`): frame, features, prediction,
     /// command at the control rate; with -o the session is ready for `sudav relabel`.
@@ -108,16 +108,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(ip) = args.vehicle.drone {
         return drone::run(ip, &args);
     }
-    if !args.vehicle.sim {
-        bail!("no vehicle selected: pass --sim or --drone IP");
-    }
-    let drone_only = args.flight.given();
-    if let Some((flag, _)) = drone_only.iter().find(|(_, used)| *used) {
-        bail!("{flag} only applies with --drone IP");
-    }
-    if !args.policy.expert && args.policy.model.is_none() {
-        bail!("no policy selected: pass --expert or --model MODEL");
-    }
     let model = match &args.policy.model {
         Some(dir) => {
             Some(Arc::new(Model::load(dir).with_context(|| {
@@ -126,9 +116,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         None => None,
     };
-    if model.is_some() && args.no_frames {
-        bail!("--no-frames cannot be used with --model: the model steers from the camera frames");
-    }
     let pilot = match &args.policy.model {
         Some(dir) => Pilot::Model {
             path: dir.display().to_string(),
@@ -139,9 +126,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let seeds: Vec<u64> = (0..args.forests)
         .map(|i| args.seed.wrapping_add(i))
         .collect();
-    if let Some(dir) = &args.output {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
     let progress = indicatif::ProgressBar::new(seeds.len() as u64);
     progress.set_style(
         indicatif::ProgressStyle::with_template(
@@ -149,64 +133,40 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let fly_one = |seed: u64| -> anyhow::Result<FlightMetrics> {
-        let forest = Arc::new(Forest::generate(seed, &settings)?);
-        let mut policy: Box<dyn Policy> = match &model {
-            Some(m) => Box::new(ModelPolicy::new(m.clone())?),
-            None => Box::new(OracleExpert::new(forest.clone(), &settings)?),
-        };
-        let mut writer = match &args.output {
-            Some(dir) => Some(session_writer(
-                dir,
-                seed,
-                &settings,
-                args.overwrite,
-                pilot.clone(),
-            )?),
-            None => None,
-        };
-        let recorder: &mut dyn Recorder = match &mut writer {
-            Some(w) => w,
-            None => &mut NoRecorder,
-        };
-        let flight = sim::fly(
-            forest.clone(),
-            &settings,
-            policy.as_mut(),
-            recorder,
-            !args.no_frames,
-        )
-        .with_context(|| format!("forest {seed}"))?;
-        if let Some(w) = &mut writer {
-            w.finish(flight.metrics.ending)?;
-            save_flight(w.dir(), &forest, &flight)?;
-        }
-        progress.inc(1);
-        Ok(flight.metrics)
+    let opts = fly_forests::Options {
+        settings: &settings,
+        seeds,
+        render_frames: !args.no_frames,
+        sessions: args.output.as_ref().map(|dir| fly_forests::Sessions {
+            dir: dir.clone(),
+            overwrite: args.overwrite,
+            pilot,
+        }),
+        threads: args.threads.map(|n| n.max(1)),
+        keep_paths: false,
     };
-    let mut builder = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = args.threads {
-        builder = builder.num_threads(n.max(1));
-    }
-    let pool = builder.build().context("cannot start the thread pool")?;
-    let flights: Vec<FlightMetrics> = pool.install(|| {
-        seeds
-            .par_iter()
-            .map(|&s| fly_one(s))
-            .collect::<anyhow::Result<_>>()
-    })?;
+    let model_policy = model.as_ref().map(|m| {
+        move |_: &Arc<Forest>| -> sudav::Result<Box<dyn Policy>> {
+            Ok(Box::new(ModelPolicy::new(m.clone())?))
+        }
+    });
+    let policy: fly_forests::PolicyFor<'_> = match &model_policy {
+        Some(f) => Some(f),
+        None => None,
+    };
+    let report = fly_forests::run(&opts, policy, &|_| progress.inc(1))?;
     progress.finish_and_clear();
-    let totals = Totals::of(&flights);
+    let (flights, totals) = (&report.flights, &report.totals);
     if args.json {
-        let mut value = serde_json::to_value(&totals)?;
+        let mut value = serde_json::to_value(totals)?;
         if let serde_json::Value::Object(map) = &mut value {
             map.insert("first_seed".into(), args.seed.into());
             map.insert("variation".into(), settings.variation.into());
-            map.insert("flights".into(), serde_json::to_value(&flights)?);
+            map.insert("flights".into(), serde_json::to_value(flights)?);
         }
         println!("{}", serde_json::to_string(&value)?);
     } else {
-        print_table(&flights, &totals);
+        print_table(flights, totals);
     }
     Ok(())
 }
@@ -238,43 +198,6 @@ fn load_settings(args: &Args) -> anyhow::Result<SimSettings> {
     }
     settings.validate()?;
     Ok(settings)
-}
-
-/// The session writer of the flight in the forest of `seed`: `DIR/forest-SEED/`.
-fn session_writer(
-    dir: &Path,
-    seed: u64,
-    settings: &SimSettings,
-    overwrite: bool,
-    pilot: Pilot,
-) -> anyhow::Result<SessionWriter> {
-    let c = &settings.camera;
-    let camera = Camera {
-        width: c.width,
-        height: c.height,
-        hfov_deg: c.hfov_deg,
-    };
-    let mut meta = SessionMeta::new(Source::Sim, camera, pilot);
-    meta.seed = Some(seed);
-    meta.vehicle = serde_json::to_value(settings)?;
-    let sub = dir.join(format!("forest-{seed:06}"));
-    Ok(SessionWriter::create(&sub, meta, overwrite)?)
-}
-
-/// Writes `metrics.json` and `plot.png` into the session directory `sub`.
-fn save_flight(sub: &Path, forest: &Forest, flight: &sim::Flight) -> anyhow::Result<()> {
-    plot::write_png(
-        &sub.join("plot.png"),
-        forest,
-        &flight.path,
-        flight.failure_point(),
-    )?;
-    let json = serde_json::to_string_pretty(&flight.metrics)?;
-    let tmp = sub.join("metrics.json.tmp");
-    std::fs::write(&tmp, json + "\n").with_context(|| format!("cannot write {}", tmp.display()))?;
-    let dst = sub.join("metrics.json");
-    std::fs::rename(&tmp, &dst).with_context(|| format!("cannot write {}", dst.display()))?;
-    Ok(())
 }
 
 fn print_table(flights: &[FlightMetrics], totals: &Totals) {

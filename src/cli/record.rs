@@ -19,7 +19,7 @@ use sudav::flight::{self, Observation};
 use sudav::policy::{
     Cockpit, CockpitOptions, Joystick, PilotStatus, PilotView, StopSwitch, TerminalKeys, YawSource,
 };
-use sudav::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
+use sudav::session::{Pilot, SessionWriter};
 use sudav::sim::{Forest, OracleExpert, SimSettings, SimVehicle};
 use sudav::tui::{clip, fit_size, yaw_bar, HalfBlocks};
 
@@ -35,11 +35,12 @@ pub enum PilotKind {
     Expert,
 }
 
-/// Arguments of `sudav record`.
+/// Arguments of `sudav record`: exactly one of --sim, --drone and --video.
 #[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("what").args(["sim", "drone", "video"]).required(true)))]
 pub struct Args {
     /// Fly the built-in forest simulator.
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["at_port", "navdata_port", "video_port"])]
     pub sim: bool,
     /// Fly an AR.Drone 2.0 at this address (192.168.1.1 on its own Wi-Fi, 127.0.0.1 for
     /// `sudav emulate`) as `sudav fly --drone` does, a person steering the yaw: flat trim,
@@ -50,7 +51,12 @@ pub struct Args {
     pub drone: Option<IpAddr>,
     /// Import footage recorded elsewhere (any file OpenCV's VideoCapture reads) as a session:
     /// every frame becomes a 320 x 240 gray frame, labelled from --labels.
-    #[arg(long, value_name = "FILE", requires = "labels")]
+    #[arg(
+        long,
+        value_name = "FILE",
+        requires = "labels",
+        conflicts_with_all = ["at_port", "navdata_port", "video_port", "pilot"]
+    )]
     pub video: Option<PathBuf>,
     /// The labels of --video: a CSV with the header `frame,yaw` (0-based video frame index) or
     /// `t_s,yaw` (seconds from the start of the video; the nearest frame by its timestamp), then
@@ -61,7 +67,7 @@ pub struct Args {
     #[arg(long, value_name = "CSV", requires = "video")]
     pub labels: Option<PathBuf>,
     /// Forest seed of the simulator (with --sim; default 0).
-    #[arg(long)]
+    #[arg(long, requires = "sim")]
     pub seed: Option<u64>,
     /// Who flies: keyboard, joystick (a person) or expert (the oracle, no person needed; --sim
     /// only). Default: keyboard.
@@ -74,7 +80,7 @@ pub struct Args {
     #[command(flatten)]
     pub flight: FlightArgs,
     /// Print the flight summary as one JSON object (with --drone).
-    #[arg(long)]
+    #[arg(long, requires = "drone")]
     pub json: bool,
     /// Session directory to write (refused if it already holds a session, unless --force).
     #[arg(short = 'o', long = "output", value_name = "DIR")]
@@ -83,11 +89,11 @@ pub struct Args {
     #[arg(long)]
     pub force: bool,
     /// Randomise textures, light and trunk radii of the forest (from the seed).
-    #[arg(long)]
+    #[arg(long, requires = "sim")]
     pub variation: bool,
     /// No terminal view: the expert flies as fast as the simulator runs (expert pilot only;
     /// implied when stdout is not a terminal).
-    #[arg(long)]
+    #[arg(long, requires = "sim")]
     pub headless: bool,
 }
 
@@ -139,51 +145,16 @@ impl PilotView for FlightView {
         self.lines.push(clip(help, cols));
         self.term
             .draw(&self.lines)
-            .map_err(|e| sudav::Error::Link(format!("terminal output: {e}")))
+            .map_err(|e| sudav::Error::Terminal(format!("terminal output: {e}")))
     }
 }
 
 /// Records a flight, or imports one from a video.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let chosen = [args.sim, args.drone.is_some(), args.video.is_some()];
-    match chosen.iter().filter(|&&c| c).count() {
-        0 => bail!(
-            "choose what to record: --sim (the forest simulator), --drone IP (an AR.Drone 2.0) \
-             or --video FILE --labels CSV (footage recorded elsewhere)"
-        ),
-        1 => {}
-        _ => bail!("--sim, --drone and --video exclude each other: choose one"),
-    }
-    let p = &args.ports;
-    let ports_given = p.at_port != sudav::drone::AT_PORT
-        || p.navdata_port != sudav::drone::NAVDATA_PORT
-        || p.video_port != sudav::drone::VIDEO_PORT;
-    let mut drone_only = vec![
-        ("--at-port/--navdata-port/--video-port", ports_given),
-        ("--json", args.json),
-    ];
-    drone_only.extend(args.flight.given());
-    let sim_only = [
-        ("--seed", args.seed.is_some()),
-        ("--variation", args.variation),
-        ("--headless", args.headless),
-    ];
     if let Some(ip) = args.drone {
-        if let Some((flag, _)) = sim_only.iter().find(|(_, used)| *used) {
-            bail!("{flag} only applies with --sim");
-        }
         return drone::run(ip, &args);
     }
-    if let Some(flag) = drone_only.iter().find(|(_, used)| *used).map(|(f, _)| f) {
-        bail!("{flag} only applies with --drone IP");
-    }
     if let (Some(file), Some(labels)) = (&args.video, &args.labels) {
-        if let Some((flag, _)) = sim_only.iter().find(|(_, used)| *used) {
-            bail!("{flag} only applies with --sim");
-        }
-        if args.pilot.is_some() {
-            bail!("--pilot does not apply to --video: the labels come from --labels CSV");
-        }
         return video::run(file, labels, &args.output, args.force);
     }
     let pilot_kind = args.pilot.unwrap_or(PilotKind::Keyboard);
@@ -224,18 +195,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Pilot::Expert,
         ),
     };
-    let cam = &settings.camera;
-    let mut meta = SessionMeta::new(
-        Source::Sim,
-        Camera {
-            width: cam.width,
-            height: cam.height,
-            hfov_deg: cam.hfov_deg,
-        },
-        pilot,
-    );
-    meta.seed = Some(seed);
-    meta.vehicle = serde_json::to_value(&settings)?;
+    let meta = sudav::app::fly_forests::sim_session_meta(&settings, seed, pilot)?;
     let mut writer = SessionWriter::create(&args.output, meta, args.force)
         .with_context(|| format!("cannot record to {}", args.output.display()))?;
 
@@ -253,11 +213,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             drone: false,
         };
         let mut cockpit = Cockpit::new(source, Some(Box::new(TerminalKeys)), Some(&mut view), opts);
-        let mut switch = StopSwitch::new(&mut vehicle, cockpit.stop_flag());
+        let mut switch = StopSwitch::new(&mut vehicle, cockpit.stop_handle());
         flight::run(&mut switch, &mut cockpit, &mut writer)
     } else {
         let mut cockpit = Cockpit::new(source, None, None, opts);
-        let mut switch = StopSwitch::new(&mut vehicle, cockpit.stop_flag());
+        let mut switch = StopSwitch::new(&mut vehicle, cockpit.stop_handle());
         flight::run(&mut switch, &mut cockpit, &mut writer)
     };
     let (ending, frames) = result?;

@@ -13,8 +13,7 @@ use sudav::image::GrayFrame;
 use sudav::model::Model;
 use sudav::policy::ModelPolicy;
 use sudav::relabel::{Entry, Outcome, RelabelState};
-use sudav::session::{LabelWriter, Session, Source};
-use sudav::sim::{Forest, OracleExpert, SimSettings};
+use sudav::session::{LabelWriter, Session};
 use sudav::tui::{clip, fit_size, yaw_bar, HalfBlocks};
 
 /// Arguments of `sudav relabel`.
@@ -193,64 +192,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// `--expert`: the oracle expert labels every simulator frame from its pose.
 fn run_expert(session: &Session) -> anyhow::Result<()> {
-    let dir = session.dir();
-    if session.meta.source != Source::Sim {
-        bail!(
-            "{}: --expert needs a simulator session (source is {})",
-            dir.display(),
-            session.meta.source.as_str()
-        );
-    }
-    let Some(seed) = session.meta.seed else {
-        bail!(
-            "{}: session.json has no forest seed, so the expert cannot rebuild the forest",
-            dir.display()
-        )
-    };
-    let settings: SimSettings = if session.meta.vehicle.is_null() {
-        SimSettings::default()
-    } else {
-        serde_json::from_value(session.meta.vehicle.clone()).with_context(|| {
-            format!(
-                "{}: \"vehicle\" is not simulator settings",
-                dir.join("session.json").display()
-            )
-        })?
-    };
-    let forest = Arc::new(Forest::generate(seed, &settings)?);
-    let mut expert = OracleExpert::new(forest, &settings)?;
-    let mut writer = LabelWriter::open(dir)?;
     let bar = if std::io::stderr().is_terminal() {
         indicatif::ProgressBar::new(session.frame_count() as u64)
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let mut added = 0;
-    for row in session.flown() {
-        bar.inc(1);
-        if session
-            .labels()
-            .get(&row.frame)
-            .is_some_and(|l| l.labeller == "expert")
-        {
-            continue;
-        }
-        let Some(pose) = row.pose else {
-            bail!(
-                "{}: frame {} has no pose, so the expert cannot label it",
-                dir.join("flown.csv").display(),
-                row.frame
-            )
-        };
-        writer.append(row.frame, expert.command_at(&pose), "expert")?;
-        added += 1;
-    }
+    let r = sudav::app::relabel::run(session, &mut |_| bar.inc(1))?;
     bar.finish_and_clear();
-    writer.sync()?;
     println!(
-        "{}: the expert labelled {added} frames ({} in the session)",
-        dir.display(),
-        session.frame_count()
+        "{}: the expert labelled {} frames ({} in the session)",
+        session.dir().display(),
+        r.added,
+        r.frames
     );
     Ok(())
 }

@@ -2,12 +2,11 @@
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use sudav::policy::HeadingHold;
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
-use sudav::features::{cache::cached_features, FeatureSpec};
-use sudav::model::format::{read_feature_matrix, read_vector};
+use sudav::app::training_set::{self, is_npy, Event, TrainingSet};
+use sudav::features::FeatureSpec;
 use sudav::model::{FitOptions, FitReport, KernelRidge, Model};
 
 /// Arguments of `sudav train`.
@@ -59,22 +58,6 @@ pub struct Args {
     pub threads: usize,
 }
 
-/// Training frames gathered from all inputs.
-pub struct TrainingSet {
-    /// Row-major features.
-    pub x: Vec<f32>,
-    /// Features per frame.
-    pub d: usize,
-    /// Labels.
-    pub y: Vec<f64>,
-    /// The inputs, as given.
-    pub sources: Vec<String>,
-    /// Highest DAgger iteration seen in the sessions.
-    pub dagger_iteration: Option<u32>,
-    /// The simulator's heading at each labelled frame, where the session records it.
-    pub headings: Vec<Option<f64>>,
-}
-
 /// A progress bar on stderr (hidden when stderr is not a terminal).
 pub fn progress(len: u64, what: &str) -> ProgressBar {
     let pb = ProgressBar::new(len);
@@ -85,112 +68,17 @@ pub fn progress(len: u64, what: &str) -> ProgressBar {
     pb
 }
 
-fn is_npy(p: &Path) -> bool {
-    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy"))
-}
-
-/// `(frame, yaw, heading)` of the labelled frames and the DAgger iteration of a session.
-type SessionLabels = (Vec<(usize, f64, Option<f64>)>, Option<u32>);
-
-/// The labelled frames of a session: `(frame, yaw)` from `labels.csv` (a later row for the same
-/// frame replaces an earlier one), and the session's DAgger iteration.
-fn session_labels(dir: &Path) -> anyhow::Result<SessionLabels> {
-    let session = sudav::session::Session::open(dir)?;
-    for w in &session.warnings {
-        eprintln!("warning: {w}");
-    }
-    let flown = session.flown();
-    let labels = session
-        .labels()
-        .iter()
-        .map(|(&f, l)| {
-            let heading = flown.get(f).and_then(|r| r.pose).map(|p| p.heading_rad);
-            (f, f64::from(l.yaw), heading)
-        })
-        .collect();
-    Ok((labels, session.meta.dagger_iteration))
-}
-
-/// Reads every input with `spec` (features of sessions) and checks they agree on `d`.
+/// Reads every input with `spec`, printing warnings and a progress bar per session.
 pub fn gather(
-    args_inputs: &[PathBuf],
+    inputs: &[PathBuf],
     labels: &[PathBuf],
     spec: &FeatureSpec,
 ) -> anyhow::Result<TrainingSet> {
-    let n_npy = args_inputs.iter().filter(|p| is_npy(p)).count();
-    if n_npy != labels.len() {
-        bail!(
-            "{n_npy} FEATURES.npy input(s) but {} --labels file(s); give one LABELS.npy per matrix",
-            labels.len()
-        );
-    }
-    let mut set = TrainingSet {
-        x: Vec::new(),
-        d: 0,
-        y: Vec::new(),
-        sources: Vec::new(),
-        dagger_iteration: None,
-        headings: Vec::new(),
+    let bar = |input: &Path| progress(0, &format!("features {}", input.display()));
+    let mut warn = |e: Event<'_>| match e {
+        Event::Warning(w) => eprintln!("warning: {w}"),
     };
-    let mut label_files = labels.iter();
-    for input in args_inputs {
-        let (rows, d, y, headings): (Vec<f32>, usize, Vec<f64>, Vec<Option<f64>>) = if is_npy(input)
-        {
-            let (x, d) = read_feature_matrix(input)?;
-            let lp = label_files.next().context("missing --labels")?;
-            let y = read_vector(lp)?;
-            if y.len() * d != x.len() {
-                bail!(
-                    "{} frames in {} but {} labels in {}",
-                    x.len() / d.max(1),
-                    input.display(),
-                    y.len(),
-                    lp.display()
-                );
-            }
-            let headings = vec![None; y.len()];
-            (x, d, y, headings)
-        } else {
-            let (lab, it) = session_labels(input)?;
-            if lab.is_empty() {
-                eprintln!(
-                    "warning: {} has no labelled frames (labels.csv); skipped",
-                    input.display()
-                );
-                continue;
-            }
-            set.dagger_iteration = set.dagger_iteration.max(it);
-            let pb = progress(0, &format!("features {}", input.display()));
-            let frames = sudav::session::Session::open(input)?.frame_paths();
-            let m = cached_features(input, &frames, spec, &pb)?;
-            pb.finish_and_clear();
-            let mut x = Vec::with_capacity(lab.len() * m.cols);
-            let mut y = Vec::with_capacity(lab.len());
-            let mut headings = Vec::with_capacity(lab.len());
-            for (frame, yaw, heading) in lab {
-                if frame >= m.rows {
-                    bail!(
-                        "{}: label for frame {frame}, but the session has {} frames",
-                        input.join("labels.csv").display(),
-                        m.rows
-                    );
-                }
-                x.extend_from_slice(m.row(frame));
-                y.push(yaw);
-                headings.push(heading);
-            }
-            (x, m.cols, y, headings)
-        };
-        if set.d != 0 && d != set.d {
-            bail!("{} has {d} features per frame, earlier inputs {} (made with another feature spec?)", input.display(), set.d);
-        }
-        set.d = d;
-        set.x.extend_from_slice(&rows);
-        set.y.extend_from_slice(&y);
-        set.headings.extend(headings);
-        set.sources.push(input.display().to_string());
-    }
-    Ok(set)
+    Ok(training_set::gather(inputs, labels, spec, &bar, &mut warn)?)
 }
 
 fn print_report(out: &Path, r: &FitReport, secs: f64) {
@@ -245,22 +133,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         // A model flown with a heading hold learned the label less that hold: so do the new rows.
-        let mut y = set.y.clone();
-        if let Some(gain_per_rad) = model.provenance.heading_hold_gain {
-            let hold = HeadingHold {
-                gain_per_rad,
-                goal_rad: 0.0,
-            };
-            for (i, (v, h)) in y.iter_mut().zip(&set.headings).enumerate() {
-                let Some(h) = h else {
-                    bail!(
-                        "{} is flown with a heading hold (gain {gain_per_rad}) and learns each label less the hold, but new frame {i} has no heading (only simulator sessions record it)",
-                        base.display()
-                    );
-                };
-                *v -= f64::from(hold.command(*h));
-            }
-        }
+        let y = set.targets(training_set::hold_of(&model), base)?;
         let report = model
             .update(&set.x, &y, None)
             .with_context(|| format!("updating {}", base.display()))?;

@@ -26,11 +26,13 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::app::fly_forests::{self, sim_session_meta};
+use crate::app::training_set::training_target;
 use crate::features::{FeatureSpec, Workspace};
-use crate::flight::{Observation, Recorder};
+use crate::flight::{Observation, Policy, Recorder};
 use crate::model::{FitOptions, FitReport, KernelRidge, Model};
 use crate::policy::{HeadingHold, ModelPolicy};
-use crate::session::{Camera, LabelWriter, Pilot, Session, SessionMeta, SessionWriter, Source};
+use crate::session::{LabelWriter, Pilot, Session, SessionWriter};
 use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings};
 use crate::{Error, Result};
 
@@ -158,17 +160,14 @@ impl Recorder for Collector {
                 self.y.push(parts.avoid);
                 self.gate.push(parts.free);
             }
-            None => self
-                .y
-                .push(training_target(label, pose.heading_rad, self.hold)),
+            None => self.y.push(training_target(
+                f64::from(label),
+                pose.heading_rad,
+                self.hold,
+            )),
         }
         Ok(())
     }
-}
-
-/// The model's training target for an expert label at `heading`: the label less the hold.
-fn training_target(label: f32, heading: f64, hold: Option<HeadingHold>) -> f64 {
-    f64::from(label) - hold.map_or(0.0, |h| f64::from(h.command(heading)))
 }
 
 /// One finished training flight with the frames it contributed.
@@ -213,16 +212,8 @@ pub fn train_flight(
             path: format!("../iter-{}/model", iteration.saturating_sub(1)),
         },
     };
-    let camera = Camera {
-        width: opts.sim.camera.width,
-        height: opts.sim.camera.height,
-        hfov_deg: opts.sim.camera.hfov_deg,
-    };
-    let mut meta = SessionMeta::new(Source::Sim, camera, pilot);
-    meta.seed = Some(seed);
+    let mut meta = sim_session_meta(&opts.sim, seed, pilot)?;
     meta.dagger_iteration = Some(iteration as u32);
-    meta.vehicle =
-        serde_json::to_value(&opts.sim).map_err(|e| Error::invalid("settings", e.to_string()))?;
     let session = SessionWriter::create(dir, meta, true)?;
     let relabels = match model {
         None => None,
@@ -263,24 +254,6 @@ pub fn train_flight(
     })
 }
 
-/// Flies a model through one held-out forest.
-fn eval_flight(
-    seed: u64,
-    model: &Arc<Model>,
-    opts: &DaggerOptions,
-) -> Result<(Arc<Forest>, Flight)> {
-    let forest = forest_for(seed, &opts.sim)?;
-    let mut pilot = ModelPolicy::with_spec(model.clone(), &opts.spec)?.with_hold(opts.hold);
-    let flight = sim::fly(
-        forest.clone(),
-        &opts.sim,
-        &mut pilot,
-        &mut crate::flight::NoRecorder,
-        true,
-    )?;
-    Ok((forest, flight))
-}
-
 /// Fits a model on everything aggregated so far.
 fn fit(data: &Dataset, opts: &DaggerOptions, iteration: usize) -> Result<(Model, FitReport)> {
     let d = opts.spec.len();
@@ -317,49 +290,24 @@ fn fit(data: &Dataset, opts: &DaggerOptions, iteration: usize) -> Result<(Model,
     Ok((model, report))
 }
 
-/// The held-out evaluation of one model.
-struct Evaluation {
-    flights: Vec<(Arc<Forest>, Flight)>,
-}
-
-impl Evaluation {
-    fn success_rate(&self) -> f64 {
-        let ok = self
-            .flights
-            .iter()
-            .filter(|(_, f)| f.metrics.success)
-            .count();
-        ok as f64 / self.flights.len().max(1) as f64
-    }
-
-    fn mean_distance(&self) -> f64 {
-        let total: f64 = self
-            .flights
-            .iter()
-            .map(|(_, f)| f.metrics.distance_x_m)
-            .sum();
-        total / self.flights.len().max(1) as f64
-    }
-
-    fn collisions(&self) -> usize {
-        self.flights.iter().map(|(_, f)| f.metrics.collisions).sum()
-    }
-
-    fn distance_between_collisions(&self) -> f64 {
-        let total: f64 = self.flights.iter().map(|(_, f)| f.metrics.path_m).sum();
-        total / self.collisions().max(1) as f64
-    }
-}
-
-fn evaluate(model: &Arc<Model>, opts: &DaggerOptions) -> Result<Evaluation> {
+/// Flies a model through every held-out forest (keeping the paths for the plots).
+fn evaluate(model: &Arc<Model>, opts: &DaggerOptions) -> Result<fly_forests::Report> {
     let seeds: Vec<u64> = (0..opts.eval_forests as u64)
         .map(|j| opts.seed + EVAL_SEED_OFFSET + j)
         .collect();
-    let flights = seeds
-        .par_iter()
-        .map(|&s| eval_flight(s, model, opts))
-        .collect::<Result<Vec<_>>>()?;
-    Ok(Evaluation { flights })
+    let flights = fly_forests::Options {
+        settings: &opts.sim,
+        seeds,
+        render_frames: true,
+        sessions: None,
+        threads: None,
+        keep_paths: true,
+    };
+    let policy = |_: &Arc<Forest>| -> Result<Box<dyn Policy>> {
+        let pilot = ModelPolicy::with_spec(model.clone(), &opts.spec)?.with_hold(opts.hold);
+        Ok(Box::new(pilot))
+    };
+    fly_forests::run(&flights, Some(&policy), &|_| {})
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
@@ -444,9 +392,11 @@ pub fn resume(
                         data.y.push(parts.avoid);
                         data.gate.push(parts.free);
                     }
-                    None => data
-                        .y
-                        .push(training_target(label.yaw, pose.heading_rad, opts.hold)),
+                    None => data.y.push(training_target(
+                        f64::from(label.yaw),
+                        pose.heading_rad,
+                        opts.hold,
+                    )),
                 }
             }
         }
@@ -525,10 +475,10 @@ fn iterate(
             loo_error: fit_report.loo_rmse,
             gamma: fitted.gamma(),
             lambda: fitted.lambda(),
-            success_rate: eval.success_rate(),
-            mean_distance_m: eval.mean_distance(),
-            mean_distance_between_collisions_m: eval.distance_between_collisions(),
-            collisions: eval.collisions(),
+            success_rate: eval.totals.success_rate,
+            mean_distance_m: eval.totals.mean_distance_m,
+            mean_distance_between_collisions_m: eval.totals.distance_between_collisions_m(),
+            collisions: eval.totals.collisions,
             train_success_rate: train_ok as f64 / flights.len().max(1) as f64,
             seconds: t0.elapsed().as_secs_f64(),
         };
@@ -545,7 +495,7 @@ fn iterate(
 /// Writes the learning curve and the top-down paths of the latest evaluation.
 fn write_plots(
     report: &DaggerReport,
-    eval: &Evaluation,
+    eval: &fly_forests::Report,
     out: &Path,
     opts: &DaggerOptions,
 ) -> Result<()> {
@@ -555,7 +505,7 @@ fn write_plots(
     std::fs::write(&path, svg).map_err(|e| Error::io(&path, e))?;
     let dir: PathBuf = out.join("paths");
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    for (forest, flight) in &eval.flights {
+    for (forest, flight) in &eval.kept {
         let png = dir.join(format!("forest-{}.png", flight.metrics.seed));
         sim::plot::write_png(&png, forest, &flight.path, flight.failure_point())?;
     }

@@ -13,7 +13,6 @@ use crate::{Error, Result};
 use std::collections::VecDeque;
 use std::io::Read;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpStream, UdpSocket};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -298,41 +297,31 @@ impl Shared {
     }
 }
 
-static INTERRUPTED: AtomicBool = AtomicBool::new(false);
-
-/// Asks every drone of this process to land now (what Ctrl-C, SIGTERM and a panic do); the AT
-/// threads see it within one period. It stays set: nothing takes off again in this process.
+/// Asks every drone of this process to land now (what a terminating signal and a panic do); the
+/// AT threads see it within one period. It stays set: nothing takes off again in this process.
 pub fn request_interrupt() {
-    INTERRUPTED.store(true, Ordering::SeqCst);
+    crate::stop::raise_process_stop();
 }
 
-/// Whether an interrupt (Ctrl-C, SIGTERM, panic) has been requested in this process.
+/// Whether an interrupt (a terminating signal, a panic) has been requested in this process.
 pub fn interrupt_requested() -> bool {
-    INTERRUPTED.load(Ordering::SeqCst)
+    crate::stop::signalled()
 }
 
-extern "C" fn on_signal(_sig: libc::c_int) {
-    // Only an atomic store: async-signal-safe. The AT thread polls it every period.
-    INTERRUPTED.store(true, Ordering::SeqCst);
-}
-
-/// Installs the Ctrl-C / SIGTERM handler and a panic hook that make every live drone land.
-/// Idempotent; called by [`Drone::connect`].
-pub fn install_safety_hooks() {
+/// Installs the terminating-signal handlers of [`crate::stop`] and a panic hook that make every
+/// live drone land. Idempotent; called by [`Drone::connect`].
+pub fn install_safety_hooks() -> Result<()> {
     static ONCE: std::sync::Once = std::sync::Once::new();
+    crate::stop::install_signal_handlers()
+        .map_err(|e| Error::Signal(format!("cannot install the signal handlers: {e}")))?;
     ONCE.call_once(|| {
-        let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-        // SAFETY: installing a handler that only stores to an atomic.
-        unsafe {
-            libc::signal(libc::SIGINT, handler);
-            libc::signal(libc::SIGTERM, handler);
-        }
         let previous = std::panic::take_hook();
         std::panic::set_hook(Box::new(move |info| {
             request_interrupt();
             previous(info);
         }));
     });
+    Ok(())
 }
 
 /// A connected drone. Commands go through the AT thread; drop lands it.
@@ -354,7 +343,7 @@ fn bind_for(addr: IpAddr) -> Result<UdpSocket> {
 impl Drone {
     /// Opens the sockets and starts the AT, navdata and video threads.
     pub fn connect(config: DroneConfig) -> Result<Drone> {
-        install_safety_hooks();
+        install_safety_hooks()?;
         let at = bind_for(config.address)?;
         let nav = bind_for(config.address)?;
         let shared = Arc::new(Shared {
@@ -636,7 +625,7 @@ fn at_loop(shared: &Shared, socket: UdpSocket) {
             if g.stop {
                 return;
             }
-            if INTERRUPTED.load(Ordering::SeqCst) {
+            if crate::stop::signalled() {
                 g.interrupted = true;
             }
             let nav_state = g.navdata.as_ref().map_or(0, |n| n.header.state);

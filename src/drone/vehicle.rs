@@ -1,14 +1,14 @@
 //! The AR.Drone 2.0 as a [`crate::flight::Vehicle`]: observe waits for the newest decoded frame,
-//! command flies forward at a constant pitch with the policy's yaw; q / Esc / Ctrl-C land and
+//! command flies forward at a constant pitch with the policy's yaw; a stop asked through its
+//! [`StopHandle`] (the pilot's keys, handed in as [`DroneKeys`], or a signal) lands it, or for
 //! the emergency key cuts the motors.
 
-use super::client::{interrupt_requested, Drone, DroneConfig, Status, VideoFrame};
+use super::client::{Drone, DroneConfig, Status, VideoFrame};
 use super::navdata::state;
 use super::safety::Motion;
 use crate::flight::{Ending, Observation, Step, Vehicle};
+use crate::stop::{StopHandle, StopReason};
 use crate::{Error, Result};
-use std::sync::atomic::{AtomicU8, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// How the drone vehicle flies.
@@ -22,8 +22,6 @@ pub struct DroneSettings {
     pub altitude_m: f32,
     /// Longest wait for a frame before the flight ends as `LinkLost`.
     pub frame_timeout: Duration,
-    /// Read q / Esc / Ctrl-C / `!` from the terminal (crossterm, raw mode set by the caller).
-    pub read_keys: bool,
 }
 
 impl Default for DroneSettings {
@@ -33,67 +31,26 @@ impl Default for DroneSettings {
             forward_pitch: 0.1,
             altitude_m: 1.0,
             frame_timeout: Duration::from_secs(5),
-            read_keys: false,
         }
     }
 }
 
-/// What a key asks of the drone.
+/// What a pilot's key asks of the drone.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum KeyAction {
+    /// Space or Enter: start the forward flight (while hovering).
+    Start,
     /// q, Esc or Ctrl-C: land and end the flight.
     Land,
     /// `!`: emergency cut-off (motors stop at once).
     Emergency,
 }
 
-/// The safety meaning of a terminal key, if any.
-pub fn key_action(key: &crossterm::event::KeyEvent) -> Option<KeyAction> {
-    use crossterm::event::{KeyCode, KeyModifiers};
-    match key.code {
-        KeyCode::Char('q') | KeyCode::Esc => Some(KeyAction::Land),
-        KeyCode::Char('c') if key.modifiers.contains(KeyModifiers::CONTROL) => {
-            Some(KeyAction::Land)
-        }
-        KeyCode::Char('!') => Some(KeyAction::Emergency),
-        _ => None,
-    }
-}
-
-const NONE: u8 = 0;
-const LAND: u8 = 1;
-const EMERGENCY: u8 = 2;
-
-/// A handle other threads (a pilot reading keys or a joystick) use to land or cut the drone.
-#[derive(Clone, Debug, Default)]
-pub struct StopHandle(Arc<AtomicU8>);
-
-impl StopHandle {
-    /// Requests a landing; the flight ends at the next command.
-    pub fn land(&self) {
-        let _ = self
-            .0
-            .compare_exchange(NONE, LAND, Ordering::SeqCst, Ordering::SeqCst);
-    }
-
-    /// Requests the emergency cut-off.
-    pub fn emergency(&self) {
-        self.0.store(EMERGENCY, Ordering::SeqCst);
-    }
-
-    /// Applies a key's safety action; returns whether the key had one.
-    pub fn key(&self, key: &crossterm::event::KeyEvent) -> bool {
-        match key_action(key) {
-            Some(KeyAction::Land) => self.land(),
-            Some(KeyAction::Emergency) => self.emergency(),
-            None => return false,
-        }
-        true
-    }
-
-    fn get(&self) -> u8 {
-        self.0.load(Ordering::SeqCst)
-    }
+/// Where the drone flight reads the pilot's keys (the terminal, handed in by the caller: the
+/// vehicle itself reads no terminal).
+pub trait DroneKeys {
+    /// The next key with a meaning, waiting at most `timeout` for one.
+    fn poll(&mut self, timeout: Duration) -> Result<Option<KeyAction>>;
 }
 
 /// The drone as a flight-loop vehicle.
@@ -101,6 +58,8 @@ pub struct DroneVehicle {
     drone: Drone,
     settings: DroneSettings,
     stop: StopHandle,
+    keys: Option<Box<dyn DroneKeys>>,
+    read_keys: bool,
     start: Instant,
     index: usize,
     last_serial: u64,
@@ -119,7 +78,9 @@ impl DroneVehicle {
         Ok(DroneVehicle {
             drone,
             settings,
-            stop: StopHandle::default(),
+            stop: StopHandle::new(),
+            keys: None,
+            read_keys: false,
             start: Instant::now(),
             index: 0,
             last_serial: 0,
@@ -151,13 +112,17 @@ impl DroneVehicle {
     }
 
     /// Flat trim, take-off, then climb to [`DroneSettings::altitude_m`]; the flight clock starts.
-    pub fn takeoff(&mut self) -> Result<()> {
+    /// A stop asked for during the climb ends it early and is returned (the drone lands).
+    pub fn takeoff(&mut self) -> Result<Option<StopReason>> {
         self.drone.takeoff()?;
         let target_mm = (self.settings.altitude_m * 1000.0) as i32;
         if target_mm > 0 {
             let end = Instant::now() + Duration::from_secs(15);
             loop {
-                self.check_stop()?;
+                if let Some(reason) = self.check_stop() {
+                    self.drone.set_motion(None, None);
+                    return Ok(Some(reason));
+                }
                 let st = self.drone.status();
                 let alt = st
                     .navdata
@@ -183,7 +148,7 @@ impl DroneVehicle {
             return Err(Error::Link(format!("landing during the climb: {reason:?}")));
         }
         self.start = Instant::now();
-        Ok(())
+        Ok(None)
     }
 
     /// Starts or stops forward flight (the yaw still steers).
@@ -191,10 +156,27 @@ impl DroneVehicle {
         self.forward = forward;
     }
 
-    /// Whether [`Vehicle::observe`] and [`Vehicle::command`] read q / Esc / Ctrl-C / `!` from the
-    /// terminal (off when a pilot reads the terminal itself and lands through a [`StopHandle`]).
+    /// Hands in the pilot's keys (q / Esc / Ctrl-C land, `!` cuts the motors, space starts).
+    pub fn set_keys(&mut self, keys: Option<Box<dyn DroneKeys>>) {
+        self.keys = keys;
+    }
+
+    /// Whether [`Vehicle::observe`] and [`Vehicle::command`] read the keys handed in with
+    /// [`DroneVehicle::set_keys`] (off when a pilot reads them itself and lands through the
+    /// [`StopHandle`]).
     pub fn set_read_keys(&mut self, read: bool) {
-        self.settings.read_keys = read;
+        self.read_keys = read;
+    }
+
+    /// The next key of the pilot, waiting at most `timeout` (`None` without keys: it waits).
+    pub fn poll_key(&mut self, timeout: Duration) -> Result<Option<KeyAction>> {
+        match &mut self.keys {
+            Some(keys) => keys.poll(timeout),
+            None => {
+                std::thread::sleep(timeout);
+                Ok(None)
+            }
+        }
     }
 
     /// Lands and waits for LANDED.
@@ -202,32 +184,34 @@ impl DroneVehicle {
         self.drone.land()
     }
 
-    fn poll_keys(&self) {
-        if !self.settings.read_keys {
+    fn poll_keys(&mut self) {
+        if !self.read_keys {
             return;
         }
-        use crossterm::event::{poll, read, Event};
-        while let Ok(true) = poll(Duration::ZERO) {
-            if let Ok(Event::Key(k)) = read() {
-                self.stop.key(&k);
+        let Some(keys) = &mut self.keys else {
+            return;
+        };
+        // A key that cannot be read must not stop the flight: the link and signals still can.
+        while let Ok(Some(action)) = keys.poll(Duration::ZERO) {
+            match action {
+                KeyAction::Land => self.stop.land(),
+                KeyAction::Emergency => self.stop.emergency(),
+                KeyAction::Start => {}
             }
         }
     }
 
-    fn check_stop(&mut self) -> Result<()> {
+    /// The stop asked for (keys, the handle, a signal), after acting on it.
+    fn check_stop(&mut self) -> Option<StopReason> {
         self.poll_keys();
-        match self.stop.get() {
-            EMERGENCY => {
-                self.drone.emergency();
-                Err(Error::Link("emergency cut-off requested".into()))
-            }
-            LAND => {
-                self.drone.interrupt();
-                Err(Error::Link("landing requested".into()))
-            }
-            _ if interrupt_requested() => Err(Error::Link("interrupted".into())),
-            _ => Ok(()),
+        let reason = self.stop.reason()?;
+        match reason {
+            StopReason::Emergency => self.drone.emergency(),
+            StopReason::Land | StopReason::Quit => self.drone.interrupt(),
+            // The AT thread sees the process's signal flag itself.
+            StopReason::Signal => {}
         }
+        Some(reason)
     }
 
     /// Why the flight must end now, if it must.
@@ -235,7 +219,7 @@ impl DroneVehicle {
         if let Some(e) = self.ending {
             return Some(e);
         }
-        let ending = if self.check_stop().is_err() {
+        let ending = if self.check_stop().is_some() {
             Some(Ending::Stopped)
         } else {
             let st = self.drone.status();

@@ -3,14 +3,15 @@
 //! Each call of [`Policy::yaw`] shows the frame, then waits for the next control tick while it
 //! reads inputs, so a person flies in real time at the vehicle's control rate. Until the pilot
 //! starts the flight (space), and while it is paused, the call keeps waiting: the simulator does
-//! not advance and no frame is recorded. Quitting raises the [`StopFlag`] that a
+//! not advance and no frame is recorded. Quitting requests a stop of the [`StopHandle`] that a
 //! [`StopSwitch`](super::StopSwitch) around the vehicle turns into the end of the flight.
 
 use super::joystick::Joystick;
 use super::keyboard::InputSource;
 use super::steering::Steering;
-use super::{ForwardFlag, PilotInput, StopFlag};
+use super::{ForwardFlag, PilotInput};
 use crate::flight::{Observation, Policy};
+use crate::stop::{StopHandle, StopReason};
 use crate::Result;
 use std::time::{Duration, Instant};
 
@@ -91,7 +92,7 @@ pub struct Cockpit<'v> {
     steering: Steering,
     opts: CockpitOptions,
     flying: bool,
-    stop: StopFlag,
+    stop: StopHandle,
     t0: Instant,
     deadline: Option<Instant>,
     frames: usize,
@@ -114,15 +115,15 @@ impl<'v> Cockpit<'v> {
             steering: Steering::new(),
             opts,
             flying,
-            stop: StopFlag::new(),
+            stop: StopHandle::new(),
             t0: Instant::now(),
             deadline: None,
             frames: 0,
         }
     }
 
-    /// The flag raised when the pilot quits (give it to a [`StopSwitch`](super::StopSwitch)).
-    pub fn stop_flag(&self) -> StopFlag {
+    /// The stop requested when the pilot quits (give it to a [`StopSwitch`](super::StopSwitch)).
+    pub fn stop_handle(&self) -> StopHandle {
         self.stop.clone()
     }
 
@@ -160,7 +161,7 @@ impl<'v> Cockpit<'v> {
                     self.deadline = Some(Instant::now());
                 }
             }
-            PilotInput::Quit => self.stop.raise(),
+            PilotInput::Quit => self.stop.request(StopReason::Quit),
             _ => {}
         }
     }
@@ -218,7 +219,7 @@ impl Policy for Cockpit<'_> {
                 self.draw(obs)?;
             }
             loop {
-                if self.stop.is_raised() {
+                if self.stop.requested().is_some() {
                     break;
                 }
                 let now = Instant::now();

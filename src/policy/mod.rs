@@ -7,6 +7,7 @@
 //! - [`Cockpit`]: the [`Policy`](crate::flight::Policy) a person flies through, paced at the
 //!   control rate; it shows each frame through a [`PilotView`] (drawn by `cli/`).
 //! - [`StopSwitch`]: a vehicle wrapper that ends the flight when the pilot quits.
+//! - [`keyboard::TerminalDroneKeys`]: the drone pilot's safety keys from the terminal.
 //! - [`model`]: a trained model as a policy.
 
 pub mod cockpit;
@@ -17,11 +18,12 @@ pub mod steering;
 
 pub use cockpit::{Cockpit, CockpitOptions, PilotStatus, PilotView, YawSource};
 pub use joystick::Joystick;
-pub use keyboard::{key_input, InputSource, TerminalKeys};
+pub use keyboard::{key_input, DroneCockpitKeys, InputSource, TerminalDroneKeys, TerminalKeys};
 pub use model::{HeadingHold, ModelPolicy};
 pub use steering::Steering;
 
 use crate::flight::{Ending, Observation, Step, Vehicle};
+use crate::stop::StopHandle;
 use crate::Result;
 use std::cell::Cell;
 use std::rc::Rc;
@@ -39,27 +41,6 @@ pub enum PilotInput {
     ToggleFlight,
     /// End the flight.
     Quit,
-}
-
-/// A shared flag a pilot raises to end the flight (see [`StopSwitch`]).
-#[derive(Clone, Debug, Default)]
-pub struct StopFlag(Rc<Cell<bool>>);
-
-impl StopFlag {
-    /// A lowered flag.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// Raises the flag.
-    pub fn raise(&self) {
-        self.0.set(true);
-    }
-
-    /// Whether the flag is raised.
-    pub fn is_raised(&self) -> bool {
-        self.0.get()
-    }
 }
 
 /// A shared on/off switch of the forward flight (see [`CockpitOptions::forward`]): the pilot's
@@ -90,16 +71,17 @@ impl ForwardFlag {
     }
 }
 
-/// A vehicle that ends the flight with [`Ending::Stopped`] once its [`StopFlag`] is raised.
+/// A vehicle that ends the flight with [`Ending::Stopped`] once a stop is requested of its
+/// [`StopHandle`].
 pub struct StopSwitch<'a> {
     inner: &'a mut dyn Vehicle,
-    flag: StopFlag,
+    stop: StopHandle,
 }
 
 impl<'a> StopSwitch<'a> {
-    /// Wraps `inner`; raising `flag` ends the flight after the current frame.
-    pub fn new(inner: &'a mut dyn Vehicle, flag: StopFlag) -> Self {
-        StopSwitch { inner, flag }
+    /// Wraps `inner`; a stop requested of `stop` ends the flight after the current frame.
+    pub fn new(inner: &'a mut dyn Vehicle, stop: StopHandle) -> Self {
+        StopSwitch { inner, stop }
     }
 }
 
@@ -109,7 +91,7 @@ impl Vehicle for StopSwitch<'_> {
     }
 
     fn command(&mut self, yaw: f32) -> Result<Step> {
-        if self.flag.is_raised() {
+        if self.stop.requested().is_some() {
             return Ok(Step::Done(Ending::Stopped));
         }
         self.inner.command(yaw)

@@ -17,21 +17,39 @@ pub(crate) struct Line<'a> {
 
 /// Splits `text` into its header fields and data lines; blank lines are skipped.
 pub(crate) fn split<'a>(path: &Path, text: &'a str) -> Result<(Vec<&'a str>, Vec<Line<'a>>)> {
+    split_lines(path, text, false)
+}
+
+/// [`split`] for files people write: blank lines and lines starting with `#` are skipped
+/// everywhere, also before the header (line numbers still count them).
+pub(crate) fn split_commented<'a>(
+    path: &Path,
+    text: &'a str,
+) -> Result<(Vec<&'a str>, Vec<Line<'a>>)> {
+    split_lines(path, text, true)
+}
+
+fn split_lines<'a>(
+    path: &Path,
+    text: &'a str,
+    comments: bool,
+) -> Result<(Vec<&'a str>, Vec<Line<'a>>)> {
     let ends_with_newline = text.ends_with('\n');
     let raw: Vec<&str> = text.split_terminator('\n').collect();
-    let Some(header) = raw.first() else {
+    let skipped = |l: &str| comments && (l.trim().is_empty() || l.trim_start().starts_with('#'));
+    let Some(first) = raw.iter().position(|l| !skipped(l)) else {
         return Err(Error::parse(
             path,
             1,
             "empty file: the header line is missing",
         ));
     };
-    let header = fields(header);
+    let header = fields(raw[first]);
     let mut lines = Vec::with_capacity(raw.len());
     let last = raw.len() - 1;
-    for (i, l) in raw.iter().enumerate().skip(1) {
+    for (i, l) in raw.iter().enumerate().skip(first + 1) {
         let l = l.strip_suffix('\r').unwrap_or(l);
-        if l.trim().is_empty() {
+        if l.trim().is_empty() || skipped(l) {
             continue;
         }
         lines.push(Line {

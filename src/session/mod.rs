@@ -13,7 +13,7 @@
 //! and every label is flushed as it is appended. [`Session::open`] validates all of it; see
 //! `docs/session-format.md` for which defects are errors and which are warnings.
 
-mod csvline;
+pub(crate) mod csvline;
 mod labels;
 mod meta;
 mod reader;

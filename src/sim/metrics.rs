@@ -62,6 +62,9 @@ pub struct Totals {
     pub wall_time_s: f64,
     /// Seeds of the flights that failed.
     pub failed_seeds: Vec<u64>,
+    /// Total path length flown, metres (not in the JSON of `fly`, which predates it).
+    #[serde(skip)]
+    pub path_m: f64,
 }
 
 impl Totals {
@@ -101,7 +104,13 @@ impl Totals {
                 .filter(|m| !m.success)
                 .map(|m| m.seed)
                 .collect(),
+            path_m: flights.iter().map(|m| m.path_m).sum(),
         }
+    }
+
+    /// Path flown per collision, metres (the whole path when nothing collided).
+    pub fn distance_between_collisions_m(&self) -> f64 {
+        self.path_m / self.collisions.max(1) as f64
     }
 }
 

@@ -1,0 +1,395 @@
+//! The one AR.Drone 2.0 flight of `fly --drone` and `record --drone`: flat trim, take-off and
+//! climb, the start key, then forward at a constant pitch through [`crate::flight::run`] with a
+//! pluggable [`DronePilot`] (a model, or a person in the cockpit), the session (frames,
+//! flown.csv, labels.csv for a person, navdata.csv) saved as it flies, and a landing however the
+//! flight ends.
+
+mod logged;
+mod pilots;
+
+pub use pilots::{ModelPilot, PersonPilot, ViewFactory};
+
+use crate::drone::client::{install_safety_hooks, DroneConfig, Status};
+use crate::drone::navdata::state;
+use crate::drone::safety::LandReason;
+use crate::drone::vehicle::{DroneKeys, DroneSettings, DroneVehicle, KeyAction};
+use crate::flight::{Ending, NoRecorder, Recorder, Vehicle};
+use crate::policy::{ForwardFlag, PilotInput};
+use crate::session::Pilot;
+use crate::stop::StopHandle;
+use crate::{Error, Result};
+use logged::{Logged, Recording};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Horizontal field of view of the AR.Drone 2.0 front camera, degrees (as the simulator's).
+pub const HFOV_DEG: f64 = 92.0;
+
+/// The flight settings shared by `fly --drone` and `record --drone` (checked by [`Options::new`]).
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// The connection (address, ports, frame size).
+    pub config: DroneConfig,
+    /// Forward pitch in (0, 1].
+    pub pitch: f32,
+    /// Altitude to climb to, metres.
+    pub altitude_m: f32,
+    /// End the forward flight after this long.
+    pub max: Option<Duration>,
+    /// The --max-seconds flag as given (for session.json).
+    pub max_seconds: Option<f64>,
+    /// Fly forward right after the climb.
+    pub start_now: bool,
+    /// The session directory, if the flight is saved.
+    pub output: Option<PathBuf>,
+    /// Replace a session already in the output directory.
+    pub overwrite: bool,
+}
+
+impl Options {
+    /// Checks the values (defaults: pitch 0.1, altitude 1.0 m, no time limit).
+    pub fn new(
+        config: DroneConfig,
+        altitude_m: Option<f32>,
+        pitch: Option<f32>,
+        start_now: bool,
+        max_seconds: Option<f64>,
+    ) -> Result<Options> {
+        let pitch = pitch.unwrap_or(0.1);
+        if !(pitch.is_finite() && pitch > 0.0 && pitch <= 1.0) {
+            return Err(Error::invalid("--pitch", format!("{pitch} (0 < P <= 1)")));
+        }
+        let altitude_m = altitude_m.unwrap_or(1.0);
+        if !(altitude_m.is_finite() && (0.0..=5.0).contains(&altitude_m)) {
+            return Err(Error::invalid(
+                "--altitude",
+                format!("{altitude_m} m (0 <= M <= 5)"),
+            ));
+        }
+        let max = match max_seconds {
+            Some(s) if !(s.is_finite() && s > 0.0) => {
+                return Err(Error::invalid("--max-seconds", format!("{s} (S > 0)")))
+            }
+            Some(s) => Some(Duration::from_secs_f64(s)),
+            None => None,
+        };
+        Ok(Options {
+            config,
+            pitch,
+            altitude_m,
+            max,
+            max_seconds,
+            start_now,
+            output: None,
+            overwrite: false,
+        })
+    }
+}
+
+/// What the forward flight gets from the shared part.
+pub struct Forward<'a> {
+    /// The drone (with navdata logging, the time limit and the forward switch applied).
+    pub vehicle: &'a mut dyn Vehicle,
+    /// The session, or nothing.
+    pub recorder: &'a mut dyn Recorder,
+    /// Lands or cuts the drone from the pilot's keys.
+    pub stop: StopHandle,
+    /// Forward flight on or off (the pilot's start/stop key); read before each command.
+    pub forward: ForwardFlag,
+}
+
+/// Who steers the drone's yaw in forward flight.
+pub trait DronePilot {
+    /// Who flew, for session.json (a model, or a person with a device).
+    fn session_pilot(&self) -> Pilot;
+
+    /// Whether the vehicle reads the keys during the forward flight (false when the pilot
+    /// reads the terminal itself and applies them to [`Forward::stop`]).
+    fn vehicle_reads_keys(&self) -> bool;
+
+    /// A start or quit from a device other than the terminal (a gamepad) while hovering.
+    fn poll_start(&mut self) -> Option<PilotInput> {
+        None
+    }
+
+    /// Flies forward until the vehicle, the pilot or an error ends the flight.
+    fn fly(&mut self, forward: Forward<'_>) -> Result<(Ending, usize)>;
+}
+
+/// What the flight tells its caller as it goes.
+pub enum Event<'a> {
+    /// A progress line ("airborne at 1.00 m, battery 80 %", "hovering: ...").
+    Progress(&'a str),
+    /// The drone is connected: from now on the pilot's keys are read (the terminal goes raw).
+    Connected,
+    /// The drone is down (or landing gave up): the keys are no longer read.
+    Landed,
+}
+
+/// Where a flight failed, for the message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Creating the session directory (nothing flew).
+    CreateSession,
+    /// Connecting (nothing flew).
+    Connect,
+    /// The caller's event handler (setting the terminal up).
+    Caller,
+    /// Flat trim, take-off and the climb.
+    TakeOff,
+    /// Waiting for the start key.
+    Hover,
+    /// The forward flight.
+    Forward,
+    /// The landing.
+    Landing,
+    /// Finishing the session files.
+    SaveSession,
+}
+
+/// A failure of the flight and the phase it happened in.
+#[derive(Debug)]
+pub struct Failure {
+    /// Where.
+    pub phase: Phase,
+    /// What.
+    pub error: Error,
+}
+
+fn at(phase: Phase) -> impl FnOnce(Error) -> Failure {
+    move |error| Failure { phase, error }
+}
+
+/// The saved session of a flight.
+#[derive(Clone, Debug)]
+pub struct SessionReport {
+    /// Its directory.
+    pub dir: PathBuf,
+    /// Frames written.
+    pub frames: usize,
+    /// Rows of navdata.csv.
+    pub navdata_rows: usize,
+}
+
+/// How the flight went (also when it failed after connecting).
+pub struct Report {
+    /// Frames commanded in forward flight.
+    pub frames: usize,
+    /// Seconds of forward flight.
+    pub forward_s: f64,
+    /// How it ended (`None`: it never flew forward and nothing ended it).
+    pub ending: Option<Ending>,
+    /// The drone's state after the landing.
+    pub status: Status,
+    /// The session, if one was saved.
+    pub session: Option<SessionReport>,
+    /// The first failure, if any (the drone has landed anyway).
+    pub failure: Option<Failure>,
+}
+
+impl Report {
+    /// Frames per second of forward flight.
+    pub fn fps(&self) -> f64 {
+        if self.forward_s > 0.0 {
+            self.frames as f64 / self.forward_s
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The name of a safety landing's reason in messages.
+pub fn land_reason_name(r: LandReason) -> &'static str {
+    match r {
+        LandReason::Interrupted => "interrupted",
+        LandReason::NavdataLost => "navdata lost",
+        LandReason::LowBattery => "low battery",
+        LandReason::Fault(_) => "fault bit",
+    }
+}
+
+/// Flies the drone with `pilot`, reading the start and safety keys from `keys` (`None`: no
+/// keys, with [`Options::start_now`]); `on_event` hears progress, and an error from it ends the
+/// flight. `Err` only when nothing flew (the session or the connection failed).
+pub fn run(
+    opts: &Options,
+    pilot: &mut dyn DronePilot,
+    keys: Option<Box<dyn DroneKeys>>,
+    on_event: &mut dyn FnMut(Event<'_>) -> Result<()>,
+) -> std::result::Result<Report, Failure> {
+    install_safety_hooks().map_err(at(Phase::Connect))?;
+    let reads_keys = keys.is_some();
+    let ip = opts.config.address;
+    let settings = DroneSettings {
+        config: opts.config.clone(),
+        forward_pitch: opts.pitch,
+        altitude_m: opts.altitude_m,
+        ..DroneSettings::default()
+    };
+    let mut recording = match &opts.output {
+        Some(dir) => Some(
+            Recording::create(dir, opts, pilot.session_pilot(), &settings)
+                .map_err(at(Phase::CreateSession))?,
+        ),
+        None => None,
+    };
+    let c = &settings.config;
+    on_event(Event::Progress(&format!(
+        "drone {ip}: AT udp/{}, navdata udp/{}, video tcp/{}: connecting",
+        c.at_port, c.navdata_port, c.video_port
+    )))
+    .map_err(at(Phase::Caller))?;
+    let mut vehicle = match DroneVehicle::connect(settings) {
+        Ok(v) => v,
+        Err(e) => {
+            if let Some(r) = &mut recording {
+                // Keep the (empty) session consistent: it ended before it flew.
+                let _ = r.finish(Some(Ending::LinkLost));
+            }
+            return Err(Failure {
+                phase: Phase::Connect,
+                error: e,
+            });
+        }
+    };
+    vehicle.set_keys(keys);
+    on_event(Event::Connected).map_err(at(Phase::Caller))?;
+    let mut flown = Flown::default();
+    let result = fly(
+        &mut vehicle,
+        pilot,
+        recording.as_mut(),
+        opts,
+        reads_keys,
+        &mut flown,
+        on_event,
+    );
+    // However the flight went, the drone lands before anything else happens.
+    let status = vehicle.status();
+    let landing = if flown.land_attempted && (status.landed() || result.is_err()) {
+        // Landed, or the vehicle already tried to for the whole land timeout.
+        Ok(())
+    } else {
+        let _ = on_event(Event::Progress("landing"));
+        vehicle.land().map_err(at(Phase::Landing))
+    };
+    let _ = on_event(Event::Landed);
+    let status = vehicle.status();
+    let ending = match &result {
+        Ok(e) => *e,
+        Err(_) if status.safety_landing.is_some() => Some(Ending::LinkLost),
+        Err(_) => Some(Ending::Stopped),
+    };
+    let saved = recording
+        .as_mut()
+        .map(|r| r.finish(ending).map_err(at(Phase::SaveSession)));
+    let failure = result
+        .err()
+        .or(landing.err())
+        .or(saved.and_then(|s| s.err()));
+    Ok(Report {
+        frames: flown.frames,
+        forward_s: flown.forward_s,
+        ending,
+        status,
+        session: recording.as_ref().map(Recording::report),
+        failure,
+    })
+}
+
+/// What the flight did, filled in as it goes (also when it fails).
+#[derive(Default)]
+struct Flown {
+    frames: usize,
+    forward_s: f64,
+    land_attempted: bool,
+}
+
+/// Take-off, the start key, the forward flight; returns how it ended.
+fn fly(
+    vehicle: &mut DroneVehicle,
+    pilot: &mut dyn DronePilot,
+    recording: Option<&mut Recording>,
+    opts: &Options,
+    reads_keys: bool,
+    flown: &mut Flown,
+    on_event: &mut dyn FnMut(Event<'_>) -> Result<()>,
+) -> std::result::Result<Option<Ending>, Failure> {
+    let mut say = |msg: &str| on_event(Event::Progress(msg)).map_err(at(Phase::Caller));
+    say("flat trim and take-off")?;
+    if vehicle.takeoff().map_err(at(Phase::TakeOff))?.is_some() {
+        // A stop asked for during the climb: the shared part lands.
+        return Ok(Some(Ending::Stopped));
+    }
+    let st = vehicle.status();
+    let demo = st.navdata.as_ref().and_then(|n| n.demo);
+    say(&format!(
+        "airborne at {:.2} m, battery {} %",
+        demo.map_or(0.0, |d| f64::from(d.altitude_mm) / 1000.0),
+        demo.map_or(0, |d| d.battery_percent)
+    ))?;
+    if !opts.start_now {
+        say("hovering: space or Enter starts forward flight, q or Esc lands, ! cuts the motors")?;
+        if let Some(ending) = wait_for_start(vehicle, pilot).map_err(at(Phase::Hover))? {
+            return Ok(Some(ending));
+        }
+    }
+    say("forward: q or Esc lands, ! cuts the motors")?;
+    vehicle.set_read_keys(reads_keys && pilot.vehicle_reads_keys());
+    let start = Instant::now();
+    let (recorder, log): (&mut dyn Recorder, _) = match recording {
+        Some(r) => (&mut r.session, Some(&mut r.navlog)),
+        None => (&mut NoRecorder, None),
+    };
+    let stop = vehicle.stop_handle();
+    let forward = ForwardFlag::new();
+    let mut logged = Logged::new(vehicle, log, opts.max.map(|m| start + m), forward.clone());
+    let result = pilot.fly(Forward {
+        vehicle: &mut logged,
+        recorder,
+        stop,
+        forward,
+    });
+    flown.land_attempted = logged.land_attempted;
+    flown.forward_s = start.elapsed().as_secs_f64();
+    flown.frames = logged.frames;
+    let (ending, frames) = result.map_err(at(Phase::Forward))?;
+    flown.frames = frames;
+    // The loop ended after recording its last frame: that frame's navdata row follows.
+    logged.flush_pending().map_err(at(Phase::SaveSession))?;
+    Ok(Some(ending))
+}
+
+/// Hovers until the start key; `Some(ending)` when the flight must end instead.
+fn wait_for_start(
+    vehicle: &mut DroneVehicle,
+    pilot: &mut dyn DronePilot,
+) -> Result<Option<Ending>> {
+    let stop = vehicle.stop_handle();
+    loop {
+        if stop.reason().is_some() {
+            return Ok(Some(Ending::Stopped));
+        }
+        let st = vehicle.status();
+        if st.state() & state::EMERGENCY != 0 {
+            return Ok(Some(Ending::Collision));
+        }
+        if st.safety_landing.is_some() || !st.want_air {
+            return Ok(Some(Ending::LinkLost));
+        }
+        match pilot.poll_start() {
+            Some(PilotInput::ToggleFlight) => return Ok(None),
+            Some(PilotInput::Quit) => return Ok(Some(Ending::Stopped)),
+            _ => {}
+        }
+        match vehicle.poll_key(Duration::from_millis(50))? {
+            Some(KeyAction::Start) => return Ok(None),
+            Some(KeyAction::Land) => return Ok(Some(Ending::Stopped)),
+            Some(KeyAction::Emergency) => {
+                vehicle.drone().emergency();
+                return Ok(Some(Ending::Stopped));
+            }
+            None => {}
+        }
+    }
+}

@@ -1,0 +1,15 @@
+//! The use cases: each takes its options (and a callback that hears its progress) and returns
+//! a report; nothing here prints or parses a command line (that is `cli/`).
+//!
+//! - [`drone_flight`]: one AR.Drone 2.0 flight (`fly --drone`, `record --drone`).
+//! - [`fly_forests`]: flying N simulator forests, each saved as a session (`fly --sim`, DAgger).
+//! - [`training_set`]: labelled frames gathered from sessions and matrices, and the training
+//!   target of a model flown with a heading hold (`train`, DAgger).
+//! - [`video_import`]: footage recorded elsewhere as a session (`record --video`).
+//! - [`relabel`]: the oracle expert labelling a simulator session (`relabel --expert`).
+
+pub mod drone_flight;
+pub mod fly_forests;
+pub mod relabel;
+pub mod training_set;
+pub mod video_import;

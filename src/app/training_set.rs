@@ -1,0 +1,205 @@
+//! Labelled frames for fitting a model (`train`, DAgger): gathered from session directories
+//! (their labels.csv, features from the session's feature cache) and FEATURES.npy matrices with
+//! their LABELS.npy, and the one rule for the target of a model flown with a heading hold.
+
+use crate::features::{cache::cached_features, FeatureSpec};
+use crate::model::format::{read_feature_matrix, read_vector};
+use crate::model::Model;
+use crate::policy::HeadingHold;
+use crate::session::Session;
+use crate::{Error, Result};
+use indicatif::ProgressBar;
+use std::path::{Path, PathBuf};
+
+/// The training target of an expert's label at `heading_rad` for a model flown with `hold`: a
+/// model flown with a heading hold learns the label less the hold (its command adds the hold
+/// back), a model without one learns the label itself.
+pub fn training_target(label: f64, heading_rad: f64, hold: Option<HeadingHold>) -> f64 {
+    label - hold.map_or(0.0, |h| f64::from(h.command(heading_rad)))
+}
+
+/// The heading hold a saved model is flown with (and so learns the labels less of), if any.
+pub fn hold_of(model: &Model) -> Option<HeadingHold> {
+    model
+        .provenance
+        .heading_hold_gain
+        .map(|gain_per_rad| HeadingHold {
+            gain_per_rad,
+            goal_rad: 0.0,
+        })
+}
+
+/// Training frames gathered from all inputs.
+#[derive(Clone, Debug, Default)]
+pub struct TrainingSet {
+    /// Row-major features.
+    pub x: Vec<f32>,
+    /// Features per frame.
+    pub d: usize,
+    /// Labels.
+    pub y: Vec<f64>,
+    /// The inputs, as given.
+    pub sources: Vec<String>,
+    /// Highest DAgger iteration seen in the sessions.
+    pub dagger_iteration: Option<u32>,
+    /// The simulator's heading at each labelled frame, where the session records it.
+    pub headings: Vec<Option<f64>>,
+}
+
+impl TrainingSet {
+    /// The targets of a model flown with `hold` ([`training_target`] of every label); `model`
+    /// names the model in the error when a frame has no heading.
+    pub fn targets(&self, hold: Option<HeadingHold>, model: &Path) -> Result<Vec<f64>> {
+        let Some(h) = hold else {
+            return Ok(self.y.clone());
+        };
+        self.y
+            .iter()
+            .zip(&self.headings)
+            .enumerate()
+            .map(|(i, (&label, heading))| match heading {
+                Some(heading) => Ok(training_target(label, *heading, Some(h))),
+                None => Err(Error::invalid(
+                    "training frames",
+                    format!(
+                        "{} is flown with a heading hold (gain {}) and learns each label less \
+                         the hold, but new frame {i} has no heading (only simulator sessions \
+                         record it)",
+                        model.display(),
+                        h.gain_per_rad
+                    ),
+                )),
+            })
+            .collect()
+    }
+}
+
+/// What gathering tells its caller.
+pub enum Event<'a> {
+    /// Something the user should know that does not stop the gathering.
+    Warning(&'a str),
+}
+
+/// Whether `p` names a `.npy` matrix (else a session directory).
+pub fn is_npy(p: &Path) -> bool {
+    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy"))
+}
+
+/// `(frame, yaw, heading)` of the labelled frames and the DAgger iteration of a session.
+type SessionLabels = (Vec<(usize, f64, Option<f64>)>, Option<u32>);
+
+/// The labelled frames of a session: `(frame, yaw)` from `labels.csv` (a later row for the same
+/// frame replaces an earlier one), and the session's DAgger iteration.
+fn session_labels(dir: &Path, on_event: &mut dyn FnMut(Event<'_>)) -> Result<SessionLabels> {
+    let session = Session::open(dir)?;
+    for w in &session.warnings {
+        on_event(Event::Warning(&w.to_string()));
+    }
+    let flown = session.flown();
+    let labels = session
+        .labels()
+        .iter()
+        .map(|(&f, l)| {
+            let heading = flown.get(f).and_then(|r| r.pose).map(|p| p.heading_rad);
+            (f, f64::from(l.yaw), heading)
+        })
+        .collect();
+    Ok((labels, session.meta.dagger_iteration))
+}
+
+/// Reads every input with `spec` (features of sessions, with the progress bar `bar` makes for
+/// each) and checks they agree on the number of features.
+pub fn gather(
+    inputs: &[PathBuf],
+    labels: &[PathBuf],
+    spec: &FeatureSpec,
+    bar: &dyn Fn(&Path) -> ProgressBar,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<TrainingSet> {
+    let n_npy = inputs.iter().filter(|p| is_npy(p)).count();
+    if n_npy != labels.len() {
+        return Err(Error::invalid(
+            "--labels",
+            format!(
+                "{n_npy} FEATURES.npy input(s) but {} --labels file(s); give one LABELS.npy per \
+                 matrix",
+                labels.len()
+            ),
+        ));
+    }
+    let mut set = TrainingSet::default();
+    let mut label_files = labels.iter();
+    for input in inputs {
+        let (rows, d, y, headings) = if is_npy(input) {
+            let (x, d) = read_feature_matrix(input)?;
+            let lp = label_files
+                .next()
+                .ok_or_else(|| Error::invalid("--labels", "missing --labels"))?;
+            let y = read_vector(lp)?;
+            if y.len() * d != x.len() {
+                return Err(Error::invalid(
+                    "--labels",
+                    format!(
+                        "{} frames in {} but {} labels in {}",
+                        x.len() / d.max(1),
+                        input.display(),
+                        y.len(),
+                        lp.display()
+                    ),
+                ));
+            }
+            let headings = vec![None; y.len()];
+            (x, d, y, headings)
+        } else {
+            let (lab, it) = session_labels(input, on_event)?;
+            if lab.is_empty() {
+                on_event(Event::Warning(&format!(
+                    "{} has no labelled frames (labels.csv); skipped",
+                    input.display()
+                )));
+                continue;
+            }
+            set.dagger_iteration = set.dagger_iteration.max(it);
+            let pb = bar(input);
+            let frames = Session::open(input)?.frame_paths();
+            let m = cached_features(input, &frames, spec, &pb)?;
+            pb.finish_and_clear();
+            let mut x = Vec::with_capacity(lab.len() * m.cols);
+            let mut y = Vec::with_capacity(lab.len());
+            let mut headings = Vec::with_capacity(lab.len());
+            for (frame, yaw, heading) in lab {
+                if frame >= m.rows {
+                    return Err(Error::parse(
+                        input.join("labels.csv"),
+                        0,
+                        format!(
+                            "label for frame {frame}, but the session has {} frames",
+                            m.rows
+                        ),
+                    ));
+                }
+                x.extend_from_slice(m.row(frame));
+                y.push(yaw);
+                headings.push(heading);
+            }
+            (x, m.cols, y, headings)
+        };
+        if set.d != 0 && d != set.d {
+            return Err(Error::invalid(
+                "inputs",
+                format!(
+                    "{} has {d} features per frame, earlier inputs {} (made with another feature \
+                     spec?)",
+                    input.display(),
+                    set.d
+                ),
+            ));
+        }
+        set.d = d;
+        set.x.extend_from_slice(&rows);
+        set.y.extend_from_slice(&y);
+        set.headings.extend(headings);
+        set.sources.push(input.display().to_string());
+    }
+    Ok(set)
+}
