@@ -18,19 +18,19 @@ use sudav::sim::metrics::ending_name;
 pub struct FlightArgs {
     /// Altitude to climb to after take-off, metres (with --drone; default 1.0; 0 = stay at the
     /// take-off height).
-    #[arg(long, value_name = "M", requires = "drone")]
+    #[arg(long, value_name = "M", conflicts_with = "sim")]
     pub altitude: Option<f32>,
     /// Forward pitch in (0, 1], a fraction of the drone's maximum tilt (with --drone; default
     /// 0.1, a slow walk).
-    #[arg(long, value_name = "P", requires = "drone")]
+    #[arg(long, value_name = "P", conflicts_with = "sim")]
     pub pitch: Option<f32>,
     /// Start forward flight right after the climb instead of waiting for space or Enter (with
     /// --drone; for tests and scripted runs; needed when stdin is not a terminal).
-    #[arg(long, requires = "drone")]
+    #[arg(long, conflicts_with = "sim")]
     pub start_now: bool,
     /// End the forward flight after this many seconds and land (with --drone; default: fly
     /// until q, Esc, Ctrl-C or a safety rule ends it).
-    #[arg(long, value_name = "S", requires = "drone")]
+    #[arg(long, value_name = "S", conflicts_with = "sim")]
     pub max_seconds: Option<f64>,
 }
 

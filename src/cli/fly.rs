@@ -41,23 +41,23 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Number of forests to fly (seeds SEED, SEED + 1, ...), in parallel.
-    #[arg(long, default_value_t = 1, requires = "sim", value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    #[arg(long, default_value_t = 1, conflicts_with = "drone", value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     pub forests: u64,
     /// Randomise textures, light and trunk radii per forest (drawn from each forest's seed).
-    #[arg(long, requires = "sim")]
+    #[arg(long, conflicts_with = "drone")]
     pub variation: bool,
     /// Simulator settings as JSON (fields of SimSettings; missing fields keep their defaults).
-    #[arg(long, value_name = "FILE", requires = "sim")]
+    #[arg(long, value_name = "FILE", conflicts_with = "drone")]
     pub sim_settings: Option<PathBuf>,
     /// Number of trunks per forest (overrides the settings file).
-    #[arg(long, value_name = "N", requires = "sim")]
+    #[arg(long, value_name = "N", conflicts_with = "drone")]
     pub trunks: Option<usize>,
     /// Forward speed in m/s (overrides the settings file).
-    #[arg(long, value_name = "M_PER_S", requires = "sim")]
+    #[arg(long, value_name = "M_PER_S", conflicts_with = "drone")]
     pub speed: Option<f64>,
     /// Do not render camera frames (faster; only for policies that steer from the simulator's
     /// pose, such as --expert; not with -o).
-    #[arg(long, requires = "sim", conflicts_with_all = ["output", "model"])]
+    #[arg(long, conflicts_with_all = ["drone", "output", "model"])]
     pub no_frames: bool,
     /// Directory to save the flights in: each as a session DIR/forest-SEED/ (session.json,
     /// frames/, flown.csv, labels.csv) with the flight's metrics.json and a top-down plot.png
@@ -71,7 +71,7 @@ pub struct Args {
     #[arg(long)]
     pub json: bool,
     /// Threads for flying forests in parallel (default: all cores).
-    #[arg(long, value_name = "N", requires = "sim")]
+    #[arg(long, value_name = "N", conflicts_with = "drone")]
     pub threads: Option<usize>,
 }
 
@@ -95,7 +95,7 @@ pub struct VehicleArgs {
 #[group(required = true, multiple = false)]
 pub struct PolicyArgs {
     /// The simulator's oracle expert (knows the trunks; needs --sim).
-    #[arg(long, requires = "sim")]
+    #[arg(long, conflicts_with = "drone")]
     pub expert: bool,
     /// A trained model directory (`sudav train` / `sudav dagger`): frame, features, prediction,
     /// command at the control rate; with -o the session is ready for `sudav relabel`.

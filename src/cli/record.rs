@@ -55,7 +55,10 @@ pub struct Args {
         long,
         value_name = "FILE",
         requires = "labels",
-        conflicts_with_all = ["at_port", "navdata_port", "video_port", "pilot"]
+        conflicts_with_all = [
+            "at_port", "navdata_port", "video_port", "pilot", "altitude", "pitch", "start_now",
+            "max_seconds"
+        ]
     )]
     pub video: Option<PathBuf>,
     /// The labels of --video: a CSV with the header `frame,yaw` (0-based video frame index) or
@@ -67,7 +70,7 @@ pub struct Args {
     #[arg(long, value_name = "CSV", requires = "video")]
     pub labels: Option<PathBuf>,
     /// Forest seed of the simulator (with --sim; default 0).
-    #[arg(long, requires = "sim")]
+    #[arg(long, conflicts_with_all = ["drone", "video"])]
     pub seed: Option<u64>,
     /// Who flies: keyboard, joystick (a person) or expert (the oracle, no person needed; --sim
     /// only). Default: keyboard.
@@ -80,7 +83,7 @@ pub struct Args {
     #[command(flatten)]
     pub flight: FlightArgs,
     /// Print the flight summary as one JSON object (with --drone).
-    #[arg(long, requires = "drone")]
+    #[arg(long, conflicts_with_all = ["sim", "video"])]
     pub json: bool,
     /// Session directory to write (refused if it already holds a session, unless --force).
     #[arg(short = 'o', long = "output", value_name = "DIR")]
@@ -89,11 +92,11 @@ pub struct Args {
     #[arg(long)]
     pub force: bool,
     /// Randomise textures, light and trunk radii of the forest (from the seed).
-    #[arg(long, requires = "sim")]
+    #[arg(long, conflicts_with_all = ["drone", "video"])]
     pub variation: bool,
     /// No terminal view: the expert flies as fast as the simulator runs (expert pilot only;
     /// implied when stdout is not a terminal).
-    #[arg(long, requires = "sim")]
+    #[arg(long, conflicts_with_all = ["drone", "video"])]
     pub headless: bool,
 }
 

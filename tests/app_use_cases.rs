@@ -1,0 +1,269 @@
+//! The use cases of `sudav::app` called through the library, not the binary: a drone flight
+//! against the loopback emulator, a video import, the training targets of a held model, and
+//! flying forests with sessions.
+
+use opencv::core::{Mat, Scalar, Size, CV_8UC3};
+use opencv::prelude::*;
+use opencv::videoio::VideoWriter;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use sudav::app::drone_flight::{self, Event, ModelPilot, Options};
+use sudav::app::training_set::{training_target, TrainingSet};
+use sudav::app::{fly_forests, video_import};
+use sudav::drone::client::DroneConfig;
+use sudav::drone::emulator::state::Major;
+use sudav::drone::emulator::{Emulator, EmulatorConfig, Ports};
+use sudav::features::{extract_frames, FeatureSpec};
+use sudav::flight::{Ending, NoRecorder, SimPose};
+use sudav::image::GrayFrame;
+use sudav::model::{FitOptions, KernelRidge, Model};
+use sudav::policy::HeadingHold;
+use sudav::session::{Pilot, Session, Source};
+use sudav::sim::{self, Forest, Renderer, SimSettings, Trunk};
+
+/// A temporary directory removed on drop.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> TempDir {
+        let dir = std::env::temp_dir().join(format!("sudav-app-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A forest with a few trunks well off the flight line.
+fn open_forest(settings: &SimSettings) -> Forest {
+    let trunks = vec![
+        Trunk::new(12.0, 46.0, 0.3),
+        Trunk::new(15.0, 55.0, 0.3),
+        Trunk::new(20.0, 48.0, 0.25),
+    ];
+    Forest::from_trunks(trunks, settings).unwrap()
+}
+
+/// A tiny model on the default features of a few rendered frames.
+fn tiny_model() -> Arc<Model> {
+    let settings = SimSettings::default();
+    let forest = open_forest(&settings);
+    let mut r = Renderer::new(
+        &settings.camera,
+        settings.vehicle.altitude_m,
+        &forest.appearance,
+    )
+    .unwrap();
+    let frames: Vec<GrayFrame> = (0..6)
+        .map(|i| {
+            let pose = SimPose {
+                x_m: 2.0 + f64::from(i),
+                y_m: 50.0,
+                heading_rad: 0.1 * f64::from(i - 3),
+            };
+            let mut frame = GrayFrame::new(1, 1);
+            r.render(&forest, &pose, &mut frame);
+            frame
+        })
+        .collect();
+    let spec = FeatureSpec::default();
+    let x = extract_frames(&frames, &spec, &indicatif::ProgressBar::hidden()).unwrap();
+    let y = vec![0.1, -0.1, 0.05, 0.0, -0.05, 0.1];
+    let opts = FitOptions {
+        spec: Some(spec),
+        ..FitOptions::default()
+    };
+    Arc::new(
+        KernelRidge::fit(&x.data, x.cols, &y, None, &opts)
+            .unwrap()
+            .0,
+    )
+}
+
+#[test]
+fn drone_flight_against_the_loopback_emulator_lands_and_saves_the_session() {
+    let tmp = TempDir::new("drone");
+    let settings = SimSettings::default();
+    let emu = Emulator::start(EmulatorConfig {
+        ports: Ports::ephemeral(),
+        forest: Some(Arc::new(open_forest(&settings))),
+        sim: settings,
+        ..EmulatorConfig::default()
+    })
+    .unwrap();
+    let p = emu.ports();
+    assert!(p.ip.is_loopback(), "loopback only");
+    let config = DroneConfig {
+        address: p.ip,
+        at_port: p.at,
+        navdata_port: p.navdata,
+        video_port: p.video,
+        ..DroneConfig::default()
+    };
+    let mut opts = Options::new(config, Some(0.5), Some(0.1), true, Some(2.0)).unwrap();
+    let mut pilot = ModelPilot::new(tmp.0.join("model"), tiny_model()).unwrap();
+    opts.config.frame_size = pilot.frame_size();
+    let dir = tmp.0.join("flight");
+    opts.output = Some(dir.clone());
+    let mut lines = Vec::new();
+    let (mut connected, mut landed) = (false, false);
+    let report = drone_flight::run(&opts, &mut pilot, None, &mut |e| {
+        match e {
+            Event::Progress(m) => lines.push(m.to_string()),
+            Event::Connected => connected = true,
+            Event::Landed => landed = true,
+        }
+        Ok(())
+    })
+    .unwrap();
+    assert!(report.failure.is_none(), "{:?}", report.failure);
+    assert_eq!(report.ending, Some(Ending::Timeout), "{lines:?}");
+    assert!(connected && landed);
+    assert!(
+        lines.iter().any(|l| l.starts_with("airborne at")),
+        "{lines:?}"
+    );
+    assert!(report.frames >= 1 && report.forward_s >= 2.0);
+    assert!(report.status.landed());
+    assert_eq!(emu.status().major, Major::Landed);
+    let saved = report.session.unwrap();
+    assert_eq!(saved.dir, dir);
+    let s = Session::open(&dir).unwrap();
+    assert_eq!(s.meta.source, Source::Drone);
+    assert_eq!(s.frame_count(), saved.frames);
+    assert!(saved.navdata_rows >= 1);
+    // Bad values are refused before anything connects.
+    assert!(Options::new(DroneConfig::default(), None, Some(1.5), true, None).is_err());
+    assert!(Options::new(DroneConfig::default(), Some(9.0), None, true, None).is_err());
+    assert!(Options::new(DroneConfig::default(), None, None, true, Some(0.0)).is_err());
+}
+
+#[test]
+fn video_import_writes_every_frame_with_its_label() {
+    let tmp = TempDir::new("video");
+    let video = tmp.0.join("v.avi");
+    let fourcc = VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
+    let mut w = VideoWriter::new(
+        video.to_str().unwrap(),
+        fourcc,
+        10.0,
+        Size::new(64, 48),
+        true,
+    )
+    .unwrap();
+    for i in 0..6 {
+        let level = f64::from(40 * i);
+        let m = Mat::new_rows_cols_with_default(48, 64, CV_8UC3, Scalar::all(level)).unwrap();
+        w.write(&m).unwrap();
+    }
+    w.release().unwrap();
+    let labels = tmp.0.join("labels.csv");
+    std::fs::write(&labels, "# by time\nt_s,yaw\n0.0,0.5\n0.29,-0.25\n").unwrap();
+    let opts = video_import::Options {
+        video,
+        labels,
+        output: tmp.0.join("session"),
+        overwrite: false,
+    };
+    let mut seen = 0;
+    let r = video_import::run(&opts, &mut |_| seen += 1).unwrap();
+    assert_eq!((r.frames, r.labelled, seen), (6, 2, 6));
+    let s = Session::open(&opts.output).unwrap();
+    assert_eq!(s.meta.source, Source::Video);
+    assert_eq!(s.frame_count(), 6);
+    let yaws: Vec<(usize, f32)> = s.labels().iter().map(|(&f, l)| (f, l.yaw)).collect();
+    assert_eq!(
+        yaws,
+        vec![(0, 0.5), (3, -0.25)],
+        "0.29 s is frame 3 at 10 fps"
+    );
+    let f0 = s.load_frame(0).unwrap();
+    let f5 = s.load_frame(5).unwrap();
+    assert_eq!((f0.width, f0.height), (320, 240));
+    assert!(
+        f5.data[0] > f0.data[0] + 100,
+        "brighter frames stay brighter"
+    );
+}
+
+#[test]
+fn a_held_model_learns_the_label_less_the_hold() {
+    let hold = HeadingHold {
+        gain_per_rad: 2.0,
+        goal_rad: 0.0,
+    };
+    // Heading 0.1 rad right of the goal: the hold steers 2 * -0.1 = -0.2 (as f32), so the
+    // model learns 0.5 - (-0.2) = 0.7.
+    let t = training_target(0.5, 0.1, Some(hold));
+    assert!((t - 0.7).abs() < 1e-6, "{t}");
+    assert_eq!(training_target(0.5, 0.1, None), 0.5);
+    let set = TrainingSet {
+        y: vec![0.5, -0.3],
+        headings: vec![Some(0.1), Some(-0.25)],
+        ..TrainingSet::default()
+    };
+    let y = set.targets(Some(hold), Path::new("m")).unwrap();
+    assert!(
+        (y[0] - 0.7).abs() < 1e-6 && (y[1] - (-0.3 - 0.5)).abs() < 1e-6,
+        "{y:?}"
+    );
+    assert_eq!(set.targets(None, Path::new("m")).unwrap(), set.y);
+    let no_heading = TrainingSet {
+        y: vec![0.5],
+        headings: vec![None],
+        ..TrainingSet::default()
+    };
+    let e = no_heading.targets(Some(hold), Path::new("m")).unwrap_err();
+    assert!(e.to_string().contains("frame 0 has no heading"), "{e}");
+}
+
+#[test]
+fn fly_forests_saves_a_session_per_forest_and_flies_as_the_expert_does() {
+    let tmp = TempDir::new("forests");
+    let mut settings = SimSettings::default();
+    settings.forest.trunks = 40;
+    settings.forest.length_m = 30.0;
+    let opts = fly_forests::Options {
+        settings: &settings,
+        seeds: vec![3, 4],
+        render_frames: true,
+        sessions: Some(fly_forests::Sessions {
+            dir: tmp.0.clone(),
+            overwrite: false,
+            pilot: Pilot::Expert,
+        }),
+        threads: Some(2),
+        keep_paths: true,
+    };
+    let flown = Mutex::new(Vec::new());
+    let r = fly_forests::run(&opts, None, &|fly_forests::Event::Flown(m)| {
+        flown.lock().unwrap().push(m.seed)
+    })
+    .unwrap();
+    let mut seen = flown.into_inner().unwrap();
+    seen.sort();
+    assert_eq!(seen, vec![3, 4]);
+    assert_eq!(r.totals.forests, 2);
+    assert_eq!(r.kept.len(), 2);
+    for (m, seed) in r.flights.iter().zip([3, 4]) {
+        assert_eq!(m.seed, seed, "in the order of the seeds");
+        let dir = tmp.0.join(format!("forest-{seed:06}"));
+        let s = Session::open(&dir).unwrap();
+        assert_eq!(s.frame_count(), m.frames);
+        assert_eq!(s.meta.seed, Some(seed));
+        assert!(dir.join("metrics.json").is_file() && dir.join("plot.png").is_file());
+        // The same flight as the expert's own, without sessions.
+        let (_, alone) = sim::fly_expert(seed, &settings, &mut NoRecorder, true).unwrap();
+        assert_eq!(alone.metrics.frames, m.frames);
+        assert_eq!(alone.metrics.distance_x_m, m.distance_x_m);
+        assert_eq!(alone.metrics.min_clearance_m, m.min_clearance_m);
+    }
+    // An existing session is refused without overwrite, naming the forest.
+    let e = fly_forests::run(&opts, None, &|_| {}).err().unwrap();
+    assert!(e.to_string().contains("already holds a session"), "{e}");
+}
