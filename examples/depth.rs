@@ -2,6 +2,7 @@
 //! `cargo run --release --example depth -- COLUMNS SESSION_DIR...` writes SESSION_DIR/depth.f32.
 use std::path::Path;
 
+use sudav::geometry::{Point2, Vector2};
 use sudav::sim::{Forest, SimSettings};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -28,7 +29,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 let px = (c as f64 + 0.5) / cols as f64 * 2.0 - 1.0;
                 let a = h + (px * half.tan()).atan();
                 let d = forest
-                    .cast_ray(x, y, a.cos(), a.sin(), 12.0)
+                    .cast_ray(Point2::new(x, y), Vector2::new(a.cos(), a.sin()), 12.0)
                     .map_or(12.0, |r| r.t);
                 out.extend_from_slice(&(d as f32).to_le_bytes());
             }

@@ -90,7 +90,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         continue;
                     }
                     let d = (t.x - p.x_m).hypot(t.y - p.y_m);
-                    let bearing = sim::expert::wrap_angle((t.y - p.y_m).atan2(t.x - p.x_m) - p.heading_rad);
+                    let bearing = sudav::geometry::wrap_pi((t.y - p.y_m).atan2(t.x - p.x_m) - p.heading_rad);
                     let edge = bearing.abs() - (t.r / d).asin();
                     let vis = if edge < half_fov { "in " } else { "OUT" };
                     s += &format!(

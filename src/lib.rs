@@ -8,9 +8,11 @@
 
 pub mod dagger;
 pub mod drone;
+pub mod emulator;
 pub mod error;
 pub mod features;
 pub mod flight;
+pub mod geometry;
 pub mod image;
 pub mod model;
 pub mod policy;

@@ -9,8 +9,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use sudav::drone::emulator::state::Major;
-use sudav::drone::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Ports, Silence};
+use sudav::emulator::state::Major;
+use sudav::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Ports, Silence};
 use sudav::features::{extract_frames, FeatureSpec};
 use sudav::flight::SimPose;
 use sudav::image::GrayFrame;
@@ -384,7 +384,7 @@ fn drone_observations_carry_the_navdata_heading_from_the_first_frame() {
         last = v.observe().unwrap();
     }
     let h = last.heading_rad.expect("a heading");
-    let turned = wrap(emu.status().pose.heading_rad - emu_h0);
+    let turned = sudav::geometry::wrap_pi_keep_minus_pi(emu.status().pose.heading_rad - emu_h0);
     assert!(h > 0.3 && h < 1.5, "heading after a right turn: {h}");
     // navdata lags the emulator's pose by up to a packet (1/15 s of turning at 0.75 rad/s).
     assert!(
@@ -395,6 +395,3 @@ fn drone_observations_carry_the_navdata_heading_from_the_first_frame() {
     v.land().unwrap();
 }
 
-fn wrap(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
-}

@@ -7,7 +7,7 @@ use std::io::{BufRead, BufReader};
 use std::net::{IpAddr, Ipv4Addr};
 use std::process::{Command, Stdio};
 
-use sudav::drone::emulator::BoundPorts;
+use sudav::emulator::BoundPorts;
 
 /// The number after `label ` in `line`.
 fn port_after(line: &str, label: &str) -> u16 {

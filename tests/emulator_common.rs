@@ -4,7 +4,7 @@
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use sudav::drone::emulator::{BoundPorts, Emulator, EmulatorConfig, EmulatorHandle, Ports};
+use sudav::emulator::{BoundPorts, Emulator, EmulatorConfig, EmulatorHandle, Ports};
 use sudav::drone::navdata::{self, Navdata};
 
 /// REF base value (bits 18, 20, 22, 24, 28).

@@ -9,8 +9,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use common::{start_with, Client, TAKEOFF};
-use sudav::drone::emulator::state::Major;
-use sudav::drone::emulator::{EmulatorConfig, Ports};
+use sudav::emulator::state::Major;
+use sudav::emulator::{EmulatorConfig, Ports};
 use sudav::sim::{Forest, SimSettings, Trunk};
 
 #[test]

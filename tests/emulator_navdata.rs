@@ -7,7 +7,7 @@ use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
 use common::{start, Client, BASE, EMERGENCY, TAKEOFF};
-use sudav::drone::emulator::state::Major;
+use sudav::emulator::state::Major;
 
 #[test]
 fn wake_up_gives_bootstrap_navdata_like_the_real_capture() {
@@ -266,7 +266,7 @@ fn lost_link_in_flight_hovers_with_bit_13() {
 
 #[test]
 fn configured_navdata_silence_window_after_takeoff() {
-    use sudav::drone::emulator::{EmulatorConfig, Ports, Silence};
+    use sudav::emulator::{EmulatorConfig, Ports, Silence};
     let emu = common::start_with(EmulatorConfig {
         ports: Ports::ephemeral(),
         video: false,

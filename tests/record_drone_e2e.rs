@@ -8,8 +8,8 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-use sudav::drone::emulator::state::Major;
-use sudav::drone::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Ports};
+use sudav::emulator::state::Major;
+use sudav::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Ports};
 use sudav::session::{Pilot, Session, Source};
 use sudav::sim::{Forest, SimSettings, Trunk};
 

@@ -3,6 +3,7 @@
 use std::sync::Arc;
 
 use sudav::flight::{Ending, Step, Vehicle};
+use sudav::geometry::{Point2, Vector2};
 use sudav::sim::{Forest, SimSettings, SimVehicle, Trunk};
 
 fn short_settings() -> SimSettings {
@@ -123,11 +124,12 @@ fn ray_casts_agree_with_brute_force() {
         let a = k as f64 * 0.137;
         let (ox, oy) = (10.0 + (k % 37) as f64 * 5.0, 3.0 + (k % 19) as f64 * 5.0);
         let (dy, dx) = a.sin_cos();
-        let grid = f.cast_ray(ox, oy, dx, dy, 60.0).map(|h| h.t);
+        let (origin, dir) = (Point2::new(ox, oy), Vector2::new(dx, dy));
+        let grid = f.cast_ray(origin, dir, 60.0).map(|h| h.t);
         let brute = f
             .trunks
             .iter()
-            .filter_map(|t| sudav::sim::forest::ray_circle(ox, oy, dx, dy, t.x, t.y, t.r))
+            .filter_map(|t| sudav::sim::forest::ray_circle(origin, dir, t.centre(), t.r))
             .filter(|&t| t <= 60.0)
             .fold(None, |m: Option<f64>, t| Some(m.map_or(t, |m| m.min(t))));
         assert_eq!(grid, brute, "ray {k}");

@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
-use sudav::drone::emulator::state::{bits, Major};
-use sudav::drone::emulator::{Emulator, EmulatorConfig, Ports, Silence, Status};
+use sudav::emulator::state::{bits, Major};
+use sudav::emulator::{Emulator, EmulatorConfig, Ports, Silence, EmulatorStatus};
 
 /// Emulate an AR.Drone 2.0 on this machine (default 127.0.0.1) until Ctrl-C: navdata, AT
 /// commands, H.264 video of the simulated forest, config dump and FTP, on the drone's ports.
@@ -115,7 +115,7 @@ fn silence(
     }
 }
 
-fn state_name(s: &Status) -> String {
+fn state_name(s: &EmulatorStatus) -> String {
     let major = match s.major {
         Major::Default => "EMERGENCY",
         Major::Landed => "LANDED",
@@ -132,7 +132,7 @@ fn state_name(s: &Status) -> String {
 }
 
 /// One status line: time, state, battery, position.
-fn status_line(s: &Status) -> String {
+fn status_line(s: &EmulatorStatus) -> String {
     let mut flags = String::new();
     for (bit, name) in [
         (bits::NAVDATA_BOOTSTRAP, " bootstrap"),

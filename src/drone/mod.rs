@@ -3,7 +3,6 @@
 
 pub mod at;
 pub mod client;
-pub mod emulator;
 pub mod h264;
 pub mod navdata;
 pub mod navlog;

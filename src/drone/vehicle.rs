@@ -320,7 +320,7 @@ impl DroneVehicle {
         }
         let reference = *self.psi_ref.get_or_insert(psi);
         let mdeg = f64::from(psi - reference);
-        Some(crate::sim::expert::wrap_angle((mdeg / 1000.0).to_radians()))
+        Some(crate::geometry::wrap_pi((mdeg / 1000.0).to_radians()))
     }
 
     fn observation(&mut self, f: VideoFrame) -> Observation {

@@ -126,8 +126,7 @@ pub struct HeadingHold {
 impl HeadingHold {
     /// The hold's share of the command at `heading` (radians), unclamped.
     pub fn command(&self, heading: f64) -> f32 {
-        let e = (self.goal_rad - heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-            - std::f64::consts::PI;
+        let e = crate::geometry::wrap_pi_keep_minus_pi(self.goal_rad - heading);
         (self.gain_per_rad * e) as f32
     }
 }

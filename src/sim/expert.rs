@@ -23,12 +23,12 @@
 //!
 //! Both depend on the pose only, so they can relabel any recorded simulator frame.
 
-use std::f64::consts::PI;
 use std::sync::Arc;
 
 use super::forest::Forest;
 use super::settings::SimSettings;
 use crate::flight::{Observation, Policy, SimPose};
+use crate::geometry::{heading_axes, wrap_pi, Point2, Vector2};
 use crate::{Error, Result};
 
 /// The oracle expert; implements [`Policy`] from the observation's pose.
@@ -44,7 +44,7 @@ pub struct OracleExpert {
     /// The largest trunk radius of the forest.
     max_r: f64,
     /// Workspace of the visible-only rule: obstacle points `(ahead, right)` in the body frame.
-    points: Vec<(f64, f64)>,
+    points: Vec<Vector2<f64>>,
     /// Workspace of the visible-only rule: candidate angles from straight ahead, radians.
     rel: Vec<f64>,
     /// Workspace of the visible-only rule: candidate costs.
@@ -106,7 +106,7 @@ impl OracleExpert {
         let (mut x, mut y, mut h) = (pose.x_m, pose.y_m, pose.heading_rad);
         let steps = (horizon / step).ceil() as usize;
         for i in 1..=steps {
-            let u = (gain * wrap_angle(theta - h)).clamp(-1.0, 1.0);
+            let u = (gain * wrap_pi(theta - h)).clamp(-1.0, 1.0);
             h += u * turn;
             x += step * h.cos();
             y += step * h.sin();
@@ -153,14 +153,14 @@ impl OracleExpert {
         for &off in &self.offsets {
             let theta = goal + off;
             let free = self.free_distance(pose, theta, horizon);
-            let turn = wrap_angle(theta - heading).abs();
+            let turn = wrap_pi(theta - heading).abs();
             let side = if off < 0.0 { e.side_bias } else { 0.0 };
             let cost = -free / horizon + goal_w * off.abs() + turn_w * turn + side;
             if cost < best.0 - 1e-12 {
                 best = (cost, theta);
             }
         }
-        let error = wrap_angle(best.1 - heading);
+        let error = wrap_pi(best.1 - heading);
         (e.gain_per_rad * error).clamp(-1.0, 1.0) as f32
     }
 }
@@ -185,28 +185,30 @@ impl OracleExpert {
         let horizon = e.horizon_m;
         let tan_half = (cam.hfov_deg.to_radians() / 2.0).tan();
         let (x, y, h) = (pose.x_m, pose.y_m, pose.heading_rad);
+        let origin = Point2::new(x, y);
         self.points.clear();
         let columns = vis.columns.max(2);
         let range = horizon + grow;
         for c in 0..columns {
             let px = (c as f64 + 0.5) / columns as f64 * 2.0 - 1.0;
             let a = (px * tan_half).atan();
-            let (dx, dy) = ((h + a).cos(), (h + a).sin());
-            if let Some(hit) = self.forest.cast_ray(x, y, dx, dy, range) {
-                self.points.push((hit.t * a.cos(), hit.t * a.sin()));
+            let (dir, _) = heading_axes(h + a);
+            if let Some(hit) = self.forest.cast_ray(origin, dir, range) {
+                self.points
+                    .push(Vector2::new(hit.t * a.cos(), hit.t * a.sin()));
             }
         }
         if vis.peripheral_m > 0.0 {
             let reach = vis.peripheral_m + self.max_r;
-            let (ch, sh) = (h.cos(), h.sin());
+            let (ahead, right) = heading_axes(h);
             let points = &mut self.points;
             self.forest.for_each_near(x, y, reach, |_, t| {
-                let (wx, wy) = (t.x - x, t.y - y);
-                let d = wx.hypot(wy);
+                let to_axis = t.centre() - origin;
+                let d = to_axis.x.hypot(to_axis.y);
                 if d - t.r < vis.peripheral_m && d > 1e-9 {
-                    let s = (d - t.r) / d;
-                    let (ax, ay) = (wx * s, wy * s);
-                    points.push((ax * ch + ay * sh, -ax * sh + ay * ch));
+                    // The nearest point of the trunk's surface, in the body frame.
+                    let surface = to_axis * ((d - t.r) / d);
+                    points.push(Vector2::new(surface.dot(&ahead), surface.dot(&right)));
                 }
             });
         }
@@ -234,7 +236,7 @@ impl OracleExpert {
         }
         let open = soft_min(&self.rel, &self.costs, vis.temperature);
         let goal = self.goal_heading(pose);
-        let to_goal = wrap_angle(goal - h);
+        let to_goal = wrap_pi(goal - h);
         let span = vis.span_deg.to_radians();
         let goal_free = free_along(&self.points, to_goal.clamp(-span, span), grow, horizon);
         let free = (goal_free / horizon).clamp(0.0, 1.0);
@@ -270,13 +272,13 @@ impl VisibleParts {
 
 /// How far the vehicle's grown disc can fly straight along body angle `a` before it touches an
 /// obstacle point, clipped at `horizon`.
-fn free_along(points: &[(f64, f64)], a: f64, grow: f64, horizon: f64) -> f64 {
-    let (ca, sa) = (a.cos(), a.sin());
+fn free_along(points: &[Vector2<f64>], a: f64, grow: f64, horizon: f64) -> f64 {
+    let (ahead, right) = heading_axes(a);
     let g2 = grow * grow;
     let mut free = horizon;
-    for &(px, py) in points {
-        let along = px * ca + py * sa;
-        let lat = -px * sa + py * ca;
+    for p in points {
+        let along = p.dot(&ahead);
+        let lat = p.dot(&right);
         if along > 0.0 && lat * lat < g2 {
             free = free.min((along - (g2 - lat * lat).sqrt()).max(0.0));
         }
@@ -314,15 +316,5 @@ impl Policy for OracleExpert {
             )
         })?;
         Ok(self.command_at(&pose))
-    }
-}
-
-/// `a` wrapped into `(-pi, pi]`.
-pub fn wrap_angle(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if w <= -PI {
-        w + 2.0 * PI
-    } else {
-        w
     }
 }

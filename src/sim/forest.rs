@@ -10,6 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::settings::SimSettings;
+use crate::geometry::{Point2, Vector2};
 use crate::{Error, Result};
 
 /// One vertical trunk.
@@ -37,6 +38,12 @@ impl Trunk {
             tone: 1.0,
             phase: 0,
         }
+    }
+
+    /// The axis position as a point.
+    #[inline]
+    pub fn centre(&self) -> Point2<f64> {
+        Point2::new(self.x, self.y)
     }
 }
 
@@ -344,10 +351,12 @@ impl Forest {
         best
     }
 
-    /// The first trunk hit by the ray from `(ox, oy)` along the unit vector `(dx, dy)` within
-    /// `max_t` metres (grid traversal, Amanatides & Woo).
-    pub fn cast_ray(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_t: f64) -> Option<RayHit> {
+    /// The first trunk hit by the ray from `origin` along the unit vector `dir` within `max_t`
+    /// metres (grid traversal, Amanatides & Woo).
+    pub fn cast_ray(&self, origin: Point2<f64>, dir: Vector2<f64>, max_t: f64) -> Option<RayHit> {
         let g = &self.grid;
+        // The traversal steps each axis on its own: scalars from here on.
+        let (ox, oy, dx, dy) = (origin.x, origin.y, dir.x, dir.y);
         let (w, h) = (g.nx as f64 * g.cell, g.ny as f64 * g.cell);
         // Clip the ray to the grid's box.
         let mut t0 = 0.0f64;
@@ -397,7 +406,7 @@ impl Forest {
         loop {
             for &i in g.cell_items(ix as usize, iy as usize) {
                 let tr = &self.trunks[i as usize];
-                if let Some(t) = ray_circle(ox, oy, dx, dy, tr.x, tr.y, tr.r) {
+                if let Some(t) = ray_circle(origin, dir, tr.centre(), tr.r) {
                     if t <= max_t && best.is_none_or(|b| t < b.t) {
                         best = Some(RayHit {
                             t,
@@ -433,10 +442,16 @@ impl Forest {
 }
 
 /// Distance along the unit ray to the circle, if the ray enters it ahead (0 when starting inside).
-pub fn ray_circle(ox: f64, oy: f64, dx: f64, dy: f64, cx: f64, cy: f64, r: f64) -> Option<f64> {
-    let (px, py) = (cx - ox, cy - oy);
-    let s = px * dx + py * dy;
-    let e2 = px * px + py * py - s * s;
+#[inline]
+pub fn ray_circle(
+    origin: Point2<f64>,
+    dir: Vector2<f64>,
+    centre: Point2<f64>,
+    r: f64,
+) -> Option<f64> {
+    let p = centre - origin;
+    let s = p.dot(&dir);
+    let e2 = p.norm_squared() - s * s;
     let r2 = r * r;
     if e2 >= r2 {
         return None;

@@ -8,6 +8,7 @@ use super::forest::{Appearance, Forest};
 use super::settings::CameraSettings;
 use super::texture::{texture_rng, tileable_noise, to_gray, Mip, PADDED};
 use crate::flight::SimPose;
+use crate::geometry::{heading_axes, Point2, Vector2};
 use crate::image::GrayFrame;
 use crate::{Error, Result};
 
@@ -68,7 +69,7 @@ pub struct Renderer {
     max_range: f64,
     fog_half: f64,
     fog_level: f32,
-    light: (f64, f64),
+    light: Vector2<f64>,
     ambient: f32,
     diffuse: f32,
     antialias: bool,
@@ -223,7 +224,7 @@ impl Renderer {
             max_range,
             fog_half,
             fog_level,
-            light: (lc, ls),
+            light: Vector2::new(lc, ls),
             ambient: look.ambient,
             diffuse: look.diffuse,
             antialias: camera.antialias,
@@ -253,9 +254,7 @@ impl Renderer {
         if out.width != w || out.height != h || out.data.len() != w * h {
             *out = GrayFrame::new(w, h);
         }
-        let (sh, ch) = pose.heading_rad.sin_cos();
-        let fwd = (ch, sh);
-        let right = (-sh, ch);
+        let (fwd, right) = heading_axes(pose.heading_rad);
         self.cast(forest, pose, fwd, right);
         self.draw_background(pose, fwd, right, &mut out.data);
         self.draw_trunks(&mut out.data);
@@ -278,30 +277,30 @@ impl Renderer {
         &self.trunk
     }
 
-    fn cast(&mut self, forest: &Forest, pose: &SimPose, fwd: (f64, f64), right: (f64, f64)) {
-        let (ox, oy) = (pose.x_m, pose.y_m);
+    fn cast(&mut self, forest: &Forest, pose: &SimPose, fwd: Vector2<f64>, right: Vector2<f64>) {
+        let origin = Point2::new(pose.x_m, pose.y_m);
         let inv_focal = 1.0 / self.focal;
         for k in 0..self.ray_tan.len() {
             let (t, cs) = (self.ray_tan[k], self.ray_cos[k]);
-            let dx = (fwd.0 + t * right.0) * cs;
-            let dy = (fwd.1 + t * right.1) * cs;
+            let dir = (fwd + right * t) * cs;
             let mut span = Span {
                 trunk: usize::MAX,
                 depth: f32::INFINITY,
                 ..Span::default()
             };
-            if let Some(hit) = forest.cast_ray(ox, oy, dx, dy, self.max_range / cs) {
+            if let Some(hit) = forest.cast_ray(origin, dir, self.max_range / cs) {
                 let tr = &forest.trunks[hit.trunk];
                 let depth = (hit.t * cs).max(MIN_DEPTH_M);
                 if depth < self.max_range {
-                    let (px, py) = (ox + dx * hit.t, oy + dy * hit.t);
-                    let (nx, ny) = ((px - tr.x) / tr.r, (py - tr.y) / tr.r);
-                    let angle = ny.atan2(nx);
+                    let surface = origin + dir * hit.t;
+                    // The outward unit normal of the trunk where the ray meets it.
+                    let normal = (surface - tr.centre()) / tr.r;
+                    let angle = normal.y.atan2(normal.x);
                     let u =
                         (angle / std::f64::consts::TAU * BARK_U as f64).rem_euclid(BARK_U as f64);
                     let u = (u as usize + tr.phase as usize) % BARK_U;
-                    let lambert = (nx * self.light.0 + ny * self.light.1).max(0.0) as f32;
-                    let facing = (-(nx * dx + ny * dy)).clamp(0.0, 1.0) as f32;
+                    let lambert = normal.dot(&self.light).max(0.0) as f32;
+                    let facing = (-normal.dot(&dir)).clamp(0.0, 1.0) as f32;
                     let shade =
                         (self.ambient + self.diffuse * lambert) * (0.7 + 0.3 * facing) * tr.tone;
                     let fog = fog_factor(depth, self.fog_half, self.max_range) as f32;
@@ -336,21 +335,27 @@ impl Renderer {
         }
     }
 
-    fn draw_background(&self, pose: &SimPose, fwd: (f64, f64), right: (f64, f64), data: &mut [u8]) {
+    fn draw_background(
+        &self,
+        pose: &SimPose,
+        fwd: Vector2<f64>,
+        right: Vector2<f64>,
+        data: &mut [u8],
+    ) {
         let w = self.width;
         for (r, &v) in self.sky.iter().enumerate() {
             data[r * w..(r + 1) * w].fill(v);
         }
         let cx = w as f64 / 2.0;
         let t0 = (0.5 - cx) / self.focal;
+        let position = Point2::new(pose.x_m, pose.y_m);
         for (i, row) in self.ground.iter().enumerate() {
             let r = self.horizon_row + i;
             let z = row.depth;
             // World point under column 0's centre, and the step per column.
-            let px = pose.x_m + z * (fwd.0 + t0 * right.0);
-            let py = pose.y_m + z * (fwd.1 + t0 * right.1);
-            let sx = z * right.0 / self.focal;
-            let sy = z * right.1 / self.focal;
+            let p0 = position + (fwd + right * t0) * z;
+            let step = right * z / self.focal;
+            let (px, py, sx, sy) = (p0.x, p0.y, step.x, step.y);
             let (fl, fn_, ftex) = level(&self.fine, row.fine_level);
             let (cl, cn, ctex) = level(&self.coarse, row.coarse_level);
             let fscale = 1.0 / (FINE_TEXEL_M * (1u32 << fl) as f64);

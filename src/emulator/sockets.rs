@@ -11,8 +11,8 @@ use std::time::{Duration, Instant};
 
 use super::at_apply::Effect;
 use super::codec::{self, NavdataOut, PaveOut};
-use super::video::{CameraView, EncoderFactory, VideoFrame, VideoPipeline};
-use super::{Shared, Silence};
+use super::video::{CameraView, EncoderFactory, EncodedPicture, VideoPipeline};
+use super::{SharedState, Silence};
 
 /// Largest AT datagram the drone accepts.
 const MAX_AT_DATAGRAM: usize = 1024;
@@ -31,7 +31,7 @@ fn since_takeoff(first: Option<f64>, now: f64) -> Option<f64> {
 }
 
 /// Receives wake-ups, ticks the drone, and sends navdata at the demo or full rate.
-pub(super) fn navdata_loop(shared: &Shared, sock: &UdpSocket, timing: &NavdataTiming) {
+pub(super) fn navdata_loop(shared: &SharedState, sock: &UdpSocket, timing: &NavdataTiming) {
     let mut buf = [0u8; 2048];
     let mut next_send = shared.now();
     let mut was_alive = false;
@@ -125,7 +125,7 @@ fn navdata_packet(drone: &super::state::DroneState, seq: u32, now: f64) -> Navda
 }
 
 /// Receives AT datagrams from any source and applies them; writes config dumps on 5559.
-pub(super) fn at_loop(shared: &Shared, sock: &UdpSocket, control: &Mutex<Vec<TcpStream>>) {
+pub(super) fn at_loop(shared: &SharedState, sock: &UdpSocket, control: &Mutex<Vec<TcpStream>>) {
     let mut buf = [0u8; 4096];
     let _ = sock.set_read_timeout(Some(Duration::from_millis(50)));
     while !shared.stopped() {
@@ -179,7 +179,7 @@ pub(super) fn at_loop(shared: &Shared, sock: &UdpSocket, control: &Mutex<Vec<Tcp
 
 /// Accepts control (5559) connections; dumps are written to all of them.
 pub(super) fn control_accept(
-    shared: &Shared,
+    shared: &SharedState,
     listener: &TcpListener,
     clients: &Mutex<Vec<TcpStream>>,
 ) {
@@ -211,7 +211,7 @@ pub(super) struct VideoSettingsFixed {
 
 /// One connected video client as the encoder sees it.
 struct VideoClient {
-    tx: SyncSender<Arc<VideoFrame>>,
+    tx: SyncSender<Arc<EncodedPicture>>,
     alive: Arc<AtomicBool>,
     /// Skip P frames until the next IDR (at connect, and after a dropped frame).
     wait_idr: bool,
@@ -220,7 +220,7 @@ struct VideoClient {
 /// Writes records to one client: its own frame numbers, timestamps and stream position.
 fn video_writer(
     mut stream: TcpStream,
-    rx: Receiver<Arc<VideoFrame>>,
+    rx: Receiver<Arc<EncodedPicture>>,
     alive: Arc<AtomicBool>,
     header_68: bool,
 ) {
@@ -263,7 +263,7 @@ fn video_writer(
 
 /// Accepts video clients, renders and encodes at the frame rate, and fans records out.
 pub(super) fn video_loop(
-    shared: &Shared,
+    shared: &SharedState,
     listener: TcpListener,
     camera: Box<dyn CameraView>,
     seed: u64,
@@ -273,7 +273,7 @@ pub(super) fn video_loop(
     let _ = listener.set_nonblocking(true);
     let mut clients: Vec<VideoClient> = Vec::new();
     let mut pipeline = VideoPipeline::new(camera, seed, encoders, 30);
-    let mut frame = VideoFrame::default();
+    let mut frame = EncodedPicture::default();
     let mut generation = u64::MAX;
     let mut force_idr = true;
     let mut next = Instant::now();

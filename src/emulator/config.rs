@@ -64,7 +64,7 @@ fn is_multiconfig_key(key: &str) -> bool {
 
 /// Flight limits derived from the store (outdoor or indoor set), in SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Limits {
+pub struct FlightLimits {
     /// Full-scale roll/pitch, radians.
     pub euler_angle_max_rad: f64,
     /// Full-scale vertical speed, m/s.
@@ -200,7 +200,7 @@ impl ConfigStore {
     }
 
     /// The current flight limits (the `outdoor_*` set when `control:outdoor` is TRUE).
-    pub fn limits(&self) -> Limits {
+    pub fn limits(&self) -> FlightLimits {
         let outdoor = self.get_bool("control:outdoor");
         let pick = |indoor: &str, out: &str, default: f64| {
             if outdoor {
@@ -209,7 +209,7 @@ impl ConfigStore {
                 self.get_f64(indoor, default)
             }
         };
-        Limits {
+        FlightLimits {
             euler_angle_max_rad: pick(
                 "control:euler_angle_max",
                 "control:outdoor_euler_angle_max",

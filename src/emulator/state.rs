@@ -8,7 +8,7 @@
 use std::sync::Arc;
 
 use super::config::ConfigStore;
-use super::world::{Body, BodyParams, Motion, Obstacles, Pose};
+use super::world::{Body, BodyParams, BodyMotion, Obstacles, Pose};
 
 /// Drone state bits (§5.2 of the protocol doc).
 pub mod bits {
@@ -120,7 +120,7 @@ impl Default for Battery {
 
 /// Everything that shapes the drone apart from its configuration keys.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DroneSettings {
+pub struct EmulatedDroneSettings {
     /// Timings.
     pub timing: Timing,
     /// Battery model.
@@ -138,9 +138,9 @@ pub struct DroneSettings {
     pub enforce_config_ids: bool,
 }
 
-impl Default for DroneSettings {
+impl Default for EmulatedDroneSettings {
     fn default() -> Self {
-        DroneSettings {
+        EmulatedDroneSettings {
             timing: Timing::default(),
             battery: Battery::default(),
             body: BodyParams::default(),
@@ -231,7 +231,7 @@ pub struct DemoValues {
 /// The emulated drone: configuration, flight state, link timers, battery and body.
 pub struct DroneState {
     /// Settings fixed at start.
-    pub settings: DroneSettings,
+    pub settings: EmulatedDroneSettings,
     /// The configuration keys.
     pub config: ConfigStore,
     /// The body in the world.
@@ -271,7 +271,7 @@ pub struct DroneState {
 
 impl DroneState {
     /// A landed drone in bootstrap mode at `settings.start`, among `obstacles`.
-    pub fn new(settings: DroneSettings, obstacles: Arc<dyn Obstacles>) -> Self {
+    pub fn new(settings: EmulatedDroneSettings, obstacles: Arc<dyn Obstacles>) -> Self {
         DroneState {
             body: Body::at_rest(settings.start),
             battery_pct: settings.battery.start_pct.clamp(0.0, 100.0),
@@ -384,7 +384,7 @@ impl DroneState {
                 self.takeoff_blocked = true;
             }
         }
-        let mut motion = Motion::default();
+        let mut motion = BodyMotion::default();
         let mut attitude = (0.0, 0.0);
         let mut z_range = (
             0.0,

@@ -34,7 +34,7 @@ pub enum Cmd {
 
 /// A command with its sequence number.
 #[derive(Clone, Debug, PartialEq)]
-pub struct AtCommand {
+pub struct SequencedCommand {
     /// The sequence number.
     pub seq: u32,
     /// The command.
@@ -65,7 +65,7 @@ impl DroneState {
 
     /// Applies one command received at `now`; returns whether it was accepted by the sequence
     /// rule (seq 1, or greater than the last; the last resets after the link timeout).
-    pub fn apply(&mut self, at: &AtCommand, now: f64) -> (bool, Effect) {
+    pub fn apply(&mut self, at: &SequencedCommand, now: f64) -> (bool, Effect) {
         if self.com_lost(now) {
             self.last_seq = 0;
         }
@@ -155,18 +155,18 @@ impl DroneState {
 mod tests {
     use std::sync::Arc;
 
-    use super::super::state::{bits, DroneSettings, Major, MINOR_HOVERING_LOST_COM};
+    use super::super::state::{bits, EmulatedDroneSettings, Major, MINOR_HOVERING_LOST_COM};
     use super::super::world::{Obstacles, OpenGround};
     use super::*;
 
     const BASE: u32 = 290717696;
 
     fn drone() -> DroneState {
-        DroneState::new(DroneSettings::default(), Arc::new(OpenGround))
+        DroneState::new(EmulatedDroneSettings::default(), Arc::new(OpenGround))
     }
 
     fn send(d: &mut DroneState, seq: u32, cmd: Cmd, now: f64) -> bool {
-        d.apply(&AtCommand { seq, cmd }, now).0
+        d.apply(&SequencedCommand { seq, cmd }, now).0
     }
 
     /// Runs the clock from `from` to `to` in 10 ms ticks, re-sending `cmd` every 30 ms as a client does.
@@ -387,7 +387,7 @@ mod tests {
 
     #[test]
     fn low_battery_refuses_takeoff() {
-        let mut settings = DroneSettings::default();
+        let mut settings = EmulatedDroneSettings::default();
         settings.battery.start_pct = 19.0;
         let mut d = DroneState::new(settings, Arc::new(OpenGround));
         let mut seq = 0;
@@ -398,7 +398,7 @@ mod tests {
 
     #[test]
     fn battery_drains_to_low_bit_in_flight() {
-        let mut settings = DroneSettings::default();
+        let mut settings = EmulatedDroneSettings::default();
         settings.battery.start_pct = 21.0;
         settings.battery.drain_pct_per_s = 1.0;
         let mut d = DroneState::new(settings, Arc::new(OpenGround));
@@ -418,7 +418,7 @@ mod tests {
 
     #[test]
     fn collision_is_an_emergency() {
-        let mut d = DroneState::new(DroneSettings::default(), Arc::new(TrunkAt(5.0, 50.0, 0.2)));
+        let mut d = DroneState::new(EmulatedDroneSettings::default(), Arc::new(TrunkAt(5.0, 50.0, 0.2)));
         let mut seq = 0;
         fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512)], 0.0, 1.2);
         let fwd = Pcmd {

@@ -1,6 +1,8 @@
 //! The emulated drone's body in the forest: position, heading and speed from the motion it is
 //! asked for, first-order speed response, and collisions with trunks.
 
+use crate::geometry::{heading_axes, reduce_wrap_pi};
+
 /// Where the drone is: the simulator's frame (x along the forest, y to the right of +x, heading
 /// 0 = +x, positive clockwise seen from above) plus altitude above the ground.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -17,7 +19,7 @@ pub struct Pose {
 
 /// What the flight controller asks of the body for the next step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Motion {
+pub struct BodyMotion {
     /// Wanted forward speed, m/s (body frame).
     pub forward_m_s: f64,
     /// Wanted rightward speed, m/s (body frame).
@@ -92,7 +94,7 @@ impl Body {
     pub fn step(
         &mut self,
         dt_s: f64,
-        motion: &Motion,
+        motion: &BodyMotion,
         params: &BodyParams,
         z_range_m: (f64, f64),
         obstacles: &dyn Obstacles,
@@ -109,10 +111,11 @@ impl Body {
             self.climb_m_s = motion.climb_m_s;
             let before = self.pose;
             let p = &mut self.pose;
-            p.heading_rad = wrap_pi(p.heading_rad + motion.yaw_rate_rad_s * h);
-            let (s, c) = p.heading_rad.sin_cos();
-            p.x_m += (self.forward_m_s * c - self.right_m_s * s) * h;
-            p.y_m += (self.forward_m_s * s + self.right_m_s * c) * h;
+            p.heading_rad = reduce_wrap_pi(p.heading_rad + motion.yaw_rate_rad_s * h);
+            let (forward, right) = heading_axes(p.heading_rad);
+            let moved = (forward * self.forward_m_s + right * self.right_m_s) * h;
+            p.x_m += moved.x;
+            p.y_m += moved.y;
             p.z_m = (p.z_m + self.climb_m_s * h).clamp(z_range_m.0, z_range_m.1.max(z_range_m.0));
             if p.z_m > 0.0 && obstacles.hits(p.x_m, p.y_m, params.radius_m) {
                 // Back to the last free position, in contact within one sub-step.
@@ -131,16 +134,6 @@ impl Body {
         self.right_m_s = 0.0;
         self.climb_m_s = 0.0;
     }
-}
-
-/// `a` wrapped into `(-pi, pi]`.
-pub fn wrap_pi(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut r = a.rem_euclid(two_pi);
-    if r > std::f64::consts::PI {
-        r -= two_pi;
-    }
-    r
 }
 
 impl Obstacles for crate::sim::Forest {
@@ -168,9 +161,9 @@ mod tests {
             ..Pose::default()
         });
         b.pose.z_m = 1.0;
-        let m = Motion {
+        let m = BodyMotion {
             forward_m_s: 2.0,
-            ..Motion::default()
+            ..BodyMotion::default()
         };
         for _ in 0..100 {
             assert!(!b.step(0.05, &m, &BodyParams::default(), (0.0, 3.0), &OpenGround));
@@ -189,9 +182,9 @@ mod tests {
         });
         b.pose.z_m = 1.0;
         b.forward_m_s = 1.0;
-        let m = Motion {
+        let m = BodyMotion {
             forward_m_s: 1.0,
-            ..Motion::default()
+            ..BodyMotion::default()
         };
         b.step(1.0, &m, &BodyParams::default(), (0.0, 3.0), &OpenGround);
         assert!((b.pose.y_m - 1.0).abs() < 1e-9 && b.pose.x_m.abs() < 1e-9);
@@ -202,9 +195,9 @@ mod tests {
         let mut b = Body::at_rest(Pose::default());
         b.pose.z_m = 1.0;
         b.forward_m_s = 1.0;
-        let m = Motion {
+        let m = BodyMotion {
             forward_m_s: 1.0,
-            ..Motion::default()
+            ..BodyMotion::default()
         };
         assert!(b.step(5.0, &m, &BodyParams::default(), (0.0, 3.0), &Wall(2.0)));
         assert!(b.pose.x_m <= 1.70 && b.pose.x_m >= 1.68, "{}", b.pose.x_m);
@@ -224,9 +217,4 @@ mod tests {
         assert!(!forest.hits(5.0, 50.6, 0.3));
     }
 
-    #[test]
-    fn wrap_keeps_angles_in_range() {
-        assert!((wrap_pi(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
-        assert!((wrap_pi(-0.5) + 0.5).abs() < 1e-12);
-    }
 }

@@ -7,7 +7,7 @@ use crate::drone::navdata::{Demo, DroneTime, NavdataBuilder};
 use crate::drone::pave::{PaveHeader, FRAME_IDR, FRAME_P};
 use crate::Result;
 
-use super::at_apply::{AtCommand, Cmd};
+use super::at_apply::{SequencedCommand, Cmd};
 use super::state::{DemoValues, Pcmd};
 use super::video::{EncodedInfo, EncoderFactory, FrameEncoder};
 
@@ -97,12 +97,12 @@ fn convert(cmd: Wire) -> Cmd {
 }
 
 /// The commands of one AT datagram that the emulator acts on, and how many lines were malformed.
-pub fn parse_at(datagram: &[u8]) -> (Vec<AtCommand>, usize) {
+pub fn parse_at(datagram: &[u8]) -> (Vec<SequencedCommand>, usize) {
     let mut bad = 0;
     let mut out = Vec::new();
     for r in at::parse_datagram(datagram) {
         match r {
-            Ok((seq, cmd)) => out.push(AtCommand {
+            Ok((seq, cmd)) => out.push(SequencedCommand {
                 seq,
                 cmd: convert(cmd),
             }),
@@ -303,14 +303,14 @@ mod tests {
         assert_eq!(bad, 1);
         assert_eq!(
             cmds[0],
-            AtCommand {
+            SequencedCommand {
                 seq: 21,
                 cmd: Cmd::Ref(290717696)
             }
         );
         assert_eq!(
             cmds[1],
-            AtCommand {
+            SequencedCommand {
                 seq: 9,
                 cmd: Cmd::Pcmd(Pcmd {
                     flag: 1,
@@ -321,7 +321,7 @@ mod tests {
         );
         assert_eq!(
             cmds[2],
-            AtCommand {
+            SequencedCommand {
                 seq: 7,
                 cmd: Cmd::Ctrl(0)
             }

@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 use crate::{Error, Result};
 
 use crate::sim::{Forest, SimSettings};
-use state::{DroneSettings, DroneState, Major};
+use state::{EmulatedDroneSettings, DroneState, Major};
 use video::{EncoderFactory, ForestCamera};
 use world::Pose;
 
@@ -101,7 +101,7 @@ pub struct EmulatorConfig {
     /// H.264 encoders; `None` = the drone codecs' openh264 encoder.
     pub encoders: Option<EncoderFactory>,
     /// State machine timings, battery, body, start pose.
-    pub drone: DroneSettings,
+    pub drone: EmulatedDroneSettings,
     /// Navdata period in demo mode and bootstrap (66 ms: about 15 Hz).
     pub demo_period: Duration,
     /// Navdata period in full mode (5 ms: 200 Hz).
@@ -131,7 +131,7 @@ impl Default for EmulatorConfig {
             sim: SimSettings::default(),
             forest: None,
             encoders: None,
-            drone: DroneSettings::default(),
+            drone: EmulatedDroneSettings::default(),
             demo_period: Duration::from_millis(66),
             full_period: Duration::from_millis(5),
             video: true,
@@ -164,7 +164,7 @@ pub struct BoundPorts {
 
 /// A snapshot of the emulated drone.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Status {
+pub struct EmulatorStatus {
     /// Seconds since start.
     pub t_s: f64,
     /// Major control state.
@@ -200,7 +200,7 @@ pub struct Status {
 }
 
 /// What the threads share.
-pub(crate) struct Shared {
+pub(crate) struct SharedState {
     core: Mutex<Core>,
     stop: Arc<AtomicBool>,
     clock: Instant,
@@ -223,7 +223,7 @@ pub(crate) struct Core {
     first_takeoff_s: Option<f64>,
 }
 
-impl Shared {
+impl SharedState {
     fn now(&self) -> f64 {
         self.clock.elapsed().as_secs_f64()
     }
@@ -246,7 +246,7 @@ pub struct Emulator;
 
 /// A running emulator; stops its threads on [`EmulatorHandle::stop`] or when dropped.
 pub struct EmulatorHandle {
-    shared: Arc<Shared>,
+    shared: Arc<SharedState>,
     threads: Vec<JoinHandle<()>>,
     ports: BoundPorts,
 }
@@ -293,7 +293,7 @@ impl Emulator {
         };
         let camera = Box::new(ForestCamera::new(forest.clone(), config.sim.clone()));
         let stop = Arc::new(AtomicBool::new(false));
-        let shared = Arc::new(Shared {
+        let shared = Arc::new(SharedState {
             core: Mutex::new(Core {
                 drone: DroneState::new(config.drone, forest),
                 nav_dest: None,
@@ -386,12 +386,12 @@ impl EmulatorHandle {
     }
 
     /// A snapshot of the drone now.
-    pub fn status(&self) -> Status {
+    pub fn status(&self) -> EmulatorStatus {
         let s = &self.shared;
         let now = s.now();
         let core = s.lock();
         let (major, minor) = core.drone.control_state(now);
-        Status {
+        EmulatorStatus {
             t_s: now,
             major,
             minor,

@@ -10,6 +10,7 @@ use crate::sim::{Forest, Renderer, SimSettings};
 use crate::Result;
 
 use super::world::Pose;
+use crate::geometry::{heading_axes, Point2};
 
 /// Width of the frames the camera renders before scaling (the simulator's camera).
 pub const RENDER_WIDTH: usize = 320;
@@ -122,14 +123,14 @@ impl CameraView for GroundCamera {
         // 64-degree field of view straight down; 5 cm ground cells.
         let half_w = (pose.z_m.max(0.05) * (32f64).to_radians().tan()).max(0.01);
         let per_px = 2.0 * half_w / out.width as f64;
-        let (s, c) = pose.heading_rad.sin_cos();
+        let (forward_axis, right_axis) = heading_axes(pose.heading_rad);
+        let position = Point2::new(pose.x_m, pose.y_m);
         for row in 0..out.height {
             let fwd = (out.height as f64 / 2.0 - row as f64) * per_px;
             for col in 0..out.width {
                 let right = (col as f64 - out.width as f64 / 2.0) * per_px;
-                let gx = pose.x_m + fwd * c - right * s;
-                let gy = pose.y_m + fwd * s + right * c;
-                let v = self.texture((gx / 0.05).floor() as i64, (gy / 0.05).floor() as i64);
+                let g = position + forward_axis * fwd + right_axis * right;
+                let v = self.texture((g.x / 0.05).floor() as i64, (g.y / 0.05).floor() as i64);
                 out.data[row * out.width + col] = v;
             }
         }
@@ -188,7 +189,7 @@ impl Scaler {
 
 /// One encoded picture ready to be wrapped in PaVE.
 #[derive(Clone, Debug, Default)]
-pub struct VideoFrame {
+pub struct EncodedPicture {
     /// Annex-B access unit.
     pub payload: Vec<u8>,
     /// IDR (SPS + PPS + slice) or P.
@@ -247,7 +248,7 @@ impl VideoPipeline {
         size: (u16, u16),
         fps: u32,
         force_idr: bool,
-        out: &mut VideoFrame,
+        out: &mut EncodedPicture,
     ) -> Result<()> {
         let (w, h) = (usize::from(size.0), usize::from(size.1));
         let mut force = force_idr || self.since_idr + 1 >= self.idr_interval_frames;
