@@ -394,4 +394,3 @@ fn drone_observations_carry_the_navdata_heading_from_the_first_frame() {
     assert!(last.pose.is_none());
     v.land().unwrap();
 }
-

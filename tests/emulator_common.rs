@@ -4,8 +4,8 @@
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use sudav::emulator::{BoundPorts, Emulator, EmulatorConfig, EmulatorHandle, Ports};
 use sudav::drone::navdata::{self, Navdata};
+use sudav::emulator::{BoundPorts, Emulator, EmulatorConfig, EmulatorHandle, Ports};
 
 /// REF base value (bits 18, 20, 22, 24, 28).
 pub const BASE: u32 = 290_717_696;

@@ -9,9 +9,9 @@ use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
 use common::{start_with, Client};
-use sudav::emulator::{EmulatorConfig, EmulatorHandle, Ports};
 use sudav::drone::h264::{nal_types, H264Decoder, NAL_PPS, NAL_SPS};
 use sudav::drone::pave::{PaveHeader, PaveReader};
+use sudav::emulator::{EmulatorConfig, EmulatorHandle, Ports};
 
 fn video_emulator(pave_68: bool) -> EmulatorHandle {
     start_with(EmulatorConfig {

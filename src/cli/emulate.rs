@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 
 use sudav::emulator::state::{bits, Major};
-use sudav::emulator::{Emulator, EmulatorConfig, Ports, Silence, EmulatorStatus};
+use sudav::emulator::{Emulator, EmulatorConfig, EmulatorStatus, Ports, Silence};
 
 /// Emulate an AR.Drone 2.0 on this machine (default 127.0.0.1) until Ctrl-C: navdata, AT
 /// commands, H.264 video of the simulated forest, config dump and FTP, on the drone's ports.

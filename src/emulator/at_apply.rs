@@ -418,7 +418,10 @@ mod tests {
 
     #[test]
     fn collision_is_an_emergency() {
-        let mut d = DroneState::new(EmulatedDroneSettings::default(), Arc::new(TrunkAt(5.0, 50.0, 0.2)));
+        let mut d = DroneState::new(
+            EmulatedDroneSettings::default(),
+            Arc::new(TrunkAt(5.0, 50.0, 0.2)),
+        );
         let mut seq = 0;
         fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512)], 0.0, 1.2);
         let fwd = Pcmd {

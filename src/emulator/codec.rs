@@ -7,7 +7,7 @@ use crate::drone::navdata::{Demo, DroneTime, NavdataBuilder};
 use crate::drone::pave::{PaveHeader, FRAME_IDR, FRAME_P};
 use crate::Result;
 
-use super::at_apply::{SequencedCommand, Cmd};
+use super::at_apply::{Cmd, SequencedCommand};
 use super::state::{DemoValues, Pcmd};
 use super::video::{EncodedInfo, EncoderFactory, FrameEncoder};
 

@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 use crate::{Error, Result};
 
 use crate::sim::{Forest, SimSettings};
-use state::{EmulatedDroneSettings, DroneState, Major};
+use state::{DroneState, EmulatedDroneSettings, Major};
 use video::{EncoderFactory, ForestCamera};
 use world::Pose;
 

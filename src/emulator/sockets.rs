@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use super::at_apply::Effect;
 use super::codec::{self, NavdataOut, PaveOut};
-use super::video::{CameraView, EncoderFactory, EncodedPicture, VideoPipeline};
+use super::video::{CameraView, EncodedPicture, EncoderFactory, VideoPipeline};
 use super::{SharedState, Silence};
 
 /// Largest AT datagram the drone accepts.

@@ -8,7 +8,7 @@
 use std::sync::Arc;
 
 use super::config::ConfigStore;
-use super::world::{Body, BodyParams, BodyMotion, Obstacles, Pose};
+use super::world::{Body, BodyMotion, BodyParams, Obstacles, Pose};
 
 /// Drone state bits (§5.2 of the protocol doc).
 pub mod bits {

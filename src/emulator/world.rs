@@ -216,5 +216,4 @@ mod tests {
         assert!(!forest.hits(4.4, 50.0, 0.3));
         assert!(!forest.hits(5.0, 50.6, 0.3));
     }
-
 }
