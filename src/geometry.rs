@@ -94,26 +94,25 @@ mod tests {
         (w - a - k * TAU).abs() <= 1e-12 * (1.0 + a.abs())
     }
 
+    /// A wrap to test: its name, the function, and whether it may return exactly -pi.
+    type Wrap = (&'static str, fn(f64) -> f64, bool);
+
+    /// Every wrap.
+    const WRAPS: [Wrap; 3] = [
+        ("wrap_pi", wrap_pi, false),
+        ("wrap_pi_keep_minus_pi", wrap_pi_keep_minus_pi, true),
+        ("reduce_wrap_pi", reduce_wrap_pi, false),
+    ];
+
     proptest! {
         #[test]
-        fn wrap_pi_is_in_range_and_whole_turns_away(a in -1e4f64..1e4) {
-            let w = wrap_pi(a);
-            prop_assert!(w > -PI && w <= PI, "{a} -> {w}");
-            prop_assert!(whole_turns(a, w), "{a} -> {w}");
-        }
-
-        #[test]
-        fn keep_minus_pi_is_in_range_and_whole_turns_away(a in -1e4f64..1e4) {
-            let w = wrap_pi_keep_minus_pi(a);
-            prop_assert!((-PI..=PI).contains(&w), "{a} -> {w}");
-            prop_assert!(whole_turns(a, w), "{a} -> {w}");
-        }
-
-        #[test]
-        fn reduce_wrap_is_in_range_and_whole_turns_away(a in -1e4f64..1e4) {
-            let w = reduce_wrap_pi(a);
-            prop_assert!(w > -PI && w <= PI, "{a} -> {w}");
-            prop_assert!(whole_turns(a, w), "{a} -> {w}");
+        fn every_wrap_is_in_its_range_and_whole_turns_away(a in -1e4f64..1e4) {
+            for (name, wrap, minus_pi) in WRAPS {
+                let w = wrap(a);
+                prop_assert!((-PI..=PI).contains(&w), "{name}: {a} -> {w}");
+                prop_assert!(minus_pi || w > -PI, "{name}: {a} -> {w}");
+                prop_assert!(whole_turns(a, w), "{name}: {a} -> {w}");
+            }
         }
 
         #[test]
