@@ -1,7 +1,7 @@
 //! Offline study of behaviour cloning: held-out R^2 of the expert's labels for several settings.
 use rayon::prelude::*;
 use std::sync::Arc;
-use sudav::dagger::{train_flight, DaggerOptions};
+use sudav::app::dagger::{train_flight, DaggerOptions};
 use sudav::model::{FitOptions, KernelRidge};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

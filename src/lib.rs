@@ -8,7 +8,6 @@
 
 pub mod app;
 pub mod atomic;
-pub mod dagger;
 pub mod drone;
 pub mod emulator;
 pub mod error;

@@ -7,7 +7,10 @@
 //!   target of a model flown with a heading hold (`train`, DAgger).
 //! - [`video_import`]: footage recorded elsewhere as a session (`record --video`).
 //! - [`relabel`]: the oracle expert labelling a simulator session (`relabel --expert`).
+//! - [`dagger`]: the whole DAgger loop in the simulator, unattended (`dagger --sim`); it flies
+//!   and evaluates through [`fly_forests`] and learns the targets of [`training_set`].
 
+pub mod dagger;
 pub mod drone_flight;
 pub mod fly_forests;
 pub mod relabel;

@@ -6,9 +6,9 @@
 //! checked before the session is created: the CSV (numbers, range, duplicates) and the frame
 //! count of the video (one pass of `grab`), so a bad input leaves no half-imported session.
 
-use crate::image::mat::MatToFrame;
 use crate::features::FeatureSpec;
 use crate::flight::Observation;
+use crate::image::mat::MatToFrame;
 use crate::image::GrayFrame;
 use crate::session::csvline;
 use crate::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use sudav::dagger::{self, report, DaggerOptions, Event};
+use sudav::app::dagger::{self, report, DaggerOptions, Event};
 
 /// Arguments of `sudav dagger`.
 #[derive(clap::Args)]

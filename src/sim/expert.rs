@@ -12,7 +12,7 @@
 //!   back towards the goal heading is scaled by a *gate*, how free the goal direction is in the
 //!   view (to the power `gate_power`). The command is `clamp(gate * hold + avoid)`: its parts
 //!   depend on the view (and the hold on the heading), which is what makes it learnable from
-//!   images (`dagger` learns the avoidance and the gate apart; see `crate::dagger`).
+//!   images (`dagger` learns the avoidance and the gate apart; see `crate::app::dagger`).
 //! - **Look-ahead.** Candidate headings around the goal heading (`+x`, bent towards the middle
 //!   near the side edges) are scored by how far the vehicle could fly along each, steering with
 //!   its own turn law, before its grown disc touches any trunk (clipped at a short horizon),

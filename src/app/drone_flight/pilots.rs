@@ -4,8 +4,8 @@
 use super::{DronePilot, Forward};
 use crate::flight::{self, Ending};
 use crate::policy::{
-    Cockpit, CockpitOptions, ComposedPolicy, DroneCockpitKeys, Joystick, ModelPolicy, PilotInput, PilotView,
-    StopSwitch, YawSource,
+    Cockpit, CockpitOptions, ComposedPolicy, DroneCockpitKeys, Joystick, ModelPolicy, PilotInput,
+    PilotView, StopSwitch, YawSource,
 };
 use crate::session::Pilot;
 use crate::{Error, Result};
