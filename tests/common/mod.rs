@@ -5,3 +5,4 @@
 
 pub mod drone_fake;
 pub mod emulator;
+pub mod sim;

@@ -2,10 +2,11 @@
 //! against the loopback emulator, a video import, the training targets of a held model, and
 //! flying forests with sessions.
 
+use crate::common::sim::{open_forest, tiny_model, TempDir};
 use opencv::core::{Mat, Scalar, Size, CV_8UC3};
 use opencv::prelude::*;
 use opencv::videoio::VideoWriter;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::{Arc, Mutex};
 use sudav::app::drone_flight::{self, Event, ModelPilot, Options};
 use sudav::app::training_set::{training_target, TrainingSet};
@@ -13,77 +14,10 @@ use sudav::app::{fly_forests, video_import};
 use sudav::drone::client::DroneConfig;
 use sudav::emulator::state::Major;
 use sudav::emulator::{Emulator, EmulatorConfig, Ports};
-use sudav::features::{extract_frames, FeatureSpec};
-use sudav::flight::{Ending, NoRecorder, SimPose};
-use sudav::image::GrayFrame;
-use sudav::model::{FitOptions, KernelRidge, Model};
+use sudav::flight::{Ending, NoRecorder};
 use sudav::policy::HeadingHold;
 use sudav::session::{Pilot, Session, Source};
-use sudav::sim::{self, Forest, Renderer, SimSettings, Trunk};
-
-/// A temporary directory removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("sudav-app-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-/// A forest with a few trunks well off the flight line.
-fn open_forest(settings: &SimSettings) -> Forest {
-    let trunks = vec![
-        Trunk::new(12.0, 46.0, 0.3),
-        Trunk::new(15.0, 55.0, 0.3),
-        Trunk::new(20.0, 48.0, 0.25),
-    ];
-    Forest::from_trunks(trunks, settings).unwrap()
-}
-
-/// A tiny model on the default features of a few rendered frames.
-fn tiny_model() -> Arc<Model> {
-    let settings = SimSettings::default();
-    let forest = open_forest(&settings);
-    let mut r = Renderer::new(
-        &settings.camera,
-        settings.vehicle.altitude_m,
-        &forest.appearance,
-    )
-    .unwrap();
-    let frames: Vec<GrayFrame> = (0..6)
-        .map(|i| {
-            let pose = SimPose {
-                x_m: 2.0 + f64::from(i),
-                y_m: 50.0,
-                heading_rad: 0.1 * f64::from(i - 3),
-            };
-            let mut frame = GrayFrame::new(1, 1);
-            r.render(&forest, &pose, &mut frame);
-            frame
-        })
-        .collect();
-    let spec = FeatureSpec::default();
-    let x = extract_frames(&frames, &spec, &|_| {}).unwrap();
-    let y = vec![0.1, -0.1, 0.05, 0.0, -0.05, 0.1];
-    let opts = FitOptions {
-        spec: Some(spec),
-        ..FitOptions::default()
-    };
-    Arc::new(
-        KernelRidge::fit(&x.data, x.cols, &y, None, &opts)
-            .unwrap()
-            .0,
-    )
-}
+use sudav::sim::{self, SimSettings};
 
 #[test]
 fn drone_flight_against_the_loopback_emulator_lands_and_saves_the_session() {
@@ -106,7 +40,7 @@ fn drone_flight_against_the_loopback_emulator_lands_and_saves_the_session() {
         ..DroneConfig::default()
     };
     let mut opts = Options::new(config, Some(0.5), Some(0.1), true, Some(2.0)).unwrap();
-    let mut pilot = ModelPilot::new(tmp.0.join("model"), tiny_model().into()).unwrap();
+    let mut pilot = ModelPilot::new(tmp.0.join("model"), Arc::new(tiny_model()).into()).unwrap();
     opts.config.frame_size = pilot.frame_size();
     let dir = tmp.0.join("flight");
     opts.output = Some(dir.clone());
