@@ -15,6 +15,7 @@ pub mod features;
 pub mod flight;
 pub mod geometry;
 pub mod image;
+pub mod keys;
 pub mod model;
 pub mod npy;
 pub mod policy;

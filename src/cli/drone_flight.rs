@@ -2,6 +2,7 @@
 //! ([`sudav::app::drone_flight`]): the shared flags, the terminal in raw mode while the drone is
 //! connected, the progress lines and the summary.
 
+use crate::cli::keys::TerminalKeys;
 use anyhow::bail;
 use std::io::IsTerminal;
 use sudav::app::drone_flight::{
@@ -10,7 +11,7 @@ use sudav::app::drone_flight::{
 use sudav::drone::client::DroneConfig;
 use sudav::drone::vehicle::DroneKeys;
 use sudav::flight::Ending;
-use sudav::policy::TerminalDroneKeys;
+use sudav::policy::DroneSafetyKeys;
 use sudav::sim::metrics::ending_name;
 
 /// The flight flags shared by `fly --drone` and `record --drone`.
@@ -57,7 +58,7 @@ pub fn options(config: DroneConfig, flight: &FlightArgs) -> anyhow::Result<Optio
 pub fn run(opts: &Options, pilot: &mut dyn DronePilot, json: bool) -> anyhow::Result<()> {
     let tty = std::io::stdin().is_terminal();
     let keys: Option<Box<dyn DroneKeys>> = if tty {
-        Some(Box::new(TerminalDroneKeys))
+        Some(Box::new(DroneSafetyKeys(TerminalKeys)))
     } else {
         None
     };

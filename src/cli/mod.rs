@@ -7,6 +7,7 @@ pub mod drone_flight;
 pub mod emulate;
 pub mod features;
 pub mod fly;
+pub mod keys;
 pub mod predict;
 pub mod record;
 pub mod relabel;

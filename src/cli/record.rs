@@ -8,6 +8,7 @@ mod video;
 
 use super::check::PortArgs;
 use super::drone_flight::FlightArgs;
+use super::keys::TerminalKeys;
 use super::term::Terminal;
 use anyhow::{bail, Context};
 use std::io::IsTerminal;
@@ -17,7 +18,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use sudav::flight::{self, Observation};
 use sudav::policy::{
-    Cockpit, CockpitOptions, Joystick, PilotStatus, PilotView, StopSwitch, TerminalKeys, YawSource,
+    Cockpit, CockpitOptions, Joystick, PilotKeys, PilotStatus, PilotView, StopSwitch, YawSource,
 };
 use sudav::session::{Pilot, SessionWriter};
 use sudav::sim::{Forest, OracleExpert, SimSettings, SimVehicle};
@@ -215,7 +216,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             lines: Vec::new(),
             drone: false,
         };
-        let mut cockpit = Cockpit::new(source, Some(Box::new(TerminalKeys)), Some(&mut view), opts);
+        let mut cockpit = Cockpit::new(
+            source,
+            Some(Box::new(PilotKeys(TerminalKeys))),
+            Some(&mut view),
+            opts,
+        );
         let mut switch = StopSwitch::new(&mut vehicle, cockpit.stop_handle());
         flight::run(&mut switch, &mut cockpit, &mut writer)
     } else {

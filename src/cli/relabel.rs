@@ -2,6 +2,7 @@
 //! every saved label goes to `labels.csv` at once. `--expert` labels a simulator session with
 //! the oracle expert instead, without a person.
 
+use super::keys::key_event;
 use super::term::Terminal;
 use anyhow::{bail, Context};
 use crossterm::event::{self, Event};
@@ -172,7 +173,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let Event::Key(key) = event::read()? else {
             continue;
         };
-        match state.key(&key, m) {
+        match state.key(&key_event(&key), m) {
             Outcome::Nothing => {}
             Outcome::Save { frame, yaw } => writer.append(frame, yaw, "human")?,
             Outcome::Quit => break,

@@ -1,11 +1,12 @@
-//! Terminal keys as pilot inputs: arrows steer, space starts / pauses, q ends; and a drone
-//! pilot's safety keys (q / Esc / Ctrl-C land, `!` cuts the motors).
+//! Keys as pilot inputs: arrows steer, space starts / pauses, q ends; and a drone pilot's
+//! safety keys (q / Esc / Ctrl-C land, `!` cuts the motors). The keys come from a
+//! [`KeySource`] the caller hands in (the terminal, read in `cli/keys.rs`).
 
 use super::PilotInput;
 use crate::drone::vehicle::{DroneKeys, KeyAction};
+use crate::keys::{Key, KeyEvent, KeyKind, KeySource};
 use crate::stop::StopHandle;
-use crate::{Error, Result};
-use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+use crate::Result;
 use std::time::Duration;
 
 /// The yaw step of an arrow key press.
@@ -18,23 +19,19 @@ pub const BIG_STEP: f32 = 0.5;
 /// Left / right: turn by 0.2 (with shift 0.5); down or `c`: centre; space: start / pause;
 /// `q`, Esc or Ctrl-C: end the flight.
 pub fn key_input(key: &KeyEvent) -> Option<PilotInput> {
-    if key.kind == KeyEventKind::Release {
+    if key.kind == KeyKind::Release {
         return None;
     }
-    let step = if key.modifiers.contains(KeyModifiers::SHIFT) {
-        BIG_STEP
-    } else {
-        STEP
-    };
-    if key.code == KeyCode::Char('c') && key.modifiers.contains(KeyModifiers::CONTROL) {
+    let step = if key.shift { BIG_STEP } else { STEP };
+    if key.key == Key::Char('c') && key.ctrl {
         return Some(PilotInput::Quit);
     }
-    match key.code {
-        KeyCode::Left => Some(PilotInput::SteerBy(-step)),
-        KeyCode::Right => Some(PilotInput::SteerBy(step)),
-        KeyCode::Down | KeyCode::Char('c') => Some(PilotInput::Centre),
-        KeyCode::Char(' ') => Some(PilotInput::ToggleFlight),
-        KeyCode::Char('q') | KeyCode::Char('Q') | KeyCode::Esc => Some(PilotInput::Quit),
+    match key.key {
+        Key::Left => Some(PilotInput::SteerBy(-step)),
+        Key::Right => Some(PilotInput::SteerBy(step)),
+        Key::Down | Key::Char('c') => Some(PilotInput::Centre),
+        Key::Char(' ') => Some(PilotInput::ToggleFlight),
+        Key::Char('q') | Key::Char('Q') | Key::Esc => Some(PilotInput::Quit),
         _ => None,
     }
 }
@@ -45,62 +42,52 @@ pub trait InputSource {
     fn next(&mut self, timeout: Duration) -> Result<Option<PilotInput>>;
 }
 
-/// Keys of the terminal (which must be in raw mode for single key presses).
-#[derive(Default)]
-pub struct TerminalKeys;
+/// The pilot inputs of the keys of a [`KeySource`] (for the terminal: in raw mode, for single
+/// key presses).
+pub struct PilotKeys<K>(pub K);
 
-impl InputSource for TerminalKeys {
+impl<K: KeySource> InputSource for PilotKeys<K> {
     fn next(&mut self, timeout: Duration) -> Result<Option<PilotInput>> {
         let mut timeout = timeout;
         loop {
-            if !event::poll(timeout).map_err(terminal_input)? {
+            let Some(k) = self.0.next_key(timeout)? else {
                 return Ok(None);
+            };
+            if let Some(input) = key_input(&k) {
+                return Ok(Some(input));
             }
-            if let Event::Key(k) = event::read().map_err(terminal_input)? {
-                if let Some(input) = key_input(&k) {
-                    return Ok(Some(input));
-                }
-            }
-            // Skip keys that mean nothing and other events, without waiting again.
+            // Skip keys that mean nothing, without waiting again.
             timeout = Duration::ZERO;
         }
     }
-}
-
-fn terminal_input(e: std::io::Error) -> Error {
-    Error::Terminal(format!("terminal input: {e}"))
 }
 
 /// What a key asks of a drone: space or Enter start, q / Esc / Ctrl-C land, `!` cuts the
 /// motors (`None` for other keys).
 pub fn drone_key(key: &KeyEvent) -> Option<KeyAction> {
-    match key.code {
-        KeyCode::Char(' ') | KeyCode::Enter => Some(KeyAction::Start),
-        KeyCode::Char('q') | KeyCode::Esc => Some(KeyAction::Land),
-        KeyCode::Char('c') if key.modifiers.contains(KeyModifiers::CONTROL) => {
-            Some(KeyAction::Land)
-        }
-        KeyCode::Char('!') => Some(KeyAction::Emergency),
+    match key.key {
+        Key::Char(' ') | Key::Enter => Some(KeyAction::Start),
+        Key::Char('q') | Key::Esc => Some(KeyAction::Land),
+        Key::Char('c') if key.ctrl => Some(KeyAction::Land),
+        Key::Char('!') => Some(KeyAction::Emergency),
         _ => None,
     }
 }
 
-/// The drone pilot's keys from the terminal (in raw mode), for the drone vehicle.
-#[derive(Default)]
-pub struct TerminalDroneKeys;
+/// The drone pilot's keys from a [`KeySource`] (for the terminal: in raw mode), for the drone
+/// vehicle; only presses count.
+pub struct DroneSafetyKeys<K>(pub K);
 
-impl DroneKeys for TerminalDroneKeys {
+impl<K: KeySource> DroneKeys for DroneSafetyKeys<K> {
     fn poll(&mut self, timeout: Duration) -> Result<Option<KeyAction>> {
         let mut timeout = timeout;
         loop {
-            if !event::poll(timeout).map_err(terminal_input)? {
+            let Some(k) = self.0.next_key(timeout)? else {
                 return Ok(None);
-            }
-            if let Event::Key(k) = event::read().map_err(terminal_input)? {
-                if k.kind == KeyEventKind::Press {
-                    if let Some(action) = drone_key(&k) {
-                        return Ok(Some(action));
-                    }
+            };
+            if k.kind == KeyKind::Press {
+                if let Some(action) = drone_key(&k) {
+                    return Ok(Some(action));
                 }
             }
             timeout = Duration::ZERO;
@@ -108,31 +95,31 @@ impl DroneKeys for TerminalDroneKeys {
     }
 }
 
-/// Terminal keys of a person flying a drone through the cockpit: the steering keys of
-/// [`key_input`], and the safety keys (q / Esc / Ctrl-C land, `!` cuts the motors) handed to
-/// the vehicle's [`StopHandle`], which ends the flight at the next command (landing or cutting
-/// the motors itself).
-pub struct DroneCockpitKeys {
+/// Keys of a person flying a drone through the cockpit: the steering keys of [`key_input`],
+/// and the safety keys (q / Esc / Ctrl-C land, `!` cuts the motors) handed to the vehicle's
+/// [`StopHandle`], which ends the flight at the next command (landing or cutting the motors
+/// itself).
+pub struct DroneCockpitKeys<K> {
+    /// Where the keys come from.
+    pub keys: K,
     /// Where the safety keys go.
     pub stop: StopHandle,
 }
 
-impl InputSource for DroneCockpitKeys {
+impl<K: KeySource> InputSource for DroneCockpitKeys<K> {
     fn next(&mut self, timeout: Duration) -> Result<Option<PilotInput>> {
         let mut timeout = timeout;
         loop {
-            if !event::poll(timeout).map_err(terminal_input)? {
+            let Some(k) = self.keys.next_key(timeout)? else {
                 return Ok(None);
-            }
-            if let Event::Key(k) = event::read().map_err(terminal_input)? {
-                if k.kind != KeyEventKind::Release {
-                    match drone_key(&k) {
-                        Some(KeyAction::Land) => self.stop.land(),
-                        Some(KeyAction::Emergency) => self.stop.emergency(),
-                        Some(KeyAction::Start) | None => {
-                            if let Some(input) = key_input(&k) {
-                                return Ok(Some(input));
-                            }
+            };
+            if k.kind != KeyKind::Release {
+                match drone_key(&k) {
+                    Some(KeyAction::Land) => self.stop.land(),
+                    Some(KeyAction::Emergency) => self.stop.emergency(),
+                    Some(KeyAction::Start) | None => {
+                        if let Some(input) = key_input(&k) {
+                            return Ok(Some(input));
                         }
                     }
                 }
@@ -146,30 +133,70 @@ impl InputSource for DroneCockpitKeys {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::collections::VecDeque;
+
+    /// Key events from a script, one per call, without waiting.
+    struct Script(VecDeque<KeyEvent>);
+
+    impl KeySource for Script {
+        fn next_key(&mut self, _timeout: Duration) -> Result<Option<KeyEvent>> {
+            Ok(self.0.pop_front())
+        }
+    }
 
     #[test]
     fn arrows_space_and_q() {
-        let k = |c| KeyEvent::new(c, KeyModifiers::NONE);
+        let k = KeyEvent::press;
+        assert_eq!(key_input(&k(Key::Left)), Some(PilotInput::SteerBy(-STEP)));
+        assert_eq!(key_input(&k(Key::Right)), Some(PilotInput::SteerBy(STEP)));
         assert_eq!(
-            key_input(&k(KeyCode::Left)),
-            Some(PilotInput::SteerBy(-STEP))
-        );
-        assert_eq!(
-            key_input(&k(KeyCode::Right)),
-            Some(PilotInput::SteerBy(STEP))
-        );
-        assert_eq!(
-            key_input(&KeyEvent::new(KeyCode::Left, KeyModifiers::SHIFT)),
+            key_input(&k(Key::Left).with_shift()),
             Some(PilotInput::SteerBy(-BIG_STEP))
         );
         assert_eq!(
-            key_input(&k(KeyCode::Char(' '))),
+            key_input(&k(Key::Char(' '))),
             Some(PilotInput::ToggleFlight)
         );
-        assert_eq!(key_input(&k(KeyCode::Char('q'))), Some(PilotInput::Quit));
-        assert_eq!(key_input(&k(KeyCode::Char('x'))), None);
-        let ctrl_c = KeyEvent::new(KeyCode::Char('c'), KeyModifiers::CONTROL);
+        assert_eq!(key_input(&k(Key::Char('q'))), Some(PilotInput::Quit));
+        assert_eq!(key_input(&k(Key::Char('x'))), None);
+        let ctrl_c = k(Key::Char('c')).with_ctrl();
         assert_eq!(key_input(&ctrl_c), Some(PilotInput::Quit));
-        assert_eq!(key_input(&k(KeyCode::Char('c'))), Some(PilotInput::Centre));
+        assert_eq!(key_input(&k(Key::Char('c'))), Some(PilotInput::Centre));
+        assert_eq!(key_input(&k(Key::Left).with_kind(KeyKind::Release)), None);
+    }
+
+    #[test]
+    fn readers_skip_keys_without_meaning_and_route_safety_keys() {
+        let k = KeyEvent::press;
+        let mut pilot = PilotKeys(Script(VecDeque::from([k(Key::Char('x')), k(Key::Right)])));
+        assert_eq!(
+            pilot.next(Duration::ZERO).unwrap(),
+            Some(PilotInput::SteerBy(STEP))
+        );
+        assert_eq!(pilot.next(Duration::ZERO).unwrap(), None);
+
+        let mut drone = DroneSafetyKeys(Script(VecDeque::from([
+            k(Key::Char('q')).with_kind(KeyKind::Repeat),
+            k(Key::Char('!')),
+        ])));
+        assert_eq!(
+            drone.poll(Duration::ZERO).unwrap(),
+            Some(KeyAction::Emergency)
+        );
+
+        let stop = StopHandle::new();
+        let mut cockpit = DroneCockpitKeys {
+            keys: Script(VecDeque::from([k(Key::Char('q')), k(Key::Left)])),
+            stop: stop.clone(),
+        };
+        assert_eq!(
+            cockpit.next(Duration::ZERO).unwrap(),
+            Some(PilotInput::SteerBy(-STEP))
+        );
+        assert_eq!(
+            stop.requested(),
+            Some(crate::stop::StopReason::Land),
+            "q lands"
+        );
     }
 }

@@ -2,7 +2,7 @@
 //! behind the same cockpit (the view and the start / pause / quit keys).
 //!
 //! - [`Steering`]: how key presses and stick positions become a smooth yaw command.
-//! - [`keyboard`]: terminal keys (crossterm) as [`PilotInput`]s.
+//! - [`keyboard`]: keys (from a [`KeySource`](crate::keys::KeySource)) as [`PilotInput`]s.
 //! - [`joystick`]: a gamepad through `gilrs`.
 //! - [`Cockpit`]: the [`Policy`](crate::flight::Policy) a person flies through, paced at the
 //!   control rate; it shows each frame through a [`PilotView`] (drawn by `cli/`).
@@ -10,7 +10,7 @@
 //! - [`composed`]: how a trained flight policy is composed (avoidance model, gate model and
 //!   its power, heading hold); [`store`] keeps it on disk beside its model directories.
 //! - [`model`]: a composed policy as a pilot.
-//! - [`keyboard::TerminalDroneKeys`]: the drone pilot's safety keys from the terminal.
+//! - [`keyboard::DroneSafetyKeys`]: the drone pilot's safety keys.
 
 pub mod cockpit;
 pub mod composed;
@@ -23,7 +23,7 @@ pub mod store;
 pub use cockpit::{Cockpit, CockpitOptions, PilotStatus, PilotView, YawSource};
 pub use composed::{ComposedPolicy, Gate};
 pub use joystick::Joystick;
-pub use keyboard::{key_input, DroneCockpitKeys, InputSource, TerminalDroneKeys, TerminalKeys};
+pub use keyboard::{key_input, DroneCockpitKeys, DroneSafetyKeys, InputSource, PilotKeys};
 pub use model::{HeadingHold, ModelPolicy};
 pub use steering::Steering;
 

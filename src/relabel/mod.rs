@@ -6,7 +6,7 @@
 //! and goes on, `a` accepts the model's yaw, `s` skips, Backspace goes back one frame, `j N`
 //! Enter jumps, `q` quits, `?` shows the keys, Esc cancels typing.
 
-use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+use crate::keys::{Key, KeyEvent, KeyKind};
 use std::collections::BTreeMap;
 
 /// What the caller must do after a key.
@@ -149,14 +149,14 @@ impl RelabelState {
 
     /// Handles a key; `model` is the model's yaw for the current frame, if there is one.
     pub fn key(&mut self, key: &KeyEvent, model: Option<f32>) -> Outcome {
-        if key.kind == KeyEventKind::Release || self.n == 0 {
-            return if key.code == KeyCode::Char('q') {
+        if key.kind == KeyKind::Release || self.n == 0 {
+            return if key.key == Key::Char('q') {
                 Outcome::Quit
             } else {
                 Outcome::Nothing
             };
         }
-        if key.code == KeyCode::Char('c') && key.modifiers.contains(KeyModifiers::CONTROL) {
+        if key.key == Key::Char('c') && key.ctrl {
             return Outcome::Quit;
         }
         match std::mem::replace(&mut self.entry, Entry::None) {
@@ -164,36 +164,32 @@ impl RelabelState {
             Entry::Jump(mut text) => return self.typing_jump(key, &mut text),
             Entry::None => {}
         }
-        let step = if key.modifiers.contains(KeyModifiers::SHIFT) {
-            0.5
-        } else {
-            0.1
-        };
-        match key.code {
-            KeyCode::Left => self.expert = round2((self.expert - step).max(-1.0)),
-            KeyCode::Right => self.expert = round2((self.expert + step).min(1.0)),
-            KeyCode::Enter if self.at_end => self.message = "no frame ahead".into(),
-            KeyCode::Enter => return self.save(self.expert),
-            KeyCode::Char('a') if self.at_end => {}
-            KeyCode::Char('a') => match model {
+        let step = if key.shift { 0.5 } else { 0.1 };
+        match key.key {
+            Key::Left => self.expert = round2((self.expert - step).max(-1.0)),
+            Key::Right => self.expert = round2((self.expert + step).min(1.0)),
+            Key::Enter if self.at_end => self.message = "no frame ahead".into(),
+            Key::Enter => return self.save(self.expert),
+            Key::Char('a') if self.at_end => {}
+            Key::Char('a') => match model {
                 Some(m) => return self.save(m),
                 None => self.message = "no model yaw for this frame".into(),
             },
-            KeyCode::Char('s') if !self.at_end => {
+            Key::Char('s') if !self.at_end => {
                 self.message = format!("frame {} skipped", self.pos);
                 self.advance();
             }
-            KeyCode::Backspace => {
+            Key::Backspace => {
                 if self.at_end {
                     self.at_end = false;
                 } else if self.pos > 0 {
                     self.go_to(self.pos - 1);
                 }
             }
-            KeyCode::Char('j') => self.entry = Entry::Jump(String::new()),
-            KeyCode::Char('q') => return Outcome::Quit,
-            KeyCode::Char('?') => self.help = !self.help,
-            KeyCode::Char(c) if c.is_ascii_digit() || c == '-' || c == '.' => {
+            Key::Char('j') => self.entry = Entry::Jump(String::new()),
+            Key::Char('q') => return Outcome::Quit,
+            Key::Char('?') => self.help = !self.help,
+            Key::Char(c) if c.is_ascii_digit() || c == '-' || c == '.' => {
                 self.entry = Entry::Value(c.to_string());
             }
             _ => {}
@@ -202,18 +198,18 @@ impl RelabelState {
     }
 
     fn typing_value(&mut self, key: &KeyEvent, text: &mut String) -> Outcome {
-        match key.code {
-            KeyCode::Char(c) if (c.is_ascii_digit() || c == '.' || c == '-') && text.len() < 8 => {
+        match key.key {
+            Key::Char(c) if (c.is_ascii_digit() || c == '.' || c == '-') && text.len() < 8 => {
                 text.push(c)
             }
-            KeyCode::Backspace => {
+            Key::Backspace => {
                 text.pop();
                 if text.is_empty() {
                     return Outcome::Nothing;
                 }
             }
-            KeyCode::Esc => return Outcome::Nothing,
-            KeyCode::Enter => match text.parse::<f32>() {
+            Key::Esc => return Outcome::Nothing,
+            Key::Enter => match text.parse::<f32>() {
                 Ok(v) if v.is_finite() && (-1.0..=1.0).contains(&v) && !self.at_end => {
                     return self.save(v)
                 }
@@ -229,14 +225,14 @@ impl RelabelState {
     }
 
     fn typing_jump(&mut self, key: &KeyEvent, text: &mut String) -> Outcome {
-        match key.code {
-            KeyCode::Char(c) if c.is_ascii_digit() && text.len() < 9 => text.push(c),
-            KeyCode::Char(' ') => {}
-            KeyCode::Backspace => {
+        match key.key {
+            Key::Char(c) if c.is_ascii_digit() && text.len() < 9 => text.push(c),
+            Key::Char(' ') => {}
+            Key::Backspace => {
                 text.pop();
             }
-            KeyCode::Esc => return Outcome::Nothing,
-            KeyCode::Enter => {
+            Key::Esc => return Outcome::Nothing,
+            Key::Enter => {
                 match text.parse::<usize>() {
                     Ok(i) if i < self.n => {
                         self.go_to(i);
@@ -264,8 +260,8 @@ fn round2(v: f32) -> f32 {
 mod tests {
     use super::*;
 
-    fn k(c: KeyCode) -> KeyEvent {
-        KeyEvent::new(c, KeyModifiers::NONE)
+    fn k(c: Key) -> KeyEvent {
+        KeyEvent::press(c)
     }
 
     #[test]
@@ -274,9 +270,9 @@ mod tests {
         labels.insert(0, 0.3);
         let mut s = RelabelState::new(5, labels);
         assert_eq!(s.pos(), 1, "resumes at the first unlabelled frame");
-        assert_eq!(s.key(&k(KeyCode::Right), None), Outcome::Nothing);
+        assert_eq!(s.key(&k(Key::Right), None), Outcome::Nothing);
         assert_eq!(
-            s.key(&KeyEvent::new(KeyCode::Left, KeyModifiers::SHIFT), None),
+            s.key(&KeyEvent::press(Key::Left).with_shift(), None),
             Outcome::Nothing
         );
         assert!(
@@ -284,7 +280,7 @@ mod tests {
             "0.3 carried over, +0.1, -0.5"
         );
         assert_eq!(
-            s.key(&k(KeyCode::Enter), None),
+            s.key(&k(Key::Enter), None),
             Outcome::Save {
                 frame: 1,
                 yaw: s.label(1).unwrap()
@@ -292,56 +288,56 @@ mod tests {
         );
         assert_eq!(s.pos(), 2);
         assert_eq!(
-            s.key(&k(KeyCode::Char('a')), Some(0.75)),
+            s.key(&k(Key::Char('a')), Some(0.75)),
             Outcome::Save {
                 frame: 2,
                 yaw: 0.75
             }
         );
-        assert_eq!(s.key(&k(KeyCode::Char('s')), None), Outcome::Nothing);
+        assert_eq!(s.key(&k(Key::Char('s')), None), Outcome::Nothing);
         assert_eq!(s.pos(), 4);
-        assert_eq!(s.key(&k(KeyCode::Backspace), None), Outcome::Nothing);
+        assert_eq!(s.key(&k(Key::Backspace), None), Outcome::Nothing);
         assert_eq!(s.pos(), 3);
         for c in ['-', '0', '.', '4'] {
-            s.key(&k(KeyCode::Char(c)), None);
+            s.key(&k(Key::Char(c)), None);
         }
         assert_eq!(s.entry(), &Entry::Value("-0.4".into()));
         assert_eq!(
-            s.key(&k(KeyCode::Enter), None),
+            s.key(&k(Key::Enter), None),
             Outcome::Save {
                 frame: 3,
                 yaw: -0.4
             }
         );
-        s.key(&k(KeyCode::Char('j')), None);
-        s.key(&k(KeyCode::Char('1')), None);
-        s.key(&k(KeyCode::Enter), None);
+        s.key(&k(Key::Char('j')), None);
+        s.key(&k(Key::Char('1')), None);
+        s.key(&k(Key::Enter), None);
         assert_eq!(s.pos(), 1);
         assert_eq!(s.labelled(), 4);
-        assert_eq!(s.key(&k(KeyCode::Char('q')), None), Outcome::Quit);
+        assert_eq!(s.key(&k(Key::Char('q')), None), Outcome::Quit);
     }
 
     #[test]
     fn bad_values_and_the_end() {
         let mut s = RelabelState::new(2, BTreeMap::new());
         for c in ['1', '.', '5'] {
-            s.key(&k(KeyCode::Char(c)), None);
+            s.key(&k(Key::Char(c)), None);
         }
-        assert_eq!(s.key(&k(KeyCode::Enter), None), Outcome::Nothing);
+        assert_eq!(s.key(&k(Key::Enter), None), Outcome::Nothing);
         assert!(s.message().contains("not a yaw"));
         assert_eq!(
-            s.key(&k(KeyCode::Char('a')), None),
+            s.key(&k(Key::Char('a')), None),
             Outcome::Nothing,
             "no model yaw"
         );
-        s.key(&k(KeyCode::Enter), None);
-        s.key(&k(KeyCode::Enter), None);
+        s.key(&k(Key::Enter), None);
+        s.key(&k(Key::Enter), None);
         assert!(s.at_end());
-        assert_eq!(s.key(&k(KeyCode::Enter), None), Outcome::Nothing);
+        assert_eq!(s.key(&k(Key::Enter), None), Outcome::Nothing);
         assert_eq!(s.labelled(), 2);
-        s.key(&k(KeyCode::Char('j')), None);
-        s.key(&k(KeyCode::Char('9')), None);
-        s.key(&k(KeyCode::Enter), None);
+        s.key(&k(Key::Char('j')), None);
+        s.key(&k(Key::Char('9')), None);
+        s.key(&k(Key::Enter), None);
         assert!(s.message().contains("no frame `9`"));
     }
 }

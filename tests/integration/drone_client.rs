@@ -211,7 +211,7 @@ fn vehicle_takes_off_flies_with_yaw_and_lands() {
     let lat = v.status().frame_to_pcmd;
     assert!(lat.count >= 1 && lat.max_s < 1.0, "{lat:?}");
     // q lands and ends the flight.
-    let key = crossterm::event::KeyEvent::from(crossterm::event::KeyCode::Char('q'));
+    let key = sudav::keys::KeyEvent::press(sudav::keys::Key::Char('q'));
     let action = sudav::policy::keyboard::drone_key(&key);
     assert_eq!(action, Some(sudav::drone::vehicle::KeyAction::Land));
     v.stop_handle().land();

@@ -3,6 +3,7 @@
 
 use super::{DronePilot, Forward};
 use crate::flight::{self, Ending};
+use crate::keys::KeySource;
 use crate::policy::{
     Cockpit, CockpitOptions, ComposedPolicy, DroneCockpitKeys, Joystick, ModelPolicy, PilotInput,
     PilotView, StopSwitch, YawSource,
@@ -63,13 +64,19 @@ pub struct PersonPilot<'v> {
     /// The gamepad until the forward flight takes it into the cockpit.
     joystick: Option<Joystick>,
     device: &'static str,
+    keys: Box<dyn KeySource + 'v>,
     view: ViewFactory<'v>,
 }
 
 impl<'v> PersonPilot<'v> {
-    /// A person on the keyboard (`joystick` `None`) or a gamepad, seeing the flight through the
-    /// view `view` makes.
-    pub fn new(joystick: Option<Joystick>, view: ViewFactory<'v>) -> Self {
+    /// A person on the keyboard (`joystick` `None`) or a gamepad, pressing `keys` (the
+    /// terminal's, for steering and the safety keys) and seeing the flight through the view
+    /// `view` makes.
+    pub fn new(
+        joystick: Option<Joystick>,
+        keys: Box<dyn KeySource + 'v>,
+        view: ViewFactory<'v>,
+    ) -> Self {
         let device = if joystick.is_some() {
             "joystick"
         } else {
@@ -78,6 +85,7 @@ impl<'v> PersonPilot<'v> {
         PersonPilot {
             joystick,
             device,
+            keys,
             view,
         }
     }
@@ -112,7 +120,10 @@ impl DronePilot for PersonPilot<'_> {
             forward: Some(forward.forward.clone()),
             ..CockpitOptions::default()
         };
-        let keys = DroneCockpitKeys { stop: forward.stop };
+        let keys = DroneCockpitKeys {
+            keys: &mut self.keys,
+            stop: forward.stop,
+        };
         let mut cockpit = Cockpit::new(source, Some(Box::new(keys)), Some(view.as_mut()), opts);
         // The gamepad's Select quits through the cockpit's stop; the shared part then lands.
         let mut switch = StopSwitch::new(forward.vehicle, cockpit.stop_handle());

@@ -4,6 +4,7 @@
 
 use super::{Args, FlightView, PilotKind};
 use crate::cli::drone_flight;
+use crate::cli::keys::TerminalKeys;
 use crate::cli::term::Terminal;
 use anyhow::bail;
 use std::io::IsTerminal;
@@ -42,6 +43,6 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
             drone: true,
         }))
     });
-    let mut pilot = PersonPilot::new(joystick, view);
+    let mut pilot = PersonPilot::new(joystick, Box::new(TerminalKeys), view);
     drone_flight::run(&opts, &mut pilot, args.json)
 }
