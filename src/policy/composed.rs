@@ -111,14 +111,14 @@ impl ComposedPolicy {
         Ok(())
     }
 
-    /// Adds frames to the avoidance model ([`Model::update`]); `y_new` are its targets (the
-    /// labels less the hold for a policy with one). A gated policy is refused: its gate model
-    /// has no targets in plain labels.
+    /// Adds frames to the avoidance model ([`Model::update`], with `weights` per frame or none);
+    /// `y_new` are its targets (the labels less the hold for a policy with one). A gated policy
+    /// is refused: its gate model has no targets in plain labels.
     pub fn update(
         &mut self,
         x_new: &[f32],
         y_new: &[f64],
-        w_new: Option<&[f64]>,
+        weights: Option<&[f64]>,
     ) -> Result<FitReport> {
         if self.is_gated() {
             return Err(Error::invalid(
@@ -127,6 +127,6 @@ impl ComposedPolicy {
                  plain labels cannot update; rerun `sudav dagger --resume` or refit",
             ));
         }
-        Arc::make_mut(&mut self.avoid).update(x_new, y_new, w_new)
+        Arc::make_mut(&mut self.avoid).update(x_new, y_new, weights)
     }
 }
