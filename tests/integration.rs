@@ -10,6 +10,7 @@ mod common;
 mod integration {
     mod app_use_cases;
     mod dagger_cli;
+    mod dagger_person;
     mod drone_check_cli;
     mod drone_client;
     mod drone_fly_e2e;

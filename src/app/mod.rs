@@ -5,6 +5,7 @@
 //! - [`fly_forests`]: flying N simulator forests, each saved as a session (`fly --sim`, DAgger).
 //! - [`training_set`]: labelled frames gathered from sessions and matrices, and the training
 //!   target of a model flown with a heading hold (`train`, DAgger).
+//! - [`policy_fit`]: the one fit of a flight policy to labels (`train`, DAgger).
 //! - [`video_import`]: footage recorded elsewhere as a session (`record --video`).
 //! - [`relabel`]: the oracle expert labelling a simulator session (`relabel --expert`).
 //! - [`dagger`]: the whole DAgger loop in the simulator, unattended (`dagger --sim`); it flies
@@ -13,6 +14,7 @@
 pub mod dagger;
 pub mod drone_flight;
 pub mod fly_forests;
+pub mod policy_fit;
 pub mod relabel;
 pub mod training_set;
 pub mod video_import;

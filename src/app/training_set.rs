@@ -77,7 +77,11 @@ type SessionLabels = (Vec<(usize, f64, Option<f64>)>, Option<u32>);
 
 /// The labelled frames of a session: `(frame, yaw)` from `labels.csv` (a later row for the same
 /// frame replaces an earlier one), and the session's DAgger iteration.
-fn session_labels(dir: &Path, on_event: &mut dyn FnMut(Event<'_>)) -> Result<SessionLabels> {
+fn session_labels(
+    dir: &Path,
+    keep_every: usize,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<SessionLabels> {
     let session = Session::open(dir)?;
     for w in &session.warnings {
         on_event(Event::Warning(&w.to_string()));
@@ -86,6 +90,7 @@ fn session_labels(dir: &Path, on_event: &mut dyn FnMut(Event<'_>)) -> Result<Ses
     let labels = session
         .labels()
         .iter()
+        .filter(|(&f, _)| f.is_multiple_of(keep_every.max(1)))
         .map(|(&f, l)| {
             let heading = flown.get(f).and_then(|r| r.pose).map(|p| p.heading_rad);
             (f, f64::from(l.yaw), heading)
@@ -99,11 +104,13 @@ fn session_labels(dir: &Path, on_event: &mut dyn FnMut(Event<'_>)) -> Result<Ses
 pub type Progress = Box<dyn Fn(usize) + Sync>;
 
 /// Reads every input with `spec` (features of sessions, reporting to the progress callback
-/// `progress` makes for each) and checks they agree on the number of features.
+/// `progress` makes for each; of a session only the labelled frames whose number is a multiple
+/// of `keep_every`, as DAgger keeps them) and checks they agree on the number of features.
 pub fn gather(
     inputs: &[PathBuf],
     labels: &[PathBuf],
     spec: &FeatureSpec,
+    keep_every: usize,
     progress: &dyn Fn(&Path) -> Progress,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<TrainingSet> {
@@ -142,7 +149,7 @@ pub fn gather(
             let headings = vec![None; y.len()];
             (x, d, y, headings)
         } else {
-            let (lab, it) = session_labels(input, on_event)?;
+            let (lab, it) = session_labels(input, keep_every, on_event)?;
             if lab.is_empty() {
                 on_event(Event::Warning(&format!(
                     "{} has no labelled frames (labels.csv); skipped",

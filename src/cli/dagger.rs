@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use sudav::app::dagger::{self, report, DaggerOptions, Event};
+use sudav::app::dagger::{self, report, DaggerOptions, Event, Labeller};
+use sudav::relabel::scripted::PersonLabeller;
 
 /// Arguments of `sudav dagger`.
 #[derive(clap::Args)]
@@ -48,6 +49,20 @@ pub struct Args {
     /// Multiple of the median-heuristic kernel width gamma (below 1: a smoother model).
     #[arg(long, default_value_t = 0.25)]
     pub gamma_scale: f64,
+    /// Who labels the visited frames: `oracle` (the expert's exact command, and with the heading
+    /// hold its avoidance and gate apart, which no person can give) or `person` (a scripted
+    /// person at the relabel terminal: the visible expert's whole command plus noise, rounded to
+    /// the keys' 0.1 steps, some frames skipped, typed through the relabel state machine; the
+    /// model is then the joint fit of the labels at the frames' headings, as `sudav train
+    /// --design joint` builds it).
+    #[arg(long, value_enum, default_value_t = LabellerArg::Oracle)]
+    pub labeller: LabellerArg,
+    /// The scripted person's error before rounding: standard deviation, command units.
+    #[arg(long, default_value_t = 0.1, value_name = "SD")]
+    pub label_noise: f64,
+    /// Fraction of frames the scripted person skips (leaves unlabelled).
+    #[arg(long, default_value_t = 0.1, value_name = "FRACTION")]
+    pub label_skip: f64,
     /// Simulator settings as JSON (forest, vehicle, camera, expert; missing fields keep their
     /// defaults), e.g. `{"expert": {"margin_m": 0.4}}`.
     #[arg(long, value_name = "FILE")]
@@ -62,6 +77,15 @@ pub struct Args {
     /// Print the report as one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
+}
+
+/// The labellers of `--labeller`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LabellerArg {
+    /// The oracle expert.
+    Oracle,
+    /// A scripted person.
+    Person,
 }
 
 /// Runs the loop and prints the per-iteration table (or the JSON report).
@@ -80,8 +104,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }),
         lambda: (args.lambda > 0.0).then_some(args.lambda),
         gamma_scale: args.gamma_scale,
+        labeller: match args.labeller {
+            LabellerArg::Oracle => Labeller::Oracle,
+            LabellerArg::Person => Labeller::Person(PersonLabeller {
+                noise_sd: args.label_noise,
+                skip_fraction: args.label_skip,
+            }),
+        },
         ..DaggerOptions::default()
     };
+    if let Labeller::Person(p) = &opts.labeller {
+        p.validate()?;
+    }
     if let Some(path) = &args.sim_settings {
         let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
         opts.sim = serde_json::from_str(&text)

@@ -7,8 +7,9 @@ use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressFinish, ProgressStyle};
 use sudav::app::training_set::{self, is_npy, Event, TrainingSet};
 use sudav::features::FeatureSpec;
-use sudav::model::{FitOptions, FitReport, KernelRidge};
-use sudav::policy::ComposedPolicy;
+use sudav::app::policy_fit::{self, Design};
+use sudav::model::{FitOptions, FitReport};
+use sudav::policy::{ComposedPolicy, HeadingHold};
 
 /// Arguments of `sudav train`.
 #[derive(clap::Args)]
@@ -57,6 +58,39 @@ pub struct Args {
     /// Threads for the linear algebra (0: all cores).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// How the flight policy is made of the labels: `plain` (the label from the image alone),
+    /// `hold` (the label less a heading hold, flown with the hold added back) or `joint` (the
+    /// label as a(x) + g(x) * hold(heading), two functions of the view fitted together and
+    /// flown as a gated policy; what `sudav dagger --labeller person` builds). `hold` and
+    /// `joint` need the heading of every frame (simulator sessions record it).
+    #[arg(long, value_enum, default_value_t = DesignArg::Plain)]
+    pub design: DesignArg,
+    /// Heading-hold gain per radian towards heading 0 (the heading of the first frame on the
+    /// drone) for `--design hold|joint`.
+    #[arg(long, default_value_t = 2.0, value_name = "GAIN")]
+    pub hold_gain: f64,
+    /// Multiple of the median-heuristic gamma (instead of the median heuristic itself).
+    #[arg(long, value_name = "SCALE", conflicts_with_all = ["gamma", "gamma_search"])]
+    pub gamma_scale: Option<f64>,
+    /// Seed of the landmark choice and of the median heuristic's sample (DAgger uses its run's
+    /// seed plus the iteration).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Of each session use only the labelled frames whose number is a multiple of K (DAgger
+    /// keeps every 3rd frame).
+    #[arg(long, default_value_t = 1, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    pub keep_every: u64,
+}
+
+/// The designs of `--design`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DesignArg {
+    /// The label from the image alone.
+    Plain,
+    /// The label less a heading hold.
+    Hold,
+    /// The label as a(x) + g(x) * hold(heading).
+    Joint,
 }
 
 /// A progress bar on stderr (hidden when stderr is not a terminal).
@@ -74,6 +108,7 @@ pub fn gather(
     inputs: &[PathBuf],
     labels: &[PathBuf],
     spec: &FeatureSpec,
+    keep_every: usize,
 ) -> anyhow::Result<TrainingSet> {
     let bar = |input: &Path| -> training_set::Progress {
         let pb = progress(0, &format!("features {}", input.display()))
@@ -83,7 +118,9 @@ pub fn gather(
     let mut warn = |e: Event<'_>| match e {
         Event::Warning(w) => eprintln!("warning: {w}"),
     };
-    Ok(training_set::gather(inputs, labels, spec, &bar, &mut warn)?)
+    Ok(training_set::gather(
+        inputs, labels, spec, keep_every, &bar, &mut warn,
+    )?)
 }
 
 fn print_report(out: &Path, r: &FitReport, secs: f64) {
@@ -122,13 +159,41 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.landmarks == Some(0) {
         bail!("invalid --landmarks 0: need at least one landmark");
     }
+    if !(args.hold_gain.is_finite() && args.hold_gain > 0.0) {
+        bail!("invalid --hold-gain {}: must be finite and positive", args.hold_gain);
+    }
+    if let Some(v) = args.gamma_scale {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("invalid --gamma-scale {v}: must be finite and positive");
+        }
+    }
+    let keep_every = usize::try_from(args.keep_every).unwrap_or(usize::MAX);
     if let Some(base) = &args.update {
         let mut policy = ComposedPolicy::load(base)?;
-        if args.gamma.is_some() || args.lambda.is_some() || args.landmarks.is_some() {
-            bail!("--update keeps the model's gamma, lambda and kind; drop --gamma/--lambda/--landmarks or refit");
+        if args.gamma.is_some()
+            || args.lambda.is_some()
+            || args.landmarks.is_some()
+            || args.gamma_scale.is_some()
+        {
+            bail!("--update keeps the model's gamma, lambda and kind; drop --gamma/--gamma-scale/--lambda/--landmarks or refit");
         }
         let spec = policy.spec().cloned().unwrap_or_default();
-        let set = gather(&args.inputs, &args.labels, &spec)?;
+        let set = gather(&args.inputs, &args.labels, &spec, keep_every)?;
+        if policy.joint.is_some() {
+            // A joint policy adds the frames to its sums and solves again: incremental.
+            let report = policy
+                .update_joint(&set.x, &set.y, &set.headings, None, sudav::model::par_for(args.threads))
+                .with_context(|| format!("updating {}", base.display()))?;
+            let sessions = [policy.avoid.provenance.sessions.clone(), set.sources].concat();
+            policy_fit::set_provenance(
+                &mut policy,
+                args.dagger_iteration.or(set.dagger_iteration),
+                &sessions,
+            );
+            policy.save(&args.output)?;
+            print_report(&args.output, &report, t0.elapsed().as_secs_f64());
+            return Ok(());
+        }
         if set.d != policy.avoid.dim() {
             bail!(
                 "new frames have {} features, {} has {} (another feature spec?)",
@@ -152,7 +217,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     let spec = FeatureSpec::default();
-    let set = gather(&args.inputs, &args.labels, &spec)?;
+    let set = gather(&args.inputs, &args.labels, &spec, keep_every)?;
     if set.y.is_empty() {
         bail!(
             "no labelled frames in {}",
@@ -172,18 +237,45 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         center: !args.no_center,
         clamp: !(args.no_clamp || (args.no_standardize && args.no_center)),
         landmarks: args.landmarks,
-        gamma_multiples: if args.gamma_search {
-            vec![0.5, 1.0, 2.0]
-        } else {
-            vec![1.0]
+        gamma_multiples: match (args.gamma_scale, args.gamma_search) {
+            (Some(s), _) => vec![s],
+            (None, true) => vec![0.5, 1.0, 2.0],
+            (None, false) => vec![1.0],
         },
         threads: args.threads,
+        seed: args.seed.unwrap_or(FitOptions::default().seed),
         ..FitOptions::default()
     };
-    let (mut model, report) = KernelRidge::fit(&set.x, set.d, &set.y, None, &opts)?;
-    model.provenance.sessions = set.sources;
-    model.provenance.dagger_iteration = args.dagger_iteration.or(set.dagger_iteration);
-    model.save(&args.output)?;
+    let hold = HeadingHold {
+        gain_per_rad: args.hold_gain,
+        goal_rad: 0.0,
+    };
+    let design = match args.design {
+        DesignArg::Plain => Design::Plain,
+        DesignArg::Hold => Design::HoldResidual(hold),
+        DesignArg::Joint => Design::Joint(hold),
+    };
+    let opts = match design {
+        // The joint fit has no leave-one-out selection: DAgger's ridge unless one is given.
+        Design::Joint(_) => FitOptions {
+            lambda: Some(args.lambda.unwrap_or(0.01)),
+            ..opts
+        },
+        // The hold is added when flying, so the learned part is not clamped (as in DAgger).
+        Design::HoldResidual(_) => FitOptions {
+            clamp: false,
+            ..opts
+        },
+        Design::Plain => opts,
+    };
+    let (mut policy, report) = policy_fit::fit(design, &set.x, set.d, &set.y, &set.headings, &opts)
+        .with_context(|| format!("fitting the {design:?} policy"))?;
+    policy_fit::set_provenance(
+        &mut policy,
+        args.dagger_iteration.or(set.dagger_iteration),
+        &set.sources,
+    );
+    policy.save(&args.output)?;
     print_report(&args.output, &report, t0.elapsed().as_secs_f64());
     Ok(())
 }

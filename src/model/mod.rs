@@ -16,6 +16,7 @@ pub mod bench;
 pub mod fit;
 pub mod format;
 pub mod half_rows;
+pub mod joint;
 pub mod kernel;
 pub mod loo;
 pub mod nystroem;
@@ -31,6 +32,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::features::FeatureSpec;
 use crate::{Error, Result};
+pub use joint::{JointFit, NormalEquations};
 pub use loo::LooPoint;
 pub use predict::PredictWorkspace;
 pub use scaler::Scaler;

@@ -26,6 +26,72 @@ use crate::{Error, Result};
 /// Training frames per block of `K_nm`.
 const BLOCK: usize = 1024;
 
+/// The landmarks of a Nystroem fit and the kernel widths it may use.
+pub(crate) struct Basis {
+    /// The scaler of every row, if the fit standardises.
+    pub scaler: Option<super::Scaler>,
+    /// Indices of the landmark frames, ascending.
+    pub idx: Vec<usize>,
+    /// The landmark rows, standardised, row-major.
+    pub support: Vec<f32>,
+    /// The same rows for the kernel blocks.
+    pub zrows: Rows,
+    /// Candidate gammas.
+    pub gammas: Vec<f64>,
+    /// Where they came from.
+    pub gamma_source: String,
+}
+
+/// Draws `m` (at most `n`) landmark frames of `x` (seeded) and the gammas to try: the median
+/// heuristic over a sample of up to 2000 standardised frames, times the multiples asked for.
+pub(crate) fn basis(x: &[f32], d: usize, n: usize, opts: &FitOptions, m: usize) -> Result<Basis> {
+    let m = m.clamp(1, n);
+    let scaler = scaler_for(x, d, opts);
+    let mut idx: Vec<usize> = if m == n {
+        (0..n).collect()
+    } else {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0x1a2d);
+        sample(&mut rng, n, m).into_vec()
+    };
+    idx.sort_unstable();
+    let raw_z: Vec<f32> = idx
+        .iter()
+        .flat_map(|&i| x[i * d..(i + 1) * d].iter().copied())
+        .collect();
+    let support = match &scaler {
+        Some(s) => s.transform_rows(&raw_z),
+        None => raw_z,
+    };
+    let zrows = Rows::from_f32(&support, d);
+    let (gammas, gamma_source) = if opts.gamma.is_some() {
+        gamma_candidates(&[], d, opts)?
+    } else {
+        let sample_rows: Vec<usize> = {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
+            let mut s = sample(&mut rng, n, n.min(2000)).into_vec();
+            s.sort_unstable();
+            s
+        };
+        let raw: Vec<f32> = sample_rows
+            .iter()
+            .flat_map(|&i| x[i * d..(i + 1) * d].iter().copied())
+            .collect();
+        let st = match &scaler {
+            Some(s) => s.transform_rows(&raw),
+            None => raw,
+        };
+        gamma_candidates(&st, d, opts)?
+    };
+    Ok(Basis {
+        scaler,
+        idx,
+        support,
+        zrows,
+        gammas,
+        gamma_source,
+    })
+}
+
 /// Fits with `m` landmarks (clamped to `n`) drawn at random (seeded) from the frames, in order.
 /// `w` are validated weights.
 pub fn fit(
@@ -68,23 +134,14 @@ pub fn fit_targets(
     let mm = (m as u64) * (m as u64) * 8;
     let need = 3 * mm + (BLOCK as u64) * (m as u64 + d as u64) * 8 + (m as u64) * (d as u64) * 12;
     check_memory(need, opts.memory_available, n, "the Nystroem fit")?;
-    let scaler = scaler_for(x, d, opts);
-    let mut idx: Vec<usize> = if m == n {
-        (0..n).collect()
-    } else {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0x1a2d);
-        sample(&mut rng, n, m).into_vec()
-    };
-    idx.sort_unstable();
-    let raw_z: Vec<f32> = idx
-        .iter()
-        .flat_map(|&i| x[i * d..(i + 1) * d].iter().copied())
-        .collect();
-    let support = match &scaler {
-        Some(s) => s.transform_rows(&raw_z),
-        None => raw_z,
-    };
-    let zrows = Rows::from_f32(&support, d);
+    let Basis {
+        scaler,
+        idx,
+        support,
+        zrows,
+        gammas,
+        gamma_source,
+    } = basis(x, d, n, opts, m)?;
     let label_means: Vec<f64> = ys
         .iter()
         .map(|t| {
@@ -101,32 +158,11 @@ pub fn fit_targets(
         .map(|(t, mean)| t.iter().map(|v| v - mean).collect())
         .collect();
     let yc = &ycs[0];
-
-    // gamma (median heuristic over a sample of all frames, standardised) and lambda.
     let mut report = FitReport {
         n,
         d,
         landmarks: Some(m),
         ..FitReport::default()
-    };
-    let (gammas, gamma_source) = if opts.gamma.is_some() {
-        gamma_candidates(&[], d, opts)?
-    } else {
-        let sample_rows: Vec<usize> = {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
-            let mut s = sample(&mut rng, n, n.min(2000)).into_vec();
-            s.sort_unstable();
-            s
-        };
-        let raw: Vec<f32> = sample_rows
-            .iter()
-            .flat_map(|&i| x[i * d..(i + 1) * d].iter().copied())
-            .collect();
-        let st = match &scaler {
-            Some(s) => s.transform_rows(&raw),
-            None => raw,
-        };
-        gamma_candidates(&st, d, opts)?
     };
     let zy: Vec<f64> = idx.iter().map(|&i| yc[i]).collect();
     let zw: Vec<f64> = idx.iter().map(|&i| w[i]).collect();

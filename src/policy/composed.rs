@@ -10,7 +10,7 @@
 use std::sync::Arc;
 
 use crate::features::FeatureSpec;
-use crate::model::{FitReport, Model};
+use crate::model::{FitReport, JointFit, Model, NormalEquations};
 use crate::policy::HeadingHold;
 use crate::{Error, Result};
 
@@ -47,6 +47,9 @@ pub struct ComposedPolicy {
     pub gate: Option<Gate>,
     /// The heading hold added to the avoidance; `None`: the avoidance model's yaw alone.
     pub hold: Option<HeadingHold>,
+    /// The sums of a joint fit ([`JointFit`]): the avoidance and gate models were fitted
+    /// together to plain labels (a person's), and [`ComposedPolicy::update`] adds frames to both.
+    pub joint: Option<Arc<NormalEquations>>,
 }
 
 impl From<Arc<Model>> for ComposedPolicy {
@@ -55,6 +58,7 @@ impl From<Arc<Model>> for ComposedPolicy {
             avoid,
             gate: None,
             hold: None,
+            joint: None,
         }
     }
 }
@@ -109,6 +113,65 @@ impl ComposedPolicy {
             }
         }
         Ok(())
+    }
+
+    /// A policy of a joint fit flown with `hold`: `clamp(a(x) + clamp(g(x), 0, 1) * hold)`.
+    pub fn from_joint(fit: &JointFit, hold: HeadingHold) -> ComposedPolicy {
+        ComposedPolicy {
+            avoid: Arc::new(fit.avoid.clone()),
+            gate: Some(Gate {
+                model: Arc::new(fit.gate.clone()),
+                power: 1.0,
+            }),
+            hold: Some(hold),
+            joint: Some(Arc::new(fit.normal.clone())),
+        }
+    }
+
+    /// The joint fit this policy was made of, if it was ([`ComposedPolicy::from_joint`]).
+    pub fn joint_fit(&self) -> Option<JointFit> {
+        let normal = self.joint.as_ref()?;
+        let gate = self.gate.as_ref()?;
+        Some(JointFit {
+            avoid: (*self.avoid).clone(),
+            gate: (*gate.model).clone(),
+            normal: (**normal).clone(),
+            report: self.avoid.report.clone(),
+        })
+    }
+
+    /// Adds labelled frames to a joint policy: `labels` at the frames' `headings` (radians;
+    /// `None` where unknown, which leaves the hold out of that frame, as when flying).
+    pub fn update_joint(
+        &mut self,
+        x_new: &[f32],
+        labels: &[f64],
+        headings: &[Option<f64>],
+        weights: Option<&[f64]>,
+        par: faer::Par,
+    ) -> Result<FitReport> {
+        let (Some(mut fit), Some(hold)) = (self.joint_fit(), self.hold) else {
+            return Err(Error::invalid(
+                "update",
+                "not a policy of a joint fit (no joint/ sums beside its models)",
+            ));
+        };
+        if headings.len() != labels.len() {
+            return Err(Error::invalid(
+                "update",
+                format!("{} headings for {} labels", headings.len(), labels.len()),
+            ));
+        }
+        let s: Vec<f64> = headings
+            .iter()
+            .map(|h| h.map_or(0.0, |h| f64::from(hold.command(h))))
+            .collect();
+        let mut report = fit.update(x_new, &s, labels, weights, par)?;
+        let provenance = self.avoid.provenance.clone();
+        *self = ComposedPolicy::from_joint(&fit, hold);
+        Arc::make_mut(&mut self.avoid).provenance = provenance;
+        report.n = fit.normal.frames;
+        Ok(report)
     }
 
     /// Adds frames to the avoidance model ([`Model::update`], with `weights` per frame or none);

@@ -40,6 +40,7 @@ impl ModelPolicy {
             avoid: model,
             gate,
             hold,
+            ..
         } = policy.into();
         model.check_spec(spec)?;
         let features = Workspace::new(spec)?;

@@ -9,6 +9,7 @@
 //!                    "hold": {"gain_per_rad": 2.0, "goal_rad": 0.0}, "command": "..."}
 //! DIR/avoid/        the avoidance model (model.json and its arrays, see crate::model::format)
 //! DIR/gate/         the gate model
+//! DIR/joint/        a joint fit's sums (gram.npy, rhs.npy), kept for `train --update`
 //! ```
 //!
 //! A policy of the avoidance model alone is that model's directory, as `sudav train` writes it.
@@ -25,7 +26,8 @@ use serde::{Deserialize, Serialize};
 use super::composed::{ComposedPolicy, Gate};
 use super::HeadingHold;
 use crate::model::format::{read_json, write_json};
-use crate::model::Model;
+use crate::model::{Model, NormalEquations};
+use crate::npy::{self, Order};
 use crate::{Error, Result};
 
 /// The file naming a directory's policy.
@@ -36,6 +38,8 @@ pub const FORMAT: &str = "sudav-policy/1";
 pub const AVOID_DIR: &str = "avoid";
 /// Directory of the gate model inside a policy directory (and inside the older gated models).
 pub const GATE_DIR: &str = "gate";
+/// Directory of a joint fit's sums inside a policy directory.
+pub const JOINT_DIR: &str = "joint";
 
 /// The command formula, written into `policy.json` for whoever reads it without sudav.
 const COMMAND: &str =
@@ -55,6 +59,8 @@ struct PolicyJson {
     gate: Option<GateJson>,
     #[serde(default)]
     hold: Option<HeadingHold>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    joint: Option<JointJson>,
     /// The command formula (informative; not read).
     #[serde(default)]
     command: String,
@@ -68,6 +74,18 @@ struct GateJson {
     model: String,
     /// Power of the clamped prediction.
     power: f64,
+}
+
+/// The joint fit's sums of `policy.json`.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JointJson {
+    /// Directory of `gram.npy` (the packed lower triangle of `E^T W E`) and `rhs.npy`.
+    dir: String,
+    /// Landmarks of the fit.
+    landmarks: usize,
+    /// Frames summed.
+    frames: usize,
 }
 
 impl ComposedPolicy {
@@ -91,6 +109,13 @@ impl ComposedPolicy {
         if let Some(g) = &self.gate {
             g.model.save(&dir.join(GATE_DIR))?;
         }
+        if let Some(n) = &self.joint {
+            let jd = dir.join(JOINT_DIR);
+            std::fs::create_dir_all(&jd).map_err(|e| Error::io(&jd, e))?;
+            let packed = n.packed_lower();
+            npy::write(&jd.join("gram.npy"), &[packed.len() as u64], &packed, Order::C)?;
+            npy::write(&jd.join("rhs.npy"), &[n.rhs.len() as u64], &n.rhs, Order::C)?;
+        }
         let json = PolicyJson {
             format: FORMAT.into(),
             avoid: AVOID_DIR.into(),
@@ -99,6 +124,11 @@ impl ComposedPolicy {
                 power: g.power,
             }),
             hold: self.hold,
+            joint: self.joint.as_ref().map(|n| JointJson {
+                dir: JOINT_DIR.into(),
+                landmarks: n.landmarks,
+                frames: n.frames,
+            }),
             command: COMMAND.into(),
         };
         write_json(&policy_file, &json)
@@ -131,10 +161,33 @@ impl ComposedPolicy {
                 power: g.power,
             }),
         };
+        let joint = match &j.joint {
+            None => None,
+            Some(jj) => {
+                let jd = dir.join(&jj.dir);
+                let gram = npy::read_vector_f64(&jd.join("gram.npy"))?;
+                let rhs = npy::read_vector_f64(&jd.join("rhs.npy"))?;
+                let n = NormalEquations::from_packed(jj.landmarks, &gram, rhs, jj.frames)
+                    .map_err(|e| Error::parse(jd.join("gram.npy"), 0, e.to_string()))?;
+                if avoid.n_support() != jj.landmarks {
+                    return Err(Error::parse(
+                        &path,
+                        0,
+                        format!(
+                            "joint sums of {} landmarks, but the avoidance model has {}",
+                            jj.landmarks,
+                            avoid.n_support()
+                        ),
+                    ));
+                }
+                Some(Arc::new(n))
+            }
+        };
         let policy = ComposedPolicy {
             avoid,
             gate,
             hold: j.hold,
+            joint,
         };
         policy
             .check()
@@ -217,6 +270,7 @@ fn load_model_dir(dir: &Path) -> Result<ComposedPolicy> {
             gain_per_rad,
             goal_rad: 0.0,
         }),
+        joint: None,
     };
     policy
         .check()

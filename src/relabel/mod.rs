@@ -6,6 +6,8 @@
 //! and goes on, `a` accepts the model's yaw, `s` skips, Backspace goes back one frame, `j N`
 //! Enter jumps, `q` quits, `?` shows the keys, Esc cancels typing.
 
+pub mod scripted;
+
 use crate::keys::{Key, KeyEvent, KeyKind};
 use std::collections::BTreeMap;
 

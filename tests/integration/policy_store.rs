@@ -182,6 +182,7 @@ fn gated_policy() -> ComposedPolicy {
             gain_per_rad: 1.5,
             goal_rad: 0.25,
         }),
+        joint: None,
     }
 }
 

@@ -30,9 +30,12 @@ use crate::app::fly_forests::{self, sim_session_meta};
 use crate::app::training_set::training_target;
 use crate::features::{FeatureSpec, Workspace};
 use crate::flight::{Observation, Policy, Recorder};
+use crate::app::policy_fit::{self, Design};
 use crate::model::{FitOptions, FitReport, KernelRidge};
 use crate::policy::{ComposedPolicy, Gate, HeadingHold, ModelPolicy};
 use crate::session::{LabelWriter, Pilot, Session, SessionWriter};
+use crate::relabel::scripted::PersonLabeller;
+use crate::flight::SimPose;
 use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings};
 use crate::{Error, Result};
 
@@ -70,6 +73,24 @@ pub struct DaggerOptions {
     pub lambda: Option<f64>,
     /// Multiple of the median-heuristic kernel width.
     pub gamma_scale: f64,
+    /// Who labels the visited frames.
+    #[serde(default)]
+    pub labeller: Labeller,
+}
+
+/// Who labels the frames of a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Labeller {
+    /// The oracle expert: its exact command for every frame, and in a gated run its parts (the
+    /// avoidance and how free the goal direction is), which no person can give.
+    #[default]
+    Oracle,
+    /// A scripted person at the relabel terminal ([`PersonLabeller`]): one rounded, noisy yaw
+    /// per frame from the visible expert's whole command, some frames skipped. With a heading
+    /// hold the policy is a joint fit ([`crate::model::JointFit`]) of the labels at the frames'
+    /// headings.
+    Person(PersonLabeller),
 }
 
 impl Default for DaggerOptions {
@@ -90,6 +111,7 @@ impl Default for DaggerOptions {
             }),
             lambda: Some(0.01),
             gamma_scale: 0.25,
+            labeller: Labeller::Oracle,
         }
     }
 }
@@ -114,6 +136,8 @@ struct Dataset {
     y: Vec<f64>,
     /// Gated runs: how free the goal direction is in each frame (the gate before its power).
     gate: Vec<f64>,
+    /// Person-labelled runs: the heading of each frame.
+    headings: Vec<f64>,
     /// Frames visited by all training flights (every one labelled; only some kept).
     visited: usize,
 }
@@ -133,6 +157,66 @@ struct Collector {
     /// Gated runs: the avoidance is the target and the gate is learned beside it.
     gated: bool,
     gate: Vec<f64>,
+    /// Person-labelled runs: the expert's command at every frame (what the person steers by),
+    /// and the number and heading of every kept frame; the labels come after the flight.
+    person: Option<PersonLabeller>,
+    truth: Vec<f32>,
+    kept: Vec<(usize, f64)>,
+    headings: Vec<f64>,
+}
+
+impl Collector {
+    /// A person-labelled run's frame: recorded unlabelled, its truth noted, kept frames'
+    /// features extracted.
+    fn record_for_person(&mut self, obs: &Observation, pose: &SimPose, yaw: f32) -> Result<()> {
+        let frame = self.session.write_with_label(obs, yaw, None)?;
+        if frame != self.truth.len() {
+            return Err(Error::invalid(
+                "session",
+                format!("frame {frame} written after {} frames", self.truth.len()),
+            ));
+        }
+        self.truth.push(self.expert.command_at(pose));
+        if frame.is_multiple_of(self.keep_every) {
+            self.features.extract(&obs.frame, &mut self.buffer)?;
+            self.x.extend_from_slice(&self.buffer);
+            self.kept.push((frame, pose.heading_rad));
+        }
+        Ok(())
+    }
+
+    /// Has the person label the flight's frames (appended to labels.csv) and keeps the kept
+    /// frames that got a label, with their targets.
+    fn label_by_person(&mut self, person: &PersonLabeller, seed: u64) -> Result<usize> {
+        let got = person.label(&self.truth, seed)?;
+        let mut writer = LabelWriter::open(self.session.dir())?;
+        for (&frame, &yaw) in &got.labels {
+            writer.append(frame, yaw, PERSON_LABELLER)?;
+        }
+        writer.sync()?;
+        let d = self.buffer.len();
+        let x = std::mem::take(&mut self.x);
+        for (row, &(frame, heading)) in self.kept.iter().enumerate() {
+            let Some(&label) = got.labels.get(&frame) else {
+                continue;
+            };
+            self.x.extend_from_slice(&x[row * d..(row + 1) * d]);
+            self.y.push(f64::from(label));
+            self.headings.push(heading);
+        }
+        Ok(got.labels.len())
+    }
+}
+
+/// The labeller token of the scripted person's labels in labels.csv.
+pub const PERSON_LABELLER: &str = "person";
+
+/// The seed of the scripted person's noise and skips for one flight.
+fn person_seed(run_seed: u64, iteration: usize, forest_seed: u64) -> u64 {
+    run_seed
+        .wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        .wrapping_add((iteration as u64) << 40)
+        .wrapping_add(forest_seed)
 }
 
 impl Recorder for Collector {
@@ -140,6 +224,9 @@ impl Recorder for Collector {
         let pose = obs
             .pose
             .ok_or_else(|| Error::invalid("observation", "a simulator frame without its pose"))?;
+        if self.person.is_some() {
+            return self.record_for_person(obs, &pose, yaw);
+        }
         let frame = self.session.write(obs, yaw, false)?;
         // One evaluation of the expert: its parts in a gated run, else its command.
         let parts = self.expert.visible_parts(&pose).filter(|_| self.gated);
@@ -181,12 +268,50 @@ pub struct TrainFlight {
     pub y: Vec<f64>,
     /// Gated runs: how free the goal direction is in the kept frames (the gate model's target).
     pub gate: Vec<f64>,
+    /// Person-labelled runs: the kept frames' headings.
+    pub headings: Vec<f64>,
+    /// Person-labelled runs: frames the person labelled (of all visited).
+    pub labelled: Option<usize>,
 }
 
 /// Whether a run learns the visible expert's avoidance and gate apart (it has a heading hold and
 /// the expert is the visible-only one): the model flies `avoid + gate * hold`.
 pub fn is_gated(opts: &DaggerOptions) -> bool {
-    opts.hold.is_some() && opts.sim.expert.visible.is_some()
+    opts.labeller == Labeller::Oracle && opts.hold.is_some() && opts.sim.expert.visible.is_some()
+}
+
+/// The design a person-labelled run fits (`None` for the oracle's runs): with a heading hold
+/// the joint fit of the labels at the frames' headings ([`JointFit`]), without one the labels
+/// from the image alone. `sudav train --design` builds the same from the run's sessions.
+pub fn person_design(opts: &DaggerOptions) -> Option<Design> {
+    person_of(opts)?;
+    Some(match opts.hold {
+        Some(h) => Design::Joint(h),
+        None => Design::Plain,
+    })
+}
+
+/// The fit options of iteration `iteration`'s model (its landmarks and median sample are
+/// seeded by the run's seed plus the iteration).
+pub fn fit_options(opts: &DaggerOptions, iteration: usize) -> FitOptions {
+    FitOptions {
+        spec: Some(opts.spec.clone()),
+        landmarks: opts.landmarks,
+        threads: opts.threads,
+        seed: opts.seed.wrapping_add(iteration as u64),
+        lambda: opts.lambda,
+        gamma_multiples: vec![opts.gamma_scale],
+        clamp: opts.hold.is_none(),
+        ..FitOptions::default()
+    }
+}
+
+/// The person of a person-labelled run.
+fn person_of(opts: &DaggerOptions) -> Option<PersonLabeller> {
+    match opts.labeller {
+        Labeller::Person(p) => Some(p),
+        Labeller::Oracle => None,
+    }
 }
 
 /// The settings of the forest of `seed`, with variation applied by the simulator.
@@ -215,9 +340,10 @@ pub fn train_flight(
     let mut meta = sim_session_meta(&opts.sim, seed, pilot)?;
     meta.dagger_iteration = Some(iteration as u32);
     let session = SessionWriter::create(dir, meta, true)?;
+    let person = person_of(opts);
     let relabels = match model {
-        None => None,
-        Some(_) => Some(LabelWriter::open(dir)?),
+        Some(_) if person.is_none() => Some(LabelWriter::open(dir)?),
+        _ => None,
     };
     let mut collector = Collector {
         session,
@@ -231,6 +357,10 @@ pub fn train_flight(
         y: Vec::new(),
         gated: is_gated(opts),
         gate: Vec::new(),
+        person,
+        truth: Vec::new(),
+        kept: Vec::new(),
+        headings: Vec::new(),
     };
     let flight = match model {
         None => {
@@ -246,11 +376,17 @@ pub fn train_flight(
     if let Some(relabels) = &mut collector.relabels {
         relabels.sync()?;
     }
+    let labelled = match &person {
+        Some(p) => Some(collector.label_by_person(p, person_seed(opts.seed, iteration, seed))?),
+        None => None,
+    };
     Ok(TrainFlight {
         flight,
         x: collector.x,
         y: collector.y,
         gate: collector.gate,
+        headings: collector.headings,
+        labelled,
     })
 }
 
@@ -261,16 +397,14 @@ fn fit(
     iteration: usize,
 ) -> Result<(ComposedPolicy, FitReport)> {
     let d = opts.spec.len();
-    let fit_opts = FitOptions {
-        spec: Some(opts.spec.clone()),
-        landmarks: opts.landmarks,
-        threads: opts.threads,
-        seed: opts.seed.wrapping_add(iteration as u64),
-        lambda: opts.lambda,
-        gamma_multiples: vec![opts.gamma_scale],
-        clamp: opts.hold.is_none(),
-        ..FitOptions::default()
-    };
+    let fit_opts = fit_options(opts, iteration);
+    if let Some(design) = person_design(opts) {
+        let headings: Vec<Option<f64>> = data.headings.iter().map(|&h| Some(h)).collect();
+        let (mut policy, report) =
+            policy_fit::fit(design, &data.x, d, &data.y, &headings, &fit_opts)?;
+        policy_fit::set_provenance(&mut policy, Some(iteration as u32), &[]);
+        return Ok((policy, report));
+    }
     let (mut model, report, gate) = if is_gated(opts) {
         // Same frames, seed and options: the same landmarks, scaler and kernel width, and the
         // kernel blocks computed once for both targets.
@@ -302,6 +436,7 @@ fn fit(
         avoid: Arc::new(model),
         gate,
         hold: opts.hold,
+        joint: None,
     };
     Ok((policy, report))
 }
@@ -385,6 +520,7 @@ pub fn resume(
     let mut ws = Workspace::new(&opts.spec)?;
     let mut buffer = vec![0.0; opts.spec.len()];
     let gated = is_gated(&opts);
+    let person = person_of(&opts).is_some();
     for k in 0..done {
         for seed in train_seeds(&opts) {
             let mut expert = OracleExpert::new(forest_for(seed, &opts.sim)?, &opts.sim)?;
@@ -400,6 +536,11 @@ pub fn resume(
                 };
                 ws.extract(&session.load_frame(i)?, &mut buffer)?;
                 data.x.extend_from_slice(&buffer);
+                if person {
+                    data.y.push(f64::from(label.yaw));
+                    data.headings.push(pose.heading_rad);
+                    continue;
+                }
                 // The expert's parts depend on the pose alone, so they are recomputed.
                 match expert.visible_parts(&pose).filter(|_| gated) {
                     Some(parts) => {
@@ -468,6 +609,7 @@ fn iterate(
             data.x.extend_from_slice(&f.x);
             data.y.extend_from_slice(&f.y);
             data.gate.extend_from_slice(&f.gate);
+            data.headings.extend_from_slice(&f.headings);
         }
         data.visited += visited;
         on_event(Event::Phase {

@@ -1,0 +1,159 @@
+//! `sudav dagger --sim --labeller person` (a scripted person's labels through the relabel state
+//! machine), and the hand-run loop giving the same policy: `sudav train --design joint` on the
+//! run's sessions rebuilds each iteration's policy exactly, and `train --update` adds the next
+//! iteration's frames to it incrementally.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use sudav::app::dagger::PERSON_LABELLER;
+use sudav::policy::{ComposedPolicy, ModelPolicy};
+use sudav::session::Session;
+
+fn sudav() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_sudav"))
+}
+
+fn ok(out: &std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The commands a policy flies for every frame of the sessions (at their simulator headings).
+fn commands(policy: &ComposedPolicy, sessions: &[PathBuf]) -> Vec<f32> {
+    let mut pilot = ModelPolicy::new(policy.clone()).unwrap();
+    let mut out = Vec::new();
+    for dir in sessions {
+        let s = Session::open(dir).unwrap();
+        for (i, row) in s.flown().iter().enumerate().step_by(7) {
+            let heading = row.pose.map(|p| p.heading_rad);
+            out.push(pilot.command_of(&s.load_frame(i).unwrap(), heading).unwrap());
+        }
+    }
+    out
+}
+
+fn sessions(run: &Path, iterations: std::ops::RangeInclusive<usize>) -> Vec<PathBuf> {
+    iterations
+        .flat_map(|k| (0..2).map(move |s| run.join(format!("iter-{k}/train-{s}"))))
+        .collect()
+}
+
+#[test]
+fn person_run_and_train_build_the_same_joint_policy() {
+    let tmp = tempfile::tempdir().unwrap();
+    let settings = tmp.path().join("sim.json");
+    std::fs::write(
+        &settings,
+        r#"{"forest": {"length_m": 22.0, "trunks": 110}}"#,
+    )
+    .unwrap();
+    let run = tmp.path().join("run");
+    let out = sudav()
+        .args(["dagger", "--sim", "--labeller", "person", "--iterations", "1"])
+        .args(["--train-forests", "2", "--eval-forests", "2", "--landmarks", "60"])
+        .args(["--seed", "0", "--json", "--sim-settings"])
+        .arg(&settings)
+        .arg("-o")
+        .arg(&run)
+        .output()
+        .unwrap();
+    let report: serde_json::Value = serde_json::from_str(&ok(&out)).unwrap();
+    assert_eq!(report["iterations"].as_array().unwrap().len(), 2, "{report}");
+
+    // The labels are the scripted person's: tenths, about a tenth of the frames skipped.
+    let (mut frames, mut labelled) = (0, 0);
+    for dir in sessions(&run, 0..=1) {
+        let s = Session::open(&dir).unwrap();
+        frames += s.frame_count();
+        for l in s.labels().values() {
+            assert_eq!(l.labeller, PERSON_LABELLER);
+            assert!(((l.yaw * 10.0).round() - l.yaw * 10.0).abs() < 1e-4, "{}", l.yaw);
+            labelled += 1;
+        }
+    }
+    let skipped = 1.0 - labelled as f64 / frames as f64;
+    assert!((0.03..0.2).contains(&skipped), "{labelled} of {frames}");
+
+    // The delivered policy is a joint one: gate power 1, shared landmarks, the sums beside.
+    let dagger1 = ComposedPolicy::load(&run.join("iter-1/model")).unwrap();
+    assert!(dagger1.joint.is_some() && dagger1.is_gated());
+    let gate = dagger1.gate.clone().unwrap();
+    assert_eq!(gate.power, 1.0);
+    assert!(gate.model.shares_support(&dagger1.avoid));
+
+    // train on the sessions of iterations 0 and 1 with DAgger's flags and iteration 1's seed.
+    let flags = |seed: &str| -> Vec<String> {
+        [
+            "--design", "joint", "--hold-gain", "2", "--landmarks", "60", "--lambda", "0.01",
+            "--gamma-scale", "0.25", "--keep-every", "3", "--seed", seed,
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let trained = tmp.path().join("trained");
+    ok(&sudav()
+        .arg("train")
+        .args(sessions(&run, 0..=1))
+        .args(flags("1"))
+        .arg("-o")
+        .arg(&trained)
+        .output()
+        .unwrap());
+    let hand = ComposedPolicy::load(&trained).unwrap();
+    let probe = sessions(&run, 1..=1);
+    assert_eq!(
+        commands(&hand, &probe),
+        commands(&dagger1, &probe),
+        "train rebuilds dagger's iteration-1 policy command for command"
+    );
+    assert_eq!(hand.avoid.alpha(), dagger1.avoid.alpha());
+
+    // The same from iteration 0's sessions alone gives iteration 0's policy; updating it with
+    // iteration 1's frames keeps its landmarks and adds the frames (not a refit).
+    let base = tmp.path().join("base");
+    ok(&sudav()
+        .arg("train")
+        .args(sessions(&run, 0..=0))
+        .args(flags("0"))
+        .arg("-o")
+        .arg(&base)
+        .output()
+        .unwrap());
+    let dagger0 = ComposedPolicy::load(&run.join("iter-0/model")).unwrap();
+    assert_eq!(
+        ComposedPolicy::load(&base).unwrap().avoid.alpha(),
+        dagger0.avoid.alpha()
+    );
+    let updated = tmp.path().join("updated");
+    let text = ok(&sudav()
+        .arg("train")
+        .args(sessions(&run, 1..=1))
+        .args(["--keep-every", "3", "--update"])
+        .arg(&base)
+        .arg("-o")
+        .arg(&updated)
+        .output()
+        .unwrap());
+    assert!(text.contains("landmarks 60"), "{text}");
+    let up = ComposedPolicy::load(&updated).unwrap();
+    let before = ComposedPolicy::load(&base).unwrap();
+    assert_eq!(up.avoid.n_support(), 60);
+    assert!(up.avoid.shares_support(&before.avoid), "same landmarks");
+    let n0 = before.joint.as_ref().unwrap().frames;
+    let n1 = up.joint.as_ref().unwrap().frames;
+    let kept1: usize = probe
+        .iter()
+        .map(|d| {
+            let s = Session::open(d).unwrap();
+            s.labels().keys().filter(|f| *f % 3 == 0).count()
+        })
+        .sum();
+    assert_eq!(n1, n0 + kept1, "the update adds iteration 1's kept labelled frames");
+    assert_ne!(commands(&up, &probe), commands(&before, &probe));
+}
