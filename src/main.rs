@@ -54,6 +54,11 @@ fn main() {
         Command::Relabel(args) => cli::relabel::run(args),
     };
     if let Err(err) = result {
+        if cli::out::is_closed(&err) {
+            // The reader of the output went away (`sudav ... | head`): nothing is wrong with the
+            // command itself, and nobody is left to tell.
+            std::process::exit(0);
+        }
         cli::report_error(&err);
         std::process::exit(1);
     }

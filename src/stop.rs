@@ -1,6 +1,13 @@
 //! Why a flight stops early, and the one way a stop is requested: a shared [`StopHandle`] that a
 //! pilot's keys, a gamepad or the process's terminating signals (SIGINT, SIGTERM, SIGHUP,
-//! SIGQUIT, through `signal-hook`) set, and that the vehicle reads before each command.
+//! SIGQUIT and SIGPIPE, through `signal-hook`) set, and that the vehicle reads before each
+//! command.
+//!
+//! Each of these signals would otherwise end the process with the drone still in the air (a
+//! closed terminal sends SIGHUP; a closed pipe on stdout or stderr sends SIGPIPE where the
+//! process does not ignore it). With the handlers installed they only set the process's stop
+//! flag: the drone's AT thread lands it, the flight loop ends with a landing, and the session
+//! is closed with its ending before the process exits.
 //!
 //! A stop is not an error: it is asked for, and the flight ends with a landing.
 
@@ -96,11 +103,12 @@ impl StopHandle {
 }
 
 /// Terminating signals that end a flight with a landing instead of killing the process.
-pub const SIGNALS: [i32; 4] = [
+pub const SIGNALS: [i32; 5] = [
     signal_hook::consts::SIGINT,
     signal_hook::consts::SIGTERM,
     signal_hook::consts::SIGHUP,
     signal_hook::consts::SIGQUIT,
+    signal_hook::consts::SIGPIPE,
 ];
 
 fn process_flag() -> &'static Arc<AtomicBool> {

@@ -9,6 +9,7 @@ mod common;
 /// The modules live in `tests/integration/` (an inline module adds its name to the path).
 mod integration {
     mod app_use_cases;
+    mod cli_lost_output;
     mod dagger_cli;
     mod drone_check_cli;
     mod drone_client;

@@ -3,6 +3,7 @@
 //! Each section (features, renderer, model) is one function that adds its figures to the JSON
 //! map and its rows to the table.
 
+use crate::cli::out::outln;
 use anyhow::Context;
 use serde_json::{Map, Value};
 use std::time::Instant;
@@ -236,11 +237,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         model_section(threads, args.quick, &mut report)?;
     }
     if args.json {
-        println!("{}", Value::Object(report.json));
+        outln!("{}", Value::Object(report.json));
     } else {
         let width = report.rows.iter().map(|r| r.name.len()).max().unwrap_or(0);
         for r in &report.rows {
-            println!("{:<width$}  {:>10.3} {}", r.name, r.value, r.unit);
+            outln!("{:<width$}  {:>10.3} {}", r.name, r.value, r.unit);
         }
     }
     Ok(())

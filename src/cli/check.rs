@@ -1,6 +1,7 @@
 //! `sudav check --drone IP`: connects to an AR.Drone 2.0 (or `sudav emulate`) and reports
 //! battery, control state, state bits, navdata rate and video size, frame rate and decode latency.
 
+use crate::cli::out::outln;
 use anyhow::{bail, Context};
 use std::net::IpAddr;
 use std::time::{Duration, Instant};
@@ -55,9 +56,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let config = args.ports.config(args.drone);
     let (ip, p) = (args.drone, &args.ports);
-    println!(
+    outln!(
         "drone {ip}: AT udp/{}, navdata udp/{}, video tcp/{}",
-        p.at_port, p.navdata_port, p.video_port
+        p.at_port,
+        p.navdata_port,
+        p.video_port
     );
     let drone = Drone::connect(config).context("cannot start the drone client")?;
     let first = drone.wait_navdata(Duration::from_secs(3))?;
@@ -79,7 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let nav = st.navdata.clone().context("navdata vanished")?;
     let demo = nav.demo.context("navdata without the demo option")?;
     let s = nav.header.state;
-    println!(
+    outln!(
         "battery: {} %{}",
         demo.battery_percent,
         if s & state::VBAT_LOW != 0 {
@@ -88,14 +91,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ""
         }
     );
-    println!(
+    outln!(
         "control state: {} (major {}, minor {})",
         ctrl::name(demo.major()),
         demo.major(),
         demo.minor()
     );
-    println!("state bits: 0x{s:08X} {}", state::names(s).join(" "));
-    println!(
+    outln!("state bits: 0x{s:08X} {}", state::names(s).join(" "));
+    outln!(
         "altitude {:.2} m, attitude theta {:.1} phi {:.1} psi {:.1} deg",
         f64::from(demo.altitude_mm) / 1000.0,
         demo.theta_mdeg / 1000.0,
@@ -103,7 +106,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         demo.psi_mdeg / 1000.0
     );
     let w = st.warnings;
-    println!(
+    outln!(
         "navdata: {:.1} Hz ({} packets in {secs:.1} s), demo handshake {}, {} warnings \
          (truncated {}, magic {}, checksum {}, option {}, foreign {}, stale {}, config timeouts {})",
         nav_rate,
@@ -121,7 +124,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let v = st.video;
     let fps = (v.published - v0) as f64 / secs;
     if let Some(f) = &first_frame {
-        println!(
+        outln!(
             "video: {}x{} shown, {}x{} gray frames, {fps:.1} fps, decode latency mean {:.1} ms max {:.1} ms \
              (socket arrival -> decoded frame), {} records, {} stale dropped, {} bytes skipped, {} decode errors, {} connections",
             v.display.0,
@@ -163,6 +166,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             p.video_port
         );
     }
-    println!("ok");
+    outln!("ok");
     Ok(())
 }

@@ -3,6 +3,7 @@
 //! connected, the progress lines and the summary.
 
 use crate::cli::keys::TerminalKeys;
+use crate::cli::out::outln;
 use anyhow::bail;
 use std::io::IsTerminal;
 use sudav::app::drone_flight::{
@@ -65,7 +66,7 @@ pub fn run(opts: &Options, pilot: &mut dyn DronePilot, json: bool) -> anyhow::Re
     let mut raw: Option<RawMode> = None;
     let mut on_event = |event: Event<'_>| -> sudav::Result<()> {
         match event {
-            Event::Progress(msg) => say(raw.is_some(), msg),
+            Event::Progress(msg) => say(raw.is_some(), msg)?,
             Event::Connected if tty => raw = Some(RawMode::enter()?),
             Event::Connected => {}
             Event::Landed => raw = None,
@@ -126,10 +127,10 @@ fn print_summary(r: &Report, json: bool) -> anyhow::Result<()> {
             "safety_landing": st.safety_landing.map(land_reason_name),
             "session": r.session.as_ref().map(|s| s.dir.display().to_string()),
         });
-        println!("{}", serde_json::to_string(&value)?);
+        outln!("{}", serde_json::to_string(&value)?);
         return Ok(());
     }
-    println!(
+    outln!(
         "flight: {} frames in {:.1} s forward ({:.1} fps), ending: {}, {}",
         r.frames,
         r.forward_s,
@@ -142,7 +143,7 @@ fn print_summary(r: &Report, json: bool) -> anyhow::Result<()> {
         }
     );
     if lat.count > 0 {
-        println!(
+        outln!(
             "frame -> PCMD latency: mean {:.1} ms, max {:.1} ms over {} commands \
              (frame on the socket -> the PCMD it caused leaving the AT socket)",
             lat.mean_s() * 1e3,
@@ -150,16 +151,16 @@ fn print_summary(r: &Report, json: bool) -> anyhow::Result<()> {
             lat.count
         );
     } else {
-        println!("frame -> PCMD latency: not measured (no command was sent for a frame)");
+        outln!("frame -> PCMD latency: not measured (no command was sent for a frame)");
     }
     if let Some(b) = battery {
-        println!("battery: {b} %");
+        outln!("battery: {b} %");
     }
     if let Some(reason) = st.safety_landing {
-        println!("safety landing: {}", land_reason_name(reason));
+        outln!("safety landing: {}", land_reason_name(reason));
     }
     if let Some(s) = &r.session {
-        println!(
+        outln!(
             "session: {} ({} frames, {} navdata rows)",
             s.dir.display(),
             s.frames,
@@ -169,13 +170,15 @@ fn print_summary(r: &Report, json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Prints a progress line to stderr (with `\r\n` in raw mode, where `\n` does not return).
-pub fn say(raw: bool, msg: &str) {
-    if raw {
-        eprint!("{msg}\r\n");
-    } else {
-        eprintln!("{msg}");
-    }
+/// Prints a progress line to stderr (with `\r\n` in raw mode, where `\n` does not return); an
+/// error when stderr is closed, which ends the flight with a landing (nobody sees it any more).
+pub fn say(raw: bool, msg: &str) -> sudav::Result<()> {
+    use std::io::Write;
+    let end = if raw { "\r\n" } else { "\n" };
+    let mut err = std::io::stderr().lock();
+    write!(err, "{msg}{end}")
+        .and_then(|()| err.flush())
+        .map_err(|e| sudav::Error::io("standard error", e))
 }
 
 /// The terminal in raw mode (keys arrive one by one) while it lives, restored on drop, also

@@ -1,5 +1,6 @@
 //! `sudav emulate`: an AR.Drone 2.0 on loopback that flies in the simulated forest.
 
+use crate::cli::out::{outln, warnln};
 use std::net::IpAddr;
 use std::time::{Duration, Instant};
 
@@ -215,7 +216,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let ftp = p
         .ftp
         .map_or_else(|| "off".to_string(), |f| format!("tcp {f}"));
-    println!(
+    outln!(
         "sudav emulate: AR.Drone 2.0 on {}: AT udp {}, navdata udp {}, video tcp {}, control tcp {}, ftp {} (forest seed {}); Ctrl-C stops",
         p.ip, p.at, p.navdata, p.video, p.control, ftp, args.seed
     );
@@ -235,16 +236,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             next_line += Duration::from_secs(1);
             let s = handle.status();
             if s.last_error.is_some() && s.last_error != last_error {
-                eprintln!("warning: {}", s.last_error.as_deref().unwrap_or_default());
+                warnln!("warning: {}", s.last_error.as_deref().unwrap_or_default());
                 last_error = s.last_error.clone();
             }
             if !args.quiet {
-                println!("{}", status_line(&s));
+                outln!("{}", status_line(&s));
             }
         }
     }
     let s = handle.status();
     handle.stop();
-    println!("stopped: {}", status_line(&s));
+    outln!("stopped: {}", status_line(&s));
     Ok(())
 }

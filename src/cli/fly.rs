@@ -5,6 +5,7 @@
 //! submodule) with a trained model; vehicles and policies are selected by the two argument
 //! groups below.
 
+use crate::cli::out::outln;
 mod drone;
 
 use std::net::IpAddr;
@@ -63,8 +64,10 @@ pub struct Args {
     /// (trunks, flown path, red cross where it failed) beside the session files.
     #[arg(short = 'o', long, value_name = "DIR")]
     pub output: Option<PathBuf>,
-    /// Replace sessions that already exist in DIR (otherwise an existing session is an error).
-    #[arg(long, requires = "output")]
+    /// Replace sessions that already exist in DIR (otherwise an existing session is an error);
+    /// each replaced session's old files (frames, CSV files, navdata.csv, feature cache,
+    /// metrics.json, plot.png) are removed first.
+    #[arg(long, alias = "force", requires = "output")]
     pub overwrite: bool,
     /// Print the totals (and every flight's metrics under "flights") as one JSON object.
     #[arg(long)]
@@ -162,9 +165,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             map.insert("variation".into(), settings.variation.into());
             map.insert("flights".into(), serde_json::to_value(flights)?);
         }
-        println!("{}", serde_json::to_string(&value)?);
+        outln!("{}", serde_json::to_string(&value)?);
     } else {
-        print_table(flights, totals);
+        print_table(flights, totals)?;
     }
     Ok(())
 }
@@ -198,13 +201,20 @@ fn load_settings(args: &Args) -> anyhow::Result<SimSettings> {
     Ok(settings)
 }
 
-fn print_table(flights: &[FlightMetrics], totals: &Totals) {
-    println!(
+fn print_table(flights: &[FlightMetrics], totals: &Totals) -> anyhow::Result<()> {
+    outln!(
         "{:>8}  {:>7}  {:>12}  {:<12}  {:>13}  {:>8}  {:>8}  {:>8}",
-        "seed", "success", "distance_x_m", "ending", "min_clear_m", "mean_yaw", "frames", "wall_s"
+        "seed",
+        "success",
+        "distance_x_m",
+        "ending",
+        "min_clear_m",
+        "mean_yaw",
+        "frames",
+        "wall_s"
     );
     for m in flights {
-        println!(
+        outln!(
             "{:>8}  {:>7}  {:>12.1}  {:<12}  {:>13.3}  {:>8.3}  {:>8}  {:>8.2}",
             m.seed,
             if m.success { "yes" } else { "no" },
@@ -216,7 +226,7 @@ fn print_table(flights: &[FlightMetrics], totals: &Totals) {
             m.wall_time_s
         );
     }
-    println!(
+    outln!(
         "total: {} forests, {} reached the end ({:.1} %), mean distance {:.1} m, {} collisions, \
          {} left the forest, {} timeouts, min clearance {:.3} m, {} frames, {:.1} s",
         totals.forests,
@@ -232,6 +242,7 @@ fn print_table(flights: &[FlightMetrics], totals: &Totals) {
     );
     if !totals.failed_seeds.is_empty() {
         let seeds: Vec<String> = totals.failed_seeds.iter().map(|s| s.to_string()).collect();
-        println!("failed seeds: {}", seeds.join(" "));
+        outln!("failed seeds: {}", seeds.join(" "));
     }
+    Ok(())
 }

@@ -8,6 +8,7 @@ pub mod emulate;
 pub mod features;
 pub mod fly;
 pub mod keys;
+pub mod out;
 pub mod predict;
 pub mod record;
 pub mod relabel;
@@ -24,5 +25,6 @@ pub fn report_error(err: &anyhow::Error) {
             line.push_str(&cause);
         }
     }
-    eprintln!("{line}");
+    // A closed stderr cannot show the error either: the exit status still does.
+    let _ = out::stderr_line(format_args!("{line}"));
 }

@@ -4,6 +4,7 @@
 
 use super::keys::key_event;
 use super::term::Terminal;
+use crate::cli::out::{outln, warnln};
 use anyhow::{bail, Context};
 use crossterm::event::{self, Event};
 use std::io::IsTerminal;
@@ -56,7 +57,7 @@ const KEYS_LONG: [&str; 9] = [
 pub fn run(args: Args) -> anyhow::Result<()> {
     let session = Session::open(&args.session)?;
     for w in &session.warnings {
-        eprintln!("warning: {w}");
+        warnln!("warning: {w}");
     }
     if args.expert {
         return run_expert(&session);
@@ -181,7 +182,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     drop(term);
     writer.sync()?;
-    println!(
+    outln!(
         "{}: {} of {n} frames labelled",
         args.session.display(),
         state.labelled()
@@ -198,7 +199,7 @@ fn run_expert(session: &Session) -> anyhow::Result<()> {
     };
     let r = sudav::app::relabel::run(session, &mut |_| bar.inc(1))?;
     bar.finish_and_clear();
-    println!(
+    outln!(
         "{}: the expert labelled {} frames ({} in the session)",
         session.dir().display(),
         r.added,

@@ -131,6 +131,9 @@ impl DroneState {
             self.try_takeoff(now);
         } else {
             self.takeoff_blocked = false;
+            if matches!(self.phase, Phase::TakingOff { .. } | Phase::Airborne) {
+                self.land_commands += 1;
+            }
             self.start_landing(now);
         }
     }

@@ -181,6 +181,8 @@ pub struct EmulatorStatus {
     pub collided: bool,
     /// Flat trims received on the ground.
     pub flat_trims: u32,
+    /// Landings a client commanded while airborne (not the emulator's automatic ones).
+    pub land_commands: u32,
     /// Where navdata goes, if a client woke it up.
     pub navdata_to: Option<SocketAddr>,
     /// Last navdata sequence number sent.
@@ -400,6 +402,7 @@ impl EmulatorHandle {
             pose: core.drone.body.pose,
             collided: core.drone.collided,
             flat_trims: core.drone.flat_trims,
+            land_commands: core.drone.land_commands,
             navdata_to: core.nav_dest,
             navdata_seq: core.nav_seq,
             navdata_sent: s.navdata_sent.load(Ordering::Relaxed),

@@ -261,6 +261,9 @@ pub struct DroneState {
     pub(super) calib_until: Option<f64>,
     /// Flat trims received on the ground.
     pub flat_trims: u32,
+    /// Landings a client commanded (a REF without the take-off bit while airborne or taking
+    /// off; not the emulator's own landings when the link is lost or the battery is empty).
+    pub land_commands: u32,
     /// Whether the drone hit a trunk (latched until the emergency is reset).
     pub collided: bool,
     /// Bumped whenever a `video:*` key changes, so the video stream restarts with an IDR.
@@ -289,6 +292,7 @@ impl DroneState {
             pending_ids: None,
             calib_until: None,
             flat_trims: 0,
+            land_commands: 0,
             collided: false,
             video_generation: 0,
             attitude_rad: (0.0, 0.0),
