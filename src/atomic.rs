@@ -5,6 +5,13 @@
 //! writing process): concurrent processes never share a temporary, readers can tell leftovers from
 //! content ([`is_temporary`]), and the next write of `NAME` removes the leftovers that dead
 //! processes left ([`sweep`]).
+//!
+//! A directory written as one unit (a model, a policy) uses the same scheme: it is filled as
+//! `.NAME.tmp-PID` beside `NAME` and swapped in by renames ([`replace_dir`]): the old `NAME` is
+//! renamed aside to `.NAME.old-PID`, the new one renamed to `NAME`, and the old one removed. A
+//! reader ([`read_dir_whole`]) sees the old or the new complete directory; if a writer was
+//! killed between the two renames, the reader (or the next writer) renames the old copy back.
+//! One writer at a time: `.NAME.lock` holds the writer's PID ([`DirLock`]).
 
 use crate::{Error, Result};
 use std::fs::{self, File};
@@ -13,6 +20,12 @@ use std::path::{Path, PathBuf};
 
 /// What the marker between the file name and the writer's PID reads.
 const MARK: &str = ".tmp-";
+/// The marker of a directory's previous content set aside during a swap: `.NAME.old-PID`.
+const OLD_MARK: &str = ".old-";
+/// The suffix of a directory's writer lock: `.NAME.lock`.
+const LOCK_SUFFIX: &str = ".lock";
+/// The environment variable of the test-only abort points ([`failpoint`]).
+pub const FAILPOINT_ENV: &str = "SUDAV_TEST_ABORT";
 
 /// How far a write goes beyond the rename.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -52,19 +65,66 @@ pub fn temporary_path(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}{MARK}{}", std::process::id()))
 }
 
-/// The file name and writer PID of a temporary's name (`.NAME.tmp-PID`), `None` for other names.
-pub fn parse_temporary(name: &str) -> Option<(&str, u32)> {
+/// Where a directory's previous content waits during a swap: `.NAME.old-PID` beside it.
+pub fn aside_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}{OLD_MARK}{}", std::process::id()))
+}
+
+/// The lock file of a directory written as one unit: `.NAME.lock` beside it.
+pub fn lock_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}{LOCK_SUFFIX}"))
+}
+
+fn parse_marked<'a>(name: &'a str, mark: &str) -> Option<(&'a str, u32)> {
     let rest = name.strip_prefix('.')?;
-    let (target, pid) = rest.rsplit_once(MARK)?;
+    let (target, pid) = rest.rsplit_once(mark)?;
     if target.is_empty() || pid.is_empty() || !pid.bytes().all(|b| b.is_ascii_digit()) {
         return None;
     }
     Some((target, pid.parse().ok()?))
 }
 
-/// Whether a file name is a temporary of this scheme (a write in progress or a leftover).
+/// The file name and writer PID of a temporary's name (`.NAME.tmp-PID`), `None` for other names.
+pub fn parse_temporary(name: &str) -> Option<(&str, u32)> {
+    parse_marked(name, MARK)
+}
+
+/// The directory name and writer PID of a set-aside copy's name (`.NAME.old-PID`).
+pub fn parse_aside(name: &str) -> Option<(&str, u32)> {
+    parse_marked(name, OLD_MARK)
+}
+
+/// Whether a file name is one that writers of this scheme leave while they work: a temporary
+/// (`.NAME.tmp-PID`), a directory's previous copy set aside (`.NAME.old-PID`), or a writer's
+/// lock (`.NAME.lock`); a write in progress or a leftover, never content.
 pub fn is_temporary(name: &str) -> bool {
     parse_temporary(name).is_some()
+        || parse_aside(name).is_some()
+        || name
+            .strip_prefix('.')
+            .and_then(|r| r.strip_suffix(LOCK_SUFFIX))
+            .is_some_and(|t| !t.is_empty())
+}
+
+/// A test-only abort point: when the environment variable [`FAILPOINT_ENV`] equals `name`, the
+/// process aborts here at once (as a kill would stop it), so tests can check what a killed
+/// writer leaves. Points: `wrote:NAME` after a file `NAME` was renamed into place,
+/// `dir-filled:NAME` after a directory's new content is complete, `dir-aside:NAME` between the
+/// two renames of a directory swap.
+pub fn failpoint(name: &str) {
+    static POINT: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+    let point = POINT.get_or_init(|| std::env::var(FAILPOINT_ENV).ok());
+    if point.as_deref() == Some(name) {
+        std::process::abort();
+    }
 }
 
 /// Writes `bytes` to `path` atomically, removing stale temporaries of `path` first.
@@ -119,6 +179,9 @@ where
     if options.sync {
         sync_dir(path)?;
     }
+    if let Some(name) = path.file_name() {
+        failpoint(&format!("wrote:{}", name.to_string_lossy()));
+    }
     Ok(())
 }
 
@@ -158,10 +221,275 @@ pub fn sweep(path: &Path) -> usize {
             continue;
         };
         if target == name && pid != own && !process_alive(pid) {
-            removed += usize::from(fs::remove_file(entry.path()).is_ok());
+            removed += usize::from(remove_any(&entry.path()).is_ok());
         }
     }
     removed
+}
+
+/// Removes a file, or a directory with everything in it.
+fn remove_any(path: &Path) -> io::Result<()> {
+    match fs::symlink_metadata(path) {
+        Ok(m) if m.is_dir() => fs::remove_dir_all(path),
+        Ok(_) => fs::remove_file(path),
+        Err(e) => Err(e),
+    }
+}
+
+/// The directory holding `path` (`.` for a bare name).
+fn parent_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    }
+}
+
+/// The set-aside copies (`.NAME.old-PID`) of `dir` that are there now, with their writers' PIDs.
+fn asides(dir: &Path) -> Vec<(PathBuf, u32)> {
+    let Some(name) = dir.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+        return Vec::new();
+    };
+    let Ok(entries) = fs::read_dir(parent_of(dir)) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter_map(|e| {
+            let entry_name = e.file_name();
+            let (target, pid) = entry_name.to_str().and_then(parse_aside)?;
+            (target == name).then(|| (e.path(), pid))
+        })
+        .collect()
+}
+
+/// When `dir` is missing because a writer was killed between the two renames of a swap, puts
+/// its complete previous copy back (`.NAME.old-PID` of a process no longer running) and
+/// returns whether it did. A copy whose writer still runs is left alone (its swap is under way).
+pub fn recover_dir(dir: &Path) -> Result<bool> {
+    if fs::symlink_metadata(dir).is_ok() {
+        return Ok(false);
+    }
+    for (aside, pid) in asides(dir) {
+        if pid != std::process::id() && !process_alive(pid) {
+            match fs::rename(&aside, dir) {
+                Ok(()) => return Ok(true),
+                // Another reader put it back first.
+                Err(_) if fs::symlink_metadata(dir).is_ok() => return Ok(false),
+                Err(e) => return Err(Error::io(&aside, e)),
+            }
+        }
+    }
+    Ok(false)
+}
+
+/// The identity of a directory (device and inode on unix), `None` when it is missing.
+fn identity(dir: &Path) -> Option<(u64, u64)> {
+    let meta = fs::metadata(dir).ok()?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        Some((meta.dev(), meta.ino()))
+    }
+    #[cfg(not(unix))]
+    {
+        meta.modified().ok().and_then(|t| {
+            t.duration_since(std::time::UNIX_EPOCH)
+                .ok()
+                .map(|d| (0, d.as_nanos() as u64))
+        })
+    }
+}
+
+/// Reads the directory `dir` that [`replace_dir`] writes with `read`, so that every file read
+/// comes from one complete version: the read is repeated when the directory was swapped while
+/// it ran, waits for a swap in progress, and puts back the previous copy a killed writer left.
+pub fn read_dir_whole<T>(dir: &Path, read: impl Fn(&Path) -> Result<T>) -> Result<T> {
+    for _ in 0..50 {
+        let before = identity(dir);
+        if before.is_none() {
+            if recover_dir(dir)? {
+                continue;
+            }
+            if let Some((aside, pid)) = asides(dir).into_iter().next() {
+                // A writer between its two renames: the new directory appears in a moment.
+                if pid == std::process::id() || process_alive(pid) {
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                    continue;
+                }
+                return Err(Error::io(
+                    dir,
+                    io::Error::other(format!("missing; its previous copy is {}", aside.display())),
+                ));
+            }
+        }
+        let result = read(dir);
+        if identity(dir) == before {
+            return result;
+        }
+    }
+    if let Some((aside, pid)) = asides(dir).into_iter().next() {
+        return Err(Error::io(
+            dir,
+            io::Error::other(format!(
+                "being replaced by process {pid} (its previous copy is {}); try again",
+                aside.display()
+            )),
+        ));
+    }
+    read(dir)
+}
+
+/// The one writer of a directory written as one unit: `.NAME.lock` beside it holds the
+/// writer's PID while it lives; a lock of a process no longer running is taken over. Within
+/// one process the lock is re-entrant (a command may lock its output before it saves it).
+#[derive(Debug)]
+pub struct DirLock {
+    path: PathBuf,
+    owned: bool,
+}
+
+impl DirLock {
+    /// Takes the lock of `dir` (its parent is created if needed); an error naming the other
+    /// writer's PID when a running process holds it.
+    pub fn acquire(dir: &Path) -> Result<DirLock> {
+        if dir.file_name().is_none() {
+            return Err(Error::invalid(
+                "output directory",
+                format!("{}: give it a name of its own", dir.display()),
+            ));
+        }
+        let parent = parent_of(dir);
+        fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        let path = lock_path(dir);
+        let own = std::process::id();
+        for _ in 0..3 {
+            match fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut f) => {
+                    f.write_all(format!("{own}\n").as_bytes())
+                        .map_err(|e| Error::io(&path, e))?;
+                    return Ok(DirLock { path, owned: true });
+                }
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => {
+                    let text = fs::read_to_string(&path).unwrap_or_default();
+                    match text.trim().parse::<u32>() {
+                        Ok(pid) if pid == own => return Ok(DirLock { path, owned: false }),
+                        Ok(pid) if process_alive(pid) => {
+                            return Err(Error::Busy {
+                                path: dir.to_path_buf(),
+                                pid,
+                                lock: path,
+                            })
+                        }
+                        // A dead writer's lock, or one torn before its PID was written.
+                        _ => {
+                            let _ = fs::remove_file(&path);
+                        }
+                    }
+                }
+                Err(e) => return Err(Error::io(&path, e)),
+            }
+        }
+        Err(Error::io(
+            &path,
+            io::Error::other("cannot take the lock (it keeps reappearing)"),
+        ))
+    }
+}
+
+impl Drop for DirLock {
+    fn drop(&mut self) {
+        if self.owned {
+            let _ = fs::remove_file(&self.path);
+        }
+    }
+}
+
+/// Writes the directory `dir` as one unit: `fill` writes the new content into a fresh
+/// temporary directory beside it (`.NAME.tmp-PID`), which then replaces `dir` by renames, so a
+/// reader ([`read_dir_whole`]) sees the old or the new complete directory, never a mix. Holds
+/// the [`DirLock`] of `dir` throughout. An existing `dir` is replaced only when it is empty or
+/// holds one of the `markers` (the files that say it is what is written here), so a mistyped
+/// output never replaces an unrelated directory. When `fill` fails, `dir` is left as it was.
+pub fn replace_dir<F>(dir: &Path, markers: &[&str], fill: F) -> Result<()>
+where
+    F: FnOnce(&Path) -> Result<()>,
+{
+    let _lock = DirLock::acquire(dir)?;
+    recover_dir(dir)?;
+    let exists = match fs::symlink_metadata(dir) {
+        Ok(m) if m.is_dir() => {
+            let empty = fs::read_dir(dir)
+                .map_err(|e| Error::io(dir, e))?
+                .next()
+                .is_none();
+            if !empty && !markers.iter().any(|m| dir.join(m).exists()) {
+                return Err(Error::invalid(
+                    "output directory",
+                    format!(
+                        "{} exists and holds no {}: refusing to replace it",
+                        dir.display(),
+                        markers.join(" or ")
+                    ),
+                ));
+            }
+            true
+        }
+        Ok(_) => {
+            return Err(Error::invalid(
+                "output directory",
+                format!("{} exists and is not a directory", dir.display()),
+            ))
+        }
+        Err(_) => false,
+    };
+    // Leftovers of killed writers: their temporaries, and copies they set aside after the swap.
+    sweep(dir);
+    if exists {
+        for (aside, pid) in asides(dir) {
+            if pid != std::process::id() && !process_alive(pid) {
+                let _ = remove_any(&aside);
+            }
+        }
+    }
+    let tmp = temporary_path(dir);
+    let _ = remove_any(&tmp);
+    fs::create_dir(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    if let Err(e) = fill(&tmp).and_then(|()| {
+        File::open(&tmp)
+            .and_then(|d| d.sync_all())
+            .map_err(|e| Error::io(&tmp, e))
+    }) {
+        let _ = fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    failpoint(&format!("dir-filled:{name}"));
+    if exists {
+        let aside = aside_path(dir);
+        let _ = remove_any(&aside);
+        if let Err(e) = fs::rename(dir, &aside) {
+            let _ = fs::remove_dir_all(&tmp);
+            return Err(Error::io(dir, e));
+        }
+        failpoint(&format!("dir-aside:{name}"));
+        if let Err(e) = fs::rename(&tmp, dir) {
+            let _ = fs::rename(&aside, dir);
+            let _ = fs::remove_dir_all(&tmp);
+            return Err(Error::io(dir, e));
+        }
+        let _ = fs::remove_dir_all(&aside);
+    } else if let Err(e) = fs::rename(&tmp, dir) {
+        let _ = fs::remove_dir_all(&tmp);
+        return Err(Error::io(dir, e));
+    }
+    sync_dir(dir)
 }
 
 /// Whether a process with this PID runs (so its temporary may be a write in progress).

@@ -63,6 +63,19 @@ pub enum Error {
         #[source]
         source: Box<Error>,
     },
+    /// A directory another running process is writing (its lock file names that process).
+    #[error(
+        "{path} is being written by another process (pid {pid}); wait for it to finish (if \
+         that process is not sudav, remove the lock file {lock})"
+    )]
+    Busy {
+        /// The directory.
+        path: PathBuf,
+        /// The writer holding the lock.
+        pid: u32,
+        /// The lock file.
+        lock: PathBuf,
+    },
     /// The process's signal handlers could not be installed.
     #[error("{0}")]
     Signal(String),

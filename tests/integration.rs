@@ -27,6 +27,7 @@ mod integration {
     mod image_convert;
     mod model_behaviour;
     mod model_cli;
+    mod model_dir_atomic;
     mod model_reference;
     mod policy_store;
     mod record_cli;

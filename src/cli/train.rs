@@ -1,5 +1,6 @@
 //! `sudav train`: fits (or updates) an RBF kernel ridge model on labelled frames.
 
+use crate::cli::out::{outln, warnln};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -17,9 +18,14 @@ pub struct Args {
     /// feature cache), or FEATURES.npy matrices (frames x features, with --labels).
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
-    /// The model directory to write (model.json, support.npy, alpha.npy, chol.npy, ...).
+    /// The model directory to write (model.json, support.npy, alpha.npy, chol.npy, ...), as one
+    /// unit: a reader sees the old or the new complete model.
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
+    /// Replace the model already in --output (otherwise an existing output is an error; not
+    /// needed when --output is the --update model itself).
+    #[arg(long, alias = "force")]
+    pub overwrite: bool,
     /// Kernel width gamma in exp(-gamma ||x - x'||^2) (default: 1 / median squared distance
     /// between standardised training frames).
     #[arg(long)]
@@ -81,12 +87,12 @@ pub fn gather(
         Box::new(move |n| pb.inc(n as u64))
     };
     let mut warn = |e: Event<'_>| match e {
-        Event::Warning(w) => eprintln!("warning: {w}"),
+        Event::Warning(w) => warnln!("warning: {w}"),
     };
     Ok(training_set::gather(inputs, labels, spec, &bar, &mut warn)?)
 }
 
-fn print_report(out: &Path, r: &FitReport, secs: f64) {
+fn print_report(out: &Path, r: &FitReport, secs: f64) -> anyhow::Result<()> {
     let loo = r.loo_rmse.map_or("-".to_string(), |v| format!("{v:.4}"));
     let train = r.train_rmse.map_or("-".to_string(), |v| format!("{v:.4}"));
     let raised = if r.lambda != r.lambda_requested {
@@ -97,7 +103,7 @@ fn print_report(out: &Path, r: &FitReport, secs: f64) {
     let lm = r
         .landmarks
         .map_or(String::new(), |m| format!("  landmarks {m}"));
-    println!(
+    outln!(
         "{}: n {}  d {}  gamma {:.4e} ({})  lambda {:.3e} ({}){raised}  LOO RMSE {loo}  train RMSE {train}{lm}  time {secs:.2} s",
         out.display(),
         r.n,
@@ -107,6 +113,15 @@ fn print_report(out: &Path, r: &FitReport, secs: f64) {
         r.lambda,
         r.lambda_source,
     );
+    Ok(())
+}
+
+/// Whether two paths name the same file or directory (both existing), or are equal as given.
+fn same_path(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    }
 }
 
 /// Runs `sudav train`.
@@ -121,6 +136,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if args.landmarks == Some(0) {
         bail!("invalid --landmarks 0: need at least one landmark");
+    }
+    // One writer of the output from here to the save (a second `train -o` is refused at once).
+    let _lock = sudav::atomic::DirLock::acquire(&args.output)?;
+    let in_place = args
+        .update
+        .as_ref()
+        .is_some_and(|base| same_path(base, &args.output));
+    if args.output.exists() && !args.overwrite && !in_place {
+        bail!(
+            "{} already exists: pass --overwrite to replace it",
+            args.output.display()
+        );
     }
     if let Some(base) = &args.update {
         let mut policy = ComposedPolicy::load(base)?;
@@ -148,7 +175,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             model.provenance.dagger_iteration = Some(it);
         }
         policy.save(&args.output)?;
-        print_report(&args.output, &report, t0.elapsed().as_secs_f64());
+        print_report(&args.output, &report, t0.elapsed().as_secs_f64())?;
         return Ok(());
     }
     let spec = FeatureSpec::default();
@@ -184,6 +211,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     model.provenance.sessions = set.sources;
     model.provenance.dagger_iteration = args.dagger_iteration.or(set.dagger_iteration);
     model.save(&args.output)?;
-    print_report(&args.output, &report, t0.elapsed().as_secs_f64());
+    print_report(&args.output, &report, t0.elapsed().as_secs_f64())?;
     Ok(())
 }

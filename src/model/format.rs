@@ -10,8 +10,10 @@
 //!
 //! `f(x) = sum_i alpha_i exp(-gamma ||s(x) - support_i||^2) + label_mean`, clamped to [-1, 1]
 //! when `clamp`, where `s` is the scaler. The factor is stored so `train --update` extends it in
-//! `O(n^2 m)` instead of refactoring in `O(n^3)`; it costs `8 n^2` bytes on disk. Every file is
-//! written to a temporary name and renamed, `model.json` last.
+//! `O(n^2 m)` instead of refactoring in `O(n^3)`; it costs `8 n^2` bytes on disk. The directory
+//! is written as one unit ([`atomic::replace_dir`]): filled beside the old one as
+//! `.MODEL.tmp-PID` and swapped in by renames, so a reader sees the old or the new complete
+//! model, never a mix; `.MODEL.lock` keeps a second writer out.
 
 use std::path::Path;
 
@@ -64,9 +66,20 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     move |e| Error::io(path, e)
 }
 
+/// The file that says a directory holds a model.
+pub const MODEL_FILE: &str = "model.json";
+
 impl Model {
-    /// Writes the model directory `dir` (created if needed).
+    /// Writes the model directory `dir` as one unit, replacing the model (or policy) there.
     pub fn save(&self, dir: &Path) -> Result<()> {
+        atomic::replace_dir(dir, &[MODEL_FILE, "policy.json"], |tmp| {
+            self.write_files(tmp)
+        })
+    }
+
+    /// Writes the model's files into the directory `dir` (created if needed) as they are: for a
+    /// directory that is itself swapped in whole (a policy's `avoid/` and `gate/`).
+    pub fn write_files(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
         let (n, d) = (self.n_support() as u64, self.d as u64);
         npy::write(&dir.join("support.npy"), &[n, d], &self.support, Order::C)?;
@@ -114,9 +127,12 @@ impl Model {
         write_json(&dir.join("model.json"), &json)
     }
 
-    /// Reads a model directory, checking the format version and every array's shape.
+    /// Reads a model directory, checking the format version and every array's shape (all of
+    /// one version of the directory, [`atomic::read_dir_whole`]).
     pub fn load(dir: &Path) -> Result<Model> {
-        Model::load_json(dir, read_json(&dir.join("model.json"))?)
+        atomic::read_dir_whole(dir, |dir| {
+            Model::load_json(dir, read_json(&dir.join(MODEL_FILE))?)
+        })
     }
 
     /// Reads the model directory `dir` whose `model.json` the caller has parsed into `value`

@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use super::composed::{ComposedPolicy, Gate};
 use super::HeadingHold;
-use crate::model::format::{read_json, write_json};
+use crate::model::format::{read_json, write_json, MODEL_FILE};
 use crate::model::Model;
 use crate::{Error, Result};
 
@@ -71,25 +71,24 @@ struct GateJson {
 }
 
 impl ComposedPolicy {
-    /// Writes the policy to `dir` (created if needed): the avoidance model's directory alone
-    /// for a policy of that model alone, else `policy.json` beside `avoid/` and `gate/`,
-    /// `policy.json` last so a reader never sees it before its models.
+    /// Writes the policy to `dir` as one unit ([`crate::atomic::replace_dir`]: a reader sees
+    /// the old or the new complete policy): the avoidance model's directory alone for a policy
+    /// of that model alone, else `policy.json` beside `avoid/` and `gate/`.
     pub fn save(&self, dir: &Path) -> Result<()> {
-        let policy_file = dir.join(POLICY_FILE);
         if self.gate.is_none() && self.hold.is_none() {
-            // A policy file left from an earlier save would hide the model written here.
-            match std::fs::remove_file(&policy_file) {
-                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                    return Err(Error::io(&policy_file, e))
-                }
-                _ => {}
-            }
+            // The whole directory is replaced: no policy file of an earlier save stays.
             return self.avoid.save(dir);
         }
         self.check()?;
-        self.avoid.save(&dir.join(AVOID_DIR))?;
+        crate::atomic::replace_dir(dir, &[MODEL_FILE, POLICY_FILE], |tmp| self.write_files(tmp))
+    }
+
+    /// Writes `policy.json`, `avoid/` and `gate/` into `dir`.
+    fn write_files(&self, dir: &Path) -> Result<()> {
+        let policy_file = dir.join(POLICY_FILE);
+        self.avoid.write_files(&dir.join(AVOID_DIR))?;
         if let Some(g) = &self.gate {
-            g.model.save(&dir.join(GATE_DIR))?;
+            g.model.write_files(&dir.join(GATE_DIR))?;
         }
         let json = PolicyJson {
             format: FORMAT.into(),
@@ -108,39 +107,44 @@ impl ComposedPolicy {
     /// model alone), or a model directory of an older sudav with its hold and gate in
     /// `model.json`.
     pub fn load(dir: &Path) -> Result<ComposedPolicy> {
-        let path = dir.join(POLICY_FILE);
-        if !path.exists() {
-            return load_model_dir(dir);
-        }
-        let value = read_json(&path)?;
-        let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
-        if format != FORMAT {
-            return Err(Error::parse(
-                &path,
-                0,
-                format!("format {format:?}, this sudav reads {FORMAT:?}"),
-            ));
-        }
-        let j: PolicyJson =
-            serde_json::from_value(value).map_err(|e| Error::parse(&path, 0, e.to_string()))?;
-        let avoid = Arc::new(Model::load(&dir.join(&j.avoid))?);
-        let gate = match j.gate {
-            None => None,
-            Some(g) => Some(Gate {
-                model: Arc::new(Model::load(&dir.join(&g.model))?),
-                power: g.power,
-            }),
-        };
-        let policy = ComposedPolicy {
-            avoid,
-            gate,
-            hold: j.hold,
-        };
-        policy
-            .check()
-            .map_err(|e| Error::parse(&path, 0, e.to_string()))?;
-        Ok(policy)
+        crate::atomic::read_dir_whole(dir, load_dir)
     }
+}
+
+/// [`ComposedPolicy::load`] of one version of the directory.
+fn load_dir(dir: &Path) -> Result<ComposedPolicy> {
+    let path = dir.join(POLICY_FILE);
+    if !path.exists() {
+        return load_model_dir(dir);
+    }
+    let value = read_json(&path)?;
+    let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
+    if format != FORMAT {
+        return Err(Error::parse(
+            &path,
+            0,
+            format!("format {format:?}, this sudav reads {FORMAT:?}"),
+        ));
+    }
+    let j: PolicyJson =
+        serde_json::from_value(value).map_err(|e| Error::parse(&path, 0, e.to_string()))?;
+    let avoid = Arc::new(Model::load(&dir.join(&j.avoid))?);
+    let gate = match j.gate {
+        None => None,
+        Some(g) => Some(Gate {
+            model: Arc::new(Model::load(&dir.join(&g.model))?),
+            power: g.power,
+        }),
+    };
+    let policy = ComposedPolicy {
+        avoid,
+        gate,
+        hold: j.hold,
+    };
+    policy
+        .check()
+        .map_err(|e| Error::parse(&path, 0, e.to_string()))?;
+    Ok(policy)
 }
 
 /// The fields an older `model.json` held about flying, taken out of it.
