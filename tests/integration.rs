@@ -11,6 +11,7 @@ mod integration {
     mod app_use_cases;
     mod cli_lost_output;
     mod dagger_cli;
+    mod dagger_resume_cli;
     mod drone_check_cli;
     mod drone_client;
     mod drone_fly_e2e;

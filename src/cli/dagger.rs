@@ -1,8 +1,9 @@
 //! `sudav dagger --sim`: the whole DAgger loop, unattended, with the oracle expert as labeller.
 
+use crate::cli::out::{self, outln, warnln};
 use std::path::PathBuf;
 
-use anyhow::Context;
+use anyhow::{bail, Context};
 
 use sudav::app::dagger::{self, report, DaggerOptions, Event};
 
@@ -13,41 +14,46 @@ pub struct Args {
     #[arg(long, required = true)]
     pub sim: bool,
     /// Continue the run in this directory from its last finished iteration (its saved options
-    /// are used; only --iterations may change them).
+    /// are used: only --iterations and --threads may differ from them; other flags given must
+    /// agree with the saved run's options). A run stopped in iteration 0 starts again.
     #[arg(long, value_name = "DIR", conflicts_with = "output")]
     pub resume: Option<PathBuf>,
     /// DAgger iterations after behaviour cloning (iteration 0) [default: 5].
     #[arg(long)]
     pub iterations: Option<usize>,
-    /// Training forests flown each iteration (seeds SEED, SEED+1, ...).
-    #[arg(long, default_value_t = 8)]
-    pub train_forests: usize,
-    /// Held-out forests each model is evaluated on (seeds SEED+1000000, ...; never trained on).
-    #[arg(long, default_value_t = 20)]
-    pub eval_forests: usize,
-    /// The first forest seed.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Training forests flown each iteration (seeds SEED, SEED+1, ...) [default: 8].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub train_forests: Option<u64>,
+    /// Held-out forests each model is evaluated on (seeds SEED+1000000, ...; never trained on)
+    /// [default: 20].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub eval_forests: Option<u64>,
+    /// The first forest seed [default: 0].
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Randomise textures, light and trunk radii per forest.
     #[arg(long)]
     pub variation: bool,
-    /// Keep every k-th visited frame for training (frames 1/15 s apart are near copies).
-    #[arg(long, default_value_t = 3)]
-    pub keep_every: usize,
-    /// Nystroem landmarks per model (bounds the per-frame cost); 0 fits the exact model.
-    #[arg(long, default_value_t = 2000)]
-    pub landmarks: usize,
+    /// Keep every k-th visited frame for training (frames 1/15 s apart are near copies)
+    /// [default: 3].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub keep_every: Option<u64>,
+    /// Nystroem landmarks per model (bounds the per-frame cost); 0 fits the exact model
+    /// [default: 2000].
+    #[arg(long)]
+    pub landmarks: Option<usize>,
     /// Heading-hold gain per radian added to the model's command (0: the model learns the
-    /// expert's whole command from the image alone).
-    #[arg(long, default_value_t = 2.0)]
-    pub hold_gain: f64,
+    /// expert's whole command from the image alone) [default: 2.0].
+    #[arg(long, value_parser = non_negative)]
+    pub hold_gain: Option<f64>,
     /// Ridge lambda (0: choose it by leave-one-out, which favours too small a ridge on
-    /// near-duplicate neighbouring frames).
-    #[arg(long, default_value_t = 0.01)]
-    pub lambda: f64,
-    /// Multiple of the median-heuristic kernel width gamma (below 1: a smoother model).
-    #[arg(long, default_value_t = 0.25)]
-    pub gamma_scale: f64,
+    /// near-duplicate neighbouring frames) [default: 0.01].
+    #[arg(long, value_parser = non_negative)]
+    pub lambda: Option<f64>,
+    /// Multiple of the median-heuristic kernel width gamma (below 1: a smoother model)
+    /// [default: 0.25].
+    #[arg(long, value_parser = positive)]
+    pub gamma_scale: Option<f64>,
     /// Simulator settings as JSON (forest, vehicle, camera, expert; missing fields keep their
     /// defaults), e.g. `{"expert": {"margin_m": 0.4}}`.
     #[arg(long, value_name = "FILE")]
@@ -56,38 +62,192 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Output directory: sessions and models per iteration, report.json, learning-curve.svg,
-    /// paths/ [default: dagger-out].
+    /// paths/ [default: dagger-out]. A run already there is an error (see --resume and
+    /// --overwrite).
     #[arg(short, long)]
     pub output: Option<PathBuf>,
+    /// Remove the run already in the output directory and start over.
+    #[arg(long, alias = "force", conflicts_with = "resume")]
+    pub overwrite: bool,
     /// Print the report as one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
 }
 
-/// Runs the loop and prints the per-iteration table (or the JSON report).
-pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut opts = DaggerOptions {
-        iterations: args.iterations.unwrap_or(5),
-        train_forests: args.train_forests,
-        eval_forests: args.eval_forests,
-        seed: args.seed,
-        keep_every: args.keep_every.max(1),
-        landmarks: (args.landmarks > 0).then_some(args.landmarks),
-        threads: args.threads,
-        hold: (args.hold_gain > 0.0).then_some(sudav::policy::HeadingHold {
-            gain_per_rad: args.hold_gain,
+/// A finite number >= 0 (clap value parser).
+fn non_negative(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a finite number >= 0"))
+    }
+}
+
+/// A finite number > 0 (clap value parser).
+fn positive(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a finite number > 0"))
+    }
+}
+
+/// The options of the flags given, over `base` (the defaults, or a saved run's options).
+fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
+    let mut opts = base.clone();
+    if let Some(n) = args.iterations {
+        opts.iterations = n;
+    }
+    if let Some(n) = args.train_forests {
+        opts.train_forests = usize::try_from(n)?;
+    }
+    if let Some(n) = args.eval_forests {
+        opts.eval_forests = usize::try_from(n)?;
+    }
+    if let Some(s) = args.seed {
+        opts.seed = s;
+    }
+    if let Some(k) = args.keep_every {
+        opts.keep_every = usize::try_from(k)?;
+    }
+    if let Some(m) = args.landmarks {
+        opts.landmarks = (m > 0).then_some(m);
+    }
+    if let Some(g) = args.hold_gain {
+        opts.hold = (g > 0.0).then_some(sudav::policy::HeadingHold {
+            gain_per_rad: g,
             goal_rad: 0.0,
-        }),
-        lambda: (args.lambda > 0.0).then_some(args.lambda),
-        gamma_scale: args.gamma_scale,
-        ..DaggerOptions::default()
-    };
+        });
+    }
+    if let Some(l) = args.lambda {
+        opts.lambda = (l > 0.0).then_some(l);
+    }
+    if let Some(g) = args.gamma_scale {
+        opts.gamma_scale = g;
+    }
     if let Some(path) = &args.sim_settings {
         let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
         opts.sim = serde_json::from_str(&text)
             .with_context(|| format!("{}: not valid simulator settings", path.display()))?;
     }
     opts.sim.variation |= args.variation;
+    if args.threads > 0 {
+        opts.threads = args.threads;
+    }
+    Ok(opts)
+}
+
+/// The flags given with --resume whose values differ from the saved run's, each as
+/// `--flag: given X, the run has Y`.
+fn differences(args: &Args, saved: &DaggerOptions) -> anyhow::Result<Vec<String>> {
+    let asked = options(args, saved)?;
+    let show = |v: serde_json::Value| v.to_string();
+    let mut out = Vec::new();
+    let mut check = |flag: &str, given: bool, a: serde_json::Value, b: serde_json::Value| {
+        if given && a != b {
+            out.push(format!(
+                "{flag}: given {}, the run has {}",
+                show(a),
+                show(b)
+            ));
+        }
+    };
+    use serde_json::json;
+    check(
+        "--train-forests",
+        args.train_forests.is_some(),
+        json!(asked.train_forests),
+        json!(saved.train_forests),
+    );
+    check(
+        "--eval-forests",
+        args.eval_forests.is_some(),
+        json!(asked.eval_forests),
+        json!(saved.eval_forests),
+    );
+    check(
+        "--seed",
+        args.seed.is_some(),
+        json!(asked.seed),
+        json!(saved.seed),
+    );
+    check(
+        "--keep-every",
+        args.keep_every.is_some(),
+        json!(asked.keep_every),
+        json!(saved.keep_every),
+    );
+    let landmarks = |o: &DaggerOptions| json!(o.landmarks.unwrap_or(0));
+    check(
+        "--landmarks",
+        args.landmarks.is_some(),
+        landmarks(&asked),
+        landmarks(saved),
+    );
+    let gain = |o: &DaggerOptions| json!(o.hold.map_or(0.0, |h| h.gain_per_rad));
+    check(
+        "--hold-gain",
+        args.hold_gain.is_some(),
+        gain(&asked),
+        gain(saved),
+    );
+    let lambda = |o: &DaggerOptions| json!(o.lambda.unwrap_or(0.0));
+    check(
+        "--lambda",
+        args.lambda.is_some(),
+        lambda(&asked),
+        lambda(saved),
+    );
+    check(
+        "--gamma-scale",
+        args.gamma_scale.is_some(),
+        json!(asked.gamma_scale),
+        json!(saved.gamma_scale),
+    );
+    check(
+        "--variation",
+        args.variation,
+        json!(asked.sim.variation),
+        json!(saved.sim.variation),
+    );
+    check(
+        "--sim-settings",
+        args.sim_settings.is_some(),
+        serde_json::to_value(&asked.sim)?,
+        serde_json::to_value(&saved.sim)?,
+    );
+    Ok(out)
+}
+
+/// Runs the loop and prints the per-iteration table (or the JSON report).
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let saved = match &args.resume {
+        Some(dir) => {
+            let Some(saved) = dagger::saved_run(dir)? else {
+                bail!(
+                    "{} holds no DAgger run to resume (no options.json): start one with -o",
+                    dir.display()
+                );
+            };
+            let diffs = differences(&args, &saved.options)?;
+            if !diffs.is_empty() {
+                bail!(
+                    "--resume {} keeps the run's options, but these flags differ from them: {} \
+                     (drop them, or start a new run with -o)",
+                    dir.display(),
+                    diffs.join("; ")
+                );
+            }
+            Some(saved)
+        }
+        None => None,
+    };
+    let base = saved
+        .as_ref()
+        .map_or_else(DaggerOptions::default, |s| s.options.clone());
+    let opts = options(&args, &base)?;
     if args.threads > 0 {
         rayon::ThreadPoolBuilder::new()
             .num_threads(args.threads)
@@ -96,17 +256,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let json = args.json;
     if !json {
-        println!("{}", report::table_header());
+        outln!("{}", report::table_header());
     }
+    // The loop's events cannot fail: a closed stdout is remembered and reported at the end.
+    let mut closed: Option<anyhow::Error> = None;
     let mut on_event = |event: Event| match event {
         Event::Phase { iteration, what } => {
             if !json {
-                eprintln!("[iteration {iteration}] {what}");
+                warnln!("[iteration {iteration}] {what}");
             }
         }
         Event::Iteration(row) => {
-            if !json {
-                println!("{}", report::table_row(row));
+            if !json && closed.is_none() {
+                if let Err(e) = out::stdout_line(format_args!("{}", report::table_row(row))) {
+                    closed = Some(e);
+                }
             }
         }
     };
@@ -120,15 +284,37 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .output
                 .clone()
                 .unwrap_or_else(|| PathBuf::from("dagger-out"));
+            if args.overwrite {
+                dagger::clear(&out)
+                    .with_context(|| format!("clearing the run in {}", out.display()))?;
+            }
             let report = dagger::run(&opts, &out, &mut on_event);
             (out, report)
         }
     };
     let report = report.with_context(|| format!("dagger run in {}", out.display()))?;
+    if let Some(e) = closed {
+        return Err(e);
+    }
+    let finished_before = saved
+        .as_ref()
+        .and_then(|s| s.report.as_ref())
+        .map_or(0, |r| r.iterations.len());
+    if args.resume.is_some() && finished_before > 0 && report.iterations.len() == finished_before {
+        if !json {
+            outln!(
+                "nothing to do: {} already holds iterations 0 to {} (--iterations {} asks for no more)",
+                out.display(),
+                finished_before - 1,
+                opts.iterations
+            );
+            return Ok(());
+        }
+    }
     if json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!(
+        outln!(
             "wrote {}/report.json, learning-curve.svg and paths/ ({:.0} s)",
             out.display(),
             report.total_seconds

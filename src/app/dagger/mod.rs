@@ -332,8 +332,88 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     crate::atomic::write(path, (text + "\n").as_bytes())
 }
 
+/// A run saved in a directory: its options, and its report once an iteration finished.
+#[derive(Clone, Debug)]
+pub struct SavedRun {
+    /// `options.json`.
+    pub options: DaggerOptions,
+    /// `report.json` (`None` when the run was stopped during iteration 0).
+    pub report: Option<DaggerReport>,
+}
+
+/// The run saved in `out`, `None` when `out` holds none (no `options.json`).
+pub fn saved_run(out: &Path) -> Result<Option<SavedRun>> {
+    let options_path = out.join(OPTIONS_FILE);
+    if !options_path.exists() {
+        return Ok(None);
+    }
+    let options = read_json(&options_path)?;
+    let report_path = out.join(REPORT_FILE);
+    let report = if report_path.exists() {
+        Some(read_json(&report_path)?)
+    } else {
+        None
+    };
+    Ok(Some(SavedRun { options, report }))
+}
+
+/// Whether `out` holds (part of) a run: its options, its report or an iteration directory.
+fn holds_run(out: &Path) -> bool {
+    out.join(OPTIONS_FILE).exists() || out.join(REPORT_FILE).exists() || out.join("iter-0").exists()
+}
+
+/// Removes what a run wrote in `out` (options, report, plots, paths, iteration directories),
+/// leaving anything else there, so that [`run`] can start over.
+pub fn clear(out: &Path) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(out) else {
+        return Ok(());
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let ours = matches!(
+            name.as_str(),
+            OPTIONS_FILE | REPORT_FILE | "learning-curve.svg" | "paths"
+        ) || name
+            .strip_prefix("iter-")
+            .is_some_and(|k| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()))
+            || crate::atomic::parse_temporary(&name)
+                .is_some_and(|(t, _)| matches!(t, OPTIONS_FILE | REPORT_FILE));
+        if !ours {
+            continue;
+        }
+        let path = entry.path();
+        let removed = if path.is_dir() {
+            std::fs::remove_dir_all(&path)
+        } else {
+            std::fs::remove_file(&path)
+        };
+        removed.map_err(|e| Error::io(&path, e))?;
+    }
+    Ok(())
+}
+
 /// Runs the loop, writing models, `report.json` and plots under `out`; `on_event` hears progress.
+/// A run already in `out` is an error: [`resume`] continues it, [`clear`] removes it first.
 pub fn run(
+    opts: &DaggerOptions,
+    out: &Path,
+    on_event: &mut dyn FnMut(Event),
+) -> Result<DaggerReport> {
+    if holds_run(out) {
+        return Err(Error::invalid(
+            "output directory",
+            format!(
+                "{} already holds a DAgger run: continue it with --resume {0} or start over \
+                 with --overwrite",
+                out.display()
+            ),
+        ));
+    }
+    start(opts, out, on_event)
+}
+
+/// [`run`] without the check for an earlier run (a resume of a run stopped in iteration 0).
+fn start(
     opts: &DaggerOptions,
     out: &Path,
     on_event: &mut dyn FnMut(Event),
@@ -361,21 +441,38 @@ pub fn run(
 }
 
 /// Continues an interrupted (or finished) run in `out` up to `iterations` (default: the run's
-/// own), rebuilding the aggregated frames from its saved sessions.
+/// own), rebuilding the aggregated frames from its saved sessions. The finished iterations'
+/// rows are reported first (as [`Event::Iteration`]); a run stopped during iteration 0 starts
+/// again from it, and a run that already has its iterations returns its report unchanged.
 pub fn resume(
     out: &Path,
     iterations: Option<usize>,
     on_event: &mut dyn FnMut(Event),
 ) -> Result<DaggerReport> {
-    let mut opts: DaggerOptions = read_json(&out.join(OPTIONS_FILE))?;
-    let report: DaggerReport = read_json(&out.join(REPORT_FILE))?;
+    let Some(saved) = saved_run(out)? else {
+        return Err(Error::io(
+            out.join(OPTIONS_FILE),
+            std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                "no DAgger run to resume here (start one with -o)",
+            ),
+        ));
+    };
+    let mut opts = saved.options;
     if let Some(n) = iterations {
         opts.iterations = n;
         write_json(&out.join(OPTIONS_FILE), &opts)?;
     }
+    let Some(report) = saved.report.filter(|r| !r.iterations.is_empty()) else {
+        // Stopped during iteration 0: nothing finished, so it starts again.
+        return start(&opts, out, on_event);
+    };
+    for row in &report.iterations {
+        on_event(Event::Iteration(row));
+    }
     let done = report.iterations.len();
-    if done == 0 {
-        return run(&opts, out, on_event);
+    if done > opts.iterations {
+        return Ok(report);
     }
     on_event(Event::Phase {
         iteration: done - 1,
