@@ -153,8 +153,15 @@ pub fn gather(
             set.dagger_iteration = set.dagger_iteration.max(it);
             let done = progress(input);
             let frames = Session::open(input)?.frame_paths();
-            let m = cached_features(input, &frames, spec, &*done)?;
+            let cached = cached_features(input, &frames, spec, &*done)?;
             drop(done);
+            if let Some(why) = &cached.not_cached {
+                on_event(Event::Warning(&format!(
+                    "the features of {} are not cached (computed again next time): {why}",
+                    input.display()
+                )));
+            }
+            let m = cached.matrix;
             let mut x = Vec::with_capacity(lab.len() * m.cols);
             let mut y = Vec::with_capacity(lab.len());
             let mut headings = Vec::with_capacity(lab.len());

@@ -1,6 +1,7 @@
 //! `sudav features`: the feature matrix of a session (cached beside it) or of image files, as a
 //! `.npy` file numpy can load.
 
+use crate::cli::out::warnln;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
@@ -76,14 +77,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         let pb = progress(frames.len());
-        let m =
+        let cached =
             pool.install(|| cache::cached_features(dir, &frames, &spec, &|n| pb.inc(n as u64)))?;
         pb.finish_and_clear();
         let key = cache::cache_key(&spec, &frames)?;
-        (
-            m,
-            format!("cached in {}", cache::cache_path(dir, &key).display()),
-        )
+        let what = match &cached.not_cached {
+            None => format!("cached in {}", cache::cache_path(dir, &key).display()),
+            Some(why) => {
+                warnln!("warning: the features are not cached (computed again next time): {why}");
+                "not cached".to_string()
+            }
+        };
+        (cached.matrix, what)
     } else {
         for p in &args.inputs {
             if p.is_dir() {
@@ -103,14 +108,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     if let Some(out) = &args.output {
         matrix.save_npy(out)?;
-        eprintln!(
+        warnln!(
             "{} frames x {} features -> {}",
             matrix.rows,
             matrix.cols,
             out.display()
         );
     } else {
-        eprintln!("{} frames x {} features, {what}", matrix.rows, matrix.cols);
+        warnln!("{} frames x {} features, {what}", matrix.rows, matrix.cols);
     }
     Ok(())
 }

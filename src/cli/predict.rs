@@ -1,10 +1,10 @@
 //! `sudav predict`: one yaw per frame of a session or a feature matrix, as `frame,yaw` CSV.
 
-use std::io::Write;
+use crate::cli::out::{self, warnln};
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{bail, Context};
+use anyhow::bail;
 use sudav::features::cache::cached_features;
 use sudav::npy::read_matrix_f32;
 use sudav::policy::ComposedPolicy;
@@ -51,8 +51,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         };
         let paths = sudav::session::Session::open(&args.input)?.frame_paths();
         let pb = super::train::progress(paths.len() as u64, "features");
-        let m = cached_features(&args.input, &paths, &spec, &|n| pb.inc(n as u64))?;
+        let cached = cached_features(&args.input, &paths, &spec, &|n| pb.inc(n as u64))?;
         pb.finish_and_clear();
+        if let Some(why) = &cached.not_cached {
+            warnln!("warning: the features are not cached (computed again next time): {why}");
+        }
+        let m = cached.matrix;
         (m.data, (0..paths.len() as u64).collect())
     };
     let yaw = model.predict_batch_f64(&x)?;
@@ -66,12 +70,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             sudav::atomic::write(path, csv.as_bytes())?;
         }
         None => {
-            let mut out = std::io::stdout().lock();
-            out.write_all(csv.as_bytes())
-                .context("writing standard output")?;
+            out::stdout_bytes(csv.as_bytes())?;
         }
     }
-    eprintln!(
+    warnln!(
         "{}: {} frames, n {} d {} gamma {:.4e} lambda {:.3e} LOO RMSE {}  time {:.2} s",
         args.model.display(),
         yaw.len(),

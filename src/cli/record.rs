@@ -3,6 +3,7 @@
 //! the pilot's commands. `--video FILE --labels CSV` (the `video` submodule) imports footage
 //! recorded elsewhere instead.
 
+use crate::cli::out::outln;
 mod drone;
 mod video;
 
@@ -86,12 +87,13 @@ pub struct Args {
     /// Print the flight summary as one JSON object (with --drone).
     #[arg(long, conflicts_with_all = ["sim", "video"])]
     pub json: bool,
-    /// Session directory to write (refused if it already holds a session, unless --force).
+    /// Session directory to write (refused if it already holds a session, unless --overwrite).
     #[arg(short = 'o', long = "output", value_name = "DIR")]
     pub output: PathBuf,
-    /// Overwrite an existing session in the output directory.
-    #[arg(long)]
-    pub force: bool,
+    /// Replace the session already in the output directory (its frames, CSV files,
+    /// navdata.csv, feature cache and session.json are removed first).
+    #[arg(long, alias = "force")]
+    pub overwrite: bool,
     /// Randomise textures, light and trunk radii of the forest (from the seed).
     #[arg(long, conflicts_with_all = ["drone", "video"])]
     pub variation: bool,
@@ -159,7 +161,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return drone::run(ip, &args);
     }
     if let (Some(file), Some(labels)) = (&args.video, &args.labels) {
-        return video::run(file, labels, &args.output, args.force);
+        return video::run(file, labels, &args.output, args.overwrite);
     }
     let pilot_kind = args.pilot.unwrap_or(PilotKind::Keyboard);
     let seed = args.seed.unwrap_or(0);
@@ -200,7 +202,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ),
     };
     let meta = sudav::app::fly_forests::sim_session_meta(&settings, seed, pilot)?;
-    let mut writer = SessionWriter::create(&args.output, meta, args.force)
+    let mut writer = SessionWriter::create(&args.output, meta, args.overwrite)
         .with_context(|| format!("cannot record to {}", args.output.display()))?;
 
     let opts = CockpitOptions {
@@ -232,7 +234,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (ending, frames) = result?;
     writer.finish(Some(ending))?;
     let m = vehicle.metrics();
-    println!(
+    outln!(
         "recorded {frames} frames to {}: {} after {:.1} m along the forest (min clearance {:.2} m)",
         args.output.display(),
         sudav::sim::metrics::ending_name(Some(ending)),

@@ -38,9 +38,20 @@ pub fn cache_path(dir: &Path, key: &str) -> PathBuf {
     dir.join("features").join(format!("{key}.npy"))
 }
 
+/// A session's feature matrix, and why it could not be cached when it could not.
+#[derive(Debug)]
+pub struct Cached {
+    /// The feature matrix.
+    pub matrix: FeatureMatrix,
+    /// The cache could not be written (a read-only or full disk): the matrix is right, but the
+    /// next run computes it again. For the caller to show as a warning.
+    pub not_cached: Option<Error>,
+}
+
 /// The feature matrix of the frames `paths` of session `dir` (one row per path, in order), read
 /// from the cache when it matches the spec and the frames, else computed in parallel and cached;
-/// `progress(n)` hears that `n` more frames are done (all of them at once on a cache hit).
+/// `progress(n)` hears that `n` more frames are done (all of them at once on a cache hit). A
+/// cache that cannot be written is not an error: [`Cached::not_cached`] says why.
 ///
 /// `paths` should come from the validated session (`Session::frame_paths`), so that a PNG a
 /// killed writer left without its `flown.csv` row never becomes a row.
@@ -49,14 +60,17 @@ pub fn cache_path(dir: &Path, key: &str) -> PathBuf {
 /// use sudav::features::{cache::cached_features, FeatureSpec};
 /// let paths = vec![std::path::PathBuf::from("session/frames/000000.png")];
 /// let m = cached_features("session".as_ref(), &paths, &FeatureSpec::default(), &|_| {}).unwrap();
-/// println!("{} frames", m.rows);
+/// if let Some(why) = &m.not_cached {
+///     eprintln!("warning: features not cached: {why}");
+/// }
+/// println!("{} frames", m.matrix.rows);
 /// ```
 pub fn cached_features(
     dir: &Path,
     paths: &[PathBuf],
     spec: &FeatureSpec,
     progress: &(dyn Fn(usize) + Sync),
-) -> Result<FeatureMatrix> {
+) -> Result<Cached> {
     spec.validate()?;
     let key = cache_key(spec, paths)?;
     let path = cache_path(dir, &key);
@@ -64,13 +78,20 @@ pub fn cached_features(
         if let Ok(m) = FeatureMatrix::load_npy(&path) {
             if m.rows == paths.len() && m.cols == spec.len() {
                 progress(m.rows);
-                return Ok(m);
+                return Ok(Cached {
+                    matrix: m,
+                    not_cached: None,
+                });
             }
         }
     }
     let m = extract_paths(paths, spec, progress)?;
     let folder = dir.join("features");
-    std::fs::create_dir_all(&folder).map_err(|e| Error::io(&folder, e))?;
-    m.save_npy(&path)?;
-    Ok(m)
+    let saved = std::fs::create_dir_all(&folder)
+        .map_err(|e| Error::io(&folder, e))
+        .and_then(|()| m.save_npy(&path));
+    Ok(Cached {
+        matrix: m,
+        not_cached: saved.err(),
+    })
 }

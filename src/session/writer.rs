@@ -35,7 +35,9 @@ pub struct SessionWriter {
 
 impl SessionWriter {
     /// Creates the session in `dir` (made if missing). An existing session there is an error
-    /// unless `overwrite` is set, which removes only the session's own files first.
+    /// unless `overwrite` is set, which removes the session's own files first (session.json,
+    /// flown.csv, labels.csv, navdata.csv, frames/, the feature cache features/, and the
+    /// metrics.json and plot.png `fly -o` writes beside it), leaving anything else.
     ///
     /// When `meta.pilot` is a demonstrator (a person or the expert), each flown command is also
     /// appended to `labels.csv` as that frame's label, labelled by the pilot's token.
@@ -55,7 +57,7 @@ impl SessionWriter {
         }
         fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
         let frames_dir = dir.join(FRAMES_DIR);
-        let occupied = [META_FILE, FLOWN_FILE, LABELS_FILE]
+        let occupied = [META_FILE, FLOWN_FILE, LABELS_FILE, NAVDATA_FILE]
             .iter()
             .any(|f| dir.join(f).exists())
             || dir_has_entries(&frames_dir)?;
@@ -64,7 +66,7 @@ impl SessionWriter {
                 return Err(Error::invalid(
                     "output directory",
                     format!(
-                        "{} already holds a session (overwrite it explicitly)",
+                        "{} already holds a session: pass --overwrite to replace it",
                         dir.display()
                     ),
                 ));
@@ -292,7 +294,14 @@ fn dir_has_entries(dir: &Path) -> Result<bool> {
 /// Removes a session's own files (and their temporaries, also those of older sudav versions,
 /// `NAME.tmp`) from `dir`, nothing else.
 fn remove_session_files(dir: &Path) -> Result<()> {
-    for name in [META_FILE, FLOWN_FILE, LABELS_FILE] {
+    for name in [
+        META_FILE,
+        FLOWN_FILE,
+        LABELS_FILE,
+        NAVDATA_FILE,
+        METRICS_FILE,
+        PLOT_FILE,
+    ] {
         atomic::sweep(&dir.join(name));
         for suffix in ["", ".tmp"] {
             let p = dir.join(format!("{name}{suffix}"));
@@ -303,10 +312,22 @@ fn remove_session_files(dir: &Path) -> Result<()> {
             }
         }
     }
-    let frames = dir.join(FRAMES_DIR);
-    match fs::remove_dir_all(&frames) {
-        Ok(()) => Ok(()),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-        Err(e) => Err(Error::io(&frames, e)),
+    for sub in [FRAMES_DIR, FEATURES_DIR] {
+        let path = dir.join(sub);
+        match fs::remove_dir_all(&path) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(Error::io(&path, e)),
+        }
     }
+    Ok(())
 }
+
+/// `navdata.csv` of drone sessions (written by `crate::drone::navlog`).
+const NAVDATA_FILE: &str = "navdata.csv";
+/// The flight's metrics and top-down plot that `fly -o` writes beside a simulator session.
+const METRICS_FILE: &str = "metrics.json";
+/// See [`METRICS_FILE`].
+const PLOT_FILE: &str = "plot.png";
+/// The session's feature cache (`crate::features::cache`).
+const FEATURES_DIR: &str = "features";

@@ -157,3 +157,76 @@ fn a_png_without_its_flown_row_is_not_a_feature_row() {
     assert!(status.success());
     assert_eq!(FeatureMatrix::load_npy(&out).unwrap().rows, 3);
 }
+
+/// Runs `sudav args...`, expecting success; its stderr.
+fn run_ok(args: &[&std::ffi::OsStr]) -> String {
+    let out = sudav().args(args).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{args:?}\n{err}");
+    err
+}
+
+/// `features`, `train` and `predict` read a session whose feature cache cannot be written,
+/// warning that it is not cached; no cache appears.
+fn commands_warn_without_a_cache(tmp: &Path, session: &Path) {
+    let out = tmp.join("out.npy");
+    let model = tmp.join("model");
+    let err = run_ok(&[
+        "features".as_ref(),
+        session.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert!(
+        err.contains("warning: the features are not cached"),
+        "{err}"
+    );
+    assert_eq!(FeatureMatrix::load_npy(&out).unwrap().rows, 4);
+    let err = run_ok(&[
+        "train".as_ref(),
+        session.as_os_str(),
+        "-o".as_ref(),
+        model.as_os_str(),
+    ]);
+    assert!(err.contains("are not cached"), "{err}");
+    let err = run_ok(&["predict".as_ref(), model.as_os_str(), session.as_os_str()]);
+    assert!(
+        err.contains("warning: the features are not cached"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_session_whose_cache_cannot_be_written_is_read_with_a_warning() {
+    // `features` is a file where the cache directory would go: no process can create it, root
+    // included.
+    let tmp = tempfile::tempdir().unwrap();
+    let session = tmp.path().join("s");
+    write_session(&session, 4);
+    std::fs::write(session.join("features"), b"not a directory").unwrap();
+    commands_warn_without_a_cache(tmp.path(), &session);
+}
+
+#[test]
+fn a_read_only_session_is_read_with_a_warning() {
+    use std::os::unix::fs::PermissionsExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let session = tmp.path().join("s");
+    write_session(&session, 4);
+    let mode =
+        |p: &Path, m: u32| std::fs::set_permissions(p, std::fs::Permissions::from_mode(m)).unwrap();
+    mode(&session, 0o555);
+    // Root writes through the permission bits: there a read-only directory is not one.
+    let probe = session.join("probe");
+    if std::fs::write(&probe, b"x").is_ok() {
+        let _ = std::fs::remove_file(&probe);
+        mode(&session, 0o755);
+        eprintln!(
+            "skipped: this process writes into a read-only directory (root); see the test above"
+        );
+        return;
+    }
+    commands_warn_without_a_cache(tmp.path(), &session);
+    assert!(!session.join("features").exists());
+    mode(&session, 0o755);
+}

@@ -120,14 +120,24 @@ fn expert_records_without_a_person_and_keyboard_needs_a_terminal() {
     assert_eq!(s.labels().len(), s.frame_count());
     assert!(s.meta.ending.is_some());
 
-    // The same seed again: refused without --force, and the same flight with it.
+    // The same seed again: refused without --overwrite (the message names it), and the same
+    // flight with it (here as its older name --force), which clears what the old session held:
+    // a drone session's navdata.csv, the feature cache, but not a file of the user's.
     let again = Command::new(bin())
         .args(["record", "--sim", "--seed", "2", "--pilot", "expert", "-o"])
         .arg(&dir)
         .output()
         .unwrap();
     assert!(!again.status.success());
-    assert!(String::from_utf8_lossy(&again.stderr).contains("already holds a session"));
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        err.contains("already holds a session") && err.contains("--overwrite"),
+        "{err}"
+    );
+    std::fs::write(dir.join("navdata.csv"), b"frame,t_s\n0,0\n").unwrap();
+    std::fs::create_dir_all(dir.join("features")).unwrap();
+    std::fs::write(dir.join("features").join("0123.npy"), b"stale").unwrap();
+    std::fs::write(dir.join("notes.txt"), b"mine").unwrap();
     let forced = Command::new(bin())
         .args([
             "record", "--sim", "--seed", "2", "--pilot", "expert", "--force", "-o",
@@ -136,6 +146,15 @@ fn expert_records_without_a_person_and_keyboard_needs_a_terminal() {
         .output()
         .unwrap();
     assert!(forced.status.success());
+    assert!(
+        !dir.join("navdata.csv").exists(),
+        "the old navdata.csv is gone"
+    );
+    assert!(
+        !dir.join("features").exists(),
+        "the old feature cache is gone"
+    );
+    assert_eq!(std::fs::read(dir.join("notes.txt")).unwrap(), b"mine");
     let s2 = Session::open(&dir).unwrap();
     assert_eq!(s2.flown(), s.flown(), "deterministic for a seed");
 

@@ -28,7 +28,7 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
     }
     let mut opts = drone_flight::options(args.ports.config(ip), &args.flight)?;
     opts.output = Some(args.output.clone());
-    opts.overwrite = args.force;
+    opts.overwrite = args.overwrite;
     let joystick = match kind {
         PilotKind::Joystick => Some(Joystick::open()?),
         _ => None,
