@@ -538,6 +538,65 @@ mod tests {
             assert!(!is_temporary(other), "{other}");
         }
         assert!(is_temporary(".a.tmp-b.tmp-7"));
+        // A directory's set-aside copy and its writer's lock are leftovers too, never content.
+        let aside = aside_path(Path::new("/x/model"));
+        let aside = aside.file_name().unwrap().to_str().unwrap();
+        assert_eq!(aside, format!(".model.old-{}", std::process::id()));
+        assert_eq!(parse_aside(aside), Some(("model", std::process::id())));
+        assert!(is_temporary(aside));
+        assert!(is_temporary(".model.lock"));
+        for other in [
+            ".lock",
+            "..lock",
+            "model.lock",
+            ".model.old-",
+            ".model.old-x",
+        ] {
+            assert!(!is_temporary(other), "{other}");
+        }
+    }
+
+    #[test]
+    fn a_directory_is_replaced_whole_and_stale_leftovers_are_swept() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("m");
+        replace_dir(&dir, &["model.json"], |d| {
+            fs::write(d.join("model.json"), b"1").map_err(|e| Error::io(d, e))
+        })
+        .unwrap();
+        // Leftovers of a dead writer: a half-filled temporary directory and a stale lock.
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let stale = root.path().join(format!(".m.tmp-{dead}"));
+        fs::create_dir(&stale).unwrap();
+        fs::write(stale.join("model.json"), b"half").unwrap();
+        fs::write(root.path().join(".m.lock"), format!("{dead}\n")).unwrap();
+        // A failed fill leaves the old directory as it was.
+        let err = replace_dir(&dir, &["model.json"], |d| {
+            fs::write(d.join("model.json"), b"2").map_err(|e| Error::io(d, e))?;
+            Err(Error::invalid("fill", "disk full"))
+        })
+        .unwrap_err();
+        assert!(err.to_string().contains("disk full"), "{err}");
+        assert_eq!(fs::read(dir.join("model.json")).unwrap(), b"1");
+        assert_eq!(
+            names(root.path()),
+            vec!["m"],
+            "stale temporary and lock removed"
+        );
+        replace_dir(&dir, &["model.json"], |d| {
+            fs::write(d.join("other.npy"), b"3").map_err(|e| Error::io(d, e))?;
+            fs::write(d.join("model.json"), b"3").map_err(|e| Error::io(d, e))
+        })
+        .unwrap();
+        assert_eq!(names(&dir), vec!["model.json", "other.npy"]);
+        assert_eq!(names(root.path()), vec!["m"]);
+        // Reading under a live writer's lock is fine; writing under it is refused.
+        fs::write(root.path().join(".m.lock"), b"1\n").unwrap();
+        let err = DirLock::acquire(&dir).unwrap_err().to_string();
+        assert!(err.contains("pid 1"), "{err}");
+        assert!(read_dir_whole(&dir, |d| Ok(d.join("model.json").exists())).unwrap());
     }
 
     fn names(dir: &Path) -> Vec<String> {

@@ -15,7 +15,7 @@ pub const PX_PER_M: f64 = 5.0;
 const BORDER: f64 = 12.0;
 
 /// Writes the top-down plot of `forest` with `path` (positions in metres) and, if the flight
-/// failed, a cross at `failure`, as a PNG at `path_png`.
+/// failed, a cross at `failure`, as a PNG at `path_png` (atomically, [`crate::atomic`]).
 pub fn write_png(
     path_png: &Path,
     forest: &Forest,
@@ -23,10 +23,13 @@ pub fn write_png(
     failure: Option<(f64, f64)>,
 ) -> Result<()> {
     let img = draw(forest, path, failure);
-    img.save(path_png).map_err(|e| Error::Image {
-        path: path_png.to_path_buf(),
-        reason: e.to_string(),
-    })
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| Error::Image {
+            path: path_png.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+    crate::atomic::write(path_png, &png)
 }
 
 /// The plot as an image.

@@ -612,7 +612,7 @@ fn write_plots(
     let svg =
         plot::learning_curve_svg(report, opts.sim.forest.length_m - opts.sim.forest.start_x_m);
     let path = out.join("learning-curve.svg");
-    std::fs::write(&path, svg).map_err(|e| Error::io(&path, e))?;
+    crate::atomic::write(&path, svg.as_bytes())?;
     let dir: PathBuf = out.join("paths");
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     for (forest, flight) in &eval.kept {
