@@ -77,9 +77,81 @@ pub fn write_f32_2d(path: &Path, rows: usize, cols: usize, data: &[f32]) -> Resu
     write(path, &[rows as u64, cols as u64], data, Order::C)
 }
 
+/// The shape in the header of the `.npy` file `file`, read without trusting it (`None` when the
+/// header cannot be read this way: the full parser then says what is wrong).
+fn header_shape(file: &mut File) -> Option<(Vec<u64>, u64, usize)> {
+    use std::io::{Read, Seek};
+    let mut start = [0u8; 12];
+    file.read_exact(&mut start).ok()?;
+    file.rewind().ok()?;
+    if &start[..6] != b"\x93NUMPY" {
+        return None;
+    }
+    let (len, offset) = match start[6] {
+        1 => (usize::from(u16::from_le_bytes([start[8], start[9]])), 10),
+        _ => (
+            u32::from_le_bytes([start[8], start[9], start[10], start[11]]) as usize,
+            12,
+        ),
+    };
+    let mut header = vec![0u8; len.min(1 << 16) + offset];
+    file.read_exact(&mut header).ok()?;
+    file.rewind().ok()?;
+    let text = String::from_utf8_lossy(&header[offset..]);
+    let after = &text[text.find("'shape'")? + 7..];
+    let tuple = &after[after.find('(')? + 1..];
+    let tuple = &tuple[..tuple.find(')')?];
+    let shape = tuple
+        .split(',')
+        .map(str::trim)
+        .filter(|t| !t.is_empty())
+        .map(|t| t.parse::<u64>().ok())
+        .collect::<Option<Vec<u64>>>()?;
+    let descr = &text[text.find("'descr'")? + 7..];
+    let descr = &descr[descr.find('\'')? + 1..];
+    let descr = &descr[..descr.find('\'')?];
+    let item: u64 = descr
+        .trim_start_matches(['<', '>', '|', '='])
+        .get(1..)?
+        .parse()
+        .ok()?;
+    Some((shape, item, offset + len))
+}
+
+/// Refuses a header whose shape holds more values than the file has bytes for (a crafted or
+/// truncated file), before anything is allocated for them: the product of the shape overflows,
+/// or the data would be larger than the file.
+fn check_size(path: &Path, file: &mut File) -> Result<()> {
+    let Some((shape, item, header_len)) = header_shape(file) else {
+        return Ok(());
+    };
+    let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let bytes = shape
+        .iter()
+        .try_fold(1u64, |n, &dim| n.checked_mul(dim))
+        .and_then(|n| n.checked_mul(item));
+    match bytes {
+        Some(b) if b <= file_len.saturating_sub(header_len as u64) => Ok(()),
+        Some(b) => Err(Error::parse(
+            path,
+            0,
+            format!(
+                "shape {shape:?} needs {b} bytes of data, but the file has {}",
+                file_len.saturating_sub(header_len as u64)
+            ),
+        )),
+        None => Err(Error::parse(
+            path,
+            0,
+            format!("shape {shape:?} is too large (the number of values overflows)"),
+        )),
+    }
+}
+
 /// Opens an `.npy` file and reads its header.
 fn open(path: &Path) -> Result<npyz::NpyFile<BufReader<File>>> {
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+    check_size(path, &mut file)?;
     npyz::NpyFile::new(BufReader::with_capacity(1 << 20, file))
         .map_err(|e| Error::parse(path, 0, format!("not a .npy file: {e}")))
 }
@@ -316,5 +388,26 @@ mod tests {
         assert!(err(read_f32_2d(&p).unwrap_err()).contains("not a .npy file"));
         let e = write(&p, &[3], &[0.0f32; 2], Order::C).unwrap_err();
         assert!(err(e).contains("2 values for an array of shape [3]"));
+        // A crafted header: a shape whose size overflows, or more data than the file holds.
+        for (shape, want) in [
+            ("(4294967296, 4294967296, 8)", "too large"),
+            ("(1000000, 2646)", "needs 10584000000 bytes"),
+        ] {
+            let dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
+            let mut header = dict.into_bytes();
+            while (10 + header.len() + 1) % 64 != 0 {
+                header.push(b' ');
+            }
+            header.push(b'\n');
+            let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+            bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+            bytes.extend_from_slice(&header);
+            bytes.extend_from_slice(&[0u8; 16]);
+            std::fs::write(&p, &bytes).unwrap();
+            let e = read_matrix_f32(&p).unwrap_err();
+            assert!(err(e).contains(want), "{shape}");
+            let e = read_vector_f64(&p).unwrap_err();
+            assert!(err(e).contains(want), "{shape}");
+        }
     }
 }

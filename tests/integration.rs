@@ -9,6 +9,7 @@ mod common;
 /// The modules live in `tests/integration/` (an inline module adds its name to the path).
 mod integration {
     mod app_use_cases;
+    mod bad_input_bounds;
     mod cli_lost_output;
     mod dagger_cli;
     mod dagger_resume_cli;

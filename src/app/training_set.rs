@@ -127,6 +127,18 @@ pub fn gather(
                 .next()
                 .ok_or_else(|| Error::invalid("--labels", "missing --labels"))?;
             let y = read_vector_f64(lp)?;
+            // The same rule as labels.csv: a yaw label is a command in [-1, 1].
+            if let Some((i, v)) = y
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(v.is_finite() && (-1.0..=1.0).contains(*v)))
+            {
+                return Err(Error::parse(
+                    lp,
+                    0,
+                    format!("label {i}: {v} is outside [-1, 1]"),
+                ));
+            }
             if y.len() * d != x.len() {
                 return Err(Error::invalid(
                     "--labels",

@@ -44,11 +44,11 @@ pub struct Args {
     pub landmarks: Option<usize>,
     /// Heading-hold gain per radian added to the model's command (0: the model learns the
     /// expert's whole command from the image alone) [default: 2.0].
-    #[arg(long, value_parser = non_negative)]
+    #[arg(long, value_parser = non_negative, allow_negative_numbers = true)]
     pub hold_gain: Option<f64>,
     /// Ridge lambda (0: choose it by leave-one-out, which favours too small a ridge on
     /// near-duplicate neighbouring frames) [default: 0.01].
-    #[arg(long, value_parser = non_negative)]
+    #[arg(long, value_parser = non_negative, allow_negative_numbers = true)]
     pub lambda: Option<f64>,
     /// Multiple of the median-heuristic kernel width gamma (below 1: a smoother model)
     /// [default: 0.25].

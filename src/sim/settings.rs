@@ -209,6 +209,19 @@ impl Default for ExpertSettings {
     }
 }
 
+/// The most trunks a forest may have (`forest.trunks`, `--trunks`).
+pub const MAX_TRUNKS: usize = 1_000_000;
+/// The longest side of a forest, metres.
+pub const MAX_FOREST_M: f64 = 10_000.0;
+/// The longest simulator step, seconds (`vehicle.dt_s`).
+pub const MAX_DT_S: f64 = 1.0;
+/// The longest flight before its timeout, seconds (`vehicle.timeout_s`).
+pub const MAX_TIMEOUT_S: f64 = 86_400.0;
+/// The most simulator steps of one flight (`vehicle.timeout_s / vehicle.dt_s`).
+pub const MAX_STEPS: f64 = 10_000_000.0;
+/// The most cells of the forest's trunk grid.
+pub const MAX_GRID_CELLS: f64 = 10_000_000.0;
+
 impl SimSettings {
     /// Checks that the numbers make sense; names the first field that does not.
     pub fn validate(&self) -> crate::Result<()> {
@@ -259,6 +272,42 @@ impl SimSettings {
                 ));
             }
         }
+        // Upper bounds: a mistyped number must not ask for years of steps or all the memory.
+        let at_most = [
+            ("forest.trunks", f.trunks as f64, MAX_TRUNKS as f64),
+            ("forest.length_m", f.length_m, MAX_FOREST_M),
+            ("forest.width_m", f.width_m, MAX_FOREST_M),
+            ("vehicle.dt_s", v.dt_s, MAX_DT_S),
+            ("vehicle.timeout_s", v.timeout_s, MAX_TIMEOUT_S),
+        ];
+        for (name, value, max) in at_most {
+            if value > max {
+                return Err(crate::Error::invalid(
+                    name,
+                    format!("must be at most {max}, not {value}"),
+                ));
+            }
+        }
+        let steps = v.timeout_s / v.dt_s;
+        if steps > MAX_STEPS {
+            return Err(crate::Error::invalid(
+                "vehicle.dt_s",
+                format!(
+                    "{} s steps make {steps:.0} steps in vehicle.timeout_s {} s, more than {MAX_STEPS}",
+                    v.dt_s, v.timeout_s
+                ),
+            ));
+        }
+        let cells = (f.length_m / f.grid_cell_m).ceil() * (f.width_m / f.grid_cell_m).ceil();
+        if cells > MAX_GRID_CELLS {
+            return Err(crate::Error::invalid(
+                "forest.grid_cell_m",
+                format!(
+                    "{} makes {cells} grid cells over {} x {} m, more than {MAX_GRID_CELLS}",
+                    f.grid_cell_m, f.length_m, f.width_m
+                ),
+            ));
+        }
         if !(f.radius_max_m.is_finite() && f.radius_max_m >= f.radius_min_m) {
             return Err(crate::Error::invalid(
                 "forest.radius_max_m",
@@ -307,6 +356,16 @@ impl SimSettings {
             return Err(crate::Error::invalid(
                 "camera.hfov_deg",
                 format!("must lie in 1..170, not {}", c.hfov_deg),
+            ));
+        }
+        let steps = v.timeout_s / v.dt_s;
+        if steps > MAX_STEPS {
+            return Err(crate::Error::invalid(
+                "vehicle.dt_s",
+                format!(
+                    "{} s steps make {steps:.0} steps in vehicle.timeout_s {} s, more than {MAX_STEPS}",
+                    v.dt_s, v.timeout_s
+                ),
             ));
         }
         let cells = (f.length_m / f.grid_cell_m).ceil() * (f.width_m / f.grid_cell_m).ceil();
