@@ -194,3 +194,42 @@ fn the_expert_pilot_is_refused_on_a_drone() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("needs a terminal"), "{err}");
 }
+
+/// A terminal that goes away (SIGHUP) or a `kill` (SIGTERM) during `record --drone`: the drone
+/// lands by command and the session is closed with its ending.
+fn record_signal_lands(signal: i32) {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("flight");
+    let emu = emulator();
+    let mut p = expectrl::Session::spawn(record_cmd(&emu, "keyboard", &dir)).unwrap();
+    p.get_process_mut().set_window_size(100, 40).unwrap();
+    p.set_expect_timeout(Some(Duration::from_secs(40)));
+    p.expect("space or Enter starts forward flight").unwrap();
+    p.send(" ").unwrap();
+    p.expect(Regex("FORWARD  frame [1-9][0-9] ")).unwrap();
+    assert_eq!(emu.status().land_commands, 0);
+    let pid = p.get_process().pid().as_raw();
+    // SAFETY: sends a signal to our own child process; no memory is involved.
+    assert_eq!(unsafe { libc::kill(pid, signal) }, 0);
+    p.expect(Eof).unwrap();
+    let t0 = std::time::Instant::now();
+    while emu.status().major != Major::Landed && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let st = emu.status();
+    assert!(st.land_commands >= 1, "a land command reached the emulator");
+    assert_eq!(st.major, Major::Landed);
+    let s = Session::open(&dir).unwrap();
+    assert!(s.frame_count() > 0);
+    assert_eq!(s.meta.ending, Some(sudav::flight::Ending::Stopped));
+}
+
+#[test]
+fn record_drone_lands_on_sighup() {
+    record_signal_lands(libc::SIGHUP);
+}
+
+#[test]
+fn record_drone_lands_on_sigterm() {
+    record_signal_lands(libc::SIGTERM);
+}
