@@ -300,16 +300,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .as_ref()
         .and_then(|s| s.report.as_ref())
         .map_or(0, |r| r.iterations.len());
-    if args.resume.is_some() && finished_before > 0 && report.iterations.len() == finished_before {
-        if !json {
-            outln!(
-                "nothing to do: {} already holds iterations 0 to {} (--iterations {} asks for no more)",
-                out.display(),
-                finished_before - 1,
-                opts.iterations
-            );
-            return Ok(());
-        }
+    let nothing_done =
+        args.resume.is_some() && finished_before > 0 && report.iterations.len() == finished_before;
+    if nothing_done && !json {
+        outln!(
+            "nothing to do: {} already holds iterations 0 to {} (--iterations {} asks for no more)",
+            out.display(),
+            finished_before - 1,
+            opts.iterations
+        );
+        return Ok(());
     }
     if json {
         outln!("{}", serde_json::to_string_pretty(&report)?);
