@@ -9,8 +9,11 @@ mod common;
 /// The modules live in `tests/integration/` (an inline module adds its name to the path).
 mod integration {
     mod app_use_cases;
+    mod bad_input_bounds;
+    mod cli_lost_output;
     mod dagger_cli;
     mod dagger_person;
+    mod dagger_resume_cli;
     mod drone_check_cli;
     mod drone_client;
     mod drone_fly_e2e;
@@ -27,6 +30,7 @@ mod integration {
     mod image_convert;
     mod model_behaviour;
     mod model_cli;
+    mod model_dir_atomic;
     mod model_reference;
     mod policy_store;
     mod record_cli;

@@ -134,6 +134,18 @@ pub fn gather(
                 .next()
                 .ok_or_else(|| Error::invalid("--labels", "missing --labels"))?;
             let y = read_vector_f64(lp)?;
+            // The same rule as labels.csv: a yaw label is a command in [-1, 1].
+            if let Some((i, v)) = y
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(v.is_finite() && (-1.0..=1.0).contains(*v)))
+            {
+                return Err(Error::parse(
+                    lp,
+                    0,
+                    format!("label {i}: {v} is outside [-1, 1]"),
+                ));
+            }
             if y.len() * d != x.len() {
                 return Err(Error::invalid(
                     "--labels",
@@ -160,8 +172,15 @@ pub fn gather(
             set.dagger_iteration = set.dagger_iteration.max(it);
             let done = progress(input);
             let frames = Session::open(input)?.frame_paths();
-            let m = cached_features(input, &frames, spec, &*done)?;
+            let cached = cached_features(input, &frames, spec, &*done)?;
             drop(done);
+            if let Some(why) = &cached.not_cached {
+                on_event(Event::Warning(&format!(
+                    "the features of {} are not cached (computed again next time): {why}",
+                    input.display()
+                )));
+            }
+            let m = cached.matrix;
             let mut x = Vec::with_capacity(lab.len() * m.cols);
             let mut y = Vec::with_capacity(lab.len());
             let mut headings = Vec::with_capacity(lab.len());

@@ -1,5 +1,6 @@
 //! `sudav train`: fits (or updates) an RBF kernel ridge model on labelled frames.
 
+use crate::cli::out::{outln, warnln};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -18,9 +19,14 @@ pub struct Args {
     /// feature cache), or FEATURES.npy matrices (frames x features, with --labels).
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
-    /// The model directory to write (model.json, support.npy, alpha.npy, chol.npy, ...).
+    /// The model directory to write (model.json, support.npy, alpha.npy, chol.npy, ...), as one
+    /// unit: a reader sees the old or the new complete model.
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
+    /// Replace the model already in --output (otherwise an existing output is an error; not
+    /// needed when --output is the --update model itself).
+    #[arg(long, alias = "force")]
+    pub overwrite: bool,
     /// Kernel width gamma in exp(-gamma ||x - x'||^2) (default: 1 / median squared distance
     /// between standardised training frames).
     #[arg(long)]
@@ -116,14 +122,14 @@ pub fn gather(
         Box::new(move |n| pb.inc(n as u64))
     };
     let mut warn = |e: Event<'_>| match e {
-        Event::Warning(w) => eprintln!("warning: {w}"),
+        Event::Warning(w) => warnln!("warning: {w}"),
     };
     Ok(training_set::gather(
         inputs, labels, spec, keep_every, &bar, &mut warn,
     )?)
 }
 
-fn print_report(out: &Path, r: &FitReport, secs: f64) {
+fn print_report(out: &Path, r: &FitReport, secs: f64) -> anyhow::Result<()> {
     let loo = r.loo_rmse.map_or("-".to_string(), |v| format!("{v:.4}"));
     let train = r.train_rmse.map_or("-".to_string(), |v| format!("{v:.4}"));
     let raised = if r.lambda != r.lambda_requested {
@@ -134,7 +140,7 @@ fn print_report(out: &Path, r: &FitReport, secs: f64) {
     let lm = r
         .landmarks
         .map_or(String::new(), |m| format!("  landmarks {m}"));
-    println!(
+    outln!(
         "{}: n {}  d {}  gamma {:.4e} ({})  lambda {:.3e} ({}){raised}  LOO RMSE {loo}  train RMSE {train}{lm}  time {secs:.2} s",
         out.display(),
         r.n,
@@ -144,6 +150,15 @@ fn print_report(out: &Path, r: &FitReport, secs: f64) {
         r.lambda,
         r.lambda_source,
     );
+    Ok(())
+}
+
+/// Whether two paths name the same file or directory (both existing), or are equal as given.
+fn same_path(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    }
 }
 
 /// Runs `sudav train`.
@@ -168,6 +183,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     let keep_every = usize::try_from(args.keep_every).unwrap_or(usize::MAX);
+    // One writer of the output from here to the save (a second `train -o` is refused at once).
+    let _lock = sudav::atomic::DirLock::acquire(&args.output)?;
+    let in_place = args
+        .update
+        .as_ref()
+        .is_some_and(|base| same_path(base, &args.output));
+    if args.output.exists() && !args.overwrite && !in_place {
+        bail!(
+            "{} already exists: pass --overwrite to replace it",
+            args.output.display()
+        );
+    }
     if let Some(base) = &args.update {
         let mut policy = ComposedPolicy::load(base)?;
         if args.gamma.is_some()
@@ -191,7 +218,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 &sessions,
             );
             policy.save(&args.output)?;
-            print_report(&args.output, &report, t0.elapsed().as_secs_f64());
+            print_report(&args.output, &report, t0.elapsed().as_secs_f64())?;
             return Ok(());
         }
         if set.d != policy.avoid.dim() {
@@ -213,7 +240,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             model.provenance.dagger_iteration = Some(it);
         }
         policy.save(&args.output)?;
-        print_report(&args.output, &report, t0.elapsed().as_secs_f64());
+        print_report(&args.output, &report, t0.elapsed().as_secs_f64())?;
         return Ok(());
     }
     let spec = FeatureSpec::default();
@@ -276,6 +303,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &set.sources,
     );
     policy.save(&args.output)?;
-    print_report(&args.output, &report, t0.elapsed().as_secs_f64());
+    print_report(&args.output, &report, t0.elapsed().as_secs_f64())?;
     Ok(())
 }
