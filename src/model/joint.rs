@@ -444,11 +444,14 @@ mod tests {
         part.update(&x[600..], &s[300..], &y[300..], None, Par::Seq)
             .unwrap();
         assert_eq!(part.normal.frames, 400);
-        for (a, b) in part.avoid.alpha.iter().zip(&reference.avoid.alpha) {
-            assert!((a - b).abs() <= 1e-6 * (1.0 + b.abs()), "{a} vs {b}");
-        }
-        for (a, b) in part.gate.alpha.iter().zip(&reference.gate.alpha) {
-            assert!((a - b).abs() <= 1e-6 * (1.0 + b.abs()), "{a} vs {b}");
+        // Compared by prediction: the coefficients of an ill-conditioned K_mm move with the
+        // rounding of the sums (added in other blocks), the functions do not.
+        let (xt, _, _, _, _) = data(100, 9);
+        for (m, r) in [(&part.avoid, &reference.avoid), (&part.gate, &reference.gate)] {
+            let (pm, pr) = (m.predict_batch_f64(&xt).unwrap(), r.predict_batch_f64(&xt).unwrap());
+            for (a, b) in pm.iter().zip(&pr) {
+                assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+            }
         }
         assert!(all.normal.frames == 400);
     }
