@@ -6,6 +6,7 @@
 //! - [`training_set`]: labelled frames gathered from sessions and matrices, and the training
 //!   target of a model flown with a heading hold (`train`, DAgger).
 //! - [`video_import`]: footage recorded elsewhere as a session (`record --video`).
+//! - [`headings`]: the heading of each frame of a session as its flight's policy saw it.
 //! - [`relabel`]: the oracle expert labelling a simulator session (`relabel --expert`).
 //! - [`dagger`]: the whole DAgger loop in the simulator, unattended (`dagger --sim`); it flies
 //!   and evaluates through [`fly_forests`] and learns the targets of [`training_set`].
@@ -13,6 +14,7 @@
 pub mod dagger;
 pub mod drone_flight;
 pub mod fly_forests;
+pub mod headings;
 pub mod relabel;
 pub mod training_set;
 pub mod video_import;

@@ -5,9 +5,16 @@
 //! yaw by 0.1 (shift 0.5), digits (with `-` and `.`) type a value, Enter saves the expert's yaw
 //! and goes on, `a` accepts the model's yaw, `s` skips, Backspace goes back one frame, `j N`
 //! Enter jumps, `q` quits, `?` shows the keys, Esc cancels typing.
+//!
+//! [`fast`] adds, through [`RelabelState::key_at`] and [`RelabelState::tick`], slowed playback
+//! (the held arrow or the joystick is the label), range operations and jumps.
+
+pub mod fast;
 
 use crate::keys::{Key, KeyEvent, KeyKind};
 use std::collections::BTreeMap;
+
+pub use fast::{DEFAULT_DISAGREEMENT, DEFAULT_FPS, FPS_STEPS};
 
 /// What the caller must do after a key.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -47,6 +54,10 @@ pub struct RelabelState {
     at_end: bool,
     message: String,
     labels: BTreeMap<usize, f32>,
+    mark: Option<usize>,
+    crash: Option<usize>,
+    disagree: f32,
+    play: fast::Playback,
 }
 
 impl RelabelState {
@@ -62,6 +73,10 @@ impl RelabelState {
             at_end: false,
             message: String::new(),
             labels,
+            mark: None,
+            crash: None,
+            disagree: DEFAULT_DISAGREEMENT,
+            play: fast::Playback::default(),
         };
         match first {
             Some(i) => {

@@ -238,10 +238,15 @@ impl SessionWriter {
         Ok(i)
     }
 
-    /// Records how the flight ended in `session.json` and syncs the files to disk.
+    /// Records how the flight ended in `session.json` and syncs the files to disk. A
+    /// simulator flight that ended in a collision has its last frame (the one whose command
+    /// flew into the trunk) marked `collided` in `flown.csv`.
     pub fn finish(&mut self, ending: Option<Ending>) -> Result<()> {
         self.meta.ending = ending;
         let flown_path = self.dir.join(FLOWN_FILE);
+        if ending == Some(Ending::Collision) && self.sim_columns && self.frames > 0 {
+            mark_last_collided(&flown_path)?;
+        }
         self.flown
             .sync_all()
             .map_err(|e| Error::io(&flown_path, e))?;
@@ -256,6 +261,41 @@ impl Recorder for SessionWriter {
     /// Writes the frame with `collided = false` (the loop stops at a collision; `finish` records it).
     fn record(&mut self, obs: &Observation, yaw: f32) -> Result<()> {
         self.write(obs, yaw, false).map(|_| ())
+    }
+}
+
+/// Sets the `collided` field of the last row of `flown.csv` to `1` in place: the row ends in
+/// `,0\n` (the writer's own), and the one byte is overwritten, so a killed process leaves the
+/// row either as it was or marked.
+fn mark_last_collided(path: &Path) -> Result<()> {
+    use std::io::{Read as _, Seek as _, SeekFrom};
+    let mut f = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)
+        .map_err(|e| Error::io(path, e))?;
+    let len = f.metadata().map_err(|e| Error::io(path, e))?.len();
+    let mut tail = [0u8; 3];
+    if len < 3 {
+        return Err(Error::invalid("flown.csv", "no row to mark as collided"));
+    }
+    f.seek(SeekFrom::Start(len - 3))
+        .and_then(|_| f.read_exact(&mut tail))
+        .map_err(|e| Error::io(path, e))?;
+    match &tail {
+        b",1\n" => Ok(()),
+        b",0\n" => f
+            .seek(SeekFrom::Start(len - 2))
+            .and_then(|_| f.write_all(b"1"))
+            .and_then(|_| f.sync_all())
+            .map_err(|e| Error::io(path, e)),
+        _ => Err(Error::invalid(
+            "flown.csv",
+            format!(
+                "{}: the last row does not end in a collided field",
+                path.display()
+            ),
+        )),
     }
 }
 

@@ -1,0 +1,99 @@
+//! The heading of each frame of a session as its flight's policy saw it, so that a policy with a
+//! heading hold gives a recorded frame the command it flew (`relabel`, `predict --as-flown`):
+//! the simulator's pose heading (`flown.csv`), or on a drone session the navdata psi of
+//! `navdata.csv` less the psi of the first frame that has one (as `fly --drone` gives it to the
+//! policy, to the CSV's 0.001 degree).
+
+use crate::drone::navlog::NAVDATA_FILE;
+use crate::session::csvline;
+use crate::session::Session;
+use crate::{Error, Result};
+
+/// One heading per frame of `session`, radians, positive to the right (`None` where the
+/// session does not know it: video imports, drone frames without demo navdata).
+///
+/// Errors name the file and line: a `navdata.csv` without the `frame` and `psi_deg` columns, a
+/// row with too few fields or an unparsable number (a torn last line is skipped).
+pub fn session_headings(session: &Session) -> Result<Vec<Option<f64>>> {
+    let n = session.frame_count();
+    let flown = session.flown();
+    if flown.iter().any(|r| r.pose.is_some()) {
+        return Ok(flown
+            .iter()
+            .map(|r| r.pose.map(|p| p.heading_rad))
+            .collect());
+    }
+    let path = session.dir().join(NAVDATA_FILE);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![None; n]),
+        Err(e) => return Err(Error::io(&path, e)),
+    };
+    let (header, lines) = csvline::split(&path, &text)?;
+    let column = |name: &str| {
+        header.iter().position(|h| *h == name).ok_or_else(|| {
+            Error::parse(
+                &path,
+                1,
+                format!("no `{name}` column in `{}`", header.join(",")),
+            )
+        })
+    };
+    let (frame_col, psi_col) = (column("frame")?, column("psi_deg")?);
+    let mut psi_deg: Vec<Option<f64>> = vec![None; n];
+    for l in lines {
+        let parsed = (|| -> Result<(usize, Option<f64>)> {
+            let get = |c: usize| {
+                l.fields.get(c).copied().ok_or_else(|| {
+                    Error::parse(&path, l.number, format!("expected {} fields", header.len()))
+                })
+            };
+            let frame: usize = csvline::parse_field(&path, l.number, "frame", get(frame_col)?)?;
+            let psi = match get(psi_col)? {
+                "" => None,
+                v => Some(csvline::parse_finite(&path, l.number, "psi_deg", v)?),
+            };
+            Ok((frame, psi))
+        })();
+        match parsed {
+            Ok((frame, psi)) => {
+                if let Some(slot) = psi_deg.get_mut(frame) {
+                    *slot = psi;
+                }
+            }
+            Err(_) if l.unterminated => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(headings_from_psi(&psi_deg))
+}
+
+/// Headings from navdata psi (degrees, clockwise positive), relative to the first known one and
+/// wrapped to `(-pi, pi]`.
+pub fn headings_from_psi(psi_deg: &[Option<f64>]) -> Vec<Option<f64>> {
+    let reference = psi_deg.iter().flatten().next().copied();
+    psi_deg
+        .iter()
+        .map(|p| {
+            let (p, r) = (p.as_ref()?, reference?);
+            Some(crate::geometry::wrap_pi((p - r).to_radians()))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn psi_relative_to_the_first_known_and_wrapped() {
+        let h = headings_from_psi(&[None, Some(170.0), Some(180.0), Some(-170.0), Some(80.0)]);
+        assert_eq!(h[0], None);
+        assert_eq!(h[1], Some(0.0));
+        assert!((h[2].unwrap() - 10f64.to_radians()).abs() < 1e-12);
+        // -170 is 20 degrees clockwise of 170, across the +-180 seam.
+        assert!((h[3].unwrap() - 20f64.to_radians()).abs() < 1e-12);
+        assert!((h[4].unwrap() + PI / 2.0).abs() < 1e-12);
+    }
+}
