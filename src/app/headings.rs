@@ -2,12 +2,76 @@
 //! heading hold gives a recorded frame the command it flew (`relabel`, `predict --as-flown`):
 //! the simulator's pose heading (`flown.csv`), or on a drone session the navdata psi of
 //! `navdata.csv` less the psi of the first frame that has one (as `fly --drone` gives it to the
-//! policy, to the CSV's 0.001 degree).
+//! policy, to the CSV's 0.001 degree). [`AsFlown`] gives each frame the policy's command at
+//! that heading.
 
 use crate::drone::navlog::NAVDATA_FILE;
+use crate::policy::ModelPolicy;
 use crate::session::csvline;
 use crate::session::Session;
 use crate::{Error, Result};
+
+/// The command a policy flies at each frame of a session, at the heading of the frame
+/// ([`session_headings`]), computed once per frame when first asked for.
+pub struct AsFlown<'a> {
+    session: &'a Session,
+    policy: ModelPolicy,
+    headings: Vec<Option<f64>>,
+    cache: Vec<Option<Result<f32>>>,
+}
+
+impl<'a> AsFlown<'a> {
+    /// The commands of `policy` over `session` (reads the session's headings).
+    pub fn new(session: &'a Session, policy: ModelPolicy) -> Result<AsFlown<'a>> {
+        let headings = session_headings(session)?;
+        let cache = (0..session.frame_count()).map(|_| None).collect();
+        Ok(AsFlown {
+            session,
+            policy,
+            headings,
+            cache,
+        })
+    }
+
+    /// The heading of frame `i`, where the session knows it.
+    pub fn heading(&self, i: usize) -> Option<f64> {
+        self.headings.get(i).copied().flatten()
+    }
+
+    /// How many frames have a heading.
+    pub fn frames_with_heading(&self) -> usize {
+        self.headings.iter().flatten().count()
+    }
+
+    /// The policy flown.
+    pub fn policy(&self) -> &ModelPolicy {
+        &self.policy
+    }
+
+    /// The command of frame `i` (its frame decoded and its features extracted the first time):
+    /// the avoidance model plus the gated heading hold at the frame's heading, clamped.
+    pub fn command(&mut self, i: usize) -> Result<f32> {
+        if i >= self.cache.len() {
+            return Err(Error::invalid(
+                "frame",
+                format!("{i}: the session has {} frames", self.cache.len()),
+            ));
+        }
+        if self.cache[i].is_none() {
+            let heading = self.heading(i);
+            let v = self
+                .session
+                .load_frame(i)
+                .and_then(|f| self.policy.command_of(&f, heading));
+            self.cache[i] = Some(v);
+        }
+        match &self.cache[i] {
+            Some(Ok(v)) => Ok(*v),
+            Some(Err(e)) => Err(Error::invalid("frame", format!("{i}: {e}"))),
+            None => Err(Error::invalid("frame", format!("{i}: not computed"))),
+        }
+    }
+}
 
 /// One heading per frame of `session`, radians, positive to the right (`None` where the
 /// session does not know it: video imports, drone frames without demo navdata).

@@ -1,4 +1,7 @@
-//! `sudav predict`: one yaw per frame of a session or a feature matrix, as `frame,yaw` CSV.
+//! `sudav predict`: one yaw per frame of a session or a feature matrix, as `frame,yaw` CSV:
+//! the avoidance model's raw regression, or (`--as-flown`) the policy's command as flown, with
+//! its heading hold at the session's headings. Standard error says which, and the RMSE against
+//! the session's labels when it has some.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -7,7 +10,9 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use sudav::features::cache::cached_features;
 use sudav::npy::read_matrix_f32;
-use sudav::policy::ComposedPolicy;
+use sudav::app::headings::AsFlown;
+use sudav::policy::{ComposedPolicy, ModelPolicy};
+use sudav::session::Session;
 
 /// Arguments of `sudav predict`.
 #[derive(clap::Args)]
@@ -19,17 +24,29 @@ pub struct Args {
     /// Write the `frame,yaw` CSV here instead of standard output.
     #[arg(short = 'o', long = "output")]
     pub output: Option<PathBuf>,
+    /// Print the policy's command as flown (the avoidance model plus the gated heading hold at
+    /// each frame's heading: the simulator's pose, or the drone's navdata psi less the first
+    /// frame's) instead of the avoidance model's raw regression (the default). Needs a session.
+    #[arg(long)]
+    pub as_flown: bool,
 }
 
 /// Runs `sudav predict`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = Instant::now();
-    // The avoidance model of a flight policy (a gate and a hold need the heading, not known here).
-    let model = ComposedPolicy::load(&args.model)?.avoid;
+    let policy = ComposedPolicy::load(&args.model)?;
     let is_npy = args
         .input
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("npy"));
+    if args.as_flown {
+        if is_npy {
+            bail!("--as-flown needs a session (the frames' headings), not a feature matrix");
+        }
+        return as_flown(&args, policy, t0);
+    }
+    // The avoidance model's raw regression (a gate and a hold need the heading: --as-flown).
+    let model = policy.avoid;
     let (x, frames): (Vec<f32>, Vec<u64>) = if is_npy {
         let (x, d) = read_matrix_f32(&args.input)?;
         if d != model.dim() {
@@ -56,20 +73,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         (m.data, (0..paths.len() as u64).collect())
     };
     let yaw = model.predict_batch_f64(&x)?;
-    let mut csv = String::with_capacity(16 * yaw.len() + 16);
-    csv.push_str("frame,yaw\n");
-    for (f, y) in frames.iter().zip(&yaw) {
-        csv.push_str(&format!("{f},{y}\n"));
-    }
-    match &args.output {
-        Some(path) => {
-            sudav::atomic::write(path, csv.as_bytes())?;
-        }
-        None => {
-            let mut out = std::io::stdout().lock();
-            out.write_all(csv.as_bytes())
-                .context("writing standard output")?;
-        }
+    write_csv(&args, frames.iter().copied().zip(yaw.iter().copied()))?;
+    eprintln!(
+        "yaw: the avoidance model's raw regression (no heading hold, no gate; --as-flown gives the policy's command as flown)"
+    );
+    if !is_npy {
+        report_rmse(&Session::open(&args.input)?, &yaw);
     }
     eprintln!(
         "{}: {} frames, n {} d {} gamma {:.4e} lambda {:.3e} LOO RMSE {}  time {:.2} s",
@@ -86,4 +95,75 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         t0.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// `--as-flown`: the policy's command at each frame's heading.
+fn as_flown(args: &Args, policy: ComposedPolicy, t0: Instant) -> anyhow::Result<()> {
+    let session = Session::open(&args.input)?;
+    let hold = policy.hold;
+    let mut flown = AsFlown::new(&session, ModelPolicy::new(policy)?)?;
+    let n = session.frame_count();
+    let pb = super::train::progress(n as u64, "frames");
+    let mut yaw = Vec::with_capacity(n);
+    for i in 0..n {
+        yaw.push(f64::from(flown.command(i)?));
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    write_csv(args, (0..n as u64).zip(yaw.iter().copied()))?;
+    let with_heading = flown.frames_with_heading();
+    match hold {
+        Some(h) => eprintln!(
+            "yaw: the policy's command as flown (avoidance model + heading hold, gain {} per rad, at the session's headings: {with_heading} of {n} frames have one)",
+            h.gain_per_rad
+        ),
+        None => eprintln!(
+            "yaw: the policy's command as flown (it has no heading hold, so the avoidance model's regression)"
+        ),
+    }
+    report_rmse(&session, &yaw);
+    eprintln!(
+        "{}: {n} frames  time {:.2} s",
+        args.model.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn write_csv(args: &Args, rows: impl Iterator<Item = (u64, f64)>) -> anyhow::Result<()> {
+    let mut csv = String::from("frame,yaw\n");
+    for (f, y) in rows {
+        csv.push_str(&format!("{f},{y}\n"));
+    }
+    match &args.output {
+        Some(path) => sudav::atomic::write(path, csv.as_bytes())?,
+        None => {
+            let mut out = std::io::stdout().lock();
+            out.write_all(csv.as_bytes())
+                .context("writing standard output")?;
+        }
+    }
+    Ok(())
+}
+
+/// Prints the RMSE of `yaw` (one per frame) against the session's labels, if it has some.
+fn report_rmse(session: &Session, yaw: &[f64]) {
+    match rmse_against_labels(session, yaw) {
+        Some((rmse, k)) => eprintln!("RMSE against the session's {k} labels: {rmse:.4}"),
+        None => eprintln!("the session has no labels: no RMSE"),
+    }
+}
+
+/// The RMSE of `yaw` against the labelled frames and their count (`None` without labels).
+pub fn rmse_against_labels(session: &Session, yaw: &[f64]) -> Option<(f64, usize)> {
+    let pairs: Vec<(f64, f64)> = session
+        .labels()
+        .iter()
+        .filter_map(|(&i, l)| yaw.get(i).map(|&y| (y, f64::from(l.yaw))))
+        .collect();
+    if pairs.is_empty() {
+        return None;
+    }
+    let sse: f64 = pairs.iter().map(|(y, l)| (y - l) * (y - l)).sum();
+    Some(((sse / pairs.len() as f64).sqrt(), pairs.len()))
 }

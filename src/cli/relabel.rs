@@ -1,6 +1,9 @@
-//! `sudav relabel`: the expert's terminal. Frame by frame, the model's yaw beside the expert's;
-//! every saved label goes to `labels.csv` at once. `--expert` labels a simulator session with
-//! the oracle expert instead, without a person.
+//! `sudav relabel`: the expert's terminal. Frame by frame, or in slowed playback, the model's
+//! yaw (the command it flew, with its heading hold at the session's headings) beside the
+//! expert's; every saved label goes to `labels.csv` at once. `--expert` labels a simulator
+//! session with the oracle expert instead, without a person.
+
+mod view;
 
 use super::keys::key_event;
 use super::term::Terminal;
@@ -8,12 +11,15 @@ use anyhow::{bail, Context};
 use crossterm::event::{self, Event};
 use std::io::IsTerminal;
 use std::path::PathBuf;
-use std::time::Duration;
+use std::time::{Duration, Instant};
+use sudav::app::headings::AsFlown;
+use sudav::flight::Ending;
 use sudav::image::GrayFrame;
-use sudav::policy::{ComposedPolicy, ModelPolicy};
-use sudav::relabel::{Entry, Outcome, RelabelState};
+use sudav::policy::{ComposedPolicy, Joystick, ModelPolicy, PilotInput};
+use sudav::relabel::{Outcome, RelabelState, DEFAULT_DISAGREEMENT, DEFAULT_FPS};
 use sudav::session::{LabelWriter, Session};
-use sudav::tui::{clip, fit_size, yaw_bar, HalfBlocks};
+use sudav::tui::HalfBlocks;
+use view::Window;
 
 /// Arguments of `sudav relabel`.
 #[derive(clap::Args)]
@@ -26,7 +32,9 @@ pub struct Args {
     /// for a frame that does not exist. It warns and skips on: a torn last CSV line (a killed
     /// writer), PNGs without a flown.csv row, leftover .tmp files (docs/session-format.md).
     pub session: PathBuf,
-    /// The model whose yaw is shown beside the expert's (and taken with `a`).
+    /// The model whose yaw is shown beside the expert's (and taken with `a`): the command it
+    /// flew, with its heading hold at each frame's heading (the simulator's pose, or on a drone
+    /// session the navdata psi less the first frame's).
     #[arg(long, value_name = "MODEL", required_unless_present = "expert")]
     pub model: Option<PathBuf>,
     /// Label every frame of a simulator session with the oracle expert, without a person
@@ -37,20 +45,18 @@ pub struct Args {
     /// are still read in the terminal.
     #[arg(long)]
     pub window: bool,
+    /// The playback rate, frames per second (space plays; `[` / `]` change it; 0.5 to 30).
+    #[arg(long, default_value_t = DEFAULT_FPS, value_name = "FPS")]
+    pub fps: f64,
+    /// Label with a gamepad (gilrs) as well: the left stick is the expert's yaw (in playback,
+    /// the label while no arrow is held), A or Start plays / pauses, Select quits.
+    #[arg(long)]
+    pub joystick: bool,
+    /// `d` jumps to the next frame where the model's yaw and the label in force there differ
+    /// by more than this.
+    #[arg(long, default_value_t = DEFAULT_DISAGREEMENT, value_name = "YAW")]
+    pub disagree: f32,
 }
-
-const KEYS_SHORT: &str = "\u{2190}/\u{2192} \u{b1}0.1 (shift \u{b1}0.5)  0-9 type  Enter save  a accept model  s skip  \u{232b} back  j N jump  q quit  ? keys";
-const KEYS_LONG: [&str; 9] = [
-    "left / right    expert's yaw -0.1 / +0.1 (with shift -0.5 / +0.5)",
-    "0-9 - .         type a value, Enter saves it (Esc cancels)",
-    "Enter           save the expert's yaw for this frame and go on",
-    "a               accept the model's yaw as the label and go on",
-    "s               skip this frame (no label)",
-    "Backspace       back one frame",
-    "j N Enter       jump to frame N",
-    "q               quit (every label is already saved)",
-    "?               hide this help",
-];
 
 /// Labels a session.
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -63,6 +69,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let Some(model_dir) = &args.model else {
         bail!("give --model MODEL, or --expert")
+    };
+    if !(0.5..=30.0).contains(&args.fps) {
+        bail!("--fps {}: give a rate from 0.5 to 30 frames per second", args.fps);
+    }
+    if !args.disagree.is_finite() || args.disagree < 0.0 {
+        bail!("--disagree {}: give a yaw difference >= 0", args.disagree);
+    }
+    let mut joystick = if args.joystick {
+        Some(Joystick::open().context("--joystick: no gamepad to label with")?)
+    } else {
+        None
     };
     if !std::io::stdout().is_terminal() || !std::io::stdin().is_terminal() {
         bail!(
@@ -77,15 +94,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let model = ComposedPolicy::load(model_dir)
         .with_context(|| format!("cannot load model {}", model_dir.display()))?;
-    let mut policy = ModelPolicy::new(model)?;
+    let mut as_flown = AsFlown::new(&session, ModelPolicy::new(model)?)?;
     let n = session.frame_count();
     if n == 0 {
         bail!("{}: the session has no frames", args.session.display());
     }
     let mut writer = LabelWriter::open(session.dir())?;
     let labels = session.labels().iter().map(|(&i, l)| (i, l.yaw)).collect();
-    let mut state = RelabelState::new(n, labels);
-    let mut model_yaw: Vec<Option<Option<f32>>> = vec![None; n];
+    let mut state = RelabelState::new(n, labels)
+        .with_crash(crash_frame(&session))
+        .with_fps(args.fps)
+        .with_disagreement(args.disagree);
     let mut loaded: Option<(usize, GrayFrame)> = None;
     let mut blocks = HalfBlocks::new();
     let mut lines: Vec<String> = Vec::new();
@@ -95,88 +114,56 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None
     };
     let mut term = Terminal::enter()?;
-    loop {
+    let t0 = Instant::now();
+    'run: loop {
+        let now = t0.elapsed().as_secs_f64();
+        let mut outcomes = state.tick(now);
         let pos = state.pos();
         if loaded.as_ref().map(|(i, _)| *i) != Some(pos) {
             loaded = Some((pos, session.load_frame(pos)?));
         }
-        let frame = match &loaded {
-            Some((_, f)) => f,
-            None => bail!("frame {pos} is not loaded"),
+        let Some((_, frame)) = &loaded else {
+            bail!("frame {pos} is not loaded")
         };
-        let m = match model_yaw[pos] {
-            Some(v) => v,
-            None => {
-                // The command the model flew: with its heading hold where the session knows
-                // the heading (simulator sessions).
-                let heading = session
-                    .flown()
-                    .get(pos)
-                    .and_then(|r| r.pose)
-                    .map(|p| p.heading_rad);
-                let v = policy.command_of(frame, heading).ok();
-                model_yaw[pos] = Some(v);
-                v
-            }
-        };
-        let (cols, rows) = Terminal::size();
-        lines.clear();
+        let m = as_flown.command(pos).ok();
         if let Some(w) = &window {
             w.show(frame)?;
-        } else {
-            let reserve = if state.help() { 6 + KEYS_LONG.len() } else { 6 };
-            let (fc, fr) = fit_size(
-                frame.width,
-                frame.height,
-                cols,
-                rows.saturating_sub(reserve),
-            );
-            lines.extend(blocks.render(frame, fc, fr).iter().cloned());
         }
-        let bar = cols.saturating_sub(40).clamp(3, 61);
-        lines.push(clip(&yaw_bar("model ", m, bar), cols));
-        let mut expert_line = yaw_bar("expert", Some(state.expert()), bar);
-        match state.entry() {
-            Entry::Value(t) => expert_line.push_str(&format!("  typing: {t}_")),
-            Entry::Jump(t) => expert_line.push_str(&format!("  jump to: {t}_")),
-            Entry::None => {}
-        }
-        lines.push(clip(&expert_line, cols));
-        let row = &session.flown()[pos];
-        let saved = state
-            .label(pos)
-            .map_or("none".to_string(), |y| format!("{y:+.2}"));
-        lines.push(clip(
-            &format!(
-                "frame {pos}/{}  progress {:.0}%  labelled {}/{n}  flown {:+.2}  label {saved}",
-                n - 1,
-                100.0 * (pos + 1) as f64 / n as f64,
-                state.labelled(),
-                row.yaw_flown
-            ),
-            cols,
-        ));
-        lines.push(clip(state.message(), cols));
-        if state.help() {
-            lines.extend(KEYS_LONG.iter().map(|l| clip(l, cols)));
-        } else {
-            lines.push(clip(KEYS_SHORT, cols));
-        }
+        let size = Terminal::size();
+        let in_window = window.is_some();
+        view::screen(&mut lines, &mut blocks, &state, &session, frame, m, in_window, size);
         term.draw(&lines)?;
 
-        if !event::poll(Duration::from_millis(200))? {
-            if let Some(w) = &window {
-                w.pump();
-            }
-            continue;
+        let wait = if state.playing() { 10 } else { 200 };
+        let mut timeout = Duration::from_millis(wait);
+        // Every pending key (a held arrow's auto-repeats come in bursts), then the stick.
+        while event::poll(timeout)? {
+            timeout = Duration::ZERO;
+            let Event::Key(key) = event::read()? else {
+                continue;
+            };
+            let now = t0.elapsed().as_secs_f64();
+            let mut model = |i: usize| as_flown.command(i).ok();
+            outcomes.extend(state.key_at(&key_event(&key), now, &mut model));
         }
-        let Event::Key(key) = event::read()? else {
-            continue;
-        };
-        match state.key(&key_event(&key), m) {
-            Outcome::Nothing => {}
-            Outcome::Save { frame, yaw } => writer.append(frame, yaw, "human")?,
-            Outcome::Quit => break,
+        if let Some(j) = &mut joystick {
+            let now = t0.elapsed().as_secs_f64();
+            while let Some(input) = j.poll() {
+                match input {
+                    PilotInput::SteerTo(v) => state.stick(v, now),
+                    PilotInput::ToggleFlight if state.playing() => state.pause(),
+                    PilotInput::ToggleFlight => state.play(now),
+                    PilotInput::Quit => outcomes.push(Outcome::Quit),
+                    PilotInput::SteerBy(_) | PilotInput::Centre => {}
+                }
+            }
+        }
+        for o in outcomes {
+            match o {
+                Outcome::Nothing => {}
+                Outcome::Save { frame, yaw } => writer.append(frame, yaw, "human")?,
+                Outcome::Quit => break 'run,
+            }
         }
     }
     drop(term);
@@ -187,6 +174,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         state.labelled()
     );
     Ok(())
+}
+
+/// The frame where the flight crashed: the row marked `collided`, else the last frame of a
+/// flight that ended in a collision (sessions written before the writer marked it).
+fn crash_frame(session: &Session) -> Option<usize> {
+    let flown = session.flown();
+    flown.iter().position(|r| r.collided).or_else(|| {
+        (session.meta.ending == Some(Ending::Collision))
+            .then(|| flown.len().checked_sub(1))
+            .flatten()
+    })
 }
 
 /// `--expert`: the oracle expert labels every simulator frame from its pose.
@@ -205,37 +203,4 @@ fn run_expert(session: &Session) -> anyhow::Result<()> {
         r.frames
     );
     Ok(())
-}
-
-/// An OpenCV window showing the frame (`--window`).
-struct Window;
-
-const WINDOW: &str = "sudav relabel";
-
-impl Window {
-    fn open() -> anyhow::Result<Window> {
-        opencv::highgui::named_window(WINDOW, opencv::highgui::WINDOW_AUTOSIZE)?;
-        Ok(Window)
-    }
-
-    fn show(&self, frame: &GrayFrame) -> anyhow::Result<()> {
-        let mat = opencv::core::Mat::new_rows_cols_with_data(
-            frame.height as i32,
-            frame.width as i32,
-            &frame.data,
-        )?;
-        opencv::highgui::imshow(WINDOW, &mat)?;
-        self.pump();
-        Ok(())
-    }
-
-    fn pump(&self) {
-        let _ = opencv::highgui::wait_key(1);
-    }
-}
-
-impl Drop for Window {
-    fn drop(&mut self) {
-        let _ = opencv::highgui::destroy_window(WINDOW);
-    }
 }

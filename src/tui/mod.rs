@@ -119,6 +119,56 @@ pub fn yaw_bar(label: &str, yaw: Option<f32>, width: usize) -> String {
     format!("{label} {value} [{bar}]")
 }
 
+/// [`yaw_bar`] with the ends marked `L` (full left, -1) and `R` (full right, +1) inside the
+/// brackets: `model  +0.20 [L----|##---R]`.
+pub fn yaw_bar_lr(label: &str, yaw: Option<f32>, width: usize) -> String {
+    let bar = yaw_bar(label, yaw, width);
+    match (bar.rfind('['), bar.ends_with(']')) {
+        (Some(open), true) => {
+            let inner = &bar[open + 1..bar.len() - 1];
+            format!("{}[L{inner}R]", &bar[..open])
+        }
+        _ => bar,
+    }
+}
+
+/// A strip of `width` cells over `n` frames showing which carry a label: `#` every frame of
+/// the cell, `+` some, `.` none; the cell of `pos` is `|`, of `crash` `X`, of `mark` `m`
+/// (in that order of precedence). Cells cover `n / width` frames each (one frame each when
+/// `n <= width`).
+pub fn label_strip(
+    n: usize,
+    width: usize,
+    labelled: impl Fn(usize) -> bool,
+    pos: usize,
+    mark: Option<usize>,
+    crash: Option<usize>,
+) -> String {
+    let width = width.min(n).max(1);
+    if n == 0 {
+        return String::new();
+    }
+    let cell_of = |i: usize| i * width / n;
+    (0..width)
+        .map(|c| {
+            let (a, b) = (c * n / width, ((c + 1) * n / width).max(c * n / width + 1));
+            if cell_of(pos) == c {
+                '|'
+            } else if crash.is_some_and(|x| cell_of(x) == c) {
+                'X'
+            } else if mark.is_some_and(|m| cell_of(m) == c) {
+                'm'
+            } else {
+                match (a..b).filter(|&i| labelled(i)).count() {
+                    0 => '.',
+                    k if k == b - a => '#',
+                    _ => '+',
+                }
+            }
+        })
+        .collect()
+}
+
 /// Truncates `s` to at most `cols` characters (for status lines on narrow terminals).
 pub fn clip(s: &str, cols: usize) -> String {
     s.chars().take(cols).collect()
@@ -127,6 +177,19 @@ pub fn clip(s: &str, cols: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lr_marks_and_the_label_strip() {
+        assert_eq!(yaw_bar("m", Some(0.5), 5), "m +0.50 [--|#-]");
+        assert_eq!(yaw_bar_lr("m", Some(0.5), 5), "m +0.50 [L--|#-R]");
+        assert_eq!(yaw_bar_lr("m", None, 3), "m   n/a [L-|-R]");
+        // 10 frames in 5 cells of 2: labelled 0, 1, 2 and 9; at 6, marked 4, crashed at 8.
+        let l = |i: usize| [0, 1, 2, 9].contains(&i);
+        assert_eq!(label_strip(10, 5, l, 6, Some(4), Some(8)), "#+m|X");
+        assert_eq!(label_strip(10, 5, l, 0, None, None), "|+..+");
+        assert_eq!(label_strip(3, 80, |i| i == 2, 0, None, None), "|.#");
+        assert_eq!(label_strip(0, 10, l, 0, None, None), "");
+    }
 
     #[test]
     fn fit_keeps_aspect_and_never_enlarges() {
