@@ -32,6 +32,7 @@ mod integration {
     mod record_drone_e2e;
     mod record_video;
     mod relabel_cli;
+    mod relabel_fast;
     mod session_format;
     mod session_kill;
     mod sim_expert;

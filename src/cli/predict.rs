@@ -8,9 +8,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
+use sudav::app::headings::AsFlown;
 use sudav::features::cache::cached_features;
 use sudav::npy::read_matrix_f32;
-use sudav::app::headings::AsFlown;
 use sudav::policy::{ComposedPolicy, ModelPolicy};
 use sudav::session::Session;
 

@@ -71,7 +71,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("give --model MODEL, or --expert")
     };
     if !(0.5..=30.0).contains(&args.fps) {
-        bail!("--fps {}: give a rate from 0.5 to 30 frames per second", args.fps);
+        bail!(
+            "--fps {}: give a rate from 0.5 to 30 frames per second",
+            args.fps
+        );
     }
     if !args.disagree.is_finite() || args.disagree < 0.0 {
         bail!("--disagree {}: give a yaw difference >= 0", args.disagree);
@@ -131,7 +134,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         let size = Terminal::size();
         let in_window = window.is_some();
-        view::screen(&mut lines, &mut blocks, &state, &session, frame, m, in_window, size);
+        view::screen(
+            &mut lines,
+            &mut blocks,
+            &state,
+            &session,
+            frame,
+            m,
+            in_window,
+            size,
+        );
         term.draw(&lines)?;
 
         let wait = if state.playing() { 10 } else { 200 };

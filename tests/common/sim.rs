@@ -81,3 +81,58 @@ pub fn tiny_model() -> Model {
         .unwrap()
         .0
 }
+
+/// A heading-hold flight policy around [`tiny_model`]: goal 0.3 rad to the right, gain 0.8 per
+/// radian (so the command flown depends on the heading, not on the frame alone).
+pub fn hold_policy() -> sudav::policy::ComposedPolicy {
+    sudav::policy::ComposedPolicy {
+        avoid: std::sync::Arc::new(tiny_model()),
+        gate: None,
+        hold: Some(sudav::policy::HeadingHold {
+            gain_per_rad: 0.8,
+            goal_rad: 0.3,
+        }),
+    }
+}
+
+/// A forest with one trunk straight ahead of the start (2, 50): a straight flight hits it
+/// after about ten frames.
+pub fn crash_forest(settings: &SimSettings) -> Forest {
+    Forest::from_trunks(vec![Trunk::new(3.5, 50.0, 0.3)], settings).unwrap()
+}
+
+/// A model-flown simulator session in `dir`: `policy` flies `forest` with the default settings
+/// for at most `max_frames` frames (the flight ends earlier on a collision); each frame is
+/// written with the command flown and no label, and the writer is finished with how the flight
+/// ended (`None` when it was cut at `max_frames`). Returns the ending.
+pub fn sim_session(
+    dir: &std::path::Path,
+    forest: Forest,
+    policy: &mut dyn sudav::flight::Policy,
+    max_frames: usize,
+) -> Option<sudav::flight::Ending> {
+    use sudav::flight::{Step, Vehicle};
+    use sudav::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
+    let settings = SimSettings::default();
+    let mut v = sudav::sim::SimVehicle::new(std::sync::Arc::new(forest), &settings).unwrap();
+    let cam = Camera {
+        width: settings.camera.width,
+        height: settings.camera.height,
+        hfov_deg: settings.camera.hfov_deg,
+    };
+    let mut meta = SessionMeta::new(Source::Sim, cam, Pilot::Model { path: "m".into() });
+    meta.vehicle = serde_json::to_value(&settings).unwrap();
+    let mut w = SessionWriter::create(dir, meta, false).unwrap();
+    let mut ending = None;
+    for _ in 0..max_frames {
+        let obs = v.observe().unwrap();
+        let yaw = policy.yaw(&obs).unwrap().clamp(-1.0, 1.0);
+        w.write(&obs, yaw, false).unwrap();
+        if let Step::Done(e) = v.command(yaw).unwrap() {
+            ending = Some(e);
+            break;
+        }
+    }
+    w.finish(ending).unwrap();
+    ending
+}

@@ -82,15 +82,14 @@ pub fn screen(
     } else {
         format!("paused (space plays at {} fps)", fps(state.fps()))
     };
-    let mark = state.mark().map_or(String::new(), |m| format!("  mark {m}"));
+    let mark = state
+        .mark()
+        .map_or(String::new(), |m| format!("  mark {m}"));
     let crash = state
         .crash()
         .map_or("  no crash".to_string(), |c| format!("  crash at {c}"));
     lines.push(clip(
-        &format!(
-            "{play}  turn \u{b1}{:.1}{mark}{crash}",
-            state.turn()
-        ),
+        &format!("{play}  turn \u{b1}{:.1}{mark}{crash}", state.turn()),
         cols,
     ));
     let strip = label_strip(
