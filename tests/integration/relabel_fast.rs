@@ -109,13 +109,12 @@ fn range_accept_in_a_pty_takes_the_commands_flown_and_predict_says_what_it_print
 
     let s = Session::open(&dir).unwrap();
     assert_eq!(s.labels().len(), 6);
-    for i in 0..6 {
+    for (i, f) in flown.iter().enumerate().take(6) {
         let l = &s.labels()[&i];
         assert!(
-            (l.yaw - flown[i]).abs() < 1e-6,
-            "frame {i}: accepted {} flown {}",
-            l.yaw,
-            flown[i]
+            (l.yaw - f).abs() < 1e-6,
+            "frame {i}: accepted {} flown {f}",
+            l.yaw
         );
     }
 
