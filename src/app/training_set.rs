@@ -29,7 +29,8 @@ pub struct TrainingSet {
     pub sources: Vec<String>,
     /// Highest DAgger iteration seen in the sessions.
     pub dagger_iteration: Option<u32>,
-    /// The simulator's heading at each labelled frame, where the session records it.
+    /// The heading at each labelled frame, where the session records it
+    /// ([`super::headings::session_headings`]: the simulator's pose, the drone's navdata psi).
     pub headings: Vec<Option<f64>>,
 }
 
@@ -50,8 +51,8 @@ impl TrainingSet {
                     "training frames",
                     format!(
                         "{} is flown with a heading hold (gain {}) and learns each label less \
-                         the hold, but new frame {i} has no heading (only simulator sessions \
-                         record it)",
+                         the hold, but new frame {i} has no heading (simulator sessions and \
+                         drone sessions with navdata.csv record it)",
                         model.display(),
                         h.gain_per_rad
                     ),
@@ -82,12 +83,13 @@ fn session_labels(dir: &Path, on_event: &mut dyn FnMut(Event<'_>)) -> Result<Ses
     for w in &session.warnings {
         on_event(Event::Warning(&w.to_string()));
     }
-    let flown = session.flown();
+    // The heading the policy flew with: the simulator's pose, or the drone's navdata psi.
+    let headings = super::headings::session_headings(&session)?;
     let labels = session
         .labels()
         .iter()
         .map(|(&f, l)| {
-            let heading = flown.get(f).and_then(|r| r.pose).map(|p| p.heading_rad);
+            let heading = headings.get(f).copied().flatten();
             (f, f64::from(l.yaw), heading)
         })
         .collect();

@@ -293,6 +293,28 @@ fn drone_sessions_give_the_policy_the_navdata_heading_from_the_first_frame() {
     }
     // The seam: -176.25 is 13.75 degrees right of 170.
     assert!((headings[3].unwrap() - 13.75f64.to_radians()).abs() < 1e-9);
+    // Training on the session: the label less the hold at the navdata heading (frame 0, with
+    // no heading, cannot be a target of a policy with a hold).
+    let mut lw = sudav::session::LabelWriter::open(&dir).unwrap();
+    for (i, (yaw, _)) in flown.iter().enumerate().skip(1) {
+        lw.append(i, *yaw, "human").unwrap();
+    }
+    lw.sync().unwrap();
+    let set = sudav::app::training_set::gather(
+        &[dir.clone()],
+        &[],
+        &sudav::features::FeatureSpec::default(),
+        &|_| Box::new(|_| {}),
+        &mut |_| {},
+    )
+    .unwrap();
+    let hold = hold_policy().hold;
+    let targets = set.targets(hold, Path::new("policy")).unwrap();
+    for (k, t) in targets.iter().enumerate() {
+        let (yaw, heading) = flown[k + 1];
+        let want = f64::from(yaw) - f64::from(hold.unwrap().command(heading.unwrap()));
+        assert!((t - want).abs() < 1e-5, "frame {}: {t} {want}", k + 1);
+    }
     // Without the navdata heading the hold would be left out: the commands differ.
     let mut bare = ModelPolicy::new(hold_policy()).unwrap();
     let f1 = s.load_frame(3).unwrap();
