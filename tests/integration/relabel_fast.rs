@@ -301,7 +301,7 @@ fn drone_sessions_give_the_policy_the_navdata_heading_from_the_first_frame() {
     }
     lw.sync().unwrap();
     let set = sudav::app::training_set::gather(
-        &[dir.clone()],
+        std::slice::from_ref(&dir),
         &[],
         &sudav::features::FeatureSpec::default(),
         &|_| Box::new(|_| {}),
