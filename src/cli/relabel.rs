@@ -111,6 +111,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut loaded: Option<(usize, GrayFrame)> = None;
     let mut blocks = HalfBlocks::new();
     let mut lines: Vec<String> = Vec::new();
+    let mut shown: Vec<String> = Vec::new();
+    let mut drawn = Instant::now();
     let window = if args.window {
         Some(Window::open()?)
     } else {
@@ -144,7 +146,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             in_window,
             size,
         );
-        term.draw(&lines)?;
+        // Playback loops every 10 ms: an unchanged screen is redrawn only every 200 ms.
+        if lines != shown || drawn.elapsed() >= Duration::from_millis(200) {
+            term.draw(&lines)?;
+            std::mem::swap(&mut lines, &mut shown);
+            drawn = Instant::now();
+        }
 
         let wait = if state.playing() { 10 } else { 200 };
         let mut timeout = Duration::from_millis(wait);

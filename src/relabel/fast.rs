@@ -6,7 +6,7 @@
 //! that instant. Terminals send no key releases, only presses and auto-repeats, so a held arrow is
 //! a stream of presses: an arrow counts as *held* for [`HOLD_FIRST_S`] after its first press
 //! (the keyboard's delay before auto-repeat) and, once repeats come, for [`HOLD_REPEAT_S`] after
-//! the latest one. While left (right) is held the value is `-turn` (`+turn`); shift makes it full
+//! the latest one (a source that reports releases ends it at the release). While left (right) is held the value is `-turn` (`+turn`); shift makes it full
 //! scale; with no arrow held it is the joystick's axis, or 0 (straight on). Up / down change
 //! `turn` by 0.1. `[` / `]` slow down / speed up, Backspace pauses and steps back, `r` replays
 //! the last [`REPLAY_S`] seconds of playback (relabelling them), space pauses.
@@ -225,10 +225,20 @@ impl RelabelState {
         model: &mut dyn FnMut(usize) -> Option<f32>,
     ) -> Vec<Outcome> {
         let typing = self.entry != Entry::None;
-        if key.kind == KeyKind::Release || self.n == 0 || typing || key.ctrl {
-            if self.play.playing && !typing && key.kind == KeyKind::Release {
-                return Vec::new();
+        if key.kind == KeyKind::Release && self.play.playing && !typing {
+            // A source that reports releases (not a plain terminal) ends the hold at once.
+            let dir = match key.key {
+                Key::Left => -1.0,
+                Key::Right => 1.0,
+                _ => 0.0,
+            };
+            if self.play.arrow.is_some_and(|a| a.dir == dir) {
+                self.play.arrow = None;
+                self.expert = self.held_value(t_s);
             }
+            return Vec::new();
+        }
+        if key.kind == KeyKind::Release || self.n == 0 || typing || key.ctrl {
             return vec![self.key(key, model(self.pos))];
         }
         match key.key {
@@ -567,6 +577,12 @@ mod tests {
         s.key_at(&press(Key::Right), 0.3, &mut none);
         assert_eq!(s.tick(0.5), vec![Outcome::Save { frame: 1, yaw: 0.6 }]);
         assert_eq!(s.held_value(0.3 + HOLD_FIRST_S), -0.3, "back to the stick");
+        s.key_at(
+            &press(Key::Right).with_kind(KeyKind::Release),
+            0.55,
+            &mut none,
+        );
+        assert_eq!(s.held_value(0.56), -0.3, "a release ends the hold");
         // Paused, the stick sets the expert's yaw (to 0.01), and Enter saves it.
         s.key_at(&press(Key::Char(' ')), 0.6, &mut none);
         s.stick(0.456, 0.7);

@@ -320,3 +320,34 @@ fn drone_sessions_give_the_policy_the_navdata_heading_from_the_first_frame() {
     let f1 = s.load_frame(3).unwrap();
     assert!((bare.command_of(&f1, None).unwrap() - flown[3].0).abs() > 1e-3);
 }
+
+#[test]
+fn joystick_without_a_pad_and_bad_rates_are_clear_errors() {
+    let tmp = TempDir::new("relabel-joy");
+    let (dir, pdir) = hold_fixture(&tmp.0, 2);
+    let run = |extra: &[&str]| {
+        let out = Command::new(bin())
+            .arg("relabel")
+            .arg(&dir)
+            .arg("--model")
+            .arg(&pdir)
+            .args(extra)
+            .stdin(std::process::Stdio::null())
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    // No gamepad on a test machine (gilrs sees none, or cannot start without input devices).
+    let err = run(&["--joystick"]);
+    assert!(
+        err.contains("--joystick: no gamepad to label with"),
+        "{err}"
+    );
+    assert!(err.contains("gamepad") || err.contains("gilrs"), "{err}");
+    let err = run(&["--fps", "40"]);
+    assert!(
+        err.contains("--fps 40: give a rate from 0.5 to 30"),
+        "{err}"
+    );
+}
