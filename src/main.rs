@@ -26,7 +26,8 @@ enum Command {
     Check(cli::check::Args),
     /// Fit an RBF kernel ridge model on the labelled frames of sessions (or update one).
     Train(cli::train::Args),
-    /// Predict one yaw per frame of a session or a feature matrix with a model.
+    /// Predict one yaw per frame of a session or a feature matrix with a model: the raw regression,
+    /// or the policy's command as flown (--as-flown); with the RMSE against the labels.
     Predict(cli::predict::Args),
     /// Emulate an AR.Drone 2.0 on loopback, flying in the simulated forest (tests, rehearsal).
     Emulate(cli::emulate::Args),
@@ -34,8 +35,10 @@ enum Command {
     /// terminal; the flight is saved as a session whose labels are the pilot's commands. Or
     /// import footage recorded elsewhere with its labels (--video FILE --labels CSV).
     Record(cli::record::Args),
-    /// Label a session frame by frame in the terminal, the model's yaw beside the expert's (or
-    /// with the oracle expert: --expert).
+    /// Label a session in the terminal, the model's yaw (as flown) beside the expert's: frame by
+    /// frame, or in slowed playback (space; the held arrow or the joystick is the label), with
+    /// range accept / keep (m, A, K) and jumps to the crash, the next unlabelled frame and the
+    /// next disagreement (c, u, d); ? lists the keys. Or with the oracle expert: --expert.
     Relabel(cli::relabel::Args),
 }
 
