@@ -118,7 +118,7 @@ fn as_flown(args: &Args, policy: ComposedPolicy, t0: Instant) -> anyhow::Result<
             h.gain_per_rad
         ),
         None => eprintln!(
-            "yaw: the policy's command as flown (it has no heading hold, so the avoidance model's regression)"
+            "yaw: the policy's command as flown (it has no heading hold, so the avoidance model's regression, clamped to [-1, 1])"
         ),
     }
     report_rmse(&session, &yaw);

@@ -124,15 +124,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let now = t0.elapsed().as_secs_f64();
         let mut outcomes = state.tick(now);
         let pos = state.pos();
-        if loaded.as_ref().map(|(i, _)| *i) != Some(pos) {
+        let new_frame = loaded.as_ref().map(|(i, _)| *i) != Some(pos);
+        if new_frame {
             loaded = Some((pos, session.load_frame(pos)?));
         }
         let Some((_, frame)) = &loaded else {
             bail!("frame {pos} is not loaded")
         };
         let m = as_flown.command(pos).ok();
-        if let Some(w) = &window {
-            w.show(frame)?;
+        match &window {
+            Some(w) if new_frame => w.show(frame)?,
+            Some(w) => w.pump(),
+            None => {}
         }
         let size = Terminal::size();
         let in_window = window.is_some();

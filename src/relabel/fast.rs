@@ -6,9 +6,9 @@
 //! that instant. Terminals send no key releases, only presses and auto-repeats, so a held arrow is
 //! a stream of presses: an arrow counts as *held* for [`HOLD_FIRST_S`] after its first press
 //! (the keyboard's delay before auto-repeat) and, once repeats come, for [`HOLD_REPEAT_S`] after
-//! the latest one (a source that reports releases ends it at the release). While left (right) is held the value is `-turn` (`+turn`); shift makes it full
-//! scale; with no arrow held it is the joystick's axis, or 0 (straight on). Up / down change
-//! `turn` by 0.1. `[` / `]` slow down / speed up, Backspace pauses and steps back, `r` replays
+//! the latest one (a source that reports releases ends it at the release). While left (right)
+//! is held the value is `-turn` (`+turn`); shift makes it full scale; with no arrow held it is
+//! the joystick's axis, or 0 (straight on). Up / down change `turn` by 0.1. `[` / `]` slow down / speed up, Backspace pauses and steps back, `r` replays
 //! the last [`REPLAY_S`] seconds of playback (relabelling them), space pauses.
 //!
 //! **Ranges and jumps** (playing or not): `m` marks the current frame; `A` accepts the model's
@@ -18,7 +18,8 @@
 //! expert's yaw) differ by more than [`RelabelState::disagreement`].
 //!
 //! Everything is driven by [`RelabelState::key_at`] and [`RelabelState::tick`] with the caller's
-//! clock, so it is tested without a terminal.
+//! clock, so it is tested without a terminal. [`RelabelState::key`] is unchanged: a caller that
+//! drives only it (a scripted labeller) gets the frame-by-frame keys exactly as before.
 
 use super::{round2, Entry, Outcome, RelabelState};
 use crate::keys::{Key, KeyEvent, KeyKind};
