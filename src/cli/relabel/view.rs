@@ -17,7 +17,7 @@ pub const KEYS_LONG: [&str; 20] = [
     "j N Enter       jump to frame N",
     "space / p       play the frames at the playback rate, or pause; each frame gets the value",
     "                held when it is left: a held arrow -turn / +turn (shift: full), else the",
-    "                joystick's stick, else 0 (straight on)",
+    "                joystick's stick, else 0 (straight on); the frame keys wait while it plays",
     "up / down       turn of a held arrow in playback +0.1 / -0.1",
     "[ / ]           playback slower / faster (1 2 3 5 8 10 15 20 30 fps)",
     "r               replay the last 2 s of playback (relabelling them)",
