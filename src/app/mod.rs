@@ -7,6 +7,7 @@
 //!   target of a model flown with a heading hold (`train`, DAgger).
 //! - [`policy_fit`]: the one fit of a flight policy to labels (`train`, DAgger).
 //! - [`video_import`]: footage recorded elsewhere as a session (`record --video`).
+//! - [`headings`]: the heading of each frame of a session as its flight's policy saw it.
 //! - [`relabel`]: the oracle expert labelling a simulator session (`relabel --expert`).
 //! - [`dagger`]: the whole DAgger loop in the simulator, unattended (`dagger --sim`); it flies
 //!   and evaluates through [`fly_forests`] and learns the targets of [`training_set`].
@@ -14,6 +15,7 @@
 pub mod dagger;
 pub mod drone_flight;
 pub mod fly_forests;
+pub mod headings;
 pub mod policy_fit;
 pub mod relabel;
 pub mod training_set;
