@@ -6,7 +6,9 @@
 //! ```text
 //! DIR/policy.json   {"format": "sudav-policy/1", "avoid": "avoid",
 //!                    "gate": {"model": "gate", "power": 3.0},
-//!                    "hold": {"gain_per_rad": 2.0, "goal_rad": 0.0}, "command": "..."}
+//!                    "hold": {"gain_per_rad": 2.0, "goal_rad": 0.0},
+//!                    "joint": {"dir": "joint", "landmarks": 2000, "frames": 27002},
+//!                    "command": "..."}
 //! DIR/avoid/        the avoidance model (model.json and its arrays, see crate::model::format)
 //! DIR/gate/         the gate model
 //! DIR/joint/        a joint fit's sums (gram.npy, rhs.npy), kept for `train --update`
@@ -112,7 +114,12 @@ impl ComposedPolicy {
             let jd = dir.join(JOINT_DIR);
             std::fs::create_dir_all(&jd).map_err(|e| Error::io(&jd, e))?;
             let packed = n.packed_lower();
-            npy::write(&jd.join("gram.npy"), &[packed.len() as u64], &packed, Order::C)?;
+            npy::write(
+                &jd.join("gram.npy"),
+                &[packed.len() as u64],
+                &packed,
+                Order::C,
+            )?;
             npy::write(&jd.join("rhs.npy"), &[n.rhs.len() as u64], &n.rhs, Order::C)?;
         }
         let json = PolicyJson {
