@@ -12,6 +12,7 @@ mod integration {
     mod bad_input_bounds;
     mod cli_lost_output;
     mod dagger_cli;
+    mod dagger_guided;
     mod dagger_person;
     mod dagger_resume_cli;
     mod drone_check_cli;

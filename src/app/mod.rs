@@ -9,12 +9,14 @@
 //! - [`video_import`]: footage recorded elsewhere as a session (`record --video`).
 //! - [`headings`]: the heading of each frame of a session as its flight's policy saw it.
 //! - [`relabel`]: the oracle expert labelling a simulator session (`relabel --expert`).
+//! - [`guided`]: the DAgger loop with a person flying and relabelling (`dagger --pilot`).
 //! - [`dagger`]: the whole DAgger loop in the simulator, unattended (`dagger --sim`); it flies
 //!   and evaluates through [`fly_forests`] and learns the targets of [`training_set`].
 
 pub mod dagger;
 pub mod drone_flight;
 pub mod fly_forests;
+pub mod guided;
 pub mod headings;
 pub mod policy_fit;
 pub mod relabel;

@@ -1,4 +1,7 @@
-//! `sudav dagger --sim`: the whole DAgger loop, unattended, with the oracle expert as labeller.
+//! `sudav dagger --sim`: the whole DAgger loop, unattended, with the oracle expert as labeller;
+//! with `--pilot keyboard|joystick` a person flies and relabels (the `guided` submodule).
+
+mod guided;
 
 use crate::cli::out::{self, outln, warnln};
 use std::path::PathBuf;
@@ -88,6 +91,17 @@ pub struct Args {
     /// Print the report as one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// A person guides the loop: they fly each training forest at iteration 0 (as `sudav
+    /// record` does), then each iteration the model flies the training forests and the relabel
+    /// terminal opens on every flight; the model is updated with their labels. `--resume DIR`
+    /// continues at the step a kill interrupted (a relabelling at its first unlabelled frame).
+    /// Defaults: --train-forests 2, --iterations 3.
+    #[arg(
+        long,
+        value_enum,
+        conflicts_with_all = ["labeller", "label_noise", "label_skip", "eval_forests", "json"]
+    )]
+    pub pilot: Option<crate::cli::record::PilotKind>,
 }
 
 /// The labellers of `--labeller`.
@@ -270,6 +284,9 @@ fn differences(args: &Args, saved: &DaggerOptions) -> anyhow::Result<Vec<String>
 
 /// Runs the loop and prints the per-iteration table (or the JSON report).
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(kind) = args.pilot {
+        return guided::run(&args, kind);
+    }
     let saved = match &args.resume {
         Some(dir) => {
             let Some(saved) = dagger::saved_run(dir)? else {

@@ -243,3 +243,38 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     Ok(())
 }
+
+/// A person flies `vehicle` (the simulator) in the terminal as `record --sim` does, each frame
+/// and command going to `recorder`: paused until space, arrows steer, q ends.
+pub(crate) fn fly_person(
+    vehicle: &mut dyn flight::Vehicle,
+    recorder: &mut dyn flight::Recorder,
+    kind: PilotKind,
+    dt: Duration,
+) -> anyhow::Result<(flight::Ending, usize)> {
+    let source = match kind {
+        PilotKind::Keyboard => YawSource::Keyboard,
+        PilotKind::Joystick => YawSource::Joystick(Box::new(Joystick::open()?)),
+        PilotKind::Expert => bail!("the guided loop needs a person (keyboard or joystick)"),
+    };
+    let mut view = FlightView {
+        term: Terminal::enter()?,
+        blocks: HalfBlocks::new(),
+        lines: Vec::new(),
+        drone: false,
+    };
+    let opts = CockpitOptions {
+        dt,
+        real_time: true,
+        start_flying: false,
+        ..CockpitOptions::default()
+    };
+    let mut cockpit = Cockpit::new(
+        source,
+        Some(Box::new(PilotKeys(TerminalKeys))),
+        Some(&mut view),
+        opts,
+    );
+    let mut switch = StopSwitch::new(vehicle, cockpit.stop_handle());
+    Ok(flight::run(&mut switch, &mut cockpit, recorder)?)
+}

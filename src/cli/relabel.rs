@@ -98,23 +98,56 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let model = ComposedPolicy::load(model_dir)
         .with_context(|| format!("cannot load model {}", model_dir.display()))?;
-    let mut as_flown = AsFlown::new(&session, ModelPolicy::new(model)?)?;
+    let ui = Ui {
+        fps: args.fps,
+        disagree: args.disagree,
+        window: args.window,
+    };
+    let labelled = interactive(&session, model, &ui, joystick.as_mut())?;
+    outln!(
+        "{}: {} of {} frames labelled",
+        args.session.display(),
+        labelled,
+        session.frame_count()
+    );
+    Ok(())
+}
+
+/// How the relabel terminal shows and plays the frames.
+pub(crate) struct Ui {
+    /// Playback rate, frames per second.
+    pub fps: f64,
+    /// `d` jumps to a disagreement larger than this.
+    pub disagree: f32,
+    /// Show the frame in an OpenCV window.
+    pub window: bool,
+}
+
+/// The relabel terminal on `session` beside `model`'s commands as flown: labels are appended to
+/// its labels.csv as they are given; returns the frames labelled when the person quits.
+pub(crate) fn interactive(
+    session: &Session,
+    model: ComposedPolicy,
+    ui: &Ui,
+    mut joystick: Option<&mut Joystick>,
+) -> anyhow::Result<usize> {
+    let mut as_flown = AsFlown::new(session, ModelPolicy::new(model)?)?;
     let n = session.frame_count();
     if n == 0 {
-        bail!("{}: the session has no frames", args.session.display());
+        bail!("{}: the session has no frames", session.dir().display());
     }
     let mut writer = LabelWriter::open(session.dir())?;
     let labels = session.labels().iter().map(|(&i, l)| (i, l.yaw)).collect();
     let mut state = RelabelState::new(n, labels)
-        .with_crash(crash_frame(&session))
-        .with_fps(args.fps)
-        .with_disagreement(args.disagree);
+        .with_crash(crash_frame(session))
+        .with_fps(ui.fps)
+        .with_disagreement(ui.disagree);
     let mut loaded: Option<(usize, GrayFrame)> = None;
     let mut blocks = HalfBlocks::new();
     let mut lines: Vec<String> = Vec::new();
     let mut shown: Vec<String> = Vec::new();
     let mut drawn = Instant::now();
-    let window = if args.window {
+    let window = if ui.window {
         Some(Window::open()?)
     } else {
         None
@@ -144,7 +177,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &mut lines,
             &mut blocks,
             &state,
-            &session,
+            session,
             frame,
             m,
             in_window,
@@ -169,7 +202,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let mut model = |i: usize| as_flown.command(i).ok();
             outcomes.extend(state.key_at(&key_event(&key), now, &mut model));
         }
-        if let Some(j) = &mut joystick {
+        if let Some(j) = joystick.as_deref_mut() {
             let now = t0.elapsed().as_secs_f64();
             while let Some(input) = j.poll() {
                 match input {
@@ -191,12 +224,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     drop(term);
     writer.sync()?;
-    outln!(
-        "{}: {} of {n} frames labelled",
-        args.session.display(),
-        state.labelled()
-    );
-    Ok(())
+    Ok(state.labelled())
 }
 
 /// The frame where the flight crashed: the row marked `collided`, else the last frame of a

@@ -6,9 +6,9 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressFinish, ProgressStyle};
+use sudav::app::policy_fit::{self, Design};
 use sudav::app::training_set::{self, is_npy, Event, TrainingSet};
 use sudav::features::FeatureSpec;
-use sudav::app::policy_fit::{self, Design};
 use sudav::model::{FitOptions, FitReport};
 use sudav::policy::{ComposedPolicy, HeadingHold};
 
@@ -175,7 +175,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("invalid --landmarks 0: need at least one landmark");
     }
     if !(args.hold_gain.is_finite() && args.hold_gain > 0.0) {
-        bail!("invalid --hold-gain {}: must be finite and positive", args.hold_gain);
+        bail!(
+            "invalid --hold-gain {}: must be finite and positive",
+            args.hold_gain
+        );
     }
     if let Some(v) = args.gamma_scale {
         if !(v.is_finite() && v > 0.0) {
@@ -209,7 +212,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if policy.joint.is_some() {
             // A joint policy adds the frames to its sums and solves again: incremental.
             let report = policy
-                .update_joint(&set.x, &set.y, &set.headings, None, sudav::model::par_for(args.threads))
+                .update_joint(
+                    &set.x,
+                    &set.y,
+                    &set.headings,
+                    None,
+                    sudav::model::par_for(args.threads),
+                )
                 .with_context(|| format!("updating {}", base.display()))?;
             let sessions = [policy.avoid.provenance.sessions.clone(), set.sources].concat();
             policy_fit::set_provenance(

@@ -260,7 +260,8 @@ impl JointFit {
         };
         let m = opts.landmarks.unwrap_or(n).clamp(1, n);
         let p = 2 * m as u64 + 2;
-        let need = 3 * p * p * 8 + (BLOCK as u64) * (p + d as u64) * 8 + (m as u64) * (d as u64) * 12;
+        let need =
+            3 * p * p * 8 + (BLOCK as u64) * (p + d as u64) * 8 + (m as u64) * (d as u64) * 12;
         check_memory(need, opts.memory_available, n, "the joint fit")?;
         let Basis {
             scaler,
@@ -383,6 +384,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     /// Frames on a line, `a(x) = sin(x)`, `g(x) = 0.5 + 0.4 cos(x)`, holds in [-1, 1].
+    #[allow(clippy::type_complexity)]
     fn data(n: usize, seed: u64) -> (Vec<f32>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut x = Vec::new();
@@ -436,9 +438,7 @@ mod tests {
         let mut reference = part.clone();
         reference.normal = NormalEquations::new(40);
         let w = vec![1.0; 400];
-        reference
-            .normal
-            .add(&part.avoid, &x, &s, &y, &w, Par::Seq);
+        reference.normal.add(&part.avoid, &x, &s, &y, &w, Par::Seq);
         let (theta, _) = reference.normal.solve(&part.avoid, 1e-4, Par::Seq).unwrap();
         reference.set(&theta);
         part.update(&x[600..], &s[300..], &y[300..], None, Par::Seq)
@@ -447,8 +447,14 @@ mod tests {
         // Compared by prediction: the coefficients of an ill-conditioned K_mm move with the
         // rounding of the sums (added in other blocks), the functions do not.
         let (xt, _, _, _, _) = data(100, 9);
-        for (m, r) in [(&part.avoid, &reference.avoid), (&part.gate, &reference.gate)] {
-            let (pm, pr) = (m.predict_batch_f64(&xt).unwrap(), r.predict_batch_f64(&xt).unwrap());
+        for (m, r) in [
+            (&part.avoid, &reference.avoid),
+            (&part.gate, &reference.gate),
+        ] {
+            let (pm, pr) = (
+                m.predict_batch_f64(&xt).unwrap(),
+                r.predict_batch_f64(&xt).unwrap(),
+            );
             for (a, b) in pm.iter().zip(&pr) {
                 assert!((a - b).abs() < 1e-6, "{a} vs {b}");
             }

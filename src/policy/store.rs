@@ -112,7 +112,12 @@ impl ComposedPolicy {
             let jd = dir.join(JOINT_DIR);
             std::fs::create_dir_all(&jd).map_err(|e| Error::io(&jd, e))?;
             let packed = n.packed_lower();
-            npy::write(&jd.join("gram.npy"), &[packed.len() as u64], &packed, Order::C)?;
+            npy::write(
+                &jd.join("gram.npy"),
+                &[packed.len() as u64],
+                &packed,
+                Order::C,
+            )?;
             npy::write(&jd.join("rhs.npy"), &[n.rhs.len() as u64], &n.rhs, Order::C)?;
         }
         let json = PolicyJson {

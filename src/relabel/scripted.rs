@@ -58,7 +58,10 @@ impl PersonLabeller {
         if !(0.0..1.0).contains(&self.skip_fraction) {
             return Err(Error::invalid(
                 "labeller",
-                format!("skip_fraction must be in [0, 1), not {}", self.skip_fraction),
+                format!(
+                    "skip_fraction must be in [0, 1), not {}",
+                    self.skip_fraction
+                ),
             ));
         }
         Ok(())
@@ -135,7 +138,10 @@ mod tests {
         let mut se = 0.0;
         for (&f, &y) in &got.labels {
             assert!((-1.0..=1.0).contains(&y));
-            assert!(((y * 10.0).round() - y * 10.0).abs() < 1e-4, "{y} is not a tenth");
+            assert!(
+                ((y * 10.0).round() - y * 10.0).abs() < 1e-4,
+                "{y} is not a tenth"
+            );
             se += (f64::from(y) - f64::from(truth[f].clamp(-1.0, 1.0))).powi(2);
         }
         // Noise of sd 0.1 plus rounding (sd 0.1 / sqrt(12)), less where the clamp cuts it.
@@ -149,10 +155,16 @@ mod tests {
             noise_sd: 0.0,
             skip_fraction: 0.0,
         };
-        let got = person.label(&[0.0, 0.34, 0.36, -0.9, -0.9, 2.0], 1).unwrap();
+        let got = person
+            .label(&[0.0, 0.34, 0.36, -0.9, -0.9, 2.0], 1)
+            .unwrap();
         let want = [0.0, 0.3, 0.4, -0.9, -0.9, 1.0];
         for (f, w) in want.iter().enumerate() {
-            assert!((got.labels[&f] - w).abs() < 1e-6, "frame {f}: {}", got.labels[&f]);
+            assert!(
+                (got.labels[&f] - w).abs() < 1e-6,
+                "frame {f}: {}",
+                got.labels[&f]
+            );
         }
         // One Enter per frame, and from the value carried over: 3 Right; 1 Right; 0.4 to -0.9:
         // shift-Left twice and 3 Left; nothing; -0.9 to 1.0: shift-Right 3 times and 4 Right.

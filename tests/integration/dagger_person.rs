@@ -31,7 +31,11 @@ fn commands(policy: &ComposedPolicy, sessions: &[PathBuf]) -> Vec<f32> {
         let s = Session::open(dir).unwrap();
         for (i, row) in s.flown().iter().enumerate().step_by(7) {
             let heading = row.pose.map(|p| p.heading_rad);
-            out.push(pilot.command_of(&s.load_frame(i).unwrap(), heading).unwrap());
+            out.push(
+                pilot
+                    .command_of(&s.load_frame(i).unwrap(), heading)
+                    .unwrap(),
+            );
         }
     }
     out
@@ -54,8 +58,22 @@ fn person_run_and_train_build_the_same_joint_policy() {
     .unwrap();
     let run = tmp.path().join("run");
     let out = sudav()
-        .args(["dagger", "--sim", "--labeller", "person", "--iterations", "1"])
-        .args(["--train-forests", "2", "--eval-forests", "2", "--landmarks", "60"])
+        .args([
+            "dagger",
+            "--sim",
+            "--labeller",
+            "person",
+            "--iterations",
+            "1",
+        ])
+        .args([
+            "--train-forests",
+            "2",
+            "--eval-forests",
+            "2",
+            "--landmarks",
+            "60",
+        ])
         .args(["--seed", "0", "--json", "--sim-settings"])
         .arg(&settings)
         .arg("-o")
@@ -63,7 +81,11 @@ fn person_run_and_train_build_the_same_joint_policy() {
         .output()
         .unwrap();
     let report: serde_json::Value = serde_json::from_str(&ok(&out)).unwrap();
-    assert_eq!(report["iterations"].as_array().unwrap().len(), 2, "{report}");
+    assert_eq!(
+        report["iterations"].as_array().unwrap().len(),
+        2,
+        "{report}"
+    );
 
     // The labels are the scripted person's: tenths, about a tenth of the frames skipped.
     let (mut frames, mut labelled) = (0, 0);
@@ -72,7 +94,11 @@ fn person_run_and_train_build_the_same_joint_policy() {
         frames += s.frame_count();
         for l in s.labels().values() {
             assert_eq!(l.labeller, PERSON_LABELLER);
-            assert!(((l.yaw * 10.0).round() - l.yaw * 10.0).abs() < 1e-4, "{}", l.yaw);
+            assert!(
+                ((l.yaw * 10.0).round() - l.yaw * 10.0).abs() < 1e-4,
+                "{}",
+                l.yaw
+            );
             labelled += 1;
         }
     }
@@ -89,8 +115,20 @@ fn person_run_and_train_build_the_same_joint_policy() {
     // train on the sessions of iterations 0 and 1 with DAgger's flags and iteration 1's seed.
     let flags = |seed: &str| -> Vec<String> {
         [
-            "--design", "joint", "--hold-gain", "2", "--landmarks", "60", "--lambda", "0.01",
-            "--gamma-scale", "0.25", "--keep-every", "3", "--seed", seed,
+            "--design",
+            "joint",
+            "--hold-gain",
+            "2",
+            "--landmarks",
+            "60",
+            "--lambda",
+            "0.01",
+            "--gamma-scale",
+            "0.25",
+            "--keep-every",
+            "3",
+            "--seed",
+            seed,
         ]
         .iter()
         .map(|s| s.to_string())
@@ -154,6 +192,10 @@ fn person_run_and_train_build_the_same_joint_policy() {
             s.labels().keys().filter(|f| *f % 3 == 0).count()
         })
         .sum();
-    assert_eq!(n1, n0 + kept1, "the update adds iteration 1's kept labelled frames");
+    assert_eq!(
+        n1,
+        n0 + kept1,
+        "the update adds iteration 1's kept labelled frames"
+    );
     assert_ne!(commands(&up, &probe), commands(&before, &probe));
 }

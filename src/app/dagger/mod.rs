@@ -27,15 +27,15 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::app::fly_forests::{self, sim_session_meta};
+use crate::app::policy_fit::{self, Design};
 use crate::app::training_set::training_target;
 use crate::features::{FeatureSpec, Workspace};
+use crate::flight::SimPose;
 use crate::flight::{Observation, Policy, Recorder};
-use crate::app::policy_fit::{self, Design};
 use crate::model::{FitOptions, FitReport, KernelRidge};
 use crate::policy::{ComposedPolicy, Gate, HeadingHold, ModelPolicy};
-use crate::session::{LabelWriter, Pilot, Session, SessionWriter};
 use crate::relabel::scripted::PersonLabeller;
-use crate::flight::SimPose;
+use crate::session::{LabelWriter, Pilot, Session, SessionWriter};
 use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings};
 use crate::{Error, Result};
 

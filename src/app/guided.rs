@@ -1,0 +1,469 @@
+//! The guided DAgger loop in the simulator: a person flies and relabels.
+//!
+//! Iteration 0: the person flies each training forest (as `sudav record` does: the command is
+//! each frame's label) and a joint policy is fitted to those labels ([`Design::Joint`]). Each
+//! further iteration: the current model flies the training forests, the person relabels the
+//! frames of each flight (labels appended to its `labels.csv`), the model is updated with the new
+//! labels at the frames' headings ([`ComposedPolicy::update_joint`]) and saved as
+//! `iter-K/model`, and the iteration's row joins `report.json`.
+//!
+//! Every step leaves a file that says it is done, so [`run`] on a directory that holds part of a
+//! run continues at the first step not done: a session directory with its `session.json` (a
+//! flight killed midway is kept as it is), `iter-K/forest-SEED.relabelled` (relabelling was left
+//! by the person; a killed relabelling opens again at the first unlabelled frame), `iter-K/model`,
+//! and the row in `report.json`. Nothing recorded is removed.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::app::dagger::{self, DaggerOptions};
+use crate::app::fly_forests::{self, sim_session_meta, Sessions};
+use crate::app::headings::session_headings;
+use crate::app::policy_fit::{self, Design};
+use crate::features::{FeatureSpec, Workspace};
+use crate::flight::{Ending, Policy, Recorder, Vehicle};
+use crate::policy::{ComposedPolicy, HeadingHold, ModelPolicy};
+use crate::session::{Pilot, Session, SessionWriter};
+use crate::sim::{Forest, SimSettings, SimVehicle};
+use crate::{Error, Result};
+
+/// A label this far from the command the model flew counts as changed.
+pub const CHANGED: f32 = 0.05;
+
+/// Everything the guided loop needs to know (saved as `options.json`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct GuidedOptions {
+    /// Iterations after the person's own flights (iteration 0).
+    pub iterations: usize,
+    /// Training forests flown each iteration (seeds `seed ..`).
+    pub train_forests: usize,
+    /// The first seed.
+    pub seed: u64,
+    /// Keep every k-th labelled frame for training.
+    pub keep_every: usize,
+    /// Nystroem landmarks of the model; `None`: exact fit.
+    pub landmarks: Option<usize>,
+    /// Fixed ridge; `None`: leave-one-out selection.
+    pub lambda: Option<f64>,
+    /// Multiple of the median-heuristic kernel width.
+    pub gamma_scale: f64,
+    /// The heading hold the joint policy flies with.
+    pub hold: HeadingHold,
+    /// Simulator settings.
+    pub sim: SimSettings,
+    /// Feature spec of the model.
+    pub spec: FeatureSpec,
+    /// Threads of the fit (0: all cores).
+    pub threads: usize,
+    /// The person's input device (`keyboard`, `joystick`), for session.json.
+    pub device: String,
+}
+
+impl Default for GuidedOptions {
+    fn default() -> Self {
+        let d = DaggerOptions::default();
+        GuidedOptions {
+            iterations: 3,
+            train_forests: 2,
+            seed: d.seed,
+            keep_every: d.keep_every,
+            landmarks: d.landmarks,
+            lambda: d.lambda,
+            gamma_scale: d.gamma_scale,
+            hold: HeadingHold {
+                gain_per_rad: 2.0,
+                goal_rad: 0.0,
+            },
+            sim: d.sim,
+            spec: d.spec,
+            threads: 0,
+            device: "keyboard".into(),
+        }
+    }
+}
+
+impl GuidedOptions {
+    /// The unattended loop's options with these fit settings (for [`dagger::fit_options`]).
+    fn as_dagger(&self) -> DaggerOptions {
+        DaggerOptions {
+            iterations: self.iterations,
+            train_forests: self.train_forests,
+            seed: self.seed,
+            keep_every: self.keep_every,
+            landmarks: self.landmarks,
+            sim: self.sim.clone(),
+            spec: self.spec.clone(),
+            threads: self.threads,
+            hold: Some(self.hold),
+            lambda: self.lambda,
+            gamma_scale: self.gamma_scale,
+            ..DaggerOptions::default()
+        }
+    }
+}
+
+/// The person at the terminal: flies a forest and relabels a flight (the CLI's terminal UIs).
+pub trait Person {
+    /// Flies `vehicle` until the flight ends, each frame and command going to `recorder`
+    /// (the session, where the command is the frame's label); returns how it ended and the frames.
+    fn fly(
+        &mut self,
+        vehicle: &mut dyn Vehicle,
+        recorder: &mut dyn Recorder,
+    ) -> Result<(Ending, usize)>;
+    /// Relabels `session` beside `model`'s commands, appending to its `labels.csv`; returns when
+    /// the person is done with it.
+    fn relabel(&mut self, session: &Session, model: &ComposedPolicy) -> Result<()>;
+}
+
+/// One iteration of the guided loop.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct GuidedRow {
+    /// Iteration; 0 is the person's own flights.
+    pub iteration: usize,
+    /// Frames flown this iteration.
+    pub frames: usize,
+    /// Frames of this iteration's flights that have a label.
+    pub labels: usize,
+    /// Labels more than [`CHANGED`] from the command flown (0 at iteration 0).
+    pub changed: usize,
+    /// Labelled frames added to the model (every `keep_every`-th).
+    pub trained: usize,
+    /// Distance flown along the forests, metres (all flights).
+    pub distance_m: f64,
+    /// Flights that ended in a collision.
+    pub collisions: usize,
+    /// Wall time of the iteration, seconds (of the last process, on a resumed iteration).
+    pub seconds: f64,
+}
+
+/// The run's report: one row per finished iteration (`report.json`).
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct GuidedReport {
+    /// Format tag, `sudav-guided-report/1`.
+    pub format: String,
+    /// One row per finished iteration.
+    pub iterations: Vec<GuidedRow>,
+}
+
+/// What the loop tells its caller as it goes.
+pub enum Event<'a> {
+    /// A step started.
+    Phase {
+        /// The iteration.
+        iteration: usize,
+        /// What it is doing.
+        what: String,
+    },
+    /// An iteration finished (or was found finished on a resume).
+    Iteration(&'a GuidedRow),
+}
+
+const OPTIONS_FILE: &str = "options.json";
+const REPORT_FILE: &str = "report.json";
+const REPORT_FORMAT: &str = "sudav-guided-report/1";
+
+/// The options saved in `out`, `None` when it holds no run.
+pub fn saved_options(out: &Path) -> Result<Option<GuidedOptions>> {
+    let path = out.join(OPTIONS_FILE);
+    if !path.exists() {
+        return Ok(None);
+    }
+    read_json(&path).map(Some)
+}
+
+/// Whether `out` holds (part of) a run.
+pub fn holds_run(out: &Path) -> bool {
+    out.join(OPTIONS_FILE).exists() || out.join(REPORT_FILE).exists() || out.join("iter-0").exists()
+}
+
+/// Removes what a run wrote in `out` (what [`dagger::clear`] removes), leaving anything else.
+pub fn clear(out: &Path) -> Result<()> {
+    dagger::clear(out)
+}
+
+/// The session directory of the flight of forest `seed` in iteration `k`.
+pub fn session_dir(out: &Path, k: usize, seed: u64) -> PathBuf {
+    out.join(format!("iter-{k}"))
+        .join(format!("forest-{seed:06}"))
+}
+
+/// Runs (or, on a directory holding part of a run with the same options, continues) the loop
+/// under `out`, the person flying and relabelling through `person`.
+pub fn run(
+    opts: &GuidedOptions,
+    out: &Path,
+    person: &mut dyn Person,
+    on_event: &mut dyn FnMut(Event),
+) -> Result<GuidedReport> {
+    opts.sim.validate()?;
+    opts.spec.validate()?;
+    if opts.train_forests == 0 || opts.keep_every == 0 {
+        return Err(Error::invalid(
+            "options",
+            "need at least one training forest and keep_every >= 1",
+        ));
+    }
+    let gain = opts.hold.gain_per_rad;
+    if !(gain.is_finite() && gain > 0.0) {
+        return Err(Error::invalid(
+            "hold",
+            "the guided loop fits a joint policy, which needs a heading-hold gain > 0",
+        ));
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    match saved_options(out)? {
+        Some(saved) if saved.iterations != opts.iterations || saved.device != opts.device => {
+            let mut same = saved.clone();
+            same.iterations = opts.iterations;
+            same.device = opts.device.clone();
+            if &same != opts {
+                return Err(options_differ(out));
+            }
+            write_json(&out.join(OPTIONS_FILE), opts)?;
+        }
+        Some(saved) if &saved != opts => return Err(options_differ(out)),
+        Some(_) => {}
+        None => write_json(&out.join(OPTIONS_FILE), opts)?,
+    }
+    let report_path = out.join(REPORT_FILE);
+    let mut report: GuidedReport = if report_path.exists() {
+        read_json(&report_path)?
+    } else {
+        GuidedReport {
+            format: REPORT_FORMAT.into(),
+            iterations: Vec::new(),
+        }
+    };
+    for row in &report.iterations {
+        on_event(Event::Iteration(row));
+    }
+    let seeds: Vec<u64> = (0..opts.train_forests as u64)
+        .map(|i| opts.seed + i)
+        .collect();
+    let mut model: Option<ComposedPolicy> = None;
+    for k in 0..=opts.iterations {
+        let iter_dir = out.join(format!("iter-{k}"));
+        let model_dir = iter_dir.join("model");
+        if k < report.iterations.len() && model_dir.exists() {
+            model = None; // loaded when a later iteration needs it
+            continue;
+        }
+        let previous = match (k, model.take()) {
+            (0, _) => None,
+            (_, Some(m)) => Some(m),
+            (_, None) => Some(ComposedPolicy::load(
+                &out.join(format!("iter-{}", k - 1)).join("model"),
+            )?),
+        };
+        let t0 = Instant::now();
+        std::fs::create_dir_all(&iter_dir).map_err(|e| Error::io(&iter_dir, e))?;
+        for &seed in &seeds {
+            let dir = session_dir(out, k, seed);
+            if !dir.join("session.json").exists() {
+                match &previous {
+                    None => {
+                        on_event(Event::Phase {
+                            iteration: k,
+                            what: format!("you fly forest {seed}"),
+                        });
+                        person_flight(opts, seed, &dir, person)?;
+                    }
+                    Some(m) => {
+                        on_event(Event::Phase {
+                            iteration: k,
+                            what: format!("the model flies forest {seed}"),
+                        });
+                        model_flight(opts, seed, &iter_dir, m, k)?;
+                    }
+                }
+            }
+            let Some(m) = &previous else { continue };
+            let done = relabelled_marker(out, k, seed);
+            if !done.exists() {
+                on_event(Event::Phase {
+                    iteration: k,
+                    what: format!("you relabel the flight of forest {seed}"),
+                });
+                person.relabel(&Session::open(&dir)?, m)?;
+                crate::atomic::write(&done, b"")?;
+            }
+        }
+        let mut row = GuidedRow {
+            iteration: k,
+            frames: 0,
+            labels: 0,
+            changed: 0,
+            trained: 0,
+            distance_m: 0.0,
+            collisions: 0,
+            seconds: 0.0,
+        };
+        let mut ws = Workspace::new(&opts.spec)?;
+        let mut buffer = vec![0.0f32; opts.spec.len()];
+        let (mut x, mut y, mut h) = (Vec::new(), Vec::new(), Vec::new());
+        for &seed in &seeds {
+            let session = Session::open(session_dir(out, k, seed))?;
+            let headings = session_headings(&session)?;
+            let flown = session.flown();
+            row.frames += flown.len();
+            if let (Some(a), Some(b)) = (
+                flown.first().and_then(|r| r.pose),
+                flown.last().and_then(|r| r.pose),
+            ) {
+                row.distance_m += b.x_m - a.x_m;
+            }
+            if session.meta.ending == Some(Ending::Collision) {
+                row.collisions += 1;
+            }
+            for (&i, label) in session.labels() {
+                row.labels += 1;
+                if k > 0
+                    && flown
+                        .get(i)
+                        .is_some_and(|r| (r.yaw_flown - label.yaw).abs() > CHANGED)
+                {
+                    row.changed += 1;
+                }
+                if i % opts.keep_every != 0 {
+                    continue;
+                }
+                ws.extract(&session.load_frame(i)?, &mut buffer)?;
+                x.extend_from_slice(&buffer);
+                y.push(f64::from(label.yaw));
+                h.push(headings.get(i).copied().flatten());
+            }
+        }
+        row.trained = y.len();
+        let fitted = if model_dir.exists() {
+            ComposedPolicy::load(&model_dir)?
+        } else {
+            on_event(Event::Phase {
+                iteration: k,
+                what: if k == 0 {
+                    "fitting"
+                } else {
+                    "updating the model"
+                }
+                .into(),
+            });
+            let policy = match previous {
+                None => {
+                    if y.is_empty() {
+                        return Err(Error::invalid(
+                            "iteration 0",
+                            "the flights hold no labelled frames to fit a model to",
+                        ));
+                    }
+                    let fit_opts = dagger::fit_options(&opts.as_dagger(), 0);
+                    let (mut p, _) = policy_fit::fit(
+                        Design::Joint(opts.hold),
+                        &x,
+                        opts.spec.len(),
+                        &y,
+                        &h,
+                        &fit_opts,
+                    )?;
+                    policy_fit::set_provenance(&mut p, Some(0), &[]);
+                    p
+                }
+                Some(mut p) => {
+                    if !y.is_empty() {
+                        p.update_joint(&x, &y, &h, None, faer::Par::Seq)?;
+                    }
+                    Arc::make_mut(&mut p.avoid).provenance.dagger_iteration = Some(k as u32);
+                    p
+                }
+            };
+            policy.save(&model_dir)?;
+            policy
+        };
+        row.seconds = t0.elapsed().as_secs_f64();
+        on_event(Event::Iteration(&row));
+        report.iterations.truncate(k);
+        report.iterations.push(row);
+        write_json(&report_path, &report)?;
+        model = Some(fitted);
+    }
+    Ok(report)
+}
+
+/// `iter-K/forest-SEED.relabelled`: the person finished relabelling that flight.
+fn relabelled_marker(out: &Path, k: usize, seed: u64) -> PathBuf {
+    out.join(format!("iter-{k}"))
+        .join(format!("forest-{seed:06}.relabelled"))
+}
+
+/// The person flies the forest of `seed` into the session `dir`.
+fn person_flight(
+    opts: &GuidedOptions,
+    seed: u64,
+    dir: &Path,
+    person: &mut dyn Person,
+) -> Result<()> {
+    let pilot = Pilot::Human {
+        device: Some(opts.device.clone()),
+    };
+    let meta = sim_session_meta(&opts.sim, seed, pilot)?;
+    // No session.json: whatever is there was never a session (a flight killed before its
+    // first write), so it is replaced.
+    let mut writer = SessionWriter::create(dir, meta, true)?;
+    let forest = Arc::new(Forest::generate(seed, &opts.sim)?);
+    let mut vehicle = SimVehicle::new(forest, &opts.sim)?;
+    let (ending, _) = person.fly(&mut vehicle, &mut writer)?;
+    writer.finish(Some(ending))
+}
+
+/// The model flies the forest of `seed`, saved as a session under `iter_dir`.
+fn model_flight(
+    opts: &GuidedOptions,
+    seed: u64,
+    iter_dir: &Path,
+    model: &ComposedPolicy,
+    k: usize,
+) -> Result<()> {
+    let flights = fly_forests::Options {
+        settings: &opts.sim,
+        seeds: vec![seed],
+        render_frames: true,
+        sessions: Some(Sessions {
+            dir: iter_dir.to_path_buf(),
+            overwrite: true,
+            pilot: Pilot::Model {
+                path: format!("iter-{}/model", k - 1),
+            },
+        }),
+        threads: None,
+        keep_paths: false,
+    };
+    let policy = |_: &Arc<Forest>| -> Result<Box<dyn Policy>> {
+        Ok(Box::new(ModelPolicy::with_spec(model.clone(), &opts.spec)?))
+    };
+    fly_forests::run(&flights, Some(&policy), &|_| {})?;
+    Ok(())
+}
+
+fn options_differ(out: &Path) -> Error {
+    Error::invalid(
+        "output directory",
+        format!(
+            "{} holds a guided run with other options (only --iterations may change on \
+             --resume): resume it without them, or start over with --overwrite",
+            out.display()
+        ),
+    )
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    let text =
+        serde_json::to_string_pretty(value).map_err(|e| Error::invalid("report", e.to_string()))?;
+    crate::atomic::write(path, (text + "\n").as_bytes())
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::parse(path, e.line(), e.to_string()))
+}

@@ -1,0 +1,186 @@
+//! `sudav dagger --sim --pilot keyboard|joystick`: the DAgger loop with a person at the
+//! terminal, who flies iteration 0 (the `record` cockpit) and relabels every flight of the model
+//! (the `relabel` terminal); the loop itself is `sudav::app::guided`.
+
+use super::Args;
+use crate::cli::out::{self, outln, warnln};
+use crate::cli::record::{self, PilotKind};
+use crate::cli::relabel::{self, Ui};
+use anyhow::{bail, Context};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Duration;
+use sudav::app::guided::{self, Event, GuidedOptions, GuidedRow, Person};
+use sudav::flight::{Ending, Recorder, Vehicle};
+use sudav::policy::{ComposedPolicy, Joystick};
+use sudav::relabel::{DEFAULT_DISAGREEMENT, DEFAULT_FPS};
+use sudav::session::Session;
+
+/// The person at this terminal.
+struct TerminalPerson {
+    kind: PilotKind,
+    dt: Duration,
+    ui: Ui,
+}
+
+fn terminal_error(e: anyhow::Error) -> sudav::Error {
+    sudav::Error::Terminal(format!("{e:#}"))
+}
+
+impl Person for TerminalPerson {
+    fn fly(
+        &mut self,
+        vehicle: &mut dyn Vehicle,
+        recorder: &mut dyn Recorder,
+    ) -> sudav::Result<(Ending, usize)> {
+        record::fly_person(vehicle, recorder, self.kind, self.dt).map_err(terminal_error)
+    }
+
+    fn relabel(&mut self, session: &Session, model: &ComposedPolicy) -> sudav::Result<()> {
+        let mut joystick = match self.kind {
+            PilotKind::Joystick => Some(Joystick::open()?),
+            _ => None,
+        };
+        relabel::interactive(session, model.clone(), &self.ui, joystick.as_mut())
+            .map(|_| ())
+            .map_err(terminal_error)
+    }
+}
+
+/// The options of the flags given, over `base`.
+fn options(args: &Args, base: &GuidedOptions, kind: PilotKind) -> anyhow::Result<GuidedOptions> {
+    let mut o = base.clone();
+    o.device = match kind {
+        PilotKind::Joystick => "joystick",
+        _ => "keyboard",
+    }
+    .into();
+    if let Some(n) = args.iterations {
+        o.iterations = n;
+    }
+    if let Some(n) = args.train_forests {
+        o.train_forests = usize::try_from(n)?;
+    }
+    if let Some(s) = args.seed {
+        o.seed = s;
+    }
+    if let Some(k) = args.keep_every {
+        o.keep_every = usize::try_from(k)?;
+    }
+    if let Some(m) = args.landmarks {
+        o.landmarks = (m > 0).then_some(m);
+    }
+    if let Some(g) = args.hold_gain {
+        if g <= 0.0 {
+            bail!("--hold-gain {g}: the guided loop fits a joint policy, which needs a gain > 0");
+        }
+        o.hold.gain_per_rad = g;
+    }
+    if let Some(l) = args.lambda {
+        o.lambda = (l > 0.0).then_some(l);
+    }
+    if let Some(g) = args.gamma_scale {
+        o.gamma_scale = g;
+    }
+    if let Some(path) = &args.sim_settings {
+        let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+        o.sim = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not valid simulator settings", path.display()))?;
+    }
+    o.sim.variation |= args.variation;
+    if args.threads > 0 {
+        o.threads = args.threads;
+    }
+    Ok(o)
+}
+
+fn header() -> String {
+    format!(
+        "{:>4} {:>7} {:>7} {:>7} {:>7} {:>8} {:>7} {:>7}",
+        "iter", "frames", "labels", "changed", "trained", "dist m", "collis.", "time s"
+    )
+}
+
+fn row(r: &GuidedRow) -> String {
+    format!(
+        "{:>4} {:>7} {:>7} {:>7} {:>7} {:>8.1} {:>7} {:>7.1}",
+        r.iteration,
+        r.frames,
+        r.labels,
+        r.changed,
+        r.trained,
+        r.distance_m,
+        r.collisions,
+        r.seconds
+    )
+}
+
+/// Runs the guided loop.
+pub fn run(args: &Args, kind: PilotKind) -> anyhow::Result<()> {
+    if kind == PilotKind::Expert {
+        bail!("--pilot expert: the unattended loop is `sudav dagger --sim` without --pilot");
+    }
+    if !std::io::stdout().is_terminal() || !std::io::stdin().is_terminal() {
+        bail!(
+            "dagger --pilot {kind:?} needs a terminal (without --pilot the loop runs unattended)"
+        );
+    }
+    let (out, base) = match &args.resume {
+        Some(dir) => {
+            let Some(saved) = guided::saved_options(dir)? else {
+                bail!(
+                    "{} holds no guided run to resume (no options.json): start one with -o",
+                    dir.display()
+                );
+            };
+            (dir.clone(), saved)
+        }
+        None => {
+            let out = args
+                .output
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("dagger-out"));
+            if args.overwrite {
+                guided::clear(&out)
+                    .with_context(|| format!("clearing the run in {}", out.display()))?;
+            } else if guided::holds_run(&out) {
+                bail!(
+                    "{} already holds a DAgger run: continue it with --resume {0} or start over \
+                     with --overwrite",
+                    out.display()
+                );
+            }
+            (out, GuidedOptions::default())
+        }
+    };
+    let opts = options(args, &base, kind)?;
+    let mut person = TerminalPerson {
+        kind,
+        dt: Duration::from_secs_f64(opts.sim.vehicle.dt_s),
+        ui: Ui {
+            fps: DEFAULT_FPS,
+            disagree: DEFAULT_DISAGREEMENT,
+            window: false,
+        },
+    };
+    outln!("{}", header());
+    // A closed stdout is remembered and reported at the end (the events cannot fail).
+    let mut closed: Option<anyhow::Error> = None;
+    let mut on_event = |event: Event| match event {
+        Event::Phase { iteration, what } => warnln!("[iteration {iteration}] {what}"),
+        Event::Iteration(r) => {
+            if closed.is_none() {
+                if let Err(e) = out::stdout_line(format_args!("{}", row(r))) {
+                    closed = Some(e);
+                }
+            }
+        }
+    };
+    guided::run(&opts, &out, &mut person, &mut on_event)
+        .with_context(|| format!("guided dagger run in {}", out.display()))?;
+    if let Some(e) = closed {
+        return Err(e);
+    }
+    outln!("wrote {}/report.json", out.display());
+    Ok(())
+}
