@@ -20,7 +20,8 @@ enum Command {
     Fly(cli::fly::Args),
     /// Compute the feature matrix of a session (cached beside it) or of images, as .npy.
     Features(cli::features::Args),
-    /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame.
+    /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame
+    /// (or, with --pilot, a person flying and relabelling at the terminal).
     Dagger(cli::dagger::Args),
     /// Connect to an AR.Drone 2.0 (or `sudav emulate`) and report battery, state, navdata and video.
     Check(cli::check::Args),

@@ -372,7 +372,7 @@ pub fn run(
                 }
                 Some(mut p) => {
                     if !y.is_empty() {
-                        p.update_joint(&x, &y, &h, None, faer::Par::Seq)?;
+                        p.update_joint(&x, &y, &h, None, crate::model::par_for(opts.threads))?;
                     }
                     Arc::make_mut(&mut p.avoid).provenance.dagger_iteration = Some(k as u32);
                     p
@@ -466,4 +466,112 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     serde_json::from_str(&text).map_err(|e| Error::parse(path, e.line(), e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::session::LabelWriter;
+
+    /// A scripted person: flies a gentle right turn for `frames` frames, or fails after
+    /// `fail_flight_at` of them; labels the first `labels` frames of a flight -0.3 each,
+    /// failing after `fail_relabel_at` new labels.
+    struct Scripted {
+        frames: usize,
+        fail_flight_at: Option<usize>,
+        labels: usize,
+        fail_relabel_at: Option<usize>,
+        flights: usize,
+        relabels: usize,
+    }
+
+    impl Person for Scripted {
+        fn fly(
+            &mut self,
+            vehicle: &mut dyn Vehicle,
+            recorder: &mut dyn Recorder,
+        ) -> Result<(Ending, usize)> {
+            self.flights += 1;
+            for i in 0..self.frames {
+                if Some(i) == self.fail_flight_at {
+                    return Err(Error::Terminal("killed mid-flight".into()));
+                }
+                let obs = vehicle.observe()?;
+                recorder.record(&obs, 0.1)?;
+                if let crate::flight::Step::Done(e) = vehicle.command(0.1)? {
+                    return Ok((e, i + 1));
+                }
+            }
+            Ok((Ending::Stopped, self.frames))
+        }
+
+        fn relabel(&mut self, session: &Session, _: &ComposedPolicy) -> Result<()> {
+            self.relabels += 1;
+            let mut w = LabelWriter::open(session.dir())?;
+            let mut added = 0;
+            for i in 0..self.labels.min(session.frame_count()) {
+                if session.labels().contains_key(&i) {
+                    continue;
+                }
+                if Some(added) == self.fail_relabel_at {
+                    return Err(Error::Terminal("killed mid-relabel".into()));
+                }
+                w.append(i, -0.3, "human")?;
+                added += 1;
+            }
+            w.sync()
+        }
+    }
+
+    #[test]
+    fn a_run_interrupted_in_the_flight_and_the_relabelling_resumes_and_keeps_everything() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("run");
+        let mut opts = GuidedOptions {
+            iterations: 1,
+            train_forests: 1,
+            seed: 3,
+            landmarks: Some(30),
+            ..GuidedOptions::default()
+        };
+        opts.sim.forest.length_m = 22.0;
+        opts.sim.forest.trunks = 110;
+        let mut person = Scripted {
+            frames: 40,
+            fail_flight_at: Some(30),
+            labels: 12,
+            fail_relabel_at: Some(5),
+            flights: 0,
+            relabels: 0,
+        };
+        // 1: killed in the person's flight: its 30 frames are kept and not flown again.
+        assert!(run(&opts, &out, &mut person, &mut |_| {}).is_err());
+        let s0 = Session::open(session_dir(&out, 0, 3)).unwrap();
+        assert_eq!((s0.frame_count(), s0.labels().len()), (30, 30));
+        // 2: the model is fitted on them, flies, and the relabelling stops after 5 labels.
+        assert!(run(&opts, &out, &mut person, &mut |_| {}).is_err());
+        assert_eq!(person.flights, 1);
+        assert!(out.join("iter-0/model").is_dir());
+        let s1 = Session::open(session_dir(&out, 1, 3)).unwrap();
+        assert_eq!(s1.labels().len(), 5);
+        // 3: the relabelling opens again, gets the rest; the model is updated.
+        person.fail_relabel_at = None;
+        let report = run(&opts, &out, &mut person, &mut |_| {}).unwrap();
+        assert_eq!((person.flights, person.relabels), (1, 2));
+        let s1 = Session::open(session_dir(&out, 1, 3)).unwrap();
+        assert_eq!(s1.labels().len(), 12);
+        assert_eq!(report.iterations.len(), 2);
+        let r = &report.iterations[1];
+        assert_eq!((r.labels, r.trained, r.frames), (12, 4, s1.frame_count()));
+        let p0 = ComposedPolicy::load(&out.join("iter-0/model")).unwrap();
+        let p1 = ComposedPolicy::load(&out.join("iter-1/model")).unwrap();
+        let frames = |p: &ComposedPolicy| p.joint.as_ref().unwrap().frames;
+        assert_eq!(frames(&p1), frames(&p0) + 4);
+        // 4: a finished run asks nothing more of the person; other options are refused.
+        let again = run(&opts, &out, &mut person, &mut |_| {}).unwrap();
+        assert_eq!(again, report);
+        assert_eq!((person.flights, person.relabels), (1, 2));
+        opts.keep_every = 2;
+        assert!(run(&opts, &out, &mut person, &mut |_| {}).is_err());
+    }
 }
