@@ -355,7 +355,13 @@ pub fn run(
                     if y.is_empty() {
                         return Err(Error::invalid(
                             "iteration 0",
-                            "the flights hold no labelled frames to fit a model to",
+                            format!(
+                                "the flights in {} hold no labelled frame to fit a model to \
+                                 (one frame in {} is kept): remove their session directories \
+                                 and --resume to fly them again",
+                                out.join("iter-0").display(),
+                                opts.keep_every
+                            ),
                         ));
                     }
                     let fit_opts = dagger::fit_options(&opts.as_dagger(), 0);
