@@ -69,7 +69,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let session = args.inputs.len() == 1 && args.inputs[0].is_dir();
     let (matrix, what): (FeatureMatrix, String) = if session {
         let dir = &args.inputs[0];
-        let frames = sudav::session::Session::open(dir)?.frame_paths();
+        let opened = sudav::session::Session::open(dir)?;
+        for w in &opened.warnings {
+            warnln!("warning: {w}");
+        }
+        let frames = opened.frame_paths();
         if frames.is_empty() {
             bail!(
                 "no frames in session {} (flown.csv has no rows)",

@@ -66,7 +66,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 args.model.display()
             );
         };
-        let paths = sudav::session::Session::open(&args.input)?.frame_paths();
+        let opened = Session::open(&args.input)?;
+        for w in &opened.warnings {
+            warnln!("warning: {w}");
+        }
+        let paths = opened.frame_paths();
         let pb = super::train::progress(paths.len() as u64, "features");
         let cached = cached_features(&args.input, &paths, &spec, &|n| pb.inc(n as u64))?;
         if let Some(why) = &cached.not_cached {
@@ -104,6 +108,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// `--as-flown`: the policy's command at each frame's heading.
 fn as_flown(args: &Args, policy: ComposedPolicy, t0: Instant) -> anyhow::Result<()> {
     let session = Session::open(&args.input)?;
+    for w in &session.warnings {
+        warnln!("warning: {w}");
+    }
     let hold = policy.hold;
     let mut flown = AsFlown::new(&session, ModelPolicy::new(policy)?)?;
     let n = session.frame_count();

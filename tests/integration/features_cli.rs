@@ -230,3 +230,52 @@ fn a_read_only_session_is_read_with_a_warning() {
     assert!(!session.join("features").exists());
     mode(&session, 0o755);
 }
+
+/// `features` and `predict` print the session's own warnings (here a torn last row of
+/// flown.csv left by a killed writer), as `train` and `relabel` do.
+#[test]
+fn features_and_predict_print_the_sessions_warnings() {
+    use crate::common::sim::{open_forest, sim_session, tiny_model, TempDir};
+    let tmp = TempDir::new("features-warnings");
+    let dir = tmp.0.join("s");
+    let settings = sudav::sim::SimSettings::default();
+    let mut pilot = sudav::policy::ModelPolicy::new(tiny_model()).unwrap();
+    sim_session(&dir, open_forest(&settings), &mut pilot, 4);
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(dir.join("flown.csv"))
+        .unwrap();
+    std::io::Write::write_all(&mut f, b"4,0.26,0.3").unwrap();
+    drop(f);
+    let model = tmp.0.join("m");
+    tiny_model().save(&model).unwrap();
+    let runs = [
+        sudav()
+            .arg("features")
+            .arg(&dir)
+            .arg("-o")
+            .arg(tmp.0.join("x.npy"))
+            .output()
+            .unwrap(),
+        sudav()
+            .arg("predict")
+            .arg(&model)
+            .arg(&dir)
+            .output()
+            .unwrap(),
+        sudav()
+            .args(["predict", "--as-flown"])
+            .arg(&model)
+            .arg(&dir)
+            .output()
+            .unwrap(),
+    ];
+    for out in runs {
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{err}");
+        assert!(
+            err.contains("warning:") && err.contains("torn last line"),
+            "{err}"
+        );
+    }
+}
