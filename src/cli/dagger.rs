@@ -10,6 +10,7 @@ use anyhow::{bail, Context};
 
 use sudav::app::dagger::{self, report, DaggerOptions, Event, Labeller};
 use sudav::relabel::scripted::PersonLabeller;
+use sudav::sim::SimSettings;
 
 /// Arguments of `sudav dagger`.
 #[derive(clap::Args)]
@@ -182,16 +183,26 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
         }
         None => {}
     }
-    if let Some(path) = &args.sim_settings {
-        let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-        opts.sim = serde_json::from_str(&text)
-            .with_context(|| format!("{}: not valid simulator settings", path.display()))?;
-    }
-    opts.sim.variation |= args.variation;
+    opts.sim = sim_settings(args, opts.sim)?;
     if args.threads > 0 {
         opts.threads = args.threads;
     }
     Ok(opts)
+}
+
+/// The simulator settings of `--sim-settings` (else `base`), with `--variation`.
+fn sim_settings(args: &Args, base: SimSettings) -> anyhow::Result<SimSettings> {
+    let mut sim = match &args.sim_settings {
+        Some(path) => {
+            let text =
+                std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+            serde_json::from_str(&text)
+                .with_context(|| format!("{}: not valid simulator settings", path.display()))?
+        }
+        None => base,
+    };
+    sim.variation |= args.variation;
+    Ok(sim)
 }
 
 /// The flags given with --resume whose values differ from the saved run's, each as

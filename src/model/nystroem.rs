@@ -54,14 +54,7 @@ pub(crate) fn basis(x: &[f32], d: usize, n: usize, opts: &FitOptions, m: usize) 
         sample(&mut rng, n, m).into_vec()
     };
     idx.sort_unstable();
-    let raw_z: Vec<f32> = idx
-        .iter()
-        .flat_map(|&i| x[i * d..(i + 1) * d].iter().copied())
-        .collect();
-    let support = match &scaler {
-        Some(s) => s.transform_rows(&raw_z),
-        None => raw_z,
-    };
+    let support = rows_of(x, d, &idx, scaler.as_ref());
     let zrows = Rows::from_f32(&support, d);
     let (gammas, gamma_source) = if opts.gamma.is_some() {
         gamma_candidates(&[], d, opts)?
@@ -72,15 +65,7 @@ pub(crate) fn basis(x: &[f32], d: usize, n: usize, opts: &FitOptions, m: usize) 
             s.sort_unstable();
             s
         };
-        let raw: Vec<f32> = sample_rows
-            .iter()
-            .flat_map(|&i| x[i * d..(i + 1) * d].iter().copied())
-            .collect();
-        let st = match &scaler {
-            Some(s) => s.transform_rows(&raw),
-            None => raw,
-        };
-        gamma_candidates(&st, d, opts)?
+        gamma_candidates(&rows_of(x, d, &sample_rows, scaler.as_ref()), d, opts)?
     };
     Ok(Basis {
         scaler,
@@ -90,6 +75,18 @@ pub(crate) fn basis(x: &[f32], d: usize, n: usize, opts: &FitOptions, m: usize) 
         gammas,
         gamma_source,
     })
+}
+
+/// Rows `idx` of the row-major `x`, standardised by `scaler` if there is one.
+fn rows_of(x: &[f32], d: usize, idx: &[usize], scaler: Option<&super::Scaler>) -> Vec<f32> {
+    let raw: Vec<f32> = idx
+        .iter()
+        .flat_map(|&i| x[i * d..(i + 1) * d].iter().copied())
+        .collect();
+    match scaler {
+        Some(s) => s.transform_rows(&raw),
+        None => raw,
+    }
 }
 
 /// Fits with `m` landmarks (clamped to `n`) drawn at random (seeded) from the frames, in order.

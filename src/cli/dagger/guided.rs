@@ -82,12 +82,7 @@ fn options(args: &Args, base: &GuidedOptions, kind: PilotKind) -> anyhow::Result
     if let Some(g) = args.gamma_scale {
         o.gamma_scale = g;
     }
-    if let Some(path) = &args.sim_settings {
-        let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-        o.sim = serde_json::from_str(&text)
-            .with_context(|| format!("{}: not valid simulator settings", path.display()))?;
-    }
-    o.sim.variation |= args.variation;
+    o.sim = super::sim_settings(args, o.sim)?;
     if args.threads > 0 {
         o.threads = args.threads;
     }
