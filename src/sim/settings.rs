@@ -220,7 +220,7 @@ pub const MAX_TIMEOUT_S: f64 = 86_400.0;
 /// The most simulator steps of one flight (`vehicle.timeout_s / vehicle.dt_s`).
 pub const MAX_STEPS: f64 = 10_000_000.0;
 /// The most cells of the forest's trunk grid.
-pub const MAX_GRID_CELLS: f64 = 10_000_000.0;
+pub const MAX_GRID_CELLS: f64 = 4_000_000.0;
 
 impl SimSettings {
     /// Checks that the numbers make sense; names the first field that does not.
@@ -356,26 +356,6 @@ impl SimSettings {
             return Err(crate::Error::invalid(
                 "camera.hfov_deg",
                 format!("must lie in 1..170, not {}", c.hfov_deg),
-            ));
-        }
-        let steps = v.timeout_s / v.dt_s;
-        if steps > MAX_STEPS {
-            return Err(crate::Error::invalid(
-                "vehicle.dt_s",
-                format!(
-                    "{} s steps make {steps:.0} steps in vehicle.timeout_s {} s, more than {MAX_STEPS}",
-                    v.dt_s, v.timeout_s
-                ),
-            ));
-        }
-        let cells = (f.length_m / f.grid_cell_m).ceil() * (f.width_m / f.grid_cell_m).ceil();
-        if cells > 4.0e6 {
-            return Err(crate::Error::invalid(
-                "forest.grid_cell_m",
-                format!(
-                    "{} m gives {cells} grid cells, more than 4 million",
-                    f.grid_cell_m
-                ),
             ));
         }
         Ok(())
