@@ -13,6 +13,7 @@ mod integration {
     mod cli_lost_output;
     mod dagger_cli;
     mod dagger_guided;
+    mod dagger_guided_drone;
     mod dagger_person;
     mod dagger_resume_cli;
     mod drone_check_cli;

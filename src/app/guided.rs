@@ -1,17 +1,20 @@
-//! The guided DAgger loop in the simulator: a person flies and relabels.
+//! The guided DAgger loop, in the simulator or on an AR.Drone 2.0: a person flies and relabels.
 //!
-//! Iteration 0: the person flies each training forest (as `sudav record` does: the command is
-//! each frame's label) and a joint policy is fitted to those labels ([`Design::Joint`]). Each
-//! further iteration: the current model flies the training forests, the person relabels the
-//! frames of each flight (labels appended to its `labels.csv`), the model is updated with the new
-//! labels at the frames' headings ([`ComposedPolicy::update_joint`]) and saved as
-//! `iter-K/model`, and the iteration's row joins `report.json`.
+//! Iteration 0: the person flies each training forest (on a drone: one flight; as `sudav
+//! record` does, the command is each frame's label) and a joint policy is fitted to those
+//! labels ([`Design::Joint`]). Each further iteration: the current model flies the training
+//! forests (on a drone: one flight from take-off to landing, as `sudav fly --drone` flies), the
+//! person relabels the frames of each flight (labels appended to its `labels.csv`), the model is
+//! updated with the new labels at the frames' headings ([`ComposedPolicy::update_joint`]; on a
+//! drone the navdata heading from the flight's first frame) and saved as `iter-K/model`, and the
+//! iteration's row joins `report.json`.
 //!
 //! Every step leaves a file that says it is done, so [`run`] on a directory that holds part of a
 //! run continues at the first step not done: a session directory with its `session.json` (a
-//! flight killed midway is kept as it is), `iter-K/forest-SEED.relabelled` (relabelling was left
-//! by the person; a killed relabelling opens again at the first unlabelled frame), `iter-K/model`,
-//! and the row in `report.json`. Nothing recorded is removed.
+//! flight killed midway is kept as it is; one that recorded no frame is flown again),
+//! `iter-K/NAME.relabelled` (relabelling was left by the person; a killed relabelling opens again
+//! at the first unlabelled frame), `iter-K/model`, and the row in `report.json`. Nothing recorded
+//! is removed.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -20,8 +23,9 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::app::dagger::{self, DaggerOptions};
+use crate::app::drone_flight::{self, ModelPilot};
 use crate::app::fly_forests::{self, sim_session_meta, Sessions};
-use crate::app::headings::session_headings;
+use crate::app::headings::{session_distance_m, session_headings};
 use crate::app::policy_fit::{self, Design};
 use crate::features::{FeatureSpec, Workspace};
 use crate::flight::{Ending, Policy, Recorder, Vehicle};
@@ -60,6 +64,9 @@ pub struct GuidedOptions {
     pub threads: usize,
     /// The person's input device (`keyboard`, `joystick`), for session.json.
     pub device: String,
+    /// Flown on an AR.Drone 2.0 (one flight per iteration) instead of the simulator.
+    #[serde(default)]
+    pub drone: bool,
 }
 
 impl Default for GuidedOptions {
@@ -81,6 +88,7 @@ impl Default for GuidedOptions {
             spec: d.spec,
             threads: 0,
             device: "keyboard".into(),
+            drone: false,
         }
     }
 }
@@ -117,6 +125,14 @@ pub trait Person {
     /// Relabels `session` beside `model`'s commands, appending to its `labels.csv`; returns when
     /// the person is done with it.
     fn relabel(&mut self, session: &Session, model: &ComposedPolicy) -> Result<()>;
+    /// Flies the drone once as `flight` says (its `output` is the session): `model` steers, or
+    /// with `None` the person does (their yaw labels each frame). `Err` only when nothing
+    /// flew; a flight that failed after take-off returns its report (the session is saved).
+    fn fly_drone(
+        &mut self,
+        flight: &drone_flight::Options,
+        model: Option<&mut ModelPilot>,
+    ) -> Result<drone_flight::Report>;
 }
 
 /// One iteration of the guided loop.
@@ -136,6 +152,9 @@ pub struct GuidedRow {
     pub distance_m: f64,
     /// Flights that ended in a collision.
     pub collisions: usize,
+    /// Flights of the model the person ended (landed) before anything else did.
+    #[serde(default)]
+    pub interventions: usize,
     /// Wall time of the iteration, seconds (of the last process, on a resumed iteration).
     pub seconds: f64,
 }
@@ -187,18 +206,42 @@ pub fn clear(out: &Path) -> Result<()> {
 
 /// The session directory of the flight of forest `seed` in iteration `k`.
 pub fn session_dir(out: &Path, k: usize, seed: u64) -> PathBuf {
-    out.join(format!("iter-{k}"))
-        .join(format!("forest-{seed:06}"))
+    out.join(format!("iter-{k}")).join(flight_name(Some(seed)))
+}
+
+/// The session directory of iteration `k`'s drone flight.
+pub fn drone_session_dir(out: &Path, k: usize) -> PathBuf {
+    out.join(format!("iter-{k}")).join(flight_name(None))
+}
+
+/// `forest-SEED` for a simulator flight, `flight` for the drone's one flight.
+fn flight_name(seed: Option<u64>) -> String {
+    match seed {
+        Some(seed) => format!("forest-{seed:06}"),
+        None => "flight".into(),
+    }
 }
 
 /// Runs (or, on a directory holding part of a run with the same options, continues) the loop
-/// under `out`, the person flying and relabelling through `person`.
+/// under `out`, the person flying and relabelling through `person`; `drone` is the drone flight
+/// of a run with [`GuidedOptions::drone`] (its `output` is set per flight).
 pub fn run(
     opts: &GuidedOptions,
     out: &Path,
     person: &mut dyn Person,
+    drone: Option<&drone_flight::Options>,
     on_event: &mut dyn FnMut(Event),
 ) -> Result<GuidedReport> {
+    if opts.drone != drone.is_some() {
+        return Err(Error::invalid(
+            "guided run",
+            if opts.drone {
+                "a drone run needs the drone's flight settings"
+            } else {
+                "a simulator run takes no drone flight settings"
+            },
+        ));
+    }
     opts.sim.validate()?;
     opts.spec.validate()?;
     if opts.train_forests == 0 || opts.keep_every == 0 {
@@ -216,6 +259,20 @@ pub fn run(
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     match saved_options(out)? {
+        Some(saved) if saved.drone != opts.drone => {
+            return Err(Error::invalid(
+                "output directory",
+                format!(
+                    "{} holds a guided run {}: resume it there",
+                    out.display(),
+                    if saved.drone {
+                        "on a drone (--drone)"
+                    } else {
+                        "in the simulator (--sim)"
+                    }
+                ),
+            ))
+        }
         Some(saved) if saved.iterations != opts.iterations || saved.device != opts.device => {
             let mut same = saved.clone();
             same.iterations = opts.iterations;
@@ -241,9 +298,14 @@ pub fn run(
     for row in &report.iterations {
         on_event(Event::Iteration(row));
     }
-    let seeds: Vec<u64> = (0..opts.train_forests as u64)
-        .map(|i| opts.seed + i)
-        .collect();
+    // The flights of each iteration: a forest seed each in the simulator, one drone flight.
+    let seeds: Vec<Option<u64>> = if opts.drone {
+        vec![None]
+    } else {
+        (0..opts.train_forests as u64)
+            .map(|i| Some(opts.seed + i))
+            .collect()
+    };
     let mut model: Option<ComposedPolicy> = None;
     for k in 0..=opts.iterations {
         let iter_dir = out.join(format!("iter-{k}"));
@@ -262,31 +324,49 @@ pub fn run(
         let t0 = Instant::now();
         std::fs::create_dir_all(&iter_dir).map_err(|e| Error::io(&iter_dir, e))?;
         for &seed in &seeds {
-            let dir = session_dir(out, k, seed);
-            if !dir.join("session.json").exists() {
-                match &previous {
-                    None => {
+            let dir = iter_dir.join(flight_name(seed));
+            if needs_flight(&dir)? {
+                let what = match seed {
+                    Some(seed) => format!("forest {seed}"),
+                    None => "the drone".into(),
+                };
+                match (&previous, seed, drone) {
+                    (None, Some(seed), _) => {
                         on_event(Event::Phase {
                             iteration: k,
-                            what: format!("you fly forest {seed}"),
+                            what: format!("you fly {what}"),
                         });
                         person_flight(opts, seed, &dir, person)?;
                     }
-                    Some(m) => {
+                    (Some(m), Some(seed), _) => {
                         on_event(Event::Phase {
                             iteration: k,
-                            what: format!("the model flies forest {seed}"),
+                            what: format!("the model flies {what}"),
                         });
                         model_flight(opts, seed, &iter_dir, m, k)?;
                     }
+                    (previous, None, Some(flight)) => {
+                        on_event(Event::Phase {
+                            iteration: k,
+                            what: match previous {
+                                None => format!("you fly {what}"),
+                                Some(_) => format!("the model flies {what}"),
+                            },
+                        });
+                        drone_flight_into(flight, &dir, out, k, previous.as_ref(), person)?;
+                    }
+                    (_, None, None) => unreachable!("drone flights only in drone runs"),
                 }
             }
             let Some(m) = &previous else { continue };
-            let done = relabelled_marker(out, k, seed);
+            let done = iter_dir.join(format!("{}.relabelled", flight_name(seed)));
             if !done.exists() {
                 on_event(Event::Phase {
                     iteration: k,
-                    what: format!("you relabel the flight of forest {seed}"),
+                    what: match seed {
+                        Some(seed) => format!("you relabel the flight of forest {seed}"),
+                        None => "you relabel the drone's flight".into(),
+                    },
                 });
                 person.relabel(&Session::open(&dir)?, m)?;
                 crate::atomic::write(&done, b"")?;
@@ -300,24 +380,22 @@ pub fn run(
             trained: 0,
             distance_m: 0.0,
             collisions: 0,
+            interventions: 0,
             seconds: 0.0,
         };
         let mut ws = Workspace::new(&opts.spec)?;
         let mut buffer = vec![0.0f32; opts.spec.len()];
         let (mut x, mut y, mut h) = (Vec::new(), Vec::new(), Vec::new());
         for &seed in &seeds {
-            let session = Session::open(session_dir(out, k, seed))?;
+            let session = Session::open(iter_dir.join(flight_name(seed)))?;
             let headings = session_headings(&session)?;
             let flown = session.flown();
             row.frames += flown.len();
-            if let (Some(a), Some(b)) = (
-                flown.first().and_then(|r| r.pose),
-                flown.last().and_then(|r| r.pose),
-            ) {
-                row.distance_m += b.x_m - a.x_m;
-            }
-            if session.meta.ending == Some(Ending::Collision) {
-                row.collisions += 1;
+            row.distance_m += session_distance_m(&session)?.unwrap_or(0.0);
+            match session.meta.ending {
+                Some(Ending::Collision) => row.collisions += 1,
+                Some(Ending::Stopped) if k > 0 => row.interventions += 1,
+                _ => {}
             }
             for (&i, label) in session.labels() {
                 row.labels += 1;
@@ -397,10 +475,51 @@ pub fn run(
     Ok(report)
 }
 
-/// `iter-K/forest-SEED.relabelled`: the person finished relabelling that flight.
-fn relabelled_marker(out: &Path, k: usize, seed: u64) -> PathBuf {
-    out.join(format!("iter-{k}"))
-        .join(format!("forest-{seed:06}.relabelled"))
+/// Whether the flight of session `dir` is still to be flown: no `session.json`, or a session
+/// that recorded no frame (nothing to keep: a drone that never got off the ground).
+fn needs_flight(dir: &Path) -> Result<bool> {
+    if !dir.join("session.json").exists() {
+        return Ok(true);
+    }
+    Ok(Session::open(dir)?.frame_count() == 0)
+}
+
+/// One drone flight into the session `dir`: the person's (iteration 0) or `model`'s, loaded
+/// from `iter-(k-1)/model`. A flight that failed after take-off is an error once its session
+/// is saved (the drone's state needs the person's eyes before the loop goes on).
+fn drone_flight_into(
+    flight: &drone_flight::Options,
+    dir: &Path,
+    out: &Path,
+    k: usize,
+    model: Option<&ComposedPolicy>,
+    person: &mut dyn Person,
+) -> Result<()> {
+    let mut opts = flight.clone();
+    opts.output = Some(dir.to_path_buf());
+    // needs_flight: no session there, or one without a frame.
+    opts.overwrite = true;
+    let report = match model {
+        None => person.fly_drone(&opts, None)?,
+        Some(m) => {
+            let path = out.join(format!("iter-{}", k - 1)).join("model");
+            let mut pilot = ModelPilot::new(path, m.clone())?;
+            opts.config.frame_size = pilot.frame_size();
+            person.fly_drone(&opts, Some(&mut pilot))?
+        }
+    };
+    if let Some(f) = report.failure {
+        return Err(Error::invalid(
+            "drone flight",
+            format!(
+                "iteration {k}: the flight failed ({:?}: {}); its session {} is kept and                  --resume goes on from it",
+                f.phase,
+                f.error,
+                dir.display()
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The person flies the forest of `seed` into the session `dir`.
@@ -527,6 +646,14 @@ mod tests {
             }
             w.sync()
         }
+
+        fn fly_drone(
+            &mut self,
+            _: &drone_flight::Options,
+            _: Option<&mut ModelPilot>,
+        ) -> Result<drone_flight::Report> {
+            Err(Error::Terminal("no drone here".into()))
+        }
     }
 
     #[test]
@@ -551,18 +678,18 @@ mod tests {
             relabels: 0,
         };
         // 1: killed in the person's flight: its 30 frames are kept and not flown again.
-        assert!(run(&opts, &out, &mut person, &mut |_| {}).is_err());
+        assert!(run(&opts, &out, &mut person, None, &mut |_| {}).is_err());
         let s0 = Session::open(session_dir(&out, 0, 3)).unwrap();
         assert_eq!((s0.frame_count(), s0.labels().len()), (30, 30));
         // 2: the model is fitted on them, flies, and the relabelling stops after 5 labels.
-        assert!(run(&opts, &out, &mut person, &mut |_| {}).is_err());
+        assert!(run(&opts, &out, &mut person, None, &mut |_| {}).is_err());
         assert_eq!(person.flights, 1);
         assert!(out.join("iter-0/model").is_dir());
         let s1 = Session::open(session_dir(&out, 1, 3)).unwrap();
         assert_eq!(s1.labels().len(), 5);
         // 3: the relabelling opens again, gets the rest; the model is updated.
         person.fail_relabel_at = None;
-        let report = run(&opts, &out, &mut person, &mut |_| {}).unwrap();
+        let report = run(&opts, &out, &mut person, None, &mut |_| {}).unwrap();
         assert_eq!((person.flights, person.relabels), (1, 2));
         let s1 = Session::open(session_dir(&out, 1, 3)).unwrap();
         assert_eq!(s1.labels().len(), 12);
@@ -574,10 +701,10 @@ mod tests {
         let frames = |p: &ComposedPolicy| p.joint.as_ref().unwrap().frames;
         assert_eq!(frames(&p1), frames(&p0) + 4);
         // 4: a finished run asks nothing more of the person; other options are refused.
-        let again = run(&opts, &out, &mut person, &mut |_| {}).unwrap();
+        let again = run(&opts, &out, &mut person, None, &mut |_| {}).unwrap();
         assert_eq!(again, report);
         assert_eq!((person.flights, person.relabels), (1, 2));
         opts.keep_every = 2;
-        assert!(run(&opts, &out, &mut person, &mut |_| {}).is_err());
+        assert!(run(&opts, &out, &mut person, None, &mut |_| {}).is_err());
     }
 }

@@ -79,7 +79,6 @@ impl<'a> AsFlown<'a> {
 /// Errors name the file and line: a `navdata.csv` without the `frame` and `psi_deg` columns, a
 /// row with too few fields or an unparsable number (a torn last line is skipped).
 pub fn session_headings(session: &Session) -> Result<Vec<Option<f64>>> {
-    let n = session.frame_count();
     let flown = session.flown();
     if flown.iter().any(|r| r.pose.is_some()) {
         return Ok(flown
@@ -87,10 +86,50 @@ pub fn session_headings(session: &Session) -> Result<Vec<Option<f64>>> {
             .map(|r| r.pose.map(|p| p.heading_rad))
             .collect());
     }
+    match navdata_columns(session, &["psi_deg"])? {
+        Some(mut columns) => Ok(headings_from_psi(&columns.remove(0))),
+        None => Ok(vec![None; session.frame_count()]),
+    }
+}
+
+/// The distance a session flew forward, metres: the simulator's x from the first frame to the
+/// last, or on a drone session the navdata forward speed `vx_mps` integrated over the frames'
+/// `t_s` (`None` when the session knows neither).
+pub fn session_distance_m(session: &Session) -> Result<Option<f64>> {
+    let flown = session.flown();
+    if let (Some(a), Some(b)) = (
+        flown.first().and_then(|r| r.pose),
+        flown.last().and_then(|r| r.pose),
+    ) {
+        return Ok(Some(b.x_m - a.x_m));
+    }
+    let Some(columns) = navdata_columns(session, &["t_s", "vx_mps"])? else {
+        return Ok(None);
+    };
+    let mut known = columns[0]
+        .iter()
+        .zip(&columns[1])
+        .filter_map(|(t, v)| Some((t.as_ref()?, v.as_ref()?)));
+    let Some(mut last) = known.next() else {
+        return Ok(None);
+    };
+    let mut distance_m = 0.0;
+    for (t, v) in known {
+        // Trapezoids between consecutive frames with both values.
+        distance_m += 0.5 * (v + last.1) * (t - last.0);
+        last = (t, v);
+    }
+    Ok(Some(distance_m))
+}
+
+/// The values of `names` in the session's `navdata.csv`, one per frame (`None` where a frame has
+/// no row or an empty field); `None` when the session has no `navdata.csv`.
+fn navdata_columns(session: &Session, names: &[&str]) -> Result<Option<Vec<Vec<Option<f64>>>>> {
+    let n = session.frame_count();
     let path = session.dir().join(NAVDATA_FILE);
     let text = match std::fs::read_to_string(&path) {
         Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![None; n]),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(Error::io(&path, e)),
     };
     let (header, lines) = csvline::split(&path, &text)?;
@@ -103,33 +142,41 @@ pub fn session_headings(session: &Session) -> Result<Vec<Option<f64>>> {
             )
         })
     };
-    let (frame_col, psi_col) = (column("frame")?, column("psi_deg")?);
-    let mut psi_deg: Vec<Option<f64>> = vec![None; n];
+    let frame_col = column("frame")?;
+    let cols = names
+        .iter()
+        .map(|c| column(c))
+        .collect::<Result<Vec<_>>>()?;
+    let mut values: Vec<Vec<Option<f64>>> = vec![vec![None; n]; names.len()];
+    let mut row = vec![None; names.len()];
     for l in lines {
-        let parsed = (|| -> Result<(usize, Option<f64>)> {
+        let parsed = (|| -> Result<usize> {
             let get = |c: usize| {
                 l.fields.get(c).copied().ok_or_else(|| {
                     Error::parse(&path, l.number, format!("expected {} fields", header.len()))
                 })
             };
             let frame: usize = csvline::parse_field(&path, l.number, "frame", get(frame_col)?)?;
-            let psi = match get(psi_col)? {
-                "" => None,
-                v => Some(csvline::parse_finite(&path, l.number, "psi_deg", v)?),
-            };
-            Ok((frame, psi))
+            for ((slot, &c), name) in row.iter_mut().zip(&cols).zip(names) {
+                *slot = match get(c)? {
+                    "" => None,
+                    v => Some(csvline::parse_finite(&path, l.number, name, v)?),
+                };
+            }
+            Ok(frame)
         })();
         match parsed {
-            Ok((frame, psi)) => {
-                if let Some(slot) = psi_deg.get_mut(frame) {
-                    *slot = psi;
+            Ok(frame) if frame < n => {
+                for (column, v) in values.iter_mut().zip(&row) {
+                    column[frame] = *v;
                 }
             }
+            Ok(_) => {}
             Err(_) if l.unterminated => {}
             Err(e) => return Err(e),
         }
     }
-    Ok(headings_from_psi(&psi_deg))
+    Ok(Some(values))
 }
 
 /// Headings from navdata psi (degrees, clockwise positive), relative to the first known one and

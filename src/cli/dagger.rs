@@ -12,12 +12,31 @@ use sudav::app::dagger::{self, report, DaggerOptions, Event, Labeller};
 use sudav::relabel::scripted::PersonLabeller;
 use sudav::sim::SimSettings;
 
-/// Arguments of `sudav dagger`.
+/// Arguments of `sudav dagger`: exactly one of --sim and --drone.
 #[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("vehicle").args(["sim", "drone"]).required(true)))]
 pub struct Args {
     /// Run in the built-in forest simulator (the only vehicle DAgger runs unattended in).
-    #[arg(long, required = true)]
+    #[arg(long, conflicts_with_all = ["at_port", "navdata_port", "video_port"])]
     pub sim: bool,
+    /// Run the guided loop (--pilot) on an AR.Drone 2.0 at this address (192.168.1.1 on its own
+    /// Wi-Fi, 127.0.0.1 for `sudav emulate`): each iteration is one flight from take-off to
+    /// landing (Enter takes off; the person flies iteration 0 as `sudav record --drone` does,
+    /// the model the later ones as `sudav fly --drone` does, with its safety keys and rules),
+    /// then the relabel terminal opens on the flight. With --resume, give --drone again.
+    #[arg(
+        long,
+        value_name = "IP",
+        requires = "pilot",
+        conflicts_with_all = ["train_forests", "seed", "variation", "sim_settings"]
+    )]
+    pub drone: Option<std::net::IpAddr>,
+    /// The drone's ports (with --drone).
+    #[command(flatten)]
+    pub ports: crate::cli::check::PortArgs,
+    /// The drone flights' flags (with --drone).
+    #[command(flatten)]
+    pub flight: crate::cli::drone_flight::FlightArgs,
     /// Continue the run in this directory from its last finished iteration (its saved options
     /// are used: only --iterations and --threads may differ from them; other flags given must
     /// agree with the saved run's options). A run stopped in iteration 0 starts again.
@@ -33,6 +52,11 @@ pub struct Args {
     /// [default: 20].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     pub eval_forests: Option<u64>,
+    /// Validation forests each model flies (seeds SEED+2000000, ...; never trained on, and
+    /// apart from the held-out ones): the model that flies them best is delivered as
+    /// DIR/model; 0 delivers the last iteration's model [default: 20].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(0..=100_000))]
+    pub validation_forests: Option<u64>,
     /// The first forest seed [default: 0].
     #[arg(long)]
     pub seed: Option<u64>,
@@ -100,7 +124,9 @@ pub struct Args {
     #[arg(
         long,
         value_enum,
-        conflicts_with_all = ["labeller", "label_noise", "label_skip", "eval_forests", "json"]
+        conflicts_with_all = [
+            "labeller", "label_noise", "label_skip", "eval_forests", "validation_forests", "json"
+        ]
     )]
     pub pilot: Option<crate::cli::record::PilotKind>,
 }
@@ -145,6 +171,9 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
     }
     if let Some(n) = args.eval_forests {
         opts.eval_forests = usize::try_from(n)?;
+    }
+    if let Some(n) = args.validation_forests {
+        opts.validation_forests = usize::try_from(n)?;
     }
     if let Some(s) = args.seed {
         opts.seed = s;
@@ -232,6 +261,12 @@ fn differences(args: &Args, saved: &DaggerOptions) -> anyhow::Result<Vec<String>
         args.eval_forests.is_some(),
         json!(asked.eval_forests),
         json!(saved.eval_forests),
+    );
+    check(
+        "--validation-forests",
+        args.validation_forests.is_some(),
+        json!(asked.validation_forests),
+        json!(saved.validation_forests),
     );
     check(
         "--seed",
@@ -389,6 +424,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if json {
         outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
+        if let Some(c) = &report.chosen {
+            outln!(
+                "delivered: {}/model is iteration {}'s model ({})",
+                out.display(),
+                c.iteration,
+                c.reason
+            );
+        }
         outln!(
             "wrote {}/report.json, learning-curve.svg and paths/ ({:.0} s)",
             out.display(),

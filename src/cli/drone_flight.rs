@@ -57,23 +57,7 @@ pub fn options(config: DroneConfig, flight: &FlightArgs) -> anyhow::Result<Optio
 /// Runs the drone flight with `pilot`, prints the summary (as JSON with `json`), and fails when
 /// the flight failed or the link was lost.
 pub fn run(opts: &Options, pilot: &mut dyn DronePilot, json: bool) -> anyhow::Result<()> {
-    let tty = std::io::stdin().is_terminal();
-    let keys: Option<Box<dyn DroneKeys>> = if tty {
-        Some(Box::new(DroneSafetyKeys(TerminalKeys)))
-    } else {
-        None
-    };
-    let mut raw: Option<RawMode> = None;
-    let mut on_event = |event: Event<'_>| -> sudav::Result<()> {
-        match event {
-            Event::Progress(msg) => say(raw.is_some(), msg)?,
-            Event::Connected if tty => raw = Some(RawMode::enter()?),
-            Event::Connected => {}
-            Event::Landed => raw = None,
-        }
-        Ok(())
-    };
-    let report = flight::run(opts, pilot, keys, &mut on_event).map_err(|f| failure(opts, f))?;
+    let report = fly(opts, pilot)?;
     print_summary(&report, json)?;
     if let Some(f) = report.failure {
         return Err(failure(opts, f));
@@ -90,8 +74,30 @@ pub fn run(opts: &Options, pilot: &mut dyn DronePilot, json: bool) -> anyhow::Re
     Ok(())
 }
 
+/// Flies the drone with `pilot` (the terminal in raw mode while it is connected, progress on
+/// stderr) and returns the report; an error when nothing flew.
+pub fn fly(opts: &Options, pilot: &mut dyn DronePilot) -> anyhow::Result<Report> {
+    let tty = std::io::stdin().is_terminal();
+    let keys: Option<Box<dyn DroneKeys>> = if tty {
+        Some(Box::new(DroneSafetyKeys(TerminalKeys)))
+    } else {
+        None
+    };
+    let mut raw: Option<RawMode> = None;
+    let mut on_event = |event: Event<'_>| -> sudav::Result<()> {
+        match event {
+            Event::Progress(msg) => say(raw.is_some(), msg)?,
+            Event::Connected if tty => raw = Some(RawMode::enter()?),
+            Event::Connected => {}
+            Event::Landed => raw = None,
+        }
+        Ok(())
+    };
+    flight::run(opts, pilot, keys, &mut on_event).map_err(|f| failure(opts, f))
+}
+
 /// The failure as a message naming what failed.
-fn failure(opts: &Options, f: Failure) -> anyhow::Error {
+pub fn failure(opts: &Options, f: Failure) -> anyhow::Error {
     let context = match f.phase {
         Phase::CreateSession => match &opts.output {
             Some(dir) => format!("cannot create the session {}", dir.display()),
@@ -106,7 +112,8 @@ fn failure(opts: &Options, f: Failure) -> anyhow::Error {
     anyhow::Error::new(f.error).context(context)
 }
 
-fn print_summary(r: &Report, json: bool) -> anyhow::Result<()> {
+/// Prints the flight's summary (one JSON object with `json`).
+pub fn print_summary(r: &Report, json: bool) -> anyhow::Result<()> {
     let st = &r.status;
     let lat = st.frame_to_pcmd;
     let battery = st

@@ -4,7 +4,7 @@
 //! recorded elsewhere instead.
 
 use crate::cli::out::outln;
-mod drone;
+pub(crate) mod drone;
 mod video;
 
 use super::check::PortArgs;

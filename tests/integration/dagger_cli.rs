@@ -71,6 +71,8 @@ fn dagger_runs_resumes_and_saves_gated_models() {
         "2",
         "--eval-forests",
         "2",
+        "--validation-forests",
+        "2",
         "--landmarks",
         "60",
     ];
@@ -90,6 +92,23 @@ fn dagger_runs_resumes_and_saves_gated_models() {
             .unwrap();
     assert_eq!(on_disk["iterations"], v["iterations"]);
     assert!(out_dir.join("learning-curve.svg").is_file());
+    // The delivered model is the iteration the validation forests chose, copied whole.
+    let chosen = v["chosen"]["iteration"].as_u64().unwrap() as usize;
+    let best = v["iterations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["validation_success_rate"].as_f64().unwrap())
+        .fold(f64::MIN, f64::max);
+    assert_eq!(
+        v["iterations"][chosen]["validation_success_rate"].as_f64(),
+        Some(best),
+        "{v}"
+    );
+    assert_eq!(
+        std::fs::read(out_dir.join("model/avoid/alpha.npy")).unwrap(),
+        std::fs::read(out_dir.join(format!("iter-{chosen}/model/avoid/alpha.npy"))).unwrap()
+    );
     assert!(out_dir.join("paths").join("forest-1000000.png").is_file());
     // Iteration 1's training flights were flown by iteration 0's model and relabelled by the
     // expert: every frame has a label.

@@ -71,6 +71,8 @@ fn person_run_and_train_build_the_same_joint_policy() {
             "2",
             "--eval-forests",
             "2",
+            "--validation-forests",
+            "1",
             "--landmarks",
             "60",
         ])

@@ -29,6 +29,8 @@ fn tiny(settings: &Path) -> Vec<String> {
         "1",
         "--eval-forests",
         "1",
+        "--validation-forests",
+        "1",
         "--landmarks",
         "40",
         "--sim-settings",

@@ -4,7 +4,10 @@
 //! the labels. Each further iteration lets the current model fly the same training forests (to
 //! the end or to its failure), the expert relabels every visited frame from the state at that
 //! frame, the frames join all earlier ones, and the model is refitted. Every model is evaluated on
-//! held-out forests whose seeds are never used for training.
+//! held-out forests whose seeds are never used for training, and on validation forests (seeds
+//! disjoint from both): the model that flies the validation forests best is the run's delivered
+//! model, `DIR/model` (DAgger returns the best policy on validation, Ross, Gordon and Bagnell
+//! 2011), so the held-out figure of the delivered model is not chosen on the forests it reports.
 //!
 //! With the visible-only expert (the default) and a heading hold the run is *gated*: the expert's
 //! command is `clamp(gate * hold + avoid)`, where the avoidance and the gate depend on the view
@@ -44,6 +47,13 @@ pub use report::{DaggerReport, IterationReport};
 /// Held-out forests use seeds from `seed + EVAL_SEED_OFFSET`, far from any training seed.
 pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
 
+/// Validation forests use seeds from `seed + VALIDATION_SEED_OFFSET`, disjoint from the training
+/// and the held-out seeds.
+pub const VALIDATION_SEED_OFFSET: u64 = 2_000_000;
+
+/// The delivered model's directory inside a run: a copy of the validation-chosen iteration's.
+pub const DELIVERED_MODEL: &str = "model";
+
 /// Everything the loop needs to know.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct DaggerOptions {
@@ -53,6 +63,10 @@ pub struct DaggerOptions {
     pub train_forests: usize,
     /// Held-out forests each model is evaluated on (seeds `seed + EVAL_SEED_OFFSET ..`).
     pub eval_forests: usize,
+    /// Validation forests each model is flown through to choose the delivered model (seeds
+    /// `seed + VALIDATION_SEED_OFFSET ..`); 0: the last iteration's model is delivered.
+    #[serde(default)]
+    pub validation_forests: usize,
     /// The first seed.
     pub seed: u64,
     /// Keep every k-th visited frame for training (neighbouring frames at 15 Hz are near copies).
@@ -99,6 +113,7 @@ impl Default for DaggerOptions {
             iterations: 5,
             train_forests: 8,
             eval_forests: 20,
+            validation_forests: 20,
             seed: 0,
             keep_every: 3,
             landmarks: Some(2000),
@@ -441,10 +456,16 @@ fn fit(
     Ok((policy, report))
 }
 
-/// Flies a policy through every held-out forest (keeping the paths for the plots).
-fn evaluate(model: &ComposedPolicy, opts: &DaggerOptions) -> Result<fly_forests::Report> {
-    let seeds: Vec<u64> = (0..opts.eval_forests as u64)
-        .map(|j| opts.seed + EVAL_SEED_OFFSET + j)
+/// Flies a policy through `forests` forests from seed `opts.seed + offset` (keeping the paths
+/// for the plots).
+fn evaluate(
+    model: &ComposedPolicy,
+    opts: &DaggerOptions,
+    offset: u64,
+    forests: usize,
+) -> Result<fly_forests::Report> {
+    let seeds: Vec<u64> = (0..forests as u64)
+        .map(|j| opts.seed + offset + j)
         .collect();
     let flights = fly_forests::Options {
         settings: &opts.sim,
@@ -452,7 +473,7 @@ fn evaluate(model: &ComposedPolicy, opts: &DaggerOptions) -> Result<fly_forests:
         render_frames: true,
         sessions: None,
         threads: None,
-        keep_paths: true,
+        keep_paths: offset == EVAL_SEED_OFFSET,
     };
     let policy = |_: &Arc<Forest>| -> Result<Box<dyn Policy>> {
         let pilot = ModelPolicy::with_spec(model.clone(), &opts.spec)?.with_hold(opts.hold);
@@ -507,7 +528,7 @@ pub fn clear(out: &Path) -> Result<()> {
         let name = entry.file_name().to_string_lossy().into_owned();
         let ours = matches!(
             name.as_str(),
-            OPTIONS_FILE | REPORT_FILE | "learning-curve.svg" | "paths"
+            OPTIONS_FILE | REPORT_FILE | "learning-curve.svg" | "paths" | DELIVERED_MODEL
         ) || name
             .strip_prefix("iter-")
             .is_some_and(|k| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()))
@@ -569,7 +590,9 @@ fn start(
         train_forests: opts.train_forests,
         eval_forests: opts.eval_forests,
         variation: opts.sim.variation,
+        validation_forests: opts.validation_forests,
         iterations: Vec::new(),
+        chosen: None,
         total_seconds: 0.0,
     };
     iterate(opts, out, report, Dataset::default(), None, on_event)
@@ -719,7 +742,24 @@ fn iterate(
             iteration,
             what: "evaluating on held-out forests",
         });
-        let eval = evaluate(&fitted, opts)?;
+        let eval = evaluate(&fitted, opts, EVAL_SEED_OFFSET, opts.eval_forests)?;
+        let validation = if opts.validation_forests > 0 {
+            on_event(Event::Phase {
+                iteration,
+                what: "evaluating on validation forests",
+            });
+            Some(
+                evaluate(
+                    &fitted,
+                    opts,
+                    VALIDATION_SEED_OFFSET,
+                    opts.validation_forests,
+                )?
+                .totals,
+            )
+        } else {
+            None
+        };
         let row = IterationReport {
             iteration,
             frames: data.visited,
@@ -732,10 +772,27 @@ fn iterate(
             mean_distance_between_collisions_m: eval.totals.distance_between_collisions_m(),
             collisions: eval.totals.collisions,
             train_success_rate: train_ok as f64 / flights.len().max(1) as f64,
+            validation_success_rate: validation.as_ref().map(|t| t.success_rate),
+            validation_mean_distance_m: validation.as_ref().map(|t| t.mean_distance_m),
             seconds: t0.elapsed().as_secs_f64(),
         };
         on_event(Event::Iteration(&row));
         report.iterations.push(row);
+        let chosen = report::choose(&report.iterations);
+        if chosen.as_ref().map(|c| c.iteration) == Some(iteration)
+            || !out.join(DELIVERED_MODEL).exists()
+        {
+            // The newest model is the best so far (or the delivered copy is missing: a run
+            // written before runs delivered one).
+            let best = match &chosen {
+                Some(c) if c.iteration != iteration => {
+                    ComposedPolicy::load(&out.join(format!("iter-{}", c.iteration)).join("model"))?
+                }
+                _ => fitted.clone(),
+            };
+            best.save(&out.join(DELIVERED_MODEL))?;
+        }
+        report.chosen = chosen;
         report.total_seconds = earlier + start.elapsed().as_secs_f64();
         write_json(&out.join(REPORT_FILE), &report)?;
         write_plots(&report, &eval, out, opts)?;

@@ -24,10 +24,15 @@ pub fn learning_curve_svg(report: &DaggerReport, forest_length_m: f64) -> String
          viewBox=\"0 0 {W} {H}\" font-family=\"sans-serif\" font-size=\"12\">\n\
          <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
          <text x=\"{}\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">DAgger on {} held-out \
-         forests (seed {})</text>\n",
+         and {} validation forests (seed {}){}</text>\n",
         W / 2.0,
         report.eval_forests,
-        report.seed
+        report.validation_forests,
+        report.seed,
+        report.chosen.as_ref().map_or(String::new(), |c| format!(
+            ": delivers iteration {}",
+            c.iteration
+        ))
     );
     for k in 0..=4 {
         let frac = k as f64 / 4.0;
@@ -60,18 +65,32 @@ pub fn learning_curve_svg(report: &DaggerReport, forest_length_m: f64) -> String
         LEFT + pw / 2.0,
         H - 12.0
     );
-    type Value = fn(&super::report::IterationReport, f64) -> f64;
-    let series: [(&str, &str, Value); 2] = [
-        ("#1f77b4", "success rate", |r, _l| r.success_rate),
-        ("#d62728", "mean distance", |r, l| r.mean_distance_m / l),
+    type Value = fn(&super::report::IterationReport, f64) -> Option<f64>;
+    let series: [(&str, &str, Value); 3] = [
+        ("#1f77b4", "held-out success rate", |r, _l| {
+            Some(r.success_rate)
+        }),
+        ("#2ca02c", "validation success rate", |r, _l| {
+            r.validation_success_rate
+        }),
+        ("#d62728", "held-out mean distance", |r, l| {
+            Some(r.mean_distance_m / l)
+        }),
     ];
-    for (k, (colour, name, value)) in series.iter().enumerate() {
+    let mut k = 0;
+    for (colour, name, value) in series.iter() {
         let points: Vec<String> = report
             .iterations
             .iter()
             .enumerate()
-            .map(|(i, r)| format!("{:.1},{:.1}", x_of(i), y_of(value(r, forest_length_m))))
+            .filter_map(|(i, r)| {
+                let v = value(r, forest_length_m)?;
+                Some(format!("{:.1},{:.1}", x_of(i), y_of(v)))
+            })
             .collect();
+        if points.is_empty() {
+            continue;
+        }
         let _ = writeln!(
             s,
             "<polyline fill=\"none\" stroke=\"{colour}\" stroke-width=\"2.5\" points=\"{}\"/>",
@@ -85,6 +104,7 @@ pub fn learning_curve_svg(report: &DaggerReport, forest_length_m: f64) -> String
             );
         }
         let ly = TOP + 14.0 + 16.0 * k as f64;
+        k += 1;
         let _ = writeln!(
             s,
             "<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{colour}\" \

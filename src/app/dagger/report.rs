@@ -30,6 +30,13 @@ pub struct IterationReport {
     pub collisions: usize,
     /// Success rate of the training-forest flights of this iteration (the expert's at iteration 0).
     pub train_success_rate: f64,
+    /// Fraction of the validation forests flown to the end without a collision (`null`: the run
+    /// has none).
+    #[serde(default)]
+    pub validation_success_rate: Option<f64>,
+    /// Mean distance flown along x over the validation forests, metres.
+    #[serde(default)]
+    pub validation_mean_distance_m: Option<f64>,
     /// Wall time of the iteration, seconds.
     pub seconds: f64,
 }
@@ -47,24 +54,80 @@ pub struct DaggerReport {
     pub eval_forests: usize,
     /// Whether textures, light and trunk radii vary per forest.
     pub variation: bool,
+    /// Validation forests flown per iteration (seeds `seed + 2_000_000 ..`; 0: none).
+    #[serde(default)]
+    pub validation_forests: usize,
     /// One entry per finished iteration.
     pub iterations: Vec<IterationReport>,
+    /// The iteration whose model the run delivers as `DIR/model`, and why.
+    #[serde(default)]
+    pub chosen: Option<Chosen>,
     /// Wall time of the whole run so far, seconds.
     pub total_seconds: f64,
+}
+
+/// The iteration a run delivers, and why.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Chosen {
+    /// The iteration.
+    pub iteration: usize,
+    /// Why: its validation figures, or that the run has no validation forests.
+    pub reason: String,
+}
+
+/// The delivered iteration of `rows`: the highest validation success rate, ties broken by the
+/// longer mean validation distance, then by the later iteration (more frames aggregated); the
+/// last iteration when the rows have no validation figures. `None` for no rows.
+pub fn choose(rows: &[IterationReport]) -> Option<Chosen> {
+    let last = rows.last()?;
+    let scored = rows.iter().filter_map(|r| {
+        Some((
+            r.validation_success_rate?,
+            r.validation_mean_distance_m?,
+            r.iteration,
+        ))
+    });
+    let best = scored.max_by(|a, b| {
+        a.0.total_cmp(&b.0)
+            .then(a.1.total_cmp(&b.1))
+            .then(a.2.cmp(&b.2))
+    });
+    Some(match best {
+        Some((rate, distance_m, iteration)) => Chosen {
+            iteration,
+            reason: format!(
+                "best on the validation forests: {:.0} % flown, mean {distance_m:.1} m                  (ties go to the longer distance, then the later iteration)",
+                100.0 * rate
+            ),
+        },
+        None => Chosen {
+            iteration: last.iteration,
+            reason: "the last iteration (the run has no validation forests)".into(),
+        },
+    })
 }
 
 /// The header of the per-iteration table.
 pub fn table_header() -> String {
     format!(
-        "{:>4} {:>7} {:>7} {:>7} {:>9} {:>8} {:>10} {:>9} {:>7}",
-        "iter", "frames", "trained", "LOO", "success", "dist m", "m/collis.", "train ok", "time s"
+        "{:>4} {:>7} {:>7} {:>7} {:>9} {:>8} {:>10} {:>9} {:>6} {:>7}",
+        "iter",
+        "frames",
+        "trained",
+        "LOO",
+        "success",
+        "dist m",
+        "m/collis.",
+        "train ok",
+        "valid.",
+        "time s"
     )
 }
 
 /// One row of the per-iteration table.
 pub fn table_row(r: &IterationReport) -> String {
     format!(
-        "{:>4} {:>7} {:>7} {:>7} {:>8.0}% {:>8.1} {:>10.1} {:>8.0}% {:>7.1}",
+        "{:>4} {:>7} {:>7} {:>7} {:>8.0}% {:>8.1} {:>10.1} {:>8.0}% {:>6} {:>7.1}",
         r.iteration,
         r.frames,
         r.train_frames,
@@ -73,6 +136,57 @@ pub fn table_row(r: &IterationReport) -> String {
         r.mean_distance_m,
         r.mean_distance_between_collisions_m,
         100.0 * r.train_success_rate,
+        r.validation_success_rate
+            .map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v)),
         r.seconds
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(iteration: usize, validation: Option<(f64, f64)>) -> IterationReport {
+        IterationReport {
+            iteration,
+            frames: 0,
+            train_frames: 0,
+            loo_error: None,
+            gamma: 1.0,
+            lambda: 0.01,
+            success_rate: 0.5,
+            mean_distance_m: 100.0,
+            mean_distance_between_collisions_m: 100.0,
+            collisions: 1,
+            train_success_rate: 1.0,
+            validation_success_rate: validation.map(|v| v.0),
+            validation_mean_distance_m: validation.map(|v| v.1),
+            seconds: 1.0,
+        }
+    }
+
+    #[test]
+    fn the_best_validation_rate_wins_then_the_distance_then_the_later_iteration() {
+        let rows = [
+            row(0, Some((0.25, 120.0))),
+            row(1, Some((0.95, 190.0))),
+            row(2, Some((0.95, 192.8))),
+            row(3, Some((0.90, 199.0))),
+            row(4, Some((0.95, 192.8))),
+            row(5, Some((0.85, 180.0))),
+        ];
+        assert_eq!(choose(&rows).unwrap().iteration, 4);
+        assert_eq!(choose(&rows[..4]).unwrap().iteration, 2);
+        assert_eq!(choose(&rows[..2]).unwrap().iteration, 1);
+        assert!(choose(&rows).unwrap().reason.contains("95 %"));
+    }
+
+    #[test]
+    fn without_validation_figures_the_last_iteration_is_delivered() {
+        let rows = [row(0, None), row(1, None), row(2, None)];
+        let c = choose(&rows).unwrap();
+        assert_eq!(c.iteration, 2);
+        assert!(c.reason.contains("no validation"), "{}", c.reason);
+        assert_eq!(choose(&[]), None);
+    }
 }

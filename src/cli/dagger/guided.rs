@@ -1,8 +1,10 @@
-//! `sudav dagger --sim --pilot keyboard|joystick`: the DAgger loop with a person at the
-//! terminal, who flies iteration 0 (the `record` cockpit) and relabels every flight of the model
-//! (the `relabel` terminal); the loop itself is `sudav::app::guided`.
+//! `sudav dagger --sim|--drone IP --pilot keyboard|joystick`: the DAgger loop with a person at
+//! the terminal, who flies iteration 0 (the `record` cockpit) and relabels every flight of the
+//! model (the `relabel` terminal); the loop itself is `sudav::app::guided`.
 
 use super::Args;
+use crate::cli::drone_flight;
+use crate::cli::keys::TerminalKeys;
 use crate::cli::out::{self, outln, warnln};
 use crate::cli::record::{self, PilotKind};
 use crate::cli::relabel::{self, Ui};
@@ -10,8 +12,10 @@ use anyhow::{bail, Context};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Duration;
+use sudav::app::drone_flight::{ModelPilot, Options as DroneOptions, Report as DroneReport};
 use sudav::app::guided::{self, Event, GuidedOptions, GuidedRow, Person};
 use sudav::flight::{Ending, Recorder, Vehicle};
+use sudav::keys::{Key, KeyKind, KeySource};
 use sudav::policy::{ComposedPolicy, Joystick};
 use sudav::relabel::{DEFAULT_DISAGREEMENT, DEFAULT_FPS};
 use sudav::session::Session;
@@ -45,6 +49,52 @@ impl Person for TerminalPerson {
             .map(|_| ())
             .map_err(terminal_error)
     }
+
+    fn fly_drone(
+        &mut self,
+        flight: &DroneOptions,
+        model: Option<&mut ModelPilot>,
+    ) -> sudav::Result<DroneReport> {
+        wait_for_takeoff()?;
+        let report = match model {
+            Some(pilot) => drone_flight::fly(flight, pilot),
+            None => record::drone::person_pilot(self.kind)
+                .and_then(|mut pilot| drone_flight::fly(flight, &mut pilot)),
+        }
+        .map_err(terminal_error)?;
+        drone_flight::print_summary(&report, false).map_err(terminal_error)?;
+        Ok(report)
+    }
+}
+
+/// Waits for Enter before a take-off (the person may be walking the drone to its start); q,
+/// Esc or Ctrl-C stop the run there, to be resumed.
+fn wait_for_takeoff() -> sudav::Result<()> {
+    drone_flight::say(
+        false,
+        "Enter takes off; q stops the run here (--resume goes on from here)",
+    )?;
+    crossterm::terminal::enable_raw_mode()
+        .map_err(|e| sudav::Error::Terminal(format!("cannot set the terminal to raw mode: {e}")))?;
+    let key = loop {
+        match TerminalKeys.next_key(Duration::from_millis(200)) {
+            Ok(Some(k)) if k.kind == KeyKind::Press => match k.key {
+                Key::Enter => break Ok(()),
+                Key::Char('q') | Key::Esc => break Err(()),
+                Key::Char('c') if k.ctrl => break Err(()),
+                _ => {}
+            },
+            Ok(_) => {}
+            Err(e) => {
+                let _ = crossterm::terminal::disable_raw_mode();
+                return Err(e);
+            }
+        }
+    };
+    let _ = crossterm::terminal::disable_raw_mode();
+    key.map_err(|()| {
+        sudav::Error::Terminal("stopped before the take-off: --resume goes on from here".into())
+    })
 }
 
 /// The options of the flags given, over `base`.
@@ -55,6 +105,11 @@ fn options(args: &Args, base: &GuidedOptions, kind: PilotKind) -> anyhow::Result
         _ => "keyboard",
     }
     .into();
+    o.drone = args.drone.is_some();
+    if o.drone && args.iterations.is_none() && args.resume.is_none() {
+        // One flight per iteration: as many iterations as the simulator's flights.
+        o.iterations = 5;
+    }
     if let Some(n) = args.iterations {
         o.iterations = n;
     }
@@ -91,14 +146,14 @@ fn options(args: &Args, base: &GuidedOptions, kind: PilotKind) -> anyhow::Result
 
 fn header() -> String {
     format!(
-        "{:>4} {:>7} {:>7} {:>7} {:>7} {:>8} {:>7} {:>7}",
-        "iter", "frames", "labels", "changed", "trained", "dist m", "collis.", "time s"
+        "{:>4} {:>7} {:>7} {:>7} {:>7} {:>8} {:>7} {:>7} {:>7}",
+        "iter", "frames", "labels", "changed", "trained", "dist m", "collis.", "stopped", "time s"
     )
 }
 
 fn row(r: &GuidedRow) -> String {
     format!(
-        "{:>4} {:>7} {:>7} {:>7} {:>7} {:>8.1} {:>7} {:>7.1}",
+        "{:>4} {:>7} {:>7} {:>7} {:>7} {:>8.1} {:>7} {:>7} {:>7.1}",
         r.iteration,
         r.frames,
         r.labels,
@@ -106,6 +161,7 @@ fn row(r: &GuidedRow) -> String {
         r.trained,
         r.distance_m,
         r.collisions,
+        r.interventions,
         r.seconds
     )
 }
@@ -149,6 +205,10 @@ pub fn run(args: &Args, kind: PilotKind) -> anyhow::Result<()> {
         }
     };
     let opts = options(args, &base, kind)?;
+    let drone = match args.drone {
+        Some(ip) => Some(drone_flight::options(args.ports.config(ip), &args.flight)?),
+        None => None,
+    };
     let mut person = TerminalPerson {
         kind,
         dt: Duration::from_secs_f64(opts.sim.vehicle.dt_s),
@@ -171,7 +231,7 @@ pub fn run(args: &Args, kind: PilotKind) -> anyhow::Result<()> {
             }
         }
     };
-    guided::run(&opts, &out, &mut person, &mut on_event)
+    guided::run(&opts, &out, &mut person, drone.as_ref(), &mut on_event)
         .with_context(|| format!("guided dagger run in {}", out.display()))?;
     if let Some(e) = closed {
         return Err(e);

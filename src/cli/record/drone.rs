@@ -29,6 +29,13 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
     let mut opts = drone_flight::options(args.ports.config(ip), &args.flight)?;
     opts.output = Some(args.output.clone());
     opts.overwrite = args.overwrite;
+    let mut pilot = person_pilot(kind)?;
+    drone_flight::run(&opts, &mut pilot, args.json)
+}
+
+/// The person flying the drone from the terminal (the cockpit view of the camera) with the
+/// keyboard or a gamepad.
+pub fn person_pilot(kind: PilotKind) -> anyhow::Result<PersonPilot<'static>> {
     let joystick = match kind {
         PilotKind::Joystick => Some(Joystick::open()?),
         _ => None,
@@ -43,6 +50,5 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
             drone: true,
         }))
     });
-    let mut pilot = PersonPilot::new(joystick, Box::new(TerminalKeys), view);
-    drone_flight::run(&opts, &mut pilot, args.json)
+    Ok(PersonPilot::new(joystick, Box::new(TerminalKeys), view))
 }
