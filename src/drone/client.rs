@@ -8,6 +8,7 @@ use super::h264::H264Decoder;
 use super::navdata::{self, ctrl, state, Navdata, NavdataError};
 use super::pave::PaveReader;
 use super::safety::{self, HoverReason, Inputs, LandReason, Limits, Motion};
+use super::setup::{self, Setup};
 use crate::image::GrayFrame;
 use crate::{Error, Result};
 use std::collections::VecDeque;
@@ -40,10 +41,9 @@ pub struct DroneConfig {
     pub takeoff_timeout: Duration,
     /// How long landing (and the landing on drop) keeps commanding before giving up.
     pub land_timeout: Duration,
-    /// The multiconfig (session, profile, application) ids sent as `CONFIG_IDS` right before
-    /// every `CONFIG` (§4.3): the drone's active ids; `00000000` (the defaults) unless a custom
-    /// configuration was activated.
-    pub config_ids: [String; 3],
+    /// What is configured at connect, key by key with the ACK handshake (§4.2), each `CONFIG`
+    /// right after a `CONFIG_IDS` with [`Setup::ids`] (§4.3).
+    pub setup: Setup,
 }
 
 impl Default for DroneConfig {
@@ -59,13 +59,19 @@ impl Default for DroneConfig {
             video: true,
             takeoff_timeout: Duration::from_secs(10),
             land_timeout: Duration::from_secs(10),
-            config_ids: [DEFAULT_CONFIG_ID; 3].map(String::from),
+            setup: Setup::default(),
         }
     }
 }
 
 /// The default multiconfig id of a session, profile or application (§4.3).
-pub const DEFAULT_CONFIG_ID: &str = "00000000";
+pub const DEFAULT_CONFIG_ID: &str = setup::DEFAULT_ID;
+
+/// Longest wait for the whole configuration of [`DroneConfig::setup`] (about 0.2 s a key).
+pub const CONFIGURE_TIMEOUT: Duration = Duration::from_secs(15);
+
+/// Tries of one key whose ACK does not come (500 ms each) before the configuration fails.
+pub const CONFIG_TRIES: u32 = 3;
 
 /// `CONFIG_IDS` with `ids` immediately followed by `CONFIG key value`, as §4.2 step 2 sends them
 /// (a drone with a custom configuration active drops a `CONFIG` without its `CONFIG_IDS`).
@@ -202,8 +208,12 @@ pub struct Status {
     pub navdata_packets: u64,
     /// Time since the last valid navdata.
     pub navdata_age: Option<Duration>,
-    /// The demo-mode handshake has completed.
+    /// Every key of [`DroneConfig::setup`] has been acknowledged.
     pub configured: bool,
+    /// Keys acknowledged so far, of how many.
+    pub config_progress: (usize, usize),
+    /// The `key = value` whose ACK never came in [`CONFIG_TRIES`] tries, if one did not.
+    pub config_failed: Option<String>,
     /// Navdata warnings.
     pub warnings: NavdataWarnings,
     /// Video statistics.
@@ -269,6 +279,8 @@ struct Inner {
     navdata_at: Option<Instant>,
     navdata_packets: u64,
     configured: bool,
+    config_progress: (usize, usize),
+    config_failed: Option<String>,
     warnings: NavdataWarnings,
     wakeups: u64,
     video: VideoStats,
@@ -394,6 +406,8 @@ impl Drone {
             navdata_packets: g.navdata_packets,
             navdata_age: g.navdata_at.map(|t| now.duration_since(t)),
             configured: g.configured,
+            config_progress: g.config_progress,
+            config_failed: g.config_failed.clone(),
             warnings: g.warnings,
             video: g.video,
             video_age: g.frame_at.map(|t| now.duration_since(t)),
@@ -415,6 +429,9 @@ impl Drone {
             if st.navdata.as_ref().is_some_and(|n| n.demo.is_some()) {
                 return Ok(st);
             }
+            if let Some(key) = &st.config_failed {
+                return Err(self.config_error(key));
+            }
             if Instant::now() >= end {
                 let c = &self.shared.config;
                 let why = if st.navdata_packets > 0 {
@@ -432,6 +449,46 @@ impl Drone {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
+    }
+
+    /// Waits until every key of [`DroneConfig::setup`] has been acknowledged; an error names the
+    /// key whose ACK never came, or says how far the configuration got within `timeout`.
+    pub fn wait_configured(&self, timeout: Duration) -> Result<Status> {
+        let end = Instant::now() + timeout;
+        loop {
+            let st = self.status();
+            if st.configured {
+                return Ok(st);
+            }
+            if let Some(key) = &st.config_failed {
+                return Err(self.config_error(key));
+            }
+            if Instant::now() >= end {
+                let (done, total) = st.config_progress;
+                return Err(Error::Link(format!(
+                    "the drone's configuration did not finish within {:.1} s: {done} of {total} \
+                     keys acknowledged (state bit 6){}",
+                    timeout.as_secs_f64(),
+                    if st.navdata_packets == 0 {
+                        ", no navdata"
+                    } else {
+                        ""
+                    }
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    fn config_error(&self, key: &str) -> Error {
+        let ids = &self.shared.config.setup.ids;
+        Error::Link(format!(
+            "the drone never acknowledged CONFIG {key} (state bit 6 stayed clear in {CONFIG_TRIES} \
+             tries of 500 ms, sent with CONFIG_IDS session {} profile {} application {}): \
+             another application may hold the drone's configuration; close it (or restart the \
+             drone) and connect again",
+            ids.session, ids.profile, ids.application
+        ))
     }
 
     /// Waits for a frame newer than `after` (a [`VideoFrame::serial`], 0 for any).
@@ -471,9 +528,11 @@ impl Drone {
         self.shared.lock().needs_video = needs;
     }
 
-    /// Takes off: checks the drone is landed, not in emergency and charged, sends FTRIM on the
+    /// Takes off: waits for the configuration ([`Drone::wait_configured`]), checks the drone is landed, not in emergency and charged, sends FTRIM on the
     /// ground, then REF take-off until navdata says FLYING or HOVERING; lands on timeout.
     pub fn takeoff(&self) -> Result<()> {
+        // Never in the air with another application's ceiling, limits or camera.
+        self.wait_configured(CONFIGURE_TIMEOUT)?;
         let st = self.wait_navdata(Duration::from_secs(3))?;
         let s = st.state();
         let limits = self.shared.config.limits;
@@ -702,7 +761,8 @@ fn at_loop(shared: &Shared, socket: UdpSocket) {
     }
 }
 
-/// Demo-mode handshake of §4.2: clear ACK, CONFIG, wait ACK, clear ACK.
+/// The configuration handshake of §4.2, one key at a time: clear ACK, CONFIG_IDS + CONFIG, wait
+/// ACK, clear ACK, next key.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Handshake {
     Idle,
@@ -710,6 +770,7 @@ enum Handshake {
     WaitAck(Instant),
     ClearAfter(Instant),
     Done,
+    Failed,
 }
 
 fn navdata_loop(shared: &Shared, socket: UdpSocket) {
@@ -722,6 +783,18 @@ fn navdata_loop(shared: &Shared, socket: UdpSocket) {
     let mut last_seq: Option<u32> = None;
     let mut hs = Handshake::Idle;
     let mut last_ctrl = Instant::now();
+    let keys = c.setup.keys();
+    let mut key = 0usize;
+    let mut tries = 0u32;
+    let ids = match c.setup.ids.checked() {
+        Ok(ids) => ids,
+        Err(e) => {
+            // Nothing can be configured with ids the drone cannot parse.
+            shared.lock().config_failed = Some(e.to_string());
+            hs = Handshake::Failed;
+            Default::default()
+        }
+    };
     loop {
         if shared.lock().stop {
             return;
@@ -772,52 +845,73 @@ fn navdata_loop(shared: &Shared, socket: UdpSocket) {
         last_seq = Some(nav.header.sequence);
         last_valid = Some(now);
         let ack = s & state::COMMAND != 0;
+        // Bootstrap or full navdata after the configuration: the drone rebooted (its keys are
+        // back to what it stored), so everything is sent again.
         let needs_config = s & state::NAVDATA_BOOTSTRAP != 0 || s & state::NAVDATA_DEMO == 0;
         let mut queue = Vec::new();
         let resend = now.duration_since(last_ctrl) >= Duration::from_millis(50);
+        let clear = || AtCommand::Ctrl {
+            mode: CTRL_ACK,
+            arg: 0,
+        };
+        let mut failed = None;
         hs = match hs {
-            Handshake::Idle | Handshake::Done if needs_config => Handshake::ClearBefore(now),
+            Handshake::Idle => Handshake::ClearBefore(now),
+            Handshake::Done if needs_config => {
+                key = 0;
+                tries = 0;
+                Handshake::ClearBefore(now)
+            }
             Handshake::ClearBefore(t) => {
                 if !ack {
                     // CONFIG_IDS then CONFIG, adjacent in one datagram (the queue keeps order).
-                    if let Ok(cmds) = config_with_ids(&c.config_ids, "general:navdata_demo", "TRUE")
-                    {
-                        queue.extend(cmds);
+                    match keys.get(key).map(|(k, v)| config_with_ids(&ids, k, v)) {
+                        Some(Ok(cmds)) => {
+                            queue.extend(cmds);
+                            Handshake::WaitAck(now)
+                        }
+                        Some(Err(e)) => {
+                            failed = Some(e.to_string());
+                            Handshake::Failed
+                        }
+                        None => Handshake::Done,
                     }
-                    Handshake::WaitAck(now)
                 } else {
                     if resend {
-                        queue.push(AtCommand::Ctrl {
-                            mode: CTRL_ACK,
-                            arg: 0,
-                        });
+                        queue.push(clear());
                     }
                     Handshake::ClearBefore(t)
                 }
             }
             Handshake::WaitAck(t) => {
                 if ack {
-                    queue.push(AtCommand::Ctrl {
-                        mode: CTRL_ACK,
-                        arg: 0,
-                    });
+                    queue.push(clear());
                     Handshake::ClearAfter(now)
                 } else if now.duration_since(t) > Duration::from_millis(500) {
                     shared.lock().warnings.config_timeouts += 1;
-                    Handshake::ClearBefore(now)
+                    tries += 1;
+                    if tries >= CONFIG_TRIES {
+                        failed = keys.get(key).map(|(k, v)| format!("{k} = {v}"));
+                        Handshake::Failed
+                    } else {
+                        Handshake::ClearBefore(now)
+                    }
                 } else {
                     Handshake::WaitAck(t)
                 }
             }
             Handshake::ClearAfter(t) => {
                 if !ack {
-                    Handshake::Done
+                    key += 1;
+                    tries = 0;
+                    if key >= keys.len() {
+                        Handshake::Done
+                    } else {
+                        Handshake::ClearBefore(now)
+                    }
                 } else {
                     if resend {
-                        queue.push(AtCommand::Ctrl {
-                            mode: CTRL_ACK,
-                            arg: 0,
-                        });
+                        queue.push(clear());
                     }
                     if now.duration_since(t) > Duration::from_millis(500) {
                         shared.lock().warnings.config_timeouts += 1;
@@ -829,15 +923,16 @@ fn navdata_loop(shared: &Shared, socket: UdpSocket) {
             }
             other => other,
         };
-        if hs == Handshake::Idle && !needs_config {
-            hs = Handshake::Done;
-        }
         if !queue.is_empty() {
             last_ctrl = now;
         }
         let mut g = shared.lock();
         g.queue.extend(queue);
         g.configured = hs == Handshake::Done;
+        g.config_progress = (key.min(keys.len()), keys.len());
+        if failed.is_some() {
+            g.config_failed = failed;
+        }
         g.navdata = Some(nav);
         g.navdata_at = Some(now);
         g.navdata_packets += 1;
@@ -970,9 +1065,7 @@ mod tests {
         assert!(config_with_ids(&bad, "general:navdata_demo", "TRUE").is_err());
         let bad = ["0000000g", "00000000", "00000000"].map(String::from);
         assert!(config_with_ids(&bad, "general:navdata_demo", "TRUE").is_err());
-        assert_eq!(
-            DroneConfig::default().config_ids,
-            [DEFAULT_CONFIG_ID; 3].map(String::from)
-        );
+        // By default sudav opens its own session (setup.rs), never the default one.
+        assert_eq!(DroneConfig::default().setup.ids, setup::ConfigIds::sudav());
     }
 }

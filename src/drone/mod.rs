@@ -8,6 +8,7 @@ pub mod navdata;
 pub mod navlog;
 pub mod pave;
 pub mod safety;
+pub mod setup;
 pub mod vehicle;
 
 /// Default drone address (the drone is the Wi-Fi access point).

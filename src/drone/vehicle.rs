@@ -71,10 +71,12 @@ pub struct DroneVehicle {
 }
 
 impl DroneVehicle {
-    /// Connects and waits for demo navdata (does not take off).
+    /// Connects, waits for demo navdata and for the configuration of
+    /// [`super::client::DroneConfig::setup`] (does not take off).
     pub fn connect(settings: DroneSettings) -> Result<Self> {
         let drone = Drone::connect(settings.config.clone())?;
         drone.wait_navdata(Duration::from_secs(5))?;
+        drone.wait_configured(super::client::CONFIGURE_TIMEOUT)?;
         Ok(DroneVehicle {
             drone,
             settings,

@@ -36,6 +36,8 @@ pub struct Ctl {
     pub video_on: AtomicBool,
     pub low_battery: AtomicBool,
     pub drop_video: AtomicBool,
+    /// Never acknowledge a CONFIG (state bit 6 stays clear), as a drone dropping them does.
+    pub ignore_config: AtomicBool,
     pub wakeups: AtomicU64,
     pub video_connections: AtomicU64,
     /// Every accepted command with its arrival time.
@@ -207,9 +209,11 @@ fn at_thread(ctl: &Ctl, sock: UdpSocket) {
             s.last_at_seq = seq;
             ctl.log.lock().unwrap().push((now, seq, cmd.clone()));
             match cmd {
-                AtCommand::Config { key, value } if key == "general:navdata_demo" => {
-                    s.demo_mode = value == "TRUE";
-                    s.ack = true;
+                AtCommand::Config { key, value } => {
+                    if key == "general:navdata_demo" {
+                        s.demo_mode = value == "TRUE";
+                    }
+                    s.ack = !ctl.ignore_config.load(Ordering::SeqCst);
                 }
                 AtCommand::Ctrl { mode: 5, .. } => s.ack = false,
                 AtCommand::Ref { input } => {

@@ -34,7 +34,7 @@ fn handshake_at_stream_and_navdata_warnings() {
     let t0 = Instant::now();
     let drone = Drone::connect(fake.config(false)).unwrap();
     let st = drone.wait_navdata(Duration::from_secs(3)).unwrap();
-    assert!(wait_until(2.0, || drone.status().configured));
+    assert!(wait_until(5.0, || drone.status().configured));
     assert_eq!(st.navdata.unwrap().demo.unwrap().battery_percent, 87);
     std::thread::sleep(Duration::from_millis(1000));
     // §4.2 order: CTRL 5, CONFIG navdata_demo, then CTRL 5 once the ACK was seen.
@@ -69,20 +69,59 @@ fn handshake_at_stream_and_navdata_warnings() {
         .unwrap();
     assert!(first_ctrl < config && after > 0);
     // §4.3: the CONFIG is immediately preceded (next sequence number, same datagram) by a
-    // CONFIG_IDS carrying the active (default) session, profile and application ids.
-    let ids = "00000000".to_string();
+    // CONFIG_IDS carrying sudav's own session, profile and application ids: the CRC-32 (zlib's)
+    // of "sudav:session", "sudav" and "sudav:2.0" as the SDK's ardrone_gen_ids.c derives them.
     assert_eq!(
         log[config - 1],
         (
             log[config].0 - 1,
             AtCommand::ConfigIds {
-                session: ids.clone(),
-                profile: ids.clone(),
-                application: ids,
+                session: "b017d598".into(),
+                profile: "aeefd0bf".into(),
+                application: "94f3c597".into(),
             }
         ),
         "CONFIG_IDS right before CONFIG"
     );
+    // The session is opened first, then every key waits for the ACK of the one before.
+    let configs: Vec<&AtCommand> = log
+        .iter()
+        .map(|(_, c)| c)
+        .filter(|c| matches!(c, AtCommand::Config { .. }))
+        .collect();
+    assert_eq!(
+        configs[0],
+        &AtCommand::config("custom:session_id", "b017d598").unwrap()
+    );
+    for key in [
+        "video:video_codec",
+        "video:video_channel",
+        "control:altitude_max",
+        "control:euler_angle_max",
+        "control:flight_without_shell",
+    ] {
+        assert!(
+            configs
+                .iter()
+                .any(|c| matches!(c, AtCommand::Config { key: k, .. } if k == key)),
+            "{key} configured"
+        );
+    }
+    let config_seqs: Vec<u32> = log
+        .iter()
+        .filter(|(_, c)| matches!(c, AtCommand::Config { .. }))
+        .map(|(s, _)| *s)
+        .collect();
+    for w in config_seqs.windows(2) {
+        assert!(
+            log.iter().any(|(s, c)| *s > w[0]
+                && *s < w[1]
+                && matches!(c, AtCommand::Ctrl { mode: 5, .. })),
+            "a CTRL 5 (ACK clear) between the CONFIGs {} and {}",
+            w[0],
+            w[1]
+        );
+    }
     {
         let raw = fake.ctl.log.lock().unwrap();
         assert_eq!(raw[config - 1].0, raw[config].0, "in the same datagram");
@@ -148,6 +187,32 @@ fn handshake_at_stream_and_navdata_warnings() {
     );
     drone.shutdown().unwrap();
     assert!(t0.elapsed() < Duration::from_secs(10));
+}
+
+#[test]
+fn a_config_never_acknowledged_is_an_error_naming_the_key() {
+    let fake = Fake::start(false);
+    fake.set(&fake.ctl.ignore_config, true);
+    let drone = Drone::connect(fake.config(false)).unwrap();
+    let t0 = Instant::now();
+    let err = drone
+        .wait_navdata(Duration::from_secs(5))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("CONFIG custom:session_id = b017d598"),
+        "the first key, named: {err}"
+    );
+    assert!(err.contains("state bit 6"), "{err}");
+    assert!(t0.elapsed() < Duration::from_secs(4), "three tries of 500 ms");
+    let st = drone.status();
+    assert!(!st.configured);
+    assert_eq!(st.config_progress.0, 0);
+    assert_eq!(st.warnings.config_timeouts, 3);
+    let err = drone.takeoff().unwrap_err().to_string();
+    assert!(err.contains("custom:session_id"), "no take-off: {err}");
+    assert!(!fake.flying());
+    drone.shutdown().unwrap();
 }
 
 #[test]
