@@ -70,9 +70,15 @@ pub struct Args {
     /// Restart the navdata sequence at 1 after each link loss (exercises client recovery).
     #[arg(long)]
     pub restart_navdata_seq: bool,
-    /// Drop CONFIG of session/profile/application keys not preceded by CONFIG_IDS while custom ids are active.
+    /// Start with another application's configuration session active (session, profile and
+    /// application ids d2e081a3, be27e2e4, d87f7e0c): CONFIG without those ids is dropped
+    /// until a client opens a session of its own, as on a drone another app flew last.
     #[arg(long)]
-    pub enforce_config_ids: bool,
+    pub foreign_session: bool,
+    /// A configuration key the drone holds at start, as the app that ran last left it
+    /// (repeatable), e.g. `--set control:altitude_max=3000 --set video:video_codec=128`.
+    #[arg(long = "set", value_name = "SECTION:KEY=VALUE", value_parser = parse_key_value)]
+    pub preset: Vec<(String, String)>,
     /// Stop sending navdata this many seconds after the first take-off (client safety tests).
     #[arg(long, value_name = "SECS")]
     pub stop_navdata_after: Option<f64>,
@@ -91,6 +97,20 @@ pub struct Args {
     /// Do not print the status line every second.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// `section:key=value` as a (key, value) pair.
+fn parse_key_value(text: &str) -> Result<(String, String), String> {
+    let (key, value) = text
+        .split_once('=')
+        .ok_or_else(|| format!("{text:?} is not SECTION:KEY=VALUE"))?;
+    let bad = |t: &str| t.chars().any(|c| matches!(c, '"' | '\r' | '\n' | '\0'));
+    if !key.contains(':') || key.starts_with(':') || key.ends_with(':') || bad(key) || bad(value) {
+        return Err(format!(
+            "{text:?}: the key must be SECTION:KEY and neither may hold a quote, CR, LF or NUL"
+        ));
+    }
+    Ok((key.to_string(), value.to_string()))
 }
 
 fn silence(
@@ -210,7 +230,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     config.drone.timing.watchdog_s = args.watchdog_ms as f64 / 1000.0;
     config.drone.battery.start_pct = args.battery;
     config.drone.battery.drain_pct_per_s = args.battery_drain;
-    config.drone.enforce_config_ids = args.enforce_config_ids;
+    config.foreign_session = args.foreign_session;
+    config.config_preset = args.preset.clone();
     let handle = Emulator::start(config).context("cannot start the emulator")?;
     let p = handle.ports();
     let ftp = p

@@ -140,10 +140,12 @@ impl DroneState {
 
     fn apply_config(&mut self, key: &str, value: &str) {
         let ids = self.pending_ids.take();
-        if self.settings.enforce_config_ids && self.config.drops(key, ids.as_ref()) {
+        if self.config.drops(key, value, ids.as_ref()) {
+            // Dropped as the drone drops it: no ACK either.
+            self.config_dropped += 1;
             return;
         }
-        self.config.set(key, value);
+        self.config.apply(key, value);
         if key == "general:navdata_demo" {
             self.bootstrap = false;
         }

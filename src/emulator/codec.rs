@@ -55,6 +55,26 @@ pub struct PaveOut {
     pub pps_size: u8,
     /// Payload position in this client's stream.
     pub stream_position: u64,
+    /// The payload is MPEG-4 Visual (PaVE codec 3), not H.264 (codec 4).
+    pub mpeg4: bool,
+}
+
+/// PaVE `video_codec` of MPEG-4 Visual (part 2), what the live stream of the MPEG-4 codecs is.
+pub const PAVE_CODEC_MPEG4_VISUAL: u8 = 3;
+
+/// A stand-in MPEG-4 Visual picture for the MPEG-4 codecs (the emulator has no MPEG-4 encoder):
+/// the start codes of a visual object sequence, object layer and VOP (`00 00 01 B0`, `20`, `B6`)
+/// for an I picture, a VOP alone for a P picture, then `len` zero-ish filler bytes. Not decodable
+/// as H.264 (no H.264 NAL unit), which is what a client configured wrongly must notice.
+pub fn mpeg4_visual_payload(idr: bool, frame_number: u32) -> Vec<u8> {
+    let mut out = Vec::with_capacity(64);
+    if idr {
+        out.extend_from_slice(&[0, 0, 1, 0xB0, 0x01, 0, 0, 1, 0x20, 0x08]);
+    }
+    out.extend_from_slice(&[0, 0, 1, 0xB6, if idr { 0x00 } else { 0x40 }]);
+    out.extend_from_slice(&frame_number.to_be_bytes());
+    out.resize(out.len() + 48, 0x55);
+    out
 }
 
 /// The emulator's view of one parsed command.
@@ -150,6 +170,11 @@ pub fn encode_pave(p: &PaveOut) -> Vec<u8> {
         display_height: p.height,
         frame_number: p.frame_number,
         timestamp_ms: p.timestamp_ms,
+        video_codec: if p.mpeg4 {
+            PAVE_CODEC_MPEG4_VISUAL
+        } else {
+            crate::drone::pave::CODEC_H264
+        },
         frame_type: if p.idr { FRAME_IDR } else { FRAME_P },
         stream_byte_position_lw: p.stream_position as u32,
         stream_byte_position_uw: (p.stream_position >> 32) as u32,
@@ -293,6 +318,13 @@ mod tests {
         assert_eq!(b.len(), 68);
         assert_eq!(&b[6..8], &[0x44, 0]);
         assert_eq!(b[30], 3);
+        // The MPEG-4 codecs: codec byte 3 (MPEG4 visual) at offset 5, no SPS/PPS sizes.
+        let m = encode_pave(&PaveOut { mpeg4: true, ..p });
+        assert_eq!((m[4], m[5]), (2, 3));
+        assert_eq!(encode_pave(&p)[5], 4, "H.264");
+        let payload = mpeg4_visual_payload(true, 7);
+        assert_eq!(&payload[..4], &[0, 0, 1, 0xB0]);
+        assert!(!payload.windows(4).any(|w| w == [0, 0, 0, 1]), "no H.264 start code");
     }
 
     #[test]

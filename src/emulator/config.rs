@@ -3,6 +3,9 @@
 
 use std::collections::BTreeMap;
 
+/// The default id of a session, profile or application.
+pub const DEFAULT_ID: &str = "00000000";
+
 /// Firmware version the emulator claims (`general:num_version_soft` and FTP `version.txt`).
 pub const FIRMWARE_VERSION: &str = "2.4.8";
 
@@ -24,6 +27,9 @@ const DEFAULTS: &[(&str, &str)] = &[
     ("control:control_yaw", "1.745329"),
     ("control:outdoor", "FALSE"),
     ("control:flight_without_shell", "FALSE"),
+    ("control:indoor_euler_angle_max", "0.209440"),
+    ("control:indoor_control_vz_max", "700.000000"),
+    ("control:indoor_control_yaw", "1.745329"),
     ("control:outdoor_euler_angle_max", "0.349066"),
     ("control:outdoor_control_vz_max", "1000.000000"),
     ("control:outdoor_control_yaw", "3.490659"),
@@ -49,18 +55,19 @@ const DEFAULTS: &[(&str, &str)] = &[
     ("custom:session_desc", "Default session configuration"),
 ];
 
-/// Keys that live per session/profile/application and so need CONFIG_IDS under multiconfig.
-fn is_multiconfig_key(key: &str) -> bool {
-    key.starts_with("video:")
-        || key.starts_with("custom:")
-        || matches!(
-            key,
-            "general:navdata_options"
-                | "control:euler_angle_max"
-                | "control:control_vz_max"
-                | "control:control_yaw"
-        )
-}
+/// The ids a foreign application's session uses in [`ConfigStore::foreign_session`] (cvdrone's
+/// fixed session, profile and application ids).
+pub const FOREIGN_IDS: [&str; 3] = ["d2e081a3", "be27e2e4", "d87f7e0c"];
+
+/// The limits `control:outdoor` switches between their `indoor_*` and `outdoor_*` sets.
+const LIMIT_KEYS: [&str; 3] = ["euler_angle_max", "control_vz_max", "control_yaw"];
+
+/// The keys that switch the active session, profile and application, in `CONFIG_IDS` order.
+const ID_KEYS: [&str; 3] = [
+    "custom:session_id",
+    "custom:profile_id",
+    "custom:application_id",
+];
 
 /// Flight limits derived from the store (outdoor or indoor set), in SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -89,6 +96,12 @@ pub struct VideoSettings {
 }
 
 impl VideoSettings {
+    /// Whether the live stream of the codec is MPEG-4 Visual (128 MPEG-4 360p, 130 MPEG-4 360p
+    /// with 720p recording, 132 its SLRS variant, 136 MPEG-4 360p with H.264 360p recording).
+    pub fn mpeg4_live(&self) -> bool {
+        matches!(self.codec, 128 | 130 | 132 | 136)
+    }
+
     /// Displayed (width, height) for the codec: 1280 x 720 for 131, otherwise 640 x 360.
     pub fn display_size(&self) -> (u16, u16) {
         if self.codec == 131 || self.codec == 0x86 {
@@ -177,58 +190,86 @@ impl ConfigStore {
             "custom:application_id",
         ]
         .iter()
-        .any(|k| self.get(k).is_some_and(|v| v != "00000000"))
+        .any(|k| self.get(k).is_some_and(|v| v != DEFAULT_ID))
     }
 
-    /// Whether the multiconfig drop rule (§4.3) rejects a CONFIG of `key` preceded by `ids`.
-    pub fn drops(&self, key: &str, ids: Option<&[String; 3]>) -> bool {
-        if !is_multiconfig_key(key) || !self.custom_ids_active() {
+    /// The active (session, profile, application) ids.
+    pub fn active_ids(&self) -> [&str; 3] {
+        ID_KEYS.map(|k| self.get(k).unwrap_or(DEFAULT_ID))
+    }
+
+    /// Makes another application's session, profile and application ([`FOREIGN_IDS`]) active,
+    /// as a drone last flown by that application is until it reboots.
+    pub fn foreign_session(&mut self) {
+        for (key, id) in ID_KEYS.iter().zip(FOREIGN_IDS) {
+            self.set(key, id);
+        }
+    }
+
+    /// Whether the multiconfig rule (§4.3) drops a CONFIG of `key` = `value` preceded by `ids`
+    /// (the last CONFIG_IDS, if it came right before). With only default ids active every CONFIG
+    /// is applied, with or without CONFIG_IDS (what clients written from the public docs do).
+    /// With a custom session, profile or application active, a CONFIG is applied only when its
+    /// CONFIG_IDS carry the active ids; a CONFIG of `custom:session_id` opens the session its
+    /// CONFIG_IDS name (the SDK's switch: the new session in the ids and as the value), and one
+    /// of `custom:profile_id` / `custom:application_id` inside the active session switches the
+    /// profile / application to the one its CONFIG_IDS name.
+    pub fn drops(&self, key: &str, value: &str, ids: Option<&[String; 3]>) -> bool {
+        if !self.custom_ids_active() {
             return false;
         }
-        let active = [
-            self.get("custom:session_id").unwrap_or(""),
-            self.get("custom:profile_id").unwrap_or(""),
-            self.get("custom:application_id").unwrap_or(""),
-        ];
-        match ids {
-            Some(ids) => ids
-                .iter()
-                .zip(active)
-                .any(|(a, b)| !a.eq_ignore_ascii_case(b)),
-            None => true,
+        let Some(ids) = ids else {
+            return true;
+        };
+        let active = self.active_ids();
+        let same = |i: usize| ids[i].eq_ignore_ascii_case(active[i]);
+        match ID_KEYS.iter().position(|k| *k == key) {
+            Some(0) => !ids[0].eq_ignore_ascii_case(value),
+            Some(i) => !(same(0) && ids[i].eq_ignore_ascii_case(value)),
+            None => !(same(0) && same(1) && same(2)),
         }
     }
 
-    /// The current flight limits (the `outdoor_*` set when `control:outdoor` is TRUE).
-    pub fn limits(&self) -> FlightLimits {
-        let outdoor = self.get_bool("control:outdoor");
-        let pick = |indoor: &str, out: &str, default: f64| {
-            if outdoor {
-                self.get_f64(out, default)
-            } else {
-                self.get_f64(indoor, default)
+    /// Stores a key a client sent, with the drone's side effects (DG): `control:outdoor` loads
+    /// the `outdoor_*` (or `indoor_*`) limits into `euler_angle_max`, `control_vz_max` and
+    /// `control_yaw`, and a write of one of those three is also filed under the set the current
+    /// `control:outdoor` selects.
+    pub fn apply(&mut self, key: &str, value: &str) {
+        self.set(key, value);
+        if key == "control:outdoor" {
+            let prefix = if parse_bool(value) { "outdoor" } else { "indoor" };
+            for name in LIMIT_KEYS {
+                if let Some(v) = self.get(&format!("control:{prefix}_{name}")).map(String::from) {
+                    self.set(&format!("control:{name}"), &v);
+                }
             }
-        };
+        } else if let Some(name) = key
+            .strip_prefix("control:")
+            .filter(|n| LIMIT_KEYS.contains(n))
+        {
+            let prefix = if self.get_bool("control:outdoor") {
+                "outdoor"
+            } else {
+                "indoor"
+            };
+            self.set(&format!("control:{prefix}_{name}"), value);
+        }
+    }
+
+    /// The current flight limits (`euler_angle_max`, `control_vz_max`, `control_yaw`, which
+    /// `control:outdoor` loads from its set), and the altitude range.
+    pub fn limits(&self) -> FlightLimits {
         FlightLimits {
-            euler_angle_max_rad: pick(
-                "control:euler_angle_max",
-                "control:outdoor_euler_angle_max",
-                0.20944,
-            )
-            .clamp(0.0, 0.52),
-            vz_max_m_s: pick(
-                "control:control_vz_max",
-                "control:outdoor_control_vz_max",
-                700.0,
-            )
-            .clamp(0.0, 2000.0)
+            euler_angle_max_rad: self
+                .get_f64("control:euler_angle_max", 0.20944)
+                .clamp(0.0, 0.52),
+            vz_max_m_s: self
+                .get_f64("control:control_vz_max", 700.0)
+                .clamp(0.0, 2000.0)
                 / 1000.0,
-            yaw_max_rad_s: pick(
-                "control:control_yaw",
-                "control:outdoor_control_yaw",
-                1.745329,
-            )
-            .clamp(0.0, 6.11),
+            yaw_max_rad_s: self
+                .get_f64("control:control_yaw", 1.745329)
+                .clamp(0.0, 6.11),
             altitude_min_m: self.get_f64("control:altitude_min", 50.0).max(0.0) / 1000.0,
             altitude_max_m: self.get_f64("control:altitude_max", 3000.0).max(0.0) / 1000.0,
         }
@@ -308,8 +349,20 @@ mod tests {
     #[test]
     fn outdoor_selects_outdoor_limits() {
         let mut c = ConfigStore::new();
-        c.set("control:outdoor", "TRUE");
-        assert!((c.limits().euler_angle_max_rad - 0.349066).abs() < 1e-9);
+        c.apply("control:outdoor", "TRUE");
+        let l = c.limits();
+        assert!((l.euler_angle_max_rad - 0.349066).abs() < 1e-9);
+        assert!((l.vz_max_m_s - 1.0).abs() < 1e-9);
+        // A limit written while outdoor is the active one and is filed under outdoor_*.
+        c.apply("control:euler_angle_max", "0.209440");
+        assert!((c.limits().euler_angle_max_rad - 0.20944).abs() < 1e-9);
+        assert_eq!(c.get("control:outdoor_euler_angle_max"), Some("0.209440"));
+        c.apply("control:outdoor", "FALSE");
+        assert_eq!(c.get("control:euler_angle_max"), Some("0.209440"), "indoor set");
+        c.apply("control:control_yaw", "3.0");
+        assert_eq!(c.get("control:indoor_control_yaw"), Some("3.0"));
+        c.apply("control:outdoor", "TRUE");
+        assert_eq!(c.get("control:control_yaw"), Some("3.490659"));
     }
 
     #[test]
@@ -329,16 +382,33 @@ mod tests {
 
     #[test]
     fn drop_rule_only_with_custom_ids() {
+        let ids = |a: &str, b: &str, c: &str| [a.to_string(), b.to_string(), c.to_string()];
         let mut c = ConfigStore::new();
-        assert!(!c.drops("video:video_codec", None));
-        c.set("custom:session_id", "d2e081a3");
-        assert!(c.drops("video:video_codec", None));
-        assert!(!c.drops("general:navdata_demo", None));
-        let ids = [
-            "d2e081a3".to_string(),
-            "00000000".to_string(),
-            "00000000".to_string(),
-        ];
-        assert!(!c.drops("video:video_codec", Some(&ids)));
+        // Default ids: everything goes, with or without CONFIG_IDS.
+        assert!(!c.drops("video:video_codec", "129", None));
+        assert!(!c.drops("control:altitude_max", "4000", None));
+        assert!(!c.drops("video:video_codec", "129", Some(&ids("1", "2", "3"))));
+        c.foreign_session();
+        assert_eq!(c.active_ids(), FOREIGN_IDS);
+        // A foreign session: no ids or the default ids are dropped, for every category.
+        assert!(c.drops("video:video_codec", "129", None));
+        assert!(c.drops("general:navdata_demo", "TRUE", None));
+        let default = ids("00000000", "00000000", "00000000");
+        assert!(c.drops("control:altitude_max", "4000", Some(&default)));
+        let foreign = ids(FOREIGN_IDS[0], FOREIGN_IDS[1], FOREIGN_IDS[2]);
+        assert!(!c.drops("control:altitude_max", "4000", Some(&foreign)));
+        // The SDK's switch: CONFIG_IDS with the new ids, then custom:session_id = the new one.
+        let own = ids("b017d598", "aeefd0bf", "94f3c597");
+        assert!(!c.drops("custom:session_id", "b017d598", Some(&own)));
+        assert!(c.drops("custom:session_id", "b017d598", None));
+        assert!(c.drops("custom:session_id", "12345678", Some(&own)));
+        assert!(c.drops("custom:application_id", "94f3c597", Some(&own)), "foreign session");
+        c.set("custom:session_id", "b017d598");
+        assert!(!c.drops("custom:application_id", "94f3c597", Some(&own)));
+        assert!(c.drops("video:video_codec", "129", Some(&own)), "profile, app foreign");
+        c.set("custom:application_id", "94f3c597");
+        c.set("custom:profile_id", "aeefd0bf");
+        assert!(!c.drops("video:video_codec", "129", Some(&own)));
+        assert!(c.drops("video:video_codec", "129", Some(&foreign)));
     }
 }

@@ -120,6 +120,13 @@ pub struct EmulatorConfig {
     pub navdata_silence: Option<Silence>,
     /// Stop video for a while (client safety tests).
     pub video_silence: Option<Silence>,
+    /// Start with another application's session, profile and application active
+    /// ([`config::FOREIGN_IDS`]), as a drone last flown by that application: every CONFIG
+    /// without those ids is dropped until a client opens a session of its own.
+    pub foreign_session: bool,
+    /// Keys the drone holds at start (`section:key`, value), as left by the application that ran
+    /// last (e.g. `control:altitude_max` 3000, `video:video_codec` 128); they stay until changed.
+    pub config_preset: Vec<(String, String)>,
 }
 
 impl Default for EmulatorConfig {
@@ -141,6 +148,8 @@ impl Default for EmulatorConfig {
             restart_navdata_seq: false,
             navdata_silence: None,
             video_silence: None,
+            foreign_session: false,
+            config_preset: Vec::new(),
         }
     }
 }
@@ -193,6 +202,8 @@ pub struct EmulatorStatus {
     pub at_accepted: u64,
     /// AT commands dropped (sequence rule, malformed, oversized datagrams).
     pub at_dropped: u64,
+    /// CONFIG commands dropped by the multiconfig rule (no or wrong CONFIG_IDS).
+    pub config_dropped: u64,
     /// Video records sent (all clients).
     pub video_records: u64,
     /// Video clients connected.
@@ -294,10 +305,17 @@ impl Emulator {
             None => Arc::new(Forest::generate(config.seed, &config.sim)?),
         };
         let camera = Box::new(ForestCamera::new(forest.clone(), config.sim.clone()));
+        let mut drone = DroneState::new(config.drone, forest);
+        for (key, value) in &config.config_preset {
+            drone.config.apply(key, value);
+        }
+        if config.foreign_session {
+            drone.config.foreign_session();
+        }
         let stop = Arc::new(AtomicBool::new(false));
         let shared = Arc::new(SharedState {
             core: Mutex::new(Core {
-                drone: DroneState::new(config.drone, forest),
+                drone,
                 nav_dest: None,
                 last_rx_s: None,
                 nav_seq: 0,
@@ -408,6 +426,7 @@ impl EmulatorHandle {
             navdata_sent: s.navdata_sent.load(Ordering::Relaxed),
             at_accepted: s.at_accepted.load(Ordering::Relaxed),
             at_dropped: s.at_dropped.load(Ordering::Relaxed),
+            config_dropped: core.drone.config_dropped,
             video_records: s.video_records.load(Ordering::Relaxed),
             video_clients: s.video_clients.load(Ordering::Relaxed),
             last_error: s

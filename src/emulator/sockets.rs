@@ -247,6 +247,7 @@ fn video_writer(
             sps_size: frame.sps_size,
             pps_size: frame.pps_size,
             stream_position: position,
+            mpeg4: frame.mpeg4,
         };
         let header = codec::encode_pave(&p);
         position += frame.payload.len() as u64;
@@ -279,6 +280,7 @@ pub(super) fn video_loop(
     let mut next = Instant::now();
     let mut last_idr = Instant::now();
     let mut failing = false;
+    let mut mpeg4_frames = 0u32;
     while !shared.stopped() {
         loop {
             match listener.accept() {
@@ -355,6 +357,12 @@ pub(super) fn video_loop(
                 if frame.idr {
                     force_idr = false;
                     last_idr = Instant::now();
+                }
+                frame.mpeg4 = settings.mpeg4_live();
+                if frame.mpeg4 {
+                    mpeg4_frames = mpeg4_frames.wrapping_add(1);
+                    frame.payload = codec::mpeg4_visual_payload(frame.idr, mpeg4_frames);
+                    (frame.sps_size, frame.pps_size) = (0, 0);
                 }
                 let shared_frame = Arc::new(std::mem::take(&mut frame));
                 for c in &mut clients {

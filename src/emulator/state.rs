@@ -134,8 +134,6 @@ pub struct EmulatedDroneSettings {
     pub full_tilt_speed_m_s: f64,
     /// Where the drone stands at start.
     pub start: Pose,
-    /// Enforce the multiconfig drop rule of CONFIG without CONFIG_IDS (§4.3; off by default).
-    pub enforce_config_ids: bool,
 }
 
 impl Default for EmulatedDroneSettings {
@@ -152,7 +150,6 @@ impl Default for EmulatedDroneSettings {
                 z_m: 0.0,
                 heading_rad: 0.0,
             },
-            enforce_config_ids: false,
         }
     }
 }
@@ -268,6 +265,8 @@ pub struct DroneState {
     pub collided: bool,
     /// Bumped whenever a `video:*` key changes, so the video stream restarts with an IDR.
     pub video_generation: u64,
+    /// CONFIG commands dropped by the multiconfig rule (wrong or missing CONFIG_IDS).
+    pub config_dropped: u64,
     attitude_rad: (f64, f64),
     last_tick_s: f64,
 }
@@ -295,6 +294,7 @@ impl DroneState {
             land_commands: 0,
             collided: false,
             video_generation: 0,
+            config_dropped: 0,
             attitude_rad: (0.0, 0.0),
             last_tick_s: 0.0,
         }

@@ -202,6 +202,8 @@ pub struct EncodedPicture {
     pub sps_size: u8,
     /// Size of the PPS NAL unit (with its start code) after the SPS.
     pub pps_size: u8,
+    /// An MPEG-4 Visual picture (a `video:video_codec` whose live stream is MPEG-4), not H.264.
+    pub mpeg4: bool,
 }
 
 /// Render, scale, encode: one call per frame; buffers are reused.
