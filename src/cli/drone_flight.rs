@@ -34,10 +34,20 @@ pub struct FlightArgs {
     /// until q, Esc, Ctrl-C or a safety rule ends it).
     #[arg(long, value_name = "S", conflicts_with = "sim")]
     pub max_seconds: Option<f64>,
+    /// Flying outside (with --drone): sets the drone's `control:outdoor` (its wind
+    /// compensation); the tilt, climb and yaw limits stay the SDK's defaults either way.
+    #[arg(long, conflicts_with = "sim")]
+    pub outdoor: bool,
+    /// Flying without the indoor hull (with --drone; the outdoor hull or none): sets the drone's
+    /// `control:flight_without_shell`.
+    #[arg(long, conflicts_with = "sim")]
+    pub no_hull: bool,
 }
 
 /// Checks the flags (defaults: pitch 0.1, altitude 1.0 m) and that the start key can be read.
-pub fn options(config: DroneConfig, flight: &FlightArgs) -> anyhow::Result<Options> {
+pub fn options(mut config: DroneConfig, flight: &FlightArgs) -> anyhow::Result<Options> {
+    config.setup.outdoor = flight.outdoor;
+    config.setup.without_shell = flight.no_hull;
     let opts = Options::new(
         config,
         flight.altitude,

@@ -59,7 +59,7 @@ pub struct Args {
         requires = "labels",
         conflicts_with_all = [
             "at_port", "navdata_port", "video_port", "pilot", "altitude", "pitch", "start_now",
-            "max_seconds"
+            "max_seconds", "outdoor", "no_hull"
         ]
     )]
     pub video: Option<PathBuf>,

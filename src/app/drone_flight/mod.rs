@@ -13,6 +13,7 @@ pub use report::{land_reason_name, Event, Failure, Phase, Report, SessionReport}
 
 use crate::drone::client::{install_safety_hooks, DroneConfig};
 use crate::drone::navdata::state;
+use crate::drone::setup;
 use crate::drone::vehicle::{DroneKeys, DroneSettings, DroneVehicle, KeyAction};
 use crate::flight::{Ending, NoRecorder, Recorder, Vehicle};
 use crate::policy::{ForwardFlag, PilotInput};
@@ -130,8 +131,11 @@ pub fn run(
     install_safety_hooks().map_err(at(Phase::Connect))?;
     let reads_keys = keys.is_some();
     let ip = opts.config.address;
+    let mut config = opts.config.clone();
+    // The drone's ceiling defaults to 3 m: set it above the altitude asked for.
+    config.setup.altitude_max_mm = setup::ceiling_mm(opts.altitude_m);
     let settings = DroneSettings {
-        config: opts.config.clone(),
+        config,
         forward_pitch: opts.pitch,
         altitude_m: opts.altitude_m,
         ..DroneSettings::default()
@@ -163,6 +167,11 @@ pub fn run(
         }
     };
     vehicle.set_keys(keys);
+    on_event(Event::Progress(&format!(
+        "configured: {}",
+        vehicle.drone().config().setup.describe()
+    )))
+    .map_err(at(Phase::Caller))?;
     on_event(Event::Connected).map_err(at(Phase::Caller))?;
     let mut flown = Flown::default();
     let result = fly(
