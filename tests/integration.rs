@@ -17,6 +17,7 @@ mod integration {
     mod dagger_resume_cli;
     mod drone_check_cli;
     mod drone_client;
+    mod drone_config;
     mod drone_fly_e2e;
     mod drone_fuzz;
     mod drone_h264;

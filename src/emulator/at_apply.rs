@@ -313,6 +313,37 @@ mod tests {
     }
 
     #[test]
+    fn never_climbs_above_altitude_max() {
+        let mut d = drone();
+        let mut seq = 0;
+        send(
+            &mut d,
+            1,
+            Cmd::Config {
+                key: "control:altitude_max".into(),
+                value: "1500".into(),
+            },
+            0.0,
+        );
+        seq += 1;
+        fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512)], 0.0, 1.2);
+        let up = Pcmd {
+            flag: 1,
+            gaz: 1.0,
+            ..Pcmd::default()
+        };
+        fly(
+            &mut d,
+            &mut seq,
+            &[Cmd::Ref(BASE + 512), Cmd::Pcmd(up)],
+            1.2,
+            4.0,
+        );
+        assert!((d.body.pose.z_m - 1.5).abs() < 1e-9, "{}", d.body.pose.z_m);
+        assert_eq!(d.demo_values(4.0).altitude_mm, 1500);
+    }
+
+    #[test]
     fn yaw_turns_clockwise() {
         let mut d = drone();
         let mut seq = 0;
