@@ -324,7 +324,10 @@ mod tests {
         assert_eq!(encode_pave(&p)[5], 4, "H.264");
         let payload = mpeg4_visual_payload(true, 7);
         assert_eq!(&payload[..4], &[0, 0, 1, 0xB0]);
-        assert!(!payload.windows(4).any(|w| w == [0, 0, 0, 1]), "no H.264 start code");
+        assert!(
+            !payload.windows(4).any(|w| w == [0, 0, 0, 1]),
+            "no H.264 start code"
+        );
     }
 
     #[test]

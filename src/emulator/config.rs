@@ -237,9 +237,16 @@ impl ConfigStore {
     pub fn apply(&mut self, key: &str, value: &str) {
         self.set(key, value);
         if key == "control:outdoor" {
-            let prefix = if parse_bool(value) { "outdoor" } else { "indoor" };
+            let prefix = if parse_bool(value) {
+                "outdoor"
+            } else {
+                "indoor"
+            };
             for name in LIMIT_KEYS {
-                if let Some(v) = self.get(&format!("control:{prefix}_{name}")).map(String::from) {
+                if let Some(v) = self
+                    .get(&format!("control:{prefix}_{name}"))
+                    .map(String::from)
+                {
                     self.set(&format!("control:{name}"), &v);
                 }
             }
@@ -358,7 +365,11 @@ mod tests {
         assert!((c.limits().euler_angle_max_rad - 0.20944).abs() < 1e-9);
         assert_eq!(c.get("control:outdoor_euler_angle_max"), Some("0.209440"));
         c.apply("control:outdoor", "FALSE");
-        assert_eq!(c.get("control:euler_angle_max"), Some("0.209440"), "indoor set");
+        assert_eq!(
+            c.get("control:euler_angle_max"),
+            Some("0.209440"),
+            "indoor set"
+        );
         c.apply("control:control_yaw", "3.0");
         assert_eq!(c.get("control:indoor_control_yaw"), Some("3.0"));
         c.apply("control:outdoor", "TRUE");
@@ -402,10 +413,16 @@ mod tests {
         assert!(!c.drops("custom:session_id", "b017d598", Some(&own)));
         assert!(c.drops("custom:session_id", "b017d598", None));
         assert!(c.drops("custom:session_id", "12345678", Some(&own)));
-        assert!(c.drops("custom:application_id", "94f3c597", Some(&own)), "foreign session");
+        assert!(
+            c.drops("custom:application_id", "94f3c597", Some(&own)),
+            "foreign session"
+        );
         c.set("custom:session_id", "b017d598");
         assert!(!c.drops("custom:application_id", "94f3c597", Some(&own)));
-        assert!(c.drops("video:video_codec", "129", Some(&own)), "profile, app foreign");
+        assert!(
+            c.drops("video:video_codec", "129", Some(&own)),
+            "profile, app foreign"
+        );
         c.set("custom:application_id", "94f3c597");
         c.set("custom:profile_id", "aeefd0bf");
         assert!(!c.drops("video:video_codec", "129", Some(&own)));

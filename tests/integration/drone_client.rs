@@ -204,7 +204,10 @@ fn a_config_never_acknowledged_is_an_error_naming_the_key() {
         "the first key, named: {err}"
     );
     assert!(err.contains("state bit 6"), "{err}");
-    assert!(t0.elapsed() < Duration::from_secs(4), "three tries of 500 ms");
+    assert!(
+        t0.elapsed() < Duration::from_secs(4),
+        "three tries of 500 ms"
+    );
     let st = drone.status();
     assert!(!st.configured);
     assert_eq!(st.config_progress.0, 0);

@@ -121,7 +121,11 @@ fn another_apps_session_is_replaced_by_sudavs_own_and_the_flight_reaches_4_m() {
     assert_eq!(key("custom:session_id"), "b017d598", "sudav's own session");
     assert_eq!(key("custom:application_id"), "94f3c597");
     assert_eq!(key("custom:profile_id"), "aeefd0bf");
-    assert_eq!(key("video:video_codec"), "129", "H.264 360p (SDK H264_360P_CODEC)");
+    assert_eq!(
+        key("video:video_codec"),
+        "129",
+        "H.264 360p (SDK H264_360P_CODEC)"
+    );
     assert_eq!(key("video:video_channel"), "0", "front camera");
     assert_eq!(key("control:altitude_max"), "5000", "1 m above 4 m, in mm");
     assert_eq!(key("control:outdoor"), "FALSE");
@@ -133,7 +137,10 @@ fn another_apps_session_is_replaced_by_sudavs_own_and_the_flight_reaches_4_m() {
     // The camera was H.264 from the front: the flight recorded decoded frames.
     let session = Session::open(tmp.0.join("flight")).unwrap();
     assert!(session.frame_count() > 0, "frames recorded\n{log}");
-    assert!(log.contains("configured: sudav's own session b017d598"), "{log}");
+    assert!(
+        log.contains("configured: sudav's own session b017d598"),
+        "{log}"
+    );
 }
 
 #[test]
@@ -143,7 +150,14 @@ fn a_persisted_3_m_ceiling_is_raised_above_the_altitude_asked_for() {
     let (out, max_z) = fly(
         &emu,
         &tmp.0,
-        &["--altitude", "4", "--max-seconds", "1", "--outdoor", "--no-hull"],
+        &[
+            "--altitude",
+            "4",
+            "--max-seconds",
+            "1",
+            "--outdoor",
+            "--no-hull",
+        ],
     );
     let log = text(&out);
     assert!(out.status.success(), "{log}");
@@ -244,22 +258,24 @@ fn a_client_without_config_ids_flies_a_drone_with_no_other_session() {
     let emu = emulator(false, &[], true);
     let mut c = RawClient::new(&emu);
     // §4.2 as the developer guide gives it: CONFIG, wait for bit 6, CTRL 5 until it clears.
-    assert!(c.until(DEMO_CONFIG, 3.0, |s| s & ACK != 0 && s & DEMO != 0 && s & BOOTSTRAP == 0));
+    assert!(c.until(DEMO_CONFIG, 3.0, |s| s & ACK != 0
+        && s & DEMO != 0
+        && s & BOOTSTRAP == 0));
     assert!(c.until("AT*CTRL={},5,0\r", 3.0, |s| s & ACK == 0));
-    assert!(c.until(
-        "AT*CONFIG={},\"video:video_codec\",\"128\"\r",
-        3.0,
-        |s| s & ACK != 0
-    ));
+    assert!(
+        c.until("AT*CONFIG={},\"video:video_codec\",\"128\"\r", 3.0, |s| s
+            & ACK
+            != 0)
+    );
     assert_eq!(emu.config_value("video:video_codec").unwrap(), "128");
     // MPEG-4 live video: PaVE codec 3 (MPEG4 visual), not 4 (H.264) (§6.2).
     assert_eq!(first_pave(&emu).0, 3);
     assert!(c.until("AT*CTRL={},5,0\r", 3.0, |s| s & ACK == 0));
-    assert!(c.until(
-        "AT*CONFIG={},\"video:video_codec\",\"131\"\r",
-        3.0,
-        |s| s & ACK != 0
-    ));
+    assert!(
+        c.until("AT*CONFIG={},\"video:video_codec\",\"131\"\r", 3.0, |s| s
+            & ACK
+            != 0)
+    );
     assert_eq!(first_pave(&emu), (4, 1280), "H.264 720p");
     assert_eq!(emu.status().config_dropped, 0);
 
