@@ -241,6 +241,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "sudav emulate: AR.Drone 2.0 on {}: AT udp {}, navdata udp {}, video tcp {}, control tcp {}, ftp {} (forest seed {}); Ctrl-C stops",
         p.ip, p.at, p.navdata, p.video, p.control, ftp, args.seed
     );
+    if args.foreign_session {
+        let ids = sudav::emulator::config::FOREIGN_IDS;
+        outln!(
+            "another application's configuration session is active (session {}, profile {}, \
+             application {}): CONFIG without these ids is dropped",
+            ids[0],
+            ids[1],
+            ids[2]
+        );
+    }
+    for (key, value) in &args.preset {
+        outln!("held from before: {key} = {value}");
+    }
     sudav::stop::install_signal_handlers().context("cannot install the Ctrl-C handler")?;
     let start = Instant::now();
     let mut next_line = Duration::from_secs(1);
