@@ -79,3 +79,74 @@ fn emulate_command_runs_and_reports_status() {
         "{rest:?}"
     );
 }
+
+#[test]
+fn emulate_starts_with_a_foreign_session_and_held_keys() {
+    use std::io::Read;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sudav"))
+        .args(["emulate", "--at-port", "0", "--navdata-port", "0"])
+        .args([
+            "--video-port",
+            "0",
+            "--control-port",
+            "0",
+            "--no-ftp",
+            "--no-video",
+        ])
+        .args(["--foreign-session", "--set", "control:altitude_max=2500"])
+        .args([
+            "--set",
+            "video:video_codec=128",
+            "--exit-after",
+            "3",
+            "--quiet",
+        ])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("sudav emulate starts");
+    let stdout = child.stdout.take().expect("stdout");
+    let mut lines = BufReader::new(stdout).lines();
+    let first = lines.next().and_then(|l| l.ok()).expect("first line");
+    let second = lines.next().and_then(|l| l.ok()).expect("second line");
+    assert!(
+        second.contains("session d2e081a3, profile be27e2e4, application d87f7e0c"),
+        "{second}"
+    );
+    // The config dump of TCP 5559 (§4.4) after CTRL 4 shows what the drone holds.
+    let ip = IpAddr::V4(Ipv4Addr::LOCALHOST);
+    let mut control =
+        std::net::TcpStream::connect((ip, port_after(&first, "control tcp"))).unwrap();
+    control
+        .set_read_timeout(Some(std::time::Duration::from_secs(2)))
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(100));
+    let at = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    at.send_to(b"AT*CTRL=1,4,0\r", (ip, port_after(&first, "AT udp")))
+        .unwrap();
+    let mut dump = Vec::new();
+    let mut byte = [0u8; 1];
+    while control.read_exact(&mut byte).is_ok() && byte[0] != 0 {
+        dump.push(byte[0]);
+    }
+    let dump = String::from_utf8_lossy(&dump);
+    for line in [
+        "custom:session_id = d2e081a3",
+        "custom:profile_id = be27e2e4",
+        "custom:application_id = d87f7e0c",
+        "control:altitude_max = 2500",
+        "video:video_codec = 128",
+    ] {
+        assert!(dump.contains(line), "{line} in the dump:\n{dump}");
+    }
+    assert!(child.wait().expect("exits").success());
+    let bad = Command::new(env!("CARGO_BIN_EXE_sudav"))
+        .args(["emulate", "--set", "altitude_max=3000", "--exit-after", "0"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("SECTION:KEY"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+}
