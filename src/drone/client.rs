@@ -353,8 +353,11 @@ fn bind_for(addr: IpAddr) -> Result<UdpSocket> {
 }
 
 impl Drone {
-    /// Opens the sockets and starts the AT, navdata and video threads.
+    /// Checks the multiconfig ids, opens the sockets and starts the AT, navdata and video
+    /// threads (the configuration runs in the navdata thread).
     pub fn connect(config: DroneConfig) -> Result<Drone> {
+        // Ids the drone could not parse would make every CONFIG fail: refuse them here.
+        config.setup.ids.checked()?;
         install_safety_hooks()?;
         let at = bind_for(config.address)?;
         let nav = bind_for(config.address)?;
@@ -528,8 +531,9 @@ impl Drone {
         self.shared.lock().needs_video = needs;
     }
 
-    /// Takes off: waits for the configuration ([`Drone::wait_configured`]), checks the drone is landed, not in emergency and charged, sends FTRIM on the
-    /// ground, then REF take-off until navdata says FLYING or HOVERING; lands on timeout.
+    /// Takes off: waits for the configuration ([`Drone::wait_configured`]), checks the drone is
+    /// landed, not in emergency and charged, sends FTRIM on the ground, then REF take-off until
+    /// navdata says FLYING or HOVERING; lands on timeout.
     pub fn takeoff(&self) -> Result<()> {
         // Never in the air with another application's ceiling, limits or camera.
         self.wait_configured(CONFIGURE_TIMEOUT)?;
@@ -789,8 +793,8 @@ fn navdata_loop(shared: &Shared, socket: UdpSocket) {
     let ids = match c.setup.ids.checked() {
         Ok(ids) => ids,
         Err(e) => {
-            // Nothing can be configured with ids the drone cannot parse.
-            shared.lock().config_failed = Some(e.to_string());
+            // Refused by Drone::connect already; nothing can be configured with such ids.
+            shared.lock().config_failed = Some(format!("(no key: {e})"));
             hs = Handshake::Failed;
             Default::default()
         }
