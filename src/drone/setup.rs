@@ -325,7 +325,8 @@ mod tests {
         assert_eq!(text("control:altitude_max"), "5000");
         assert_eq!(text("control:outdoor"), "TRUE");
         assert_eq!(text("control:flight_without_shell"), "TRUE");
-        // AT*CONFIG_IDS=seq,"ses","usr","app" then AT*CONFIG=seq,"key","value" (at_msgs.h).
+        // AT*CONFIG_IDS=seq,"ses","usr","app" then AT*CONFIG=seq,"key","value" (at_msgs.h;
+        // cvdrone's command.cpp sends the same text).
         let ids = setup.ids.checked().unwrap();
         let [session, profile, application] = ids;
         let mut seq = AtSequencer::new();
