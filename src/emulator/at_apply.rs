@@ -140,10 +140,12 @@ impl DroneState {
 
     fn apply_config(&mut self, key: &str, value: &str) {
         let ids = self.pending_ids.take();
-        if self.settings.enforce_config_ids && self.config.drops(key, ids.as_ref()) {
+        if self.config.drops(key, value, ids.as_ref()) {
+            // Dropped as the drone drops it: no ACK either.
+            self.config_dropped += 1;
             return;
         }
-        self.config.set(key, value);
+        self.config.apply(key, value);
         if key == "general:navdata_demo" {
             self.bootstrap = false;
         }
@@ -308,6 +310,37 @@ mod tests {
         assert_eq!(d.control_state(6.0).0, Major::Landed);
         assert_eq!(d.state_bits(6.0) & bits::FLY, 0);
         assert!(d.battery_pct < 100.0);
+    }
+
+    #[test]
+    fn never_climbs_above_altitude_max() {
+        let mut d = drone();
+        let mut seq = 0;
+        send(
+            &mut d,
+            1,
+            Cmd::Config {
+                key: "control:altitude_max".into(),
+                value: "1500".into(),
+            },
+            0.0,
+        );
+        seq += 1;
+        fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512)], 0.0, 1.2);
+        let up = Pcmd {
+            flag: 1,
+            gaz: 1.0,
+            ..Pcmd::default()
+        };
+        fly(
+            &mut d,
+            &mut seq,
+            &[Cmd::Ref(BASE + 512), Cmd::Pcmd(up)],
+            1.2,
+            4.0,
+        );
+        assert!((d.body.pose.z_m - 1.5).abs() < 1e-9, "{}", d.body.pose.z_m);
+        assert_eq!(d.demo_values(4.0).altitude_mm, 1500);
     }
 
     #[test]
