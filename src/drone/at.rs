@@ -216,14 +216,19 @@ impl AtCommand {
         }
     }
 
-    /// A progressive `PCMD` with every value clamped to [-1, 1].
+    /// A progressive `PCMD` with every value clamped to [-1, 1]; all zero is [`AtCommand::hover`]
+    /// (flag 0: a progressive command of zeros does not hold position, as ardrone_autonomy notes).
     pub fn pcmd(roll: f32, pitch: f32, gaz: f32, yaw: f32) -> Self {
+        let (roll, pitch, gaz, yaw) = (unit(roll), unit(pitch), unit(gaz), unit(yaw));
+        if [roll, pitch, gaz, yaw].iter().all(|v| *v == 0.0) {
+            return AtCommand::hover();
+        }
         AtCommand::Pcmd {
             flag: PCMD_PROGRESSIVE,
-            roll: unit(roll),
-            pitch: unit(pitch),
-            gaz: unit(gaz),
-            yaw: unit(yaw),
+            roll,
+            pitch,
+            gaz,
+            yaw,
         }
     }
 
@@ -642,6 +647,26 @@ mod tests {
         );
         assert_eq!(AtCommand::hover().encode(4), "AT*PCMD=4,0,0,0,0,0\r");
         assert!(AtCommand::config("a\"b", "x").is_err());
+    }
+
+    #[test]
+    fn all_zero_motion_is_sent_as_hover_with_flag_zero() {
+        // SDK ardrone_at_set_progress_cmd: flag bit 0 = progressive; 0 = hover (hold position).
+        for (r, p, g, y) in [
+            (0.0, 0.0, 0.0, 0.0),
+            (-0.0, 0.0, -0.0, 0.0),
+            (f32::NAN, 0.0, 0.0, f32::NAN),
+        ] {
+            assert_eq!(
+                AtCommand::pcmd(r, p, g, y).encode(7),
+                "AT*PCMD=7,0,0,0,0,0\r"
+            );
+        }
+        // Any non-zero value keeps the progressive flag (0.5 is 1056964608 as IEEE-754 bits).
+        assert_eq!(
+            AtCommand::pcmd(0.0, 0.0, 0.0, 0.5).encode(8),
+            "AT*PCMD=8,1,0,0,0,1056964608\r"
+        );
     }
 
     #[test]

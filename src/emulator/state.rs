@@ -470,7 +470,9 @@ impl DroneState {
                     (Major::Hovering, MINOR_HOVERING_MAGNETO_CALIB)
                 } else if self.com_lost(now) {
                     (Major::Hovering, MINOR_HOVERING_LOST_COM)
-                } else if self.fresh_pcmd(now).is_some_and(|p| p.is_motion()) {
+                } else if self.fresh_pcmd(now).is_some_and(|p| p.flag & 1 == 1) {
+                    // Progressive commands, even all zero, are FLYING: only flag 0 holds
+                    // position (HOVERING), as on the drone.
                     (Major::Flying, 0)
                 } else {
                     (Major::Hovering, 0)
