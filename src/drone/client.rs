@@ -6,8 +6,10 @@
 use super::at::{AtCommand, AtSequencer, CTRL_ACK};
 use super::h264::H264Decoder;
 use super::navdata::{self, ctrl, state, Navdata, NavdataError};
-use super::pave::PaveReader;
-use super::safety::{self, HoverReason, Inputs, LandReason, Limits, Motion};
+use super::pave::{PaveReader, CODEC_H264};
+use super::safety::{
+    self, GateFailure, GateInputs, HoverReason, Inputs, LandReason, Limits, Motion,
+};
 use crate::image::GrayFrame;
 use crate::{Error, Result};
 use std::collections::VecDeque;
@@ -63,6 +65,9 @@ impl Default for DroneConfig {
         }
     }
 }
+
+/// How long REF bit 8 stays set, then clear, while [`Drone::clear_emergency`] toggles it.
+pub const EMERGENCY_TOGGLE: Duration = Duration::from_millis(200);
 
 /// The default multiconfig id of a session, profile or application (§4.3).
 pub const DEFAULT_CONFIG_ID: &str = "00000000";
@@ -191,6 +196,10 @@ pub struct VideoStats {
     pub decode_latency: Latency,
     /// Displayed size of the last record.
     pub display: (usize, usize),
+    /// PaVE records whose codec byte is not H.264 (4): not decoded.
+    pub other_codec_records: u64,
+    /// The codec byte of the last such record.
+    pub other_codec: Option<u8>,
 }
 
 /// A snapshot of what the client knows.
@@ -224,6 +233,13 @@ pub struct Status {
     pub hover: Option<HoverReason>,
     /// Wake-ups sent.
     pub wakeups: u64,
+    /// The longest interval between valid navdata packets since the last
+    /// [`Drone::reset_gaps`] (or the connection).
+    pub navdata_gap_max: Duration,
+    /// The longest interval between published frames since the last [`Drone::reset_gaps`].
+    pub video_gap_max: Duration,
+    /// An emergency clear (REF bit 8 toggles) is running.
+    pub clearing_emergency: bool,
 }
 
 impl Status {
@@ -238,6 +254,22 @@ impl Status {
     /// The latest state bits (0 without navdata).
     pub fn state(&self) -> u32 {
         self.navdata.as_ref().map_or(0, |n| n.header.state)
+    }
+
+    /// The pre-flight gate's inputs: gaps since the last [`Drone::reset_gaps`] up to now.
+    pub fn gate_inputs(&self) -> GateInputs {
+        let demo = self.navdata.as_ref().and_then(|n| n.demo);
+        let up_to_now = |max: Duration, age: Option<Duration>| age.map(|a| a.max(max));
+        GateInputs {
+            demo_navdata: demo.is_some(),
+            navdata_gap: up_to_now(self.navdata_gap_max, self.navdata_age),
+            h264_frames: self.video.decoded,
+            other_codec_records: self.video.other_codec_records,
+            other_codec: self.video.other_codec,
+            video_gap: up_to_now(self.video_gap_max, self.video_age),
+            battery: demo.map(|d| d.battery_percent),
+            state: self.state(),
+        }
     }
 
     /// Whether navdata says the drone is landed (bit 0 clear and, with demo, major LANDED).
@@ -262,6 +294,10 @@ struct Inner {
     needs_video: bool,
     motion_cause: Option<Instant>,
     emergency_from: Option<(bool, Instant)>,
+    clearing_emergency: Option<Instant>,
+    took_off: bool,
+    navdata_gap_max: Duration,
+    video_gap_max: Duration,
     queue: VecDeque<AtCommand>,
     interrupted: bool,
     // Link state.
@@ -404,6 +440,72 @@ impl Drone {
             safety_landing: g.safety_landing,
             hover: g.hover,
             wakeups: g.wakeups,
+            navdata_gap_max: g.navdata_gap_max,
+            video_gap_max: g.video_gap_max,
+            clearing_emergency: g.clearing_emergency.is_some(),
+        }
+    }
+
+    /// Starts a new window for [`Status::navdata_gap_max`] and [`Status::video_gap_max`].
+    pub fn reset_gaps(&self) {
+        let mut g = self.shared.lock();
+        g.navdata_gap_max = Duration::ZERO;
+        g.video_gap_max = Duration::ZERO;
+    }
+
+    /// The pre-flight gate over a window: resets the gaps, waits `window`, and returns the
+    /// status at its end with every rule of [`safety::gate`] that failed (empty = ready).
+    pub fn preflight(&self, window: Duration) -> (Status, Vec<GateFailure>) {
+        self.reset_gaps();
+        std::thread::sleep(window);
+        let st = self.status();
+        let failed = safety::gate(&st.gate_inputs(), &self.shared.config.limits);
+        (st, failed)
+    }
+
+    /// Clears a latched emergency on the ground (state bit 31 set after a crash or a motor
+    /// cut): REF with bit 8 toggled (on for [`EMERGENCY_TOGGLE`], off as long) until bit 31
+    /// drops, as node-ar-drone and cvdrone do at start. Returns the state bits seen before
+    /// (`None`: no emergency); fails when the drone is flying or the bit stays for `timeout`.
+    pub fn clear_emergency(&self, timeout: Duration) -> Result<Option<u32>> {
+        let st = self.wait_navdata(Duration::from_secs(3))?;
+        let before = st.state();
+        if before & state::EMERGENCY == 0 {
+            return Ok(None);
+        }
+        if before & state::FLY != 0 {
+            return Err(Error::Link(
+                "the drone reports emergency (state bit 31) while flying (bit 0): not clearing it in the air".into(),
+            ));
+        }
+        let since = Instant::now();
+        {
+            let mut g = self.shared.lock();
+            g.want_air = false;
+            g.motion = None;
+            g.clearing_emergency = Some(since);
+        }
+        let end = since + timeout;
+        loop {
+            std::thread::sleep(Duration::from_millis(10));
+            let mut g = self.shared.lock();
+            let fresh = g.navdata_at.is_some_and(|t| t > since);
+            let bit = g
+                .navdata
+                .as_ref()
+                .is_some_and(|n| n.header.state & state::EMERGENCY != 0);
+            if fresh && !bit {
+                g.clearing_emergency = None;
+                return Ok(Some(before));
+            }
+            if Instant::now() >= end {
+                g.clearing_emergency = None;
+                return Err(Error::Link(format!(
+                    "the drone stays in emergency (navdata state bit 31) after {:.1} s of REF bit 8 toggles (state bits: {})",
+                    timeout.as_secs_f64(),
+                    state::names(before).join(" ")
+                )));
+            }
         }
     }
 
@@ -474,6 +576,13 @@ impl Drone {
     /// Takes off: checks the drone is landed, not in emergency and charged, sends FTRIM on the
     /// ground, then REF take-off until navdata says FLYING or HOVERING; lands on timeout.
     pub fn takeoff(&self) -> Result<()> {
+        self.takeoff_until(&mut || false).map(|_| ())
+    }
+
+    /// [`Drone::takeoff`], asking `stop` every 10 ms whether a stop was requested: then (or
+    /// when a stop reached the AT thread, a signal) it returns `Ok(false)` and the drone lands;
+    /// `Ok(true)` once airborne.
+    pub fn takeoff_until(&self, stop: &mut dyn FnMut() -> bool) -> Result<bool> {
         let st = self.wait_navdata(Duration::from_secs(3))?;
         let s = st.state();
         let limits = self.shared.config.limits;
@@ -505,17 +614,26 @@ impl Drone {
             g.safety_landing = None;
             g.motion = None;
             g.want_air = true;
+            g.took_off = true;
         }
         let end = Instant::now() + self.shared.config.takeoff_timeout;
         loop {
+            if stop() {
+                self.interrupt();
+                return Ok(false);
+            }
             let st = self.status();
-            if let Some(reason) = st.safety_landing {
-                return Err(Error::Link(format!(
-                    "take-off aborted, landing: {reason:?}"
-                )));
+            match st.safety_landing {
+                Some(LandReason::Interrupted) => return Ok(false),
+                Some(reason) => {
+                    return Err(Error::Link(format!(
+                        "take-off aborted, landing: {reason:?}"
+                    )))
+                }
+                None => {}
             }
             if st.state() & state::FLY != 0 && safety::is_airborne_steady(st.major()) {
-                return Ok(());
+                return Ok(true);
             }
             if Instant::now() >= end {
                 self.shared.lock().want_air = false;
@@ -540,10 +658,19 @@ impl Drone {
     }
 
     fn wait_landed(&self, timeout: Duration) -> Result<()> {
-        let end = Instant::now() + timeout;
+        let since = Instant::now();
+        let end = since + timeout;
+        // Only navdata sent after the drone had the land REF counts: a packet older than that
+        // says LANDED during the first moments of a take-off (q right after the take-off REF).
+        let settle = self.shared.config.at_period * 3;
         loop {
             let st = self.status();
+            let waited = since.elapsed();
+            let after_land = st
+                .navdata_age
+                .is_some_and(|a| waited > settle && a < waited - settle);
             if st.landed()
+                && after_land
                 && st
                     .navdata_age
                     .is_some_and(|a| a < Duration::from_millis(500))
@@ -587,7 +714,7 @@ impl Drone {
     fn finish(&mut self) -> Result<()> {
         let result = {
             let st = self.status();
-            let flying = st.want_air || st.state() & state::FLY != 0;
+            let flying = st.want_air || st.state() & state::FLY != 0 || self.shared.lock().took_off;
             if flying {
                 self.land()
             } else {
@@ -641,7 +768,15 @@ fn at_loop(shared: &Shared, socket: UdpSocket) {
                         true
                     }
                 }
-                None => false,
+                None => match g.clearing_emergency {
+                    // Toggle bit 8: on for one toggle time, off for the next, until cleared.
+                    Some(since) => {
+                        let n =
+                            now.duration_since(since).as_millis() / EMERGENCY_TOGGLE.as_millis();
+                        n.is_multiple_of(2)
+                    }
+                    None => false,
+                },
             };
             let demo = g.navdata.as_ref().and_then(|n| n.demo);
             let inputs = Inputs {
@@ -839,6 +974,9 @@ fn navdata_loop(shared: &Shared, socket: UdpSocket) {
         g.queue.extend(queue);
         g.configured = hs == Handshake::Done;
         g.navdata = Some(nav);
+        if let Some(prev) = g.navdata_at {
+            g.navdata_gap_max = g.navdata_gap_max.max(now.duration_since(prev));
+        }
         g.navdata_at = Some(now);
         g.navdata_packets += 1;
     }
@@ -898,8 +1036,15 @@ fn video_loop(shared: &Shared) {
             let mut records = 0;
             let mut decoded = 0;
             let mut errors = 0;
+            let (mut other_records, mut other_codec) = (0, None);
             while let Some((h, payload)) = reader.next_record() {
                 records += 1;
+                if h.video_codec != CODEC_H264 {
+                    // Not H.264 (MJPEG or another codec a previous app set): not decodable here.
+                    other_records += 1;
+                    other_codec = Some(h.video_codec);
+                    continue;
+                }
                 let display = (usize::from(h.display_width), usize::from(h.display_height));
                 match decoder.decode(&payload, h.is_idr(), display) {
                     Ok(true) => {
@@ -929,6 +1074,10 @@ fn video_loop(shared: &Shared) {
             v.records += records;
             v.decoded += decoded;
             v.decode_errors += errors;
+            v.other_codec_records += other_records;
+            if other_codec.is_some() {
+                v.other_codec = other_codec;
+            }
             v.skipped_bytes += skipped - skipped_before;
             skipped_before = skipped;
             if decoded > 1 {
@@ -940,6 +1089,9 @@ fn video_loop(shared: &Shared) {
                 v.decode_latency.add(f.decoded.duration_since(f.arrived));
                 g.serial += 1;
                 f.serial = g.serial;
+                if let Some(prev) = g.frame_at {
+                    g.video_gap_max = g.video_gap_max.max(f.decoded.duration_since(prev));
+                }
                 g.frame_at = Some(f.decoded);
                 g.frame = Some(f);
                 drop(g);

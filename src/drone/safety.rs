@@ -166,6 +166,158 @@ pub fn decide(i: &Inputs, limits: &Limits) -> Decision {
     }
 }
 
+/// The largest gap between decoded frames the pre-flight gate accepts (the video thread
+/// reconnects after 1 s without data, so a longer gap is a dead stream).
+pub const GATE_VIDEO_GAP: Duration = Duration::from_secs(1);
+
+/// State bits that refuse a take-off: the landing faults and emergency (bit 31).
+pub const GATE_FAULTS: u32 = state::LAND_FAULTS | state::EMERGENCY;
+
+/// What the pre-flight gate looks at, over a measurement window (`sudav check`) or the last
+/// moments before take-off (`fly --drone`, `record --drone`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GateInputs {
+    /// Navdata with the demo option has arrived.
+    pub demo_navdata: bool,
+    /// The longest time without valid navdata in the window, up to its end (None = none yet).
+    pub navdata_gap: Option<Duration>,
+    /// Front-camera H.264 pictures decoded (PaVE codec byte 4).
+    pub h264_frames: u64,
+    /// PaVE records whose codec byte is not H.264 (not decoded).
+    pub other_codec_records: u64,
+    /// The last such codec byte.
+    pub other_codec: Option<u8>,
+    /// The longest time without a decoded frame in the window after the first, up to its end.
+    pub video_gap: Option<Duration>,
+    /// Latest battery percentage.
+    pub battery: Option<u32>,
+    /// Latest drone state bits.
+    pub state: u32,
+}
+
+/// One rule of the pre-flight gate that failed, with what was seen.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GateFailure {
+    /// No demo navdata, or a gap in it above [`Limits::navdata_hover_after`].
+    Navdata {
+        /// Demo navdata arrived at all.
+        demo: bool,
+        /// The longest gap.
+        gap: Option<Duration>,
+    },
+    /// No H.264 frame decoded, or a gap between frames above [`GATE_VIDEO_GAP`].
+    Video {
+        /// H.264 pictures decoded.
+        h264_frames: u64,
+        /// Records with another codec byte, and the last such byte.
+        other_codec: Option<(u64, u8)>,
+        /// The longest gap between frames.
+        gap: Option<Duration>,
+    },
+    /// Battery below [`Limits::min_battery_percent`] (or state bit 15, or unknown).
+    Battery {
+        /// The percentage reported.
+        percent: Option<u32>,
+        /// State bit 15 (VBAT_LOW).
+        vbat_low: bool,
+    },
+    /// A bit of [`GATE_FAULTS`] is set; the bits.
+    Faults(u32),
+}
+
+impl GateFailure {
+    /// The rule's short name: `navdata`, `video`, `battery` or `faults`.
+    pub fn rule(&self) -> &'static str {
+        match self {
+            GateFailure::Navdata { .. } => "navdata",
+            GateFailure::Video { .. } => "video",
+            GateFailure::Battery { .. } => "battery",
+            GateFailure::Faults(_) => "faults",
+        }
+    }
+
+    /// What failed, in one line (`limits` as given to [`gate`]).
+    pub fn describe(&self, limits: &Limits) -> String {
+        let secs = |d: Option<Duration>| {
+            d.map_or("-".to_string(), |d| format!("{:.2} s", d.as_secs_f64()))
+        };
+        match *self {
+            GateFailure::Navdata { demo: false, .. } => {
+                "navdata: no demo navdata (the demo-mode handshake did not complete)".into()
+            }
+            GateFailure::Navdata { gap, .. } => format!(
+                "navdata: not flowing (longest gap {}, limit {:.2} s)",
+                secs(gap),
+                limits.navdata_hover_after.as_secs_f64()
+            ),
+            GateFailure::Video {
+                h264_frames: 0,
+                other_codec,
+                ..
+            } => match other_codec {
+                Some((n, codec)) => format!(
+                    "video: no H.264 frame decoded ({n} PaVE records with codec byte {codec}, \
+                     not {}: set video:video_codec to H.264 360p)",
+                    super::pave::CODEC_H264
+                ),
+                None => "video: no H.264 frame decoded".into(),
+            },
+            GateFailure::Video { gap, .. } => format!(
+                "video: not flowing (longest gap between frames {}, limit {:.2} s)",
+                secs(gap),
+                GATE_VIDEO_GAP.as_secs_f64()
+            ),
+            GateFailure::Battery { percent, vbat_low } => format!(
+                "battery: {} below the {} % limit{}",
+                percent.map_or("unknown".to_string(), |p| format!("{p} %")),
+                limits.min_battery_percent,
+                if vbat_low {
+                    " (state bit 15 VBAT_LOW)"
+                } else {
+                    ""
+                }
+            ),
+            GateFailure::Faults(bits) => {
+                format!("faults: state bits set: {}", state::names(bits).join(" "))
+            }
+        }
+    }
+}
+
+/// The pre-flight gate: every rule that refuses a take-off (empty = take off). Demo navdata
+/// flowing, an H.264 frame decoded and video flowing, the battery at or above the limit, and no
+/// bit of [`GATE_FAULTS`].
+pub fn gate(i: &GateInputs, limits: &Limits) -> Vec<GateFailure> {
+    let mut failed = Vec::new();
+    if !i.demo_navdata || older(i.navdata_gap, limits.navdata_hover_after) {
+        failed.push(GateFailure::Navdata {
+            demo: i.demo_navdata,
+            gap: i.navdata_gap,
+        });
+    }
+    if i.h264_frames == 0 || older(i.video_gap, GATE_VIDEO_GAP) {
+        failed.push(GateFailure::Video {
+            h264_frames: i.h264_frames,
+            other_codec: i
+                .other_codec
+                .filter(|_| i.other_codec_records > 0)
+                .map(|c| (i.other_codec_records, c)),
+            gap: i.video_gap,
+        });
+    }
+    let vbat_low = i.state & state::VBAT_LOW != 0;
+    if vbat_low || i.battery.is_none_or(|b| b < limits.min_battery_percent) {
+        failed.push(GateFailure::Battery {
+            percent: i.battery,
+            vbat_low,
+        });
+    }
+    if i.state & GATE_FAULTS != 0 {
+        failed.push(GateFailure::Faults(i.state & GATE_FAULTS));
+    }
+    failed
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -350,6 +502,107 @@ mod tests {
         assert_eq!(
             (d.ref_input, d.land, d.pcmd),
             (REF_BASE, None, AtCommand::hover())
+        );
+    }
+
+    fn ready() -> GateInputs {
+        GateInputs {
+            demo_navdata: true,
+            navdata_gap: ms(70),
+            h264_frames: 30,
+            video_gap: ms(40),
+            battery: Some(80),
+            state: state::NAVDATA_DEMO,
+            ..GateInputs::default()
+        }
+    }
+
+    #[test]
+    fn gate_passes_a_ready_drone_and_names_each_failed_rule() {
+        let l = Limits::default();
+        assert_eq!(gate(&ready(), &l), vec![]);
+        // A link that died mid-window: a gap above 0.5 s of navdata, above 1 s of video.
+        let rules = |i: GateInputs| gate(&i, &l).iter().map(|f| f.rule()).collect::<Vec<_>>();
+        assert_eq!(
+            rules(GateInputs {
+                navdata_gap: ms(600),
+                ..ready()
+            }),
+            ["navdata"]
+        );
+        assert_eq!(
+            rules(GateInputs {
+                demo_navdata: false,
+                ..ready()
+            }),
+            ["navdata"]
+        );
+        assert_eq!(
+            rules(GateInputs {
+                video_gap: ms(1100),
+                ..ready()
+            }),
+            ["video"]
+        );
+        assert_eq!(
+            rules(GateInputs {
+                battery: Some(19),
+                ..ready()
+            }),
+            ["battery"]
+        );
+        assert_eq!(
+            rules(GateInputs {
+                battery: Some(20),
+                ..ready()
+            }),
+            Vec::<&str>::new()
+        );
+        assert_eq!(
+            rules(GateInputs {
+                state: state::VBAT_LOW,
+                ..ready()
+            }),
+            ["battery"]
+        );
+        // Emergency is bit 31 and the cut-out bit 22 in the SDK's ardrone_api.h.
+        let faults = gate(
+            &GateInputs {
+                state: 1 << 31 | 1 << 22,
+                ..ready()
+            },
+            &l,
+        );
+        assert_eq!(faults, vec![GateFailure::Faults(1 << 31 | 1 << 22)]);
+        assert!(faults[0].describe(&l).contains("CUTOUT EMERGENCY"));
+        // MJPEG-like records (codec byte 1 is not H.264's 4): no frame, and the byte is named.
+        let wrong = gate(
+            &GateInputs {
+                h264_frames: 0,
+                other_codec_records: 12,
+                other_codec: Some(1),
+                video_gap: None,
+                ..ready()
+            },
+            &l,
+        );
+        assert_eq!(wrong.len(), 1);
+        assert!(
+            wrong[0].describe(&l).contains("codec byte 1"),
+            "{}",
+            wrong[0].describe(&l)
+        );
+        assert_eq!(
+            rules(GateInputs {
+                demo_navdata: false,
+                navdata_gap: None,
+                h264_frames: 0,
+                video_gap: None,
+                battery: None,
+                state: 0,
+                ..GateInputs::default()
+            }),
+            ["navdata", "video", "battery"]
         );
     }
 }

@@ -53,6 +53,19 @@ pub trait DroneKeys {
     fn poll(&mut self, timeout: Duration) -> Result<Option<KeyAction>>;
 }
 
+/// Reads the pilot's keys during take-off and the climb (before the forward flight, when
+/// [`DroneVehicle::set_read_keys`] is still off): land and emergency go to `stop`.
+fn poll_stop_keys(keys: &mut Option<Box<dyn DroneKeys>>, stop: &StopHandle) {
+    let Some(keys) = keys else { return };
+    while let Ok(Some(action)) = keys.poll(Duration::ZERO) {
+        match action {
+            KeyAction::Land => stop.land(),
+            KeyAction::Emergency => stop.emergency(),
+            KeyAction::Start => {}
+        }
+    }
+}
+
 /// The drone as a flight-loop vehicle.
 pub struct DroneVehicle {
     drone: Drone,
@@ -114,11 +127,26 @@ impl DroneVehicle {
     /// Flat trim, take-off, then climb to [`DroneSettings::altitude_m`]; the flight clock starts.
     /// A stop asked for during the climb ends it early and is returned (the drone lands).
     pub fn takeoff(&mut self) -> Result<Option<StopReason>> {
-        self.drone.takeoff()?;
+        let mut stopped = None;
+        let airborne = {
+            let (drone, stop, keys) = (&self.drone, &self.stop, &mut self.keys);
+            drone.takeoff_until(&mut || {
+                poll_stop_keys(keys, stop);
+                stopped = stop.reason();
+                stopped.is_some()
+            })?
+        };
+        if !airborne {
+            // A stop asked for during the take-off (keys, the handle, a signal): it lands.
+            let reason = stopped.or(self.stop.reason()).unwrap_or(StopReason::Signal);
+            self.act_on(reason);
+            return Ok(Some(reason));
+        }
         let target_mm = (self.settings.altitude_m * 1000.0) as i32;
         if target_mm > 0 {
             let end = Instant::now() + Duration::from_secs(15);
             loop {
+                poll_stop_keys(&mut self.keys, &self.stop);
                 if let Some(reason) = self.check_stop() {
                     self.drone.set_motion(None, None);
                     return Ok(Some(reason));
@@ -205,13 +233,18 @@ impl DroneVehicle {
     fn check_stop(&mut self) -> Option<StopReason> {
         self.poll_keys();
         let reason = self.stop.reason()?;
+        self.act_on(reason);
+        Some(reason)
+    }
+
+    /// Lands or cuts the motors for `reason`.
+    fn act_on(&self, reason: StopReason) {
         match reason {
             StopReason::Emergency => self.drone.emergency(),
             StopReason::Land | StopReason::Quit => self.drone.interrupt(),
             // The AT thread sees the process's signal flag itself.
             StopReason::Signal => {}
         }
-        Some(reason)
     }
 
     /// Why the flight must end now, if it must.
