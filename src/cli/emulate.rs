@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 
 use sudav::emulator::state::{bits, Major};
-use sudav::emulator::{Emulator, EmulatorConfig, EmulatorStatus, Ports, Silence};
+use sudav::emulator::{Emulator, EmulatorConfig, EmulatorStatus, Impairments, Ports, Silence};
 
 /// Emulate an AR.Drone 2.0 on this machine (default 127.0.0.1) until Ctrl-C: navdata, AT
 /// commands, H.264 video of the simulated forest, config dump and FTP, on the drone's ports.
@@ -85,6 +85,24 @@ pub struct Args {
     /// With --stop-video-after: resume video after this many seconds of silence (default: never).
     #[arg(long, value_name = "SECS", requires = "stop_video_after")]
     pub video_silence_for: Option<f64>,
+    /// Start in emergency (state bit 31, with the cut-out bit 22), as a drone left after a crash:
+    /// it stays so until a client clears it with REF bit 8.
+    #[arg(long)]
+    pub start_in_emergency: bool,
+    /// The PaVE codec byte of every video record (4 = H.264; e.g. 1 rehearses a drone left on a
+    /// codec the client cannot decode).
+    #[arg(long, value_name = "BYTE", default_value_t = sudav::drone::pave::CODEC_H264)]
+    pub pave_codec: u8,
+    /// Stall navdata for SECONDS starting T seconds after the first take-off, as a laptop's
+    /// Wi-Fi scan does (repeatable; e.g. `1@5`).
+    #[arg(long, value_name = "SECONDS@T", value_parser = parse_stall)]
+    pub stall_navdata: Vec<Silence>,
+    /// Drop this fraction of navdata packets and of AT datagrams, in [0, 1).
+    #[arg(long, value_name = "FRACTION", default_value_t = 0.0)]
+    pub packet_loss: f64,
+    /// Add this latency to every navdata packet, milliseconds.
+    #[arg(long, value_name = "MS", default_value_t = 0)]
+    pub navdata_latency_ms: u64,
     /// Exit after this many seconds instead of waiting for Ctrl-C.
     #[arg(long, value_name = "SECS")]
     pub exit_after: Option<f64>,
@@ -114,6 +132,29 @@ fn silence(
     }
 }
 
+/// `SECONDS@T` of `--stall-navdata`: a stall of SECONDS starting T seconds after the take-off.
+fn parse_stall(text: &str) -> Result<Silence, String> {
+    let (secs, at) = text
+        .split_once('@')
+        .ok_or_else(|| format!("{text:?}: expected SECONDS@T, e.g. 1@5"))?;
+    let number = |what: &str, v: &str| -> Result<f64, String> {
+        match v.trim().parse::<f64>() {
+            Ok(x) if x.is_finite() && x >= 0.0 => Ok(x),
+            _ => Err(format!(
+                "{text:?}: {what} {v:?} is not a number of seconds >= 0"
+            )),
+        }
+    };
+    let duration = number("SECONDS", secs)?;
+    if duration <= 0.0 {
+        return Err(format!("{text:?}: SECONDS must be > 0"));
+    }
+    Ok(Silence {
+        after_takeoff_s: number("T", at)?,
+        duration_s: Some(duration),
+    })
+}
+
 fn state_name(s: &EmulatorStatus) -> String {
     let major = match s.major {
         Major::Default => "EMERGENCY",
@@ -138,6 +179,7 @@ fn status_line(s: &EmulatorStatus) -> String {
         (bits::COM_WATCHDOG, " watchdog"),
         (bits::COM_LOST, " com-lost"),
         (bits::VBAT_LOW, " battery-low"),
+        (bits::EMERGENCY, " emergency"),
     ] {
         if s.state_bits & bit != 0 {
             flags.push_str(name);
@@ -182,6 +224,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.idr_interval
         );
     }
+    if !(args.packet_loss.is_finite() && (0.0..1.0).contains(&args.packet_loss)) {
+        anyhow::bail!("invalid --packet-loss {} (0 <= F < 1)", args.packet_loss);
+    }
     if args.demo_period_ms == 0 || args.full_period_ms == 0 {
         anyhow::bail!("invalid navdata period (milliseconds, > 0)");
     }
@@ -204,6 +249,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         restart_navdata_seq: args.restart_navdata_seq,
         navdata_silence: silence(args.stop_navdata_after, args.navdata_silence_for, "navdata")?,
         video_silence: silence(args.stop_video_after, args.video_silence_for, "video")?,
+        pave_codec: args.pave_codec,
+        impairments: Impairments {
+            navdata_stalls: args.stall_navdata.clone(),
+            loss: args.packet_loss,
+            navdata_latency: Duration::from_millis(args.navdata_latency_ms),
+            seed: args.seed,
+        },
         ..EmulatorConfig::default()
     };
     config.sim.variation = args.variation;
@@ -211,6 +263,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     config.drone.battery.start_pct = args.battery;
     config.drone.battery.drain_pct_per_s = args.battery_drain;
     config.drone.enforce_config_ids = args.enforce_config_ids;
+    config.drone.start_in_emergency = args.start_in_emergency;
     let handle = Emulator::start(config).context("cannot start the emulator")?;
     let p = handle.ports();
     let ftp = p

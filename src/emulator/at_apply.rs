@@ -355,6 +355,62 @@ mod tests {
     }
 
     #[test]
+    fn a_drone_started_in_emergency_stays_until_a_rising_bit_8_and_cannot_take_off() {
+        let mut d = DroneState::new(
+            EmulatedDroneSettings {
+                start_in_emergency: true,
+                ..EmulatedDroneSettings::default()
+            },
+            Arc::new(TrunkAt(100.0, 0.0, 0.1)),
+        );
+        let mut seq = 0;
+        // Bit 31 (emergency) and bit 22 (cut-out) of the SDK's ardrone_api.h.
+        let sdk = (1u32 << 31) | (1 << 22);
+        assert_eq!(d.state_bits(0.0) & sdk, sdk);
+        // REF without bit 8, even with the take-off bit, keeps it (and does not take off).
+        fly(
+            &mut d,
+            &mut seq,
+            &[Cmd::Ref(BASE), Cmd::Ref(BASE + 512)],
+            0.0,
+            1.0,
+        );
+        assert_eq!(d.state_bits(1.0) & sdk, sdk);
+        assert_eq!(d.control_state(1.0).0, Major::Default);
+        assert_eq!(d.state_bits(1.0) & bits::FLY, 0);
+        fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 256)], 1.0, 1.2);
+        assert_eq!(d.state_bits(1.2) & sdk, 0, "cleared with the fault bit");
+        assert_eq!(d.control_state(1.2).0, Major::Landed);
+    }
+
+    #[test]
+    fn progressive_zeros_are_flying_and_only_flag_0_hovers() {
+        let mut d = drone();
+        let mut seq = 0;
+        fly(&mut d, &mut seq, &[Cmd::Ref(BASE + 512)], 0.0, 1.5);
+        let zeros = Pcmd {
+            flag: 1,
+            ..Pcmd::default()
+        };
+        fly(
+            &mut d,
+            &mut seq,
+            &[Cmd::Ref(BASE + 512), Cmd::Pcmd(zeros)],
+            1.5,
+            2.0,
+        );
+        assert_eq!(d.control_state(2.0).0, Major::Flying);
+        fly(
+            &mut d,
+            &mut seq,
+            &[Cmd::Ref(BASE + 512), Cmd::Pcmd(Pcmd::default())],
+            2.0,
+            2.5,
+        );
+        assert_eq!(d.control_state(2.5).0, Major::Hovering);
+    }
+
+    #[test]
     fn lost_link_hovers_then_lands() {
         let mut d = drone();
         let mut seq = 0;
@@ -441,6 +497,14 @@ mod tests {
         );
         assert!(d.collided);
         assert_ne!(d.state_bits(4.0) & bits::EMERGENCY, 0);
+        assert_ne!(
+            d.state_bits(4.0) & (1 << 22),
+            0,
+            "cut-out bit with the emergency"
+        );
+        // It stays after the fall until a rising REF bit 8.
+        fly(&mut d, &mut seq, &[Cmd::Ref(BASE)], 4.0, 6.0);
+        assert_ne!(d.state_bits(6.0) & bits::EMERGENCY, 0);
         assert!(
             d.body.pose.x_m <= 4.5 && d.body.pose.x_m > 4.4,
             "{}",

@@ -86,6 +86,44 @@ impl Silence {
     }
 }
 
+/// Link impairments for a rehearsal of a real Wi-Fi link (a laptop's background scans stall
+/// navdata for seconds: ardrone_autonomy issue 118).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Impairments {
+    /// Navdata stalls (nothing sent, the drone keeps flying), timed from the first take-off.
+    pub navdata_stalls: Vec<Silence>,
+    /// Fraction of navdata packets and of received AT datagrams dropped, in [0, 1).
+    pub loss: f64,
+    /// Latency added to every navdata packet.
+    pub navdata_latency: Duration,
+    /// Seed of the loss draws.
+    pub seed: u64,
+}
+
+/// A small deterministic generator for the loss draws (xorshift64*).
+pub(crate) struct LossDraw(u64);
+
+impl LossDraw {
+    /// A generator from `seed`.
+    pub(crate) fn new(seed: u64) -> Self {
+        LossDraw(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+
+    /// Whether to drop the next packet, with probability `loss`.
+    pub(crate) fn drop(&mut self, loss: f64) -> bool {
+        if loss <= 0.0 {
+            return false;
+        }
+        let mut x = self.0;
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        self.0 = x;
+        let u = (x.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64;
+        u < loss
+    }
+}
+
 /// Everything [`Emulator::start`] needs.
 pub struct EmulatorConfig {
     /// Address to bind (127.0.0.1 by default).
@@ -120,6 +158,11 @@ pub struct EmulatorConfig {
     pub navdata_silence: Option<Silence>,
     /// Stop video for a while (client safety tests).
     pub video_silence: Option<Silence>,
+    /// The PaVE codec byte of every video record (4 = H.264; another value rehearses a drone
+    /// left on a codec the client cannot use).
+    pub pave_codec: u8,
+    /// Navdata stalls, packet loss, added latency.
+    pub impairments: Impairments,
 }
 
 impl Default for EmulatorConfig {
@@ -141,6 +184,8 @@ impl Default for EmulatorConfig {
             restart_navdata_seq: false,
             navdata_silence: None,
             video_silence: None,
+            pave_codec: crate::drone::pave::CODEC_H264,
+            impairments: Impairments::default(),
         }
     }
 }
@@ -327,6 +372,7 @@ impl Emulator {
             full_period: config.full_period,
             restart_seq: config.restart_navdata_seq,
             silence: config.navdata_silence,
+            impairments: config.impairments.clone(),
         };
         {
             let s = shared.clone();
@@ -338,9 +384,10 @@ impl Emulator {
         {
             let s = shared.clone();
             let c = control_clients.clone();
+            let (loss, seed) = (config.impairments.loss, config.impairments.seed);
             threads.push(spawn(
                 "at",
-                Box::new(move || sockets::at_loop(&s, &at, &c)),
+                Box::new(move || sockets::at_loop(&s, &at, &c, loss, seed)),
             )?);
         }
         {
@@ -359,6 +406,7 @@ impl Emulator {
                 idr_interval: config.idr_interval,
                 header_68: config.pave_header_68,
                 silence: config.video_silence,
+                codec: config.pave_codec,
             };
             let encoders = config.encoders.unwrap_or_else(codec::h264_encoders);
             let seed = config.seed;
@@ -456,5 +504,18 @@ impl EmulatorHandle {
 impl Drop for EmulatorHandle {
     fn drop(&mut self) {
         self.shutdown();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LossDraw;
+
+    #[test]
+    fn loss_draws_drop_about_the_fraction_asked() {
+        let mut d = LossDraw::new(7);
+        let dropped = (0..20_000).filter(|_| d.drop(0.25)).count();
+        assert!((4_500..5_500).contains(&dropped), "{dropped}");
+        assert!((0..1000).all(|_| !d.drop(0.0)));
     }
 }

@@ -23,6 +23,7 @@ pub(super) struct NavdataTiming {
     pub full_period: Duration,
     pub restart_seq: bool,
     pub silence: Option<Silence>,
+    pub impairments: super::Impairments,
 }
 
 /// Time since the first take-off, if any.
@@ -35,7 +36,17 @@ pub(super) fn navdata_loop(shared: &SharedState, sock: &UdpSocket, timing: &Navd
     let mut buf = [0u8; 2048];
     let mut next_send = shared.now();
     let mut was_alive = false;
+    let imp = &timing.impairments;
+    let mut loss = super::LossDraw::new(imp.seed);
+    let mut delayed: std::collections::VecDeque<(f64, Vec<u8>, std::net::SocketAddr)> =
+        std::collections::VecDeque::new();
     while !shared.stopped() {
+        // Packets held back by the added latency leave when due.
+        while delayed.front().is_some_and(|d| d.0 <= shared.now()) {
+            if let Some((_, packet, dest)) = delayed.pop_front() {
+                send_navdata(shared, sock, &packet, dest);
+            }
+        }
         let now = shared.now();
         let wait = (next_send - now).clamp(0.001, 0.01);
         let _ = sock.set_read_timeout(Some(Duration::from_secs_f64(wait)));
@@ -76,10 +87,10 @@ pub(super) fn navdata_loop(shared: &SharedState, sock: &UdpSocket, timing: &Navd
             continue;
         }
         was_alive = true;
+        let since = since_takeoff(core.first_takeoff_s, now);
         let silenced = shared.navdata_silenced.load(Ordering::Relaxed)
-            || timing
-                .silence
-                .is_some_and(|s| s.active(since_takeoff(core.first_takeoff_s, now)));
+            || timing.silence.is_some_and(|s| s.active(since))
+            || imp.navdata_stalls.iter().any(|s| s.active(since));
         let Some(dest) = core.nav_dest else { continue };
         if silenced {
             continue;
@@ -88,12 +99,23 @@ pub(super) fn navdata_loop(shared: &SharedState, sock: &UdpSocket, timing: &Navd
         let out = navdata_packet(&core.drone, core.nav_seq, now);
         drop(core);
         let packet = codec::encode_navdata(&out);
-        match sock.send_to(&packet, dest) {
-            Ok(_) => {
-                shared.navdata_sent.fetch_add(1, Ordering::Relaxed);
-            }
-            Err(e) => shared.note_error(format!("navdata to {dest}: {e}")),
+        if loss.drop(imp.loss) {
+            continue;
         }
+        if imp.navdata_latency.is_zero() {
+            send_navdata(shared, sock, &packet, dest);
+        } else {
+            delayed.push_back((now + imp.navdata_latency.as_secs_f64(), packet, dest));
+        }
+    }
+}
+
+fn send_navdata(shared: &SharedState, sock: &UdpSocket, packet: &[u8], dest: std::net::SocketAddr) {
+    match sock.send_to(packet, dest) {
+        Ok(_) => {
+            shared.navdata_sent.fetch_add(1, Ordering::Relaxed);
+        }
+        Err(e) => shared.note_error(format!("navdata to {dest}: {e}")),
     }
 }
 
@@ -125,13 +147,24 @@ fn navdata_packet(drone: &super::state::DroneState, seq: u32, now: f64) -> Navda
 }
 
 /// Receives AT datagrams from any source and applies them; writes config dumps on 5559.
-pub(super) fn at_loop(shared: &SharedState, sock: &UdpSocket, control: &Mutex<Vec<TcpStream>>) {
+pub(super) fn at_loop(
+    shared: &SharedState,
+    sock: &UdpSocket,
+    control: &Mutex<Vec<TcpStream>>,
+    loss: f64,
+    seed: u64,
+) {
     let mut buf = [0u8; 4096];
+    let mut draws = super::LossDraw::new(seed ^ 0xA7);
     let _ = sock.set_read_timeout(Some(Duration::from_millis(50)));
     while !shared.stopped() {
         let Ok((n, _src)) = sock.recv_from(&mut buf) else {
             continue;
         };
+        if draws.drop(loss) {
+            // Lost on the link: the drone never sees it.
+            continue;
+        }
         let now = shared.now();
         if n > MAX_AT_DATAGRAM {
             shared.at_dropped.fetch_add(1, Ordering::Relaxed);
@@ -207,6 +240,8 @@ pub(super) struct VideoSettingsFixed {
     pub idr_interval: Duration,
     pub header_68: bool,
     pub silence: Option<Silence>,
+    /// PaVE codec byte written in every record.
+    pub codec: u8,
 }
 
 /// One connected video client as the encoder sees it.
@@ -223,6 +258,7 @@ fn video_writer(
     rx: Receiver<Arc<EncodedPicture>>,
     alive: Arc<AtomicBool>,
     header_68: bool,
+    codec: u8,
 ) {
     let start = Instant::now();
     let mut frame_number = 0u32;
@@ -248,7 +284,9 @@ fn video_writer(
             pps_size: frame.pps_size,
             stream_position: position,
         };
-        let header = codec::encode_pave(&p);
+        let mut header = codec::encode_pave(&p);
+        // Byte 5 of the PaVE header is video_codec (parrot_video_encapsulation_t).
+        header[5] = codec;
         position += frame.payload.len() as u64;
         if stream
             .write_all(&header)
@@ -287,10 +325,10 @@ pub(super) fn video_loop(
                     let (tx, rx) = mpsc::sync_channel(3);
                     let alive = Arc::new(AtomicBool::new(true));
                     let a = alive.clone();
-                    let h68 = cfg.header_68;
+                    let (h68, pave_codec) = (cfg.header_68, cfg.codec);
                     let spawned = std::thread::Builder::new()
                         .name("emulator-video-client".into())
-                        .spawn(move || video_writer(stream, rx, a, h68));
+                        .spawn(move || video_writer(stream, rx, a, h68, pave_codec));
                     if spawned.is_ok() {
                         clients.push(VideoClient {
                             tx,

@@ -30,6 +30,8 @@ pub mod bits {
     pub const VBAT_LOW: u32 = 1 << 15;
     /// Magnetometer needs calibration.
     pub const MAGNETO_NEEDS_CALIB: u32 = 1 << 18;
+    /// Cut-out system detection (a propeller blocked: what hitting a trunk does).
+    pub const CUTOUT: u32 = 1 << 22;
     /// PIC version OK and the four thread-alive bits 24..27.
     pub const THREADS: u32 = 0x1F << 23;
     /// Communication watchdog: no AT command recently.
@@ -136,6 +138,9 @@ pub struct EmulatedDroneSettings {
     pub start: Pose,
     /// Enforce the multiconfig drop rule of CONFIG without CONFIG_IDS (§4.3; off by default).
     pub enforce_config_ids: bool,
+    /// Start in emergency with the cut-out bit, as a drone left after a crash (until a client
+    /// clears it with a rising REF bit 8).
+    pub start_in_emergency: bool,
 }
 
 impl Default for EmulatedDroneSettings {
@@ -153,6 +158,7 @@ impl Default for EmulatedDroneSettings {
                 heading_rad: 0.0,
             },
             enforce_config_ids: false,
+            start_in_emergency: false,
         }
     }
 }
@@ -268,13 +274,25 @@ pub struct DroneState {
     pub collided: bool,
     /// Bumped whenever a `video:*` key changes, so the video stream restarts with an IDR.
     pub video_generation: u64,
+    /// Fault bits reported with the emergency (cut-out after a collision), cleared with it.
+    pub fault_bits: u32,
     attitude_rad: (f64, f64),
     last_tick_s: f64,
 }
 
 impl DroneState {
-    /// A landed drone in bootstrap mode at `settings.start`, among `obstacles`.
+    /// A landed drone in bootstrap mode at `settings.start`, among `obstacles` (in emergency
+    /// with the cut-out bit when `settings.start_in_emergency`).
     pub fn new(settings: EmulatedDroneSettings, obstacles: Arc<dyn Obstacles>) -> Self {
+        let mut d = DroneState::landed(settings, obstacles);
+        if settings.start_in_emergency {
+            d.phase = Phase::Emergency;
+            d.fault_bits = bits::CUTOUT;
+        }
+        d
+    }
+
+    fn landed(settings: EmulatedDroneSettings, obstacles: Arc<dyn Obstacles>) -> Self {
         DroneState {
             body: Body::at_rest(settings.start),
             battery_pct: settings.battery.start_pct.clamp(0.0, 100.0),
@@ -295,6 +313,7 @@ impl DroneState {
             land_commands: 0,
             collided: false,
             video_generation: 0,
+            fault_bits: 0,
             attitude_rad: (0.0, 0.0),
             last_tick_s: 0.0,
         }
@@ -352,6 +371,7 @@ impl DroneState {
     pub(super) fn leave_emergency(&mut self) {
         self.phase = Phase::Landed;
         self.collided = false;
+        self.fault_bits = 0;
         self.body.stop();
         self.body.pose.z_m = 0.0;
     }
@@ -450,6 +470,7 @@ impl DroneState {
         );
         if hit && airborne_before {
             self.collided = true;
+            self.fault_bits = bits::CUTOUT;
             self.enter_emergency();
         }
         if self.motors_on() {
@@ -517,7 +538,7 @@ impl DroneState {
             s |= bits::COM_WATCHDOG;
         }
         if self.phase == Phase::Emergency {
-            s |= bits::EMERGENCY;
+            s |= bits::EMERGENCY | self.fault_bits;
         }
         s
     }
