@@ -20,6 +20,7 @@ mod integration {
     mod drone_fly_e2e;
     mod drone_fuzz;
     mod drone_h264;
+    mod drone_recovery;
     mod drone_vectors;
     mod emulator_cli;
     mod emulator_flight;

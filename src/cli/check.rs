@@ -1,5 +1,7 @@
 //! `sudav check --drone IP`: connects to an AR.Drone 2.0 (or `sudav emulate`) and reports
-//! battery, control state, state bits, navdata rate and video size, frame rate and decode latency.
+//! battery, control state, state bits, navdata rate and video size, frame rate and decode latency,
+//! then applies the pre-flight gate of the take-off ([`sudav::drone::safety::gate`]) to the whole
+//! measurement window and fails naming each rule that failed.
 
 use crate::cli::out::outln;
 use anyhow::{bail, Context};
@@ -62,55 +64,57 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         p.navdata_port,
         p.video_port
     );
+    let limits = config.limits;
     let drone = Drone::connect(config).context("cannot start the drone client")?;
-    let first = drone.wait_navdata(Duration::from_secs(3))?;
+    let first = match drone.wait_navdata(Duration::from_secs(3)) {
+        Ok(st) => st,
+        Err(e) if drone.status().navdata_packets == 0 => {
+            return Err(anyhow::Error::new(e).context(no_answer_hint(ip)))
+        }
+        Err(e) => return Err(e.into()),
+    };
     let window = Duration::from_secs_f64(args.seconds);
     let t0 = Instant::now();
     let (n0, v0) = (first.navdata_packets, first.video.published);
-    let mut first_frame = None;
-    while t0.elapsed() < window {
-        if first_frame.is_none() {
-            first_frame = drone.next_frame(0, Duration::from_millis(50));
-        } else {
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
+    // The same gate as the take-off of `fly --drone` and `record --drone`, over the whole window.
+    let (st, failed) = drone.preflight(window);
     let secs = t0.elapsed().as_secs_f64();
-    let st = drone.status();
+    let frame_size = drone.config().frame_size;
     drone.shutdown()?;
     let nav_rate = (st.navdata_packets - n0) as f64 / secs;
-    let nav = st.navdata.clone().context("navdata vanished")?;
-    let demo = nav.demo.context("navdata without the demo option")?;
-    let s = nav.header.state;
-    outln!(
-        "battery: {} %{}",
-        demo.battery_percent,
-        if s & state::VBAT_LOW != 0 {
-            " (LOW)"
-        } else {
-            ""
-        }
-    );
-    outln!(
-        "control state: {} (major {}, minor {})",
-        ctrl::name(demo.major()),
-        demo.major(),
-        demo.minor()
-    );
-    outln!("state bits: 0x{s:08X} {}", state::names(s).join(" "));
-    outln!(
-        "altitude {:.2} m, attitude theta {:.1} phi {:.1} psi {:.1} deg",
-        f64::from(demo.altitude_mm) / 1000.0,
-        demo.theta_mdeg / 1000.0,
-        demo.phi_mdeg / 1000.0,
-        demo.psi_mdeg / 1000.0
-    );
+    if let Some(demo) = st.navdata.as_ref().and_then(|n| n.demo) {
+        let s = st.state();
+        outln!(
+            "battery: {} %{}",
+            demo.battery_percent,
+            if s & state::VBAT_LOW != 0 {
+                " (LOW)"
+            } else {
+                ""
+            }
+        );
+        outln!(
+            "control state: {} (major {}, minor {})",
+            ctrl::name(demo.major()),
+            demo.major(),
+            demo.minor()
+        );
+        outln!("state bits: 0x{s:08X} {}", state::names(s).join(" "));
+        outln!(
+            "altitude {:.2} m, attitude theta {:.1} phi {:.1} psi {:.1} deg",
+            f64::from(demo.altitude_mm) / 1000.0,
+            demo.theta_mdeg / 1000.0,
+            demo.phi_mdeg / 1000.0,
+            demo.psi_mdeg / 1000.0
+        );
+    }
     let w = st.warnings;
     outln!(
-        "navdata: {:.1} Hz ({} packets in {secs:.1} s), demo handshake {}, {} warnings \
+        "navdata: {:.1} Hz ({} packets in {secs:.1} s, longest gap {:.2} s), demo handshake {}, {} warnings \
          (truncated {}, magic {}, checksum {}, option {}, foreign {}, stale {}, config timeouts {})",
         nav_rate,
         st.navdata_packets - n0,
+        st.gate_inputs().navdata_gap.unwrap_or_default().as_secs_f64(),
         if st.configured { "done" } else { "not done" },
         w.total(),
         w.truncated,
@@ -123,14 +127,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let v = st.video;
     let fps = (v.published - v0) as f64 / secs;
-    if let Some(f) = &first_frame {
+    if v.published > 0 {
+        let f = frame_size;
         outln!(
             "video: {}x{} shown, {}x{} gray frames, {fps:.1} fps, decode latency mean {:.1} ms max {:.1} ms \
              (socket arrival -> decoded frame), {} records, {} stale dropped, {} bytes skipped, {} decode errors, {} connections",
             v.display.0,
             v.display.1,
-            f.gray.width,
-            f.gray.height,
+            f.0,
+            f.1,
             v.decode_latency.mean_s() * 1e3,
             v.decode_latency.max_s * 1e3,
             v.records,
@@ -139,33 +144,40 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             v.decode_errors,
             v.connections
         );
-    }
-    if nav_rate <= 0.0 {
-        bail!(
-            "navdata stopped during the measurement ({ip}:{})",
-            p.navdata_port
-        );
-    }
-    if first_frame.is_none() {
-        if v.connections == 0 {
-            bail!(
-                "video does not answer: no TCP connection to {ip}:{}",
-                p.video_port
-            );
-        }
-        bail!(
-            "video does not answer: connected to {ip}:{} but no frame decoded in {secs:.1} s ({} records, {} decode errors)",
+    } else if v.connections == 0 {
+        outln!("video: no TCP connection to {ip}:{}", p.video_port);
+    } else {
+        outln!(
+            "video: connected to {ip}:{} but no frame decoded in {secs:.1} s ({} records, {} not H.264, {} decode errors)",
             p.video_port,
             v.records,
+            v.other_codec_records,
             v.decode_errors
         );
     }
-    if fps <= 0.0 {
-        bail!(
-            "video stopped during the measurement ({ip}:{})",
-            p.video_port
-        );
+    if failed.is_empty() {
+        outln!("ok");
+        return Ok(());
     }
-    outln!("ok");
-    Ok(())
+    for f in &failed {
+        outln!("FAILED {}", f.describe(&limits));
+    }
+    let rules: Vec<&str> = failed.iter().map(|f| f.rule()).collect();
+    bail!(
+        "the drone is not ready to fly: {} (the same rules refuse the take-off of fly --drone and record --drone)",
+        rules.join(", ")
+    )
+}
+
+/// The hint when nothing answers at `ip`.
+pub fn no_answer_hint(ip: IpAddr) -> String {
+    if ip.is_loopback() {
+        format!("nothing answers at {ip}: is `sudav emulate` running (with these ports)?")
+    } else {
+        format!(
+            "nothing answers at {ip}: is this computer on the drone's Wi-Fi (ardrone2_...), \
+             with no other app connected to the drone? (for the emulator: `sudav emulate`, \
+             then --drone 127.0.0.1)"
+        )
+    }
 }

@@ -6,6 +6,7 @@ use crate::cli::keys::TerminalKeys;
 use crate::cli::out::outln;
 use anyhow::bail;
 use std::io::IsTerminal;
+use std::time::Duration;
 use sudav::app::drone_flight::{
     self as flight, land_reason_name, DronePilot, Event, Failure, Options, Phase, Report,
 };
@@ -34,10 +35,24 @@ pub struct FlightArgs {
     /// until q, Esc, Ctrl-C or a safety rule ends it).
     #[arg(long, value_name = "S", conflicts_with = "sim")]
     pub max_seconds: Option<f64>,
+    /// Hover when no navdata has arrived for this many seconds (with --drone; a Wi-Fi stall).
+    #[arg(long, value_name = "S", default_value_t = 0.5, conflicts_with = "sim")]
+    pub hover_after: f64,
+    /// Land when no navdata has arrived for this many seconds (with --drone; above --hover-after).
+    #[arg(long, value_name = "S", default_value_t = 2.0, conflicts_with = "sim")]
+    pub land_after: f64,
 }
 
 /// Checks the flags (defaults: pitch 0.1, altitude 1.0 m) and that the start key can be read.
-pub fn options(config: DroneConfig, flight: &FlightArgs) -> anyhow::Result<Options> {
+pub fn options(mut config: DroneConfig, flight: &FlightArgs) -> anyhow::Result<Options> {
+    let (hover, land) = (flight.hover_after, flight.land_after);
+    if !(hover.is_finite() && hover > 0.0 && land.is_finite() && land > hover && land <= 60.0) {
+        bail!(
+            "invalid --hover-after {hover} / --land-after {land} (seconds, 0 < hover < land <= 60)"
+        );
+    }
+    config.limits.navdata_hover_after = Duration::from_secs_f64(hover);
+    config.limits.navdata_land_after = Duration::from_secs_f64(land);
     let opts = Options::new(
         config,
         flight.altitude,
@@ -97,7 +112,11 @@ fn failure(opts: &Options, f: Failure) -> anyhow::Error {
             Some(dir) => format!("cannot create the session {}", dir.display()),
             None => "cannot create the session".into(),
         },
+        Phase::Connect if f.error.to_string().starts_with("no navdata") => {
+            crate::cli::check::no_answer_hint(opts.config.address)
+        }
         Phase::Connect => format!("cannot connect to the drone at {}", opts.config.address),
+        Phase::Preflight => "pre-flight check".into(),
         Phase::TakeOff => "take-off".into(),
         Phase::Forward => "forward flight".into(),
         Phase::Landing => "landing".into(),

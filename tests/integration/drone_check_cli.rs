@@ -53,8 +53,17 @@ fn check_fails_naming_video_when_only_video_is_missing() {
         .port();
     let out = check((fake.at_port, fake.navdata_port, closed), "1");
     let stderr = String::from_utf8_lossy(&out.stderr);
+    let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(!out.status.success());
-    assert!(stderr.contains("video does not answer"), "{stderr}");
+    assert!(
+        stdout.contains("video: no TCP connection to 127.0.0.1"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("FAILED video: no H.264 frame decoded"),
+        "{stdout}"
+    );
+    assert!(stderr.contains("not ready to fly: video"), "{stderr}");
 }
 
 #[test]
@@ -66,6 +75,10 @@ fn check_fails_naming_navdata_when_nothing_answers() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(stderr.contains("no navdata from 127.0.0.1"), "{stderr}");
+    assert!(
+        stderr.contains("nothing answers at 127.0.0.1: is `sudav emulate` running"),
+        "a hint when nothing answers: {stderr}"
+    );
 }
 
 #[test]

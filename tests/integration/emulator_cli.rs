@@ -79,3 +79,70 @@ fn emulate_command_runs_and_reports_status() {
         "{rest:?}"
     );
 }
+
+/// `sudav emulate` with the rehearsal flags of a drone left after a crash on a wrong codec, and
+/// `sudav check` against it: both rules fail by name.
+#[test]
+fn emulate_rehearses_an_emergency_and_a_wrong_codec_that_check_names() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sudav"))
+        .args(["emulate", "--at-port", "0", "--navdata-port", "0"])
+        .args(["--video-port", "0", "--control-port", "0", "--no-ftp"])
+        .args(["--start-in-emergency", "--pave-codec", "1", "--quiet"])
+        .args(["--stall-navdata", "1@5", "--packet-loss", "0.01"])
+        .args(["--navdata-latency-ms", "20", "--exit-after", "8"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("sudav emulate starts");
+    let stdout = child.stdout.take().expect("stdout");
+    let mut lines = BufReader::new(stdout).lines();
+    let first = lines.next().and_then(|l| l.ok()).expect("first line");
+    let port = |label: &str| port_after(&first, label).to_string();
+    let out = Command::new(env!("CARGO_BIN_EXE_sudav"))
+        .args(["check", "--drone", "127.0.0.1", "--seconds", "1.5"])
+        .args([
+            "--at-port",
+            &port("AT udp"),
+            "--navdata-port",
+            &port("navdata udp"),
+        ])
+        .args(["--video-port", &port("video tcp")])
+        .output()
+        .unwrap();
+    let _ = child.kill();
+    let _ = child.wait();
+    let text = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!out.status.success(), "{text}");
+    assert!(
+        text.contains("FAILED video: no H.264 frame decoded"),
+        "{text}"
+    );
+    assert!(text.contains("codec byte 1"), "{text}");
+    assert!(
+        text.contains("FAILED faults: state bits set: CUTOUT EMERGENCY"),
+        "{text}"
+    );
+    assert!(text.contains("not ready to fly: video, faults"), "{text}");
+}
+
+#[test]
+fn emulate_refuses_bad_impairments_naming_the_flag() {
+    for (args, what) in [
+        (["--stall-navdata", "1x5"], "SECONDS@T"),
+        (["--stall-navdata", "0@5"], "SECONDS must be > 0"),
+        (["--packet-loss", "1.5"], "--packet-loss"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_sudav"))
+            .arg("emulate")
+            .args(args)
+            .args(["--exit-after", "0.1", "--no-ftp", "--at-port", "0"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?}");
+        assert!(err.contains(what), "{args:?}: {err}");
+    }
+}

@@ -226,9 +226,24 @@ fn fly(
     on_event: &mut dyn FnMut(Event<'_>) -> Result<()>,
 ) -> std::result::Result<Option<Ending>, Failure> {
     let mut say = |msg: &str| on_event(Event::Progress(msg)).map_err(at(Phase::Caller));
+    // After a crash or a motor cut the drone stays in emergency until it is cleared (issue 11).
+    let drone = vehicle.drone();
+    if let Some(bits) = drone
+        .clear_emergency(EMERGENCY_CLEAR_TIMEOUT)
+        .map_err(at(Phase::Preflight))?
+    {
+        say(&format!(
+            "the drone was in emergency (state bits set: {}): cleared it on the ground \
+             (REF bit 8 toggled until state bit 31 dropped)",
+            state::names(bits & REPORTED_FAULTS).join(" ")
+        ))?;
+    }
+    say("pre-flight check: navdata, video, battery, faults")?;
+    preflight(vehicle.drone()).map_err(at(Phase::Preflight))?;
     say("flat trim and take-off")?;
-    if vehicle.takeoff().map_err(at(Phase::TakeOff))?.is_some() {
-        // A stop asked for during the climb: the shared part lands.
+    if let Some(reason) = vehicle.takeoff().map_err(at(Phase::TakeOff))? {
+        // A stop asked for during the take-off or the climb: the shared part lands.
+        say(&format!("{} during the take-off: landing", reason.name()))?;
         return Ok(Some(Ending::Stopped));
     }
     let st = vehicle.status();
@@ -268,6 +283,45 @@ fn fly(
     // The loop ended after recording its last frame: that frame's navdata row follows.
     logged.flush_pending().map_err(at(Phase::SaveSession))?;
     Ok(Some(ending))
+}
+
+/// How long [`fly`] toggles REF bit 8 to clear a latched emergency before giving up.
+pub const EMERGENCY_CLEAR_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// The state bits named when an emergency is cleared: emergency and every fault or alarm.
+pub const REPORTED_FAULTS: u32 = state::EMERGENCY
+    | state::LAND_FAULTS
+    | state::USER_EL
+    | state::WIND
+    | state::VBAT_LOW
+    | state::COM_LOST;
+
+/// Windows of [`PREFLIGHT_WINDOW`] the gate waits for before it refuses the take-off (the
+/// first frame takes a moment: the video connection, an IDR).
+pub const PREFLIGHT_WINDOWS: u32 = 5;
+
+/// One measurement window of the pre-flight gate before take-off.
+pub const PREFLIGHT_WINDOW: Duration = Duration::from_secs(1);
+
+/// The pre-flight gate of [`crate::drone::safety::gate`] before take-off: up to
+/// [`PREFLIGHT_WINDOWS`] windows, each judged whole; fails naming each rule of the last one.
+fn preflight(drone: &crate::drone::client::Drone) -> Result<()> {
+    let mut failed = Vec::new();
+    for _ in 0..PREFLIGHT_WINDOWS {
+        if crate::stop::signalled() {
+            return Err(Error::Link("interrupted before take-off".into()));
+        }
+        failed = drone.preflight(PREFLIGHT_WINDOW).1;
+        if failed.is_empty() {
+            return Ok(());
+        }
+    }
+    let limits = drone.config().limits;
+    let why: Vec<String> = failed.iter().map(|f| f.describe(&limits)).collect();
+    Err(Error::Link(format!(
+        "refusing take-off: {}",
+        why.join("; ")
+    )))
 }
 
 /// Hovers until the start key; `Some(ending)` when the flight must end instead.

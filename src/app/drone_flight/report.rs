@@ -26,6 +26,8 @@ pub enum Phase {
     Connect,
     /// The caller's event handler (setting the terminal up).
     Caller,
+    /// Clearing an emergency and the pre-flight gate (nothing flew).
+    Preflight,
     /// Flat trim, take-off and the climb.
     TakeOff,
     /// Waiting for the start key.
