@@ -15,7 +15,27 @@ pub const NAVDATA_FILE: &str = "navdata.csv";
 
 /// The header of `navdata.csv`; `frame` and `t_s` join it with `flown.csv`.
 pub const NAVDATA_HEADER: &str = "frame,t_s,navdata_age_ms,battery_pct,altitude_m,ctrl_state,\
-ctrl_minor,psi_deg,theta_deg,phi_deg,vx_mps,vy_mps,vz_mps,state";
+ctrl_minor,psi_deg,theta_deg,phi_deg,vx_mps,vy_mps,vz_mps,state,phase";
+
+/// The flight phase of a recorded frame (the `phase` column; sessions written before it have
+/// no such column, and readers take the column by name).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlightPhase {
+    /// Flying forward: the pilot's forward switch on and the last PCMD not a hover.
+    Forward,
+    /// Hovering (before or after forward flight, the switch off, or a safety hover).
+    Hover,
+}
+
+impl FlightPhase {
+    /// The column's text: `forward` or `hover`.
+    pub fn name(self) -> &'static str {
+        match self {
+            FlightPhase::Forward => "forward",
+            FlightPhase::Hover => "hover",
+        }
+    }
+}
 
 /// The navdata values of one frame, taken from a [`Status`] when the frame arrives.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -26,6 +46,8 @@ pub struct NavRow {
     pub demo: Option<super::navdata::Demo>,
     /// Drone state bits of the latest packet (0 without navdata).
     pub state: u32,
+    /// The frame's flight phase (empty in the file when unknown).
+    pub phase: Option<FlightPhase>,
 }
 
 impl NavRow {
@@ -35,6 +57,7 @@ impl NavRow {
             navdata_age_s: status.navdata_age.map(|a| a.as_secs_f64()),
             demo: status.navdata.as_ref().and_then(|n| n.demo),
             state: status.state(),
+            phase: None,
         }
     }
 }
@@ -119,7 +142,12 @@ pub fn format_row(line: &mut String, frame: usize, t_s: f64, row: &NavRow) {
         }
         None => line.push_str(",,,,,,,,,,"),
     }
-    let _ = writeln!(line, ",0x{:08X}", row.state);
+    let _ = writeln!(
+        line,
+        ",0x{:08X},{}",
+        row.state,
+        row.phase.map_or("", FlightPhase::name)
+    );
 }
 
 #[cfg(test)]
@@ -143,16 +171,17 @@ mod tests {
             navdata_age_s: Some(0.012),
             demo: Some(demo),
             state: 0x8000_0001,
+            phase: Some(FlightPhase::Forward),
         };
         format_row(&mut line, 7, 1.5, &row);
         assert_eq!(
             line,
-            "7,1.5000,12.0,87,1.234,FLYING,1,-12.500,0.000,0.000,0.250,0.000,0.000,0x80000001\n"
+            "7,1.5000,12.0,87,1.234,FLYING,1,-12.500,0.000,0.000,0.250,0.000,0.000,0x80000001,forward\n"
         );
         assert_eq!(line.trim_end().split(',').count(), columns);
         format_row(&mut line, 0, 0.0, &NavRow::default());
         assert_eq!(line.trim_end().split(',').count(), columns);
-        assert_eq!(line, "0,0.0000,,,,,,,,,,,,0x00000000\n");
+        assert_eq!(line, "0,0.0000,,,,,,,,,,,,0x00000000,\n");
     }
 
     #[test]

@@ -168,7 +168,8 @@ fn fly_drone_takes_off_flies_the_model_forward_and_lands() {
     assert_eq!(rows.len(), s.frame_count(), "{nav}");
     for (i, r) in rows.iter().enumerate() {
         assert_eq!(r[0], i.to_string());
-        assert_eq!(r.len(), 14, "{nav}");
+        assert_eq!(r.len(), 15, "{nav}");
+        assert_eq!(r[14], "forward", "flight phase of row {i}");
         let alt: f64 = r[4].parse().unwrap();
         assert!(alt > 0.3, "airborne in row {i}: {alt} m\n{nav}");
         assert!(

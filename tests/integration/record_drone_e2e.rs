@@ -93,6 +93,16 @@ fn a_person_flies_the_drone_with_the_keyboard_in_a_pty_and_q_lands() {
         p.expect(Regex("FORWARD  frame [2-9][0-9] ")).unwrap();
         p.send("\x1b[C").unwrap();
         p.expect(Regex("FORWARD  frame [4-9][0-9] ")).unwrap();
+        // Space: hover (forward flight off) for a while, then forward again: hover frames.
+        // (Reading the screen as it goes: a full pty would hold the cockpit's drawing.)
+        p.send(" ").unwrap();
+        for _ in 0..20 {
+            p.expect("HOVERING (space: forward)  frame").unwrap();
+        }
+        p.send(" ").unwrap();
+        for _ in 0..5 {
+            p.expect(Regex("FORWARD  frame [0-9]+ ")).unwrap();
+        }
         p.send("q").unwrap();
         let out = p.expect(Eof).unwrap();
         let mut bytes = out.before().to_vec();
@@ -140,13 +150,41 @@ fn a_person_flies_the_drone_with_the_keyboard_in_a_pty_and_q_lands() {
         f.data.iter().any(|&p| p != f.data[0]),
         "a decoded camera view"
     );
-    // Every frame is labelled with the pilot's yaw, which is what was flown.
-    assert_eq!(s.labels().len(), n);
+    // navdata.csv marks each frame's flight phase; only forward frames are labelled, with the
+    // pilot's yaw, which is what was flown. Hover frames (space) are recorded, unlabelled.
+    let nav = std::fs::read_to_string(dir.join("navdata.csv")).unwrap();
+    let header: Vec<&str> = nav.lines().next().unwrap().split(',').collect();
+    let col = header
+        .iter()
+        .position(|c| *c == "phase")
+        .expect("a phase column");
+    let phases: Vec<String> = nav
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(col).unwrap().to_string())
+        .collect();
+    assert_eq!(phases.len(), n);
+    let hover = phases.iter().filter(|p| *p == "hover").count();
+    assert!(
+        hover >= 5,
+        "hover frames while forward flight was off: {hover}"
+    );
+    assert!(phases.iter().all(|p| p == "hover" || p == "forward"));
+    assert_eq!(
+        s.labels().len(),
+        n - hover,
+        "labels only for forward frames"
+    );
     for r in s.flown() {
-        let l = &s.labels()[&r.frame];
-        assert_eq!(l.yaw, r.yaw_flown, "frame {}", r.frame);
-        assert_eq!(l.labeller, "human");
         assert_eq!(r.source, "human");
+        match s.labels().get(&r.frame) {
+            Some(l) => {
+                assert_eq!(phases[r.frame], "forward", "frame {}", r.frame);
+                assert_eq!(l.yaw, r.yaw_flown, "frame {}", r.frame);
+                assert_eq!(l.labeller, "human");
+            }
+            None => assert_eq!(phases[r.frame], "hover", "frame {} unlabelled", r.frame),
+        }
     }
     assert!(
         (s.flown()[0].yaw_flown).abs() < 1e-6,

@@ -272,6 +272,7 @@ fn drone_sessions_give_the_policy_the_navdata_heading_from_the_first_frame() {
                 ..Demo::default()
             }),
             state: 0,
+            phase: None,
         };
         log.append(i, obs.t_s, &row).unwrap();
         flown.push((yaw, heading));

@@ -2,13 +2,16 @@
 //! frame, the pilot's forward switch, a time limit) and the session it writes ([`Recording`]).
 
 use super::{Options, SessionReport, HFOV_DEG};
-use crate::drone::navlog::{NavRow, NavdataLog};
+use crate::drone::navlog::{FlightPhase, NavRow, NavdataLog};
+use crate::drone::safety::HoverReason;
 use crate::drone::vehicle::{DroneSettings, DroneVehicle};
-use crate::flight::{Ending, Observation, Step, Vehicle};
+use crate::flight::{Ending, Observation, Recorder, Step, Vehicle};
 use crate::policy::ForwardFlag;
 use crate::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
 use crate::Result;
+use std::cell::Cell;
 use std::path::Path;
+use std::rc::Rc;
 use std::time::Instant;
 
 /// The drone vehicle with a navdata row logged per recorded frame, the pilot's forward switch
@@ -19,6 +22,7 @@ pub(super) struct Logged<'a> {
     pending: Option<(usize, f64, NavRow)>,
     deadline: Option<Instant>,
     forward: ForwardFlag,
+    phase: Rc<Cell<FlightPhase>>,
     /// Whether the vehicle has landed (or tried to) on its own.
     pub land_attempted: bool,
     /// Frames commanded (the loop records each frame before commanding it).
@@ -27,11 +31,13 @@ pub(super) struct Logged<'a> {
 
 impl<'a> Logged<'a> {
     /// Wraps `vehicle`, logging navdata to `log` and ending the flight at `deadline`.
+    /// `phase` is set to each observed frame's flight phase (for [`PhasedRecorder`]).
     pub fn new(
         vehicle: &'a mut DroneVehicle,
         log: Option<&'a mut NavdataLog>,
         deadline: Option<Instant>,
         forward: ForwardFlag,
+        phase: Rc<Cell<FlightPhase>>,
     ) -> Self {
         Logged {
             vehicle,
@@ -39,6 +45,7 @@ impl<'a> Logged<'a> {
             pending: None,
             deadline,
             forward,
+            phase,
             land_attempted: false,
             frames: 0,
         }
@@ -56,8 +63,26 @@ impl<'a> Logged<'a> {
 impl Vehicle for Logged<'_> {
     fn observe(&mut self) -> Result<Observation> {
         let obs = self.vehicle.observe()?;
+        let status = self.vehicle.status();
+        // Forward flight: in the air with the forward switch on (as the last command flew it)
+        // and no safety hover (navdata or video silent); anything else is a hover frame, which
+        // is not training data.
+        let safety_hover = matches!(
+            status.hover,
+            Some(HoverReason::NavdataSilent | HoverReason::VideoSilent)
+        );
+        let phase = if self.forward.is_on() && status.want_air && !safety_hover {
+            FlightPhase::Forward
+        } else {
+            FlightPhase::Hover
+        };
+        self.phase.set(phase);
         if self.log.is_some() {
-            self.pending = Some((obs.index, obs.t_s, NavRow::of(&self.vehicle.status())));
+            let row = NavRow {
+                phase: Some(phase),
+                ..NavRow::of(&status)
+            };
+            self.pending = Some((obs.index, obs.t_s, row));
         }
         Ok(obs)
     }
@@ -82,6 +107,25 @@ impl Vehicle for Logged<'_> {
             return Ok(Step::Done(Ending::Timeout));
         }
         step
+    }
+}
+
+/// The session's recorder that labels only forward flight: every frame is written with the
+/// command flown, but a demonstrator's label only for frames of [`FlightPhase::Forward`].
+pub(super) struct PhasedRecorder<'a> {
+    /// The session.
+    pub session: &'a mut SessionWriter,
+    /// The phase of the frame being recorded, set by [`Logged`].
+    pub phase: Rc<Cell<FlightPhase>>,
+}
+
+impl Recorder for PhasedRecorder<'_> {
+    fn record(&mut self, obs: &Observation, yaw: f32) -> Result<()> {
+        match self.phase.get() {
+            FlightPhase::Forward => self.session.write(obs, yaw, false),
+            FlightPhase::Hover => self.session.write_with_label(obs, yaw, None),
+        }
+        .map(|_| ())
     }
 }
 

@@ -13,15 +13,18 @@ pub use report::{land_reason_name, Event, Failure, Phase, Report, SessionReport}
 
 use crate::drone::client::{install_safety_hooks, DroneConfig};
 use crate::drone::navdata::state;
+use crate::drone::navlog::FlightPhase;
 use crate::drone::vehicle::{DroneKeys, DroneSettings, DroneVehicle, KeyAction};
 use crate::flight::{Ending, NoRecorder, Recorder, Vehicle};
 use crate::policy::{ForwardFlag, PilotInput};
 use crate::session::Pilot;
 use crate::stop::StopHandle;
 use crate::{Error, Result};
-use logged::{Logged, Recording};
+use logged::{Logged, PhasedRecorder, Recording};
 use report::at;
+use std::cell::Cell;
 use std::path::PathBuf;
+use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 /// Horizontal field of view of the AR.Drone 2.0 front camera, degrees (as the simulator's).
@@ -262,13 +265,27 @@ fn fly(
     say("forward: q or Esc lands, ! cuts the motors")?;
     vehicle.set_read_keys(reads_keys && pilot.vehicle_reads_keys());
     let start = Instant::now();
+    let phase = Rc::new(Cell::new(FlightPhase::Hover));
+    let mut phased;
     let (recorder, log): (&mut dyn Recorder, _) = match recording {
-        Some(r) => (&mut r.session, Some(&mut r.navlog)),
+        Some(r) => {
+            phased = PhasedRecorder {
+                session: &mut r.session,
+                phase: Rc::clone(&phase),
+            };
+            (&mut phased, Some(&mut r.navlog))
+        }
         None => (&mut NoRecorder, None),
     };
     let stop = vehicle.stop_handle();
     let forward = ForwardFlag::new();
-    let mut logged = Logged::new(vehicle, log, opts.max.map(|m| start + m), forward.clone());
+    let mut logged = Logged::new(
+        vehicle,
+        log,
+        opts.max.map(|m| start + m),
+        forward.clone(),
+        phase,
+    );
     let result = pilot.fly(Forward {
         vehicle: &mut logged,
         recorder,
