@@ -493,3 +493,53 @@ fn q_during_the_take_off_lands_and_exits_0() {
     assert_eq!(st.major, Major::Landed, "{st:?}\n{tail}");
     assert!(st.land_commands >= 1, "landed by command");
 }
+
+#[test]
+fn after_a_crash_into_a_trunk_the_next_fly_clears_the_emergency_and_takes_off() {
+    let tmp = TempDir::new("recovery-crash");
+    let model = tiny_model(&tmp.0);
+    let settings = SimSettings::default();
+    let emu = Emulator::start(EmulatorConfig {
+        ports: Ports::ephemeral(),
+        forest: Some(Arc::new(crate::common::sim::crash_forest(&settings))),
+        sim: settings,
+        ..EmulatorConfig::default()
+    })
+    .unwrap();
+    let args = ["--max-seconds", "6", "--altitude", "0", "--pitch", "0.5"];
+    let out = fly(&emu, &model, &tmp.0.join("crash"), &args);
+    let log = text(&out);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("ending: collision"),
+        "{log}"
+    );
+    let st = emu.status();
+    assert!(st.collided, "{log}");
+    assert_eq!(
+        st.state_bits & (SDK_EMERGENCY | SDK_CUTOUT),
+        SDK_EMERGENCY | SDK_CUTOUT
+    );
+    // The emergency outlives the flight that crashed; the next one clears it and takes off.
+    std::thread::sleep(Duration::from_millis(500));
+    assert_ne!(
+        emu.status().state_bits & SDK_EMERGENCY,
+        0,
+        "still in emergency"
+    );
+    let (out, samples) = sampling(&emu, || {
+        fly(
+            &emu,
+            &model,
+            &tmp.0.join("again"),
+            &["--max-seconds", "1", "--altitude", "0"],
+        )
+    });
+    let log = text(&out);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("the drone was in emergency"), "{log}");
+    assert!(stderr.contains("CUTOUT EMERGENCY"), "{log}");
+    assert!(
+        samples.iter().any(|s| s.1 == Major::TransTakeoff),
+        "took off again\n{log}"
+    );
+}
