@@ -242,7 +242,10 @@ fn fly(
         ))?;
     }
     say("pre-flight check: navdata, video, battery, faults")?;
-    preflight(vehicle.drone()).map_err(at(Phase::Preflight))?;
+    if !preflight(vehicle.drone()).map_err(at(Phase::Preflight))? {
+        // A signal on the ground: nothing to land.
+        return Ok(Some(Ending::Stopped));
+    }
     say("flat trim and take-off")?;
     if let Some(reason) = vehicle.takeoff().map_err(at(Phase::TakeOff))? {
         // A stop asked for during the take-off or the climb: the shared part lands.
@@ -322,15 +325,16 @@ pub const PREFLIGHT_WINDOW: Duration = Duration::from_secs(1);
 
 /// The pre-flight gate of [`crate::drone::safety::gate`] before take-off: up to
 /// [`PREFLIGHT_WINDOWS`] windows, each judged whole; fails naming each rule of the last one.
-fn preflight(drone: &crate::drone::client::Drone) -> Result<()> {
+/// `Ok(false)`: a terminating signal came first (no take-off, and not an error).
+fn preflight(drone: &crate::drone::client::Drone) -> Result<bool> {
     let mut failed = Vec::new();
     for _ in 0..PREFLIGHT_WINDOWS {
         if crate::stop::signalled() {
-            return Err(Error::Link("interrupted before take-off".into()));
+            return Ok(false);
         }
         failed = drone.preflight(PREFLIGHT_WINDOW).1;
         if failed.is_empty() {
-            return Ok(());
+            return Ok(true);
         }
     }
     let limits = drone.config().limits;
