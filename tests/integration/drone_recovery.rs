@@ -543,3 +543,58 @@ fn after_a_crash_into_a_trunk_the_next_fly_clears_the_emergency_and_takes_off() 
         "took off again\n{log}"
     );
 }
+
+#[test]
+fn packet_loss_and_latency_impair_the_navdata_the_client_sees() {
+    use sudav::drone::client::{Drone, DroneConfig};
+    let connect = |emu: &EmulatorHandle| {
+        let p = emu.ports();
+        Drone::connect(DroneConfig {
+            address: p.ip,
+            at_port: p.at,
+            navdata_port: p.navdata,
+            video_port: p.video,
+            video: false,
+            ..DroneConfig::default()
+        })
+        .unwrap()
+    };
+    // Half the navdata packets lost: the client receives about half of those generated.
+    let emu = start(EmulatorConfig {
+        video: false,
+        impairments: Impairments {
+            loss: 0.5,
+            ..Impairments::default()
+        },
+        ..EmulatorConfig::default()
+    });
+    let drone = connect(&emu);
+    drone.wait_navdata(Duration::from_secs(5)).unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    let (got, generated) = (drone.status().navdata_packets, emu.status().navdata_seq);
+    drone.shutdown().unwrap();
+    let share = got as f64 / f64::from(generated);
+    assert!((0.3..0.7).contains(&share), "{got} of {generated} received");
+
+    // 400 ms of added latency: the first navdata arrives that long after the wake-up.
+    let emu = start(EmulatorConfig {
+        video: false,
+        impairments: Impairments {
+            navdata_latency: Duration::from_millis(400),
+            ..Impairments::default()
+        },
+        ..EmulatorConfig::default()
+    });
+    let t0 = Instant::now();
+    let drone = connect(&emu);
+    while drone.status().navdata_packets == 0 {
+        assert!(t0.elapsed() < Duration::from_secs(5), "no navdata");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let first = t0.elapsed();
+    drone.shutdown().unwrap();
+    assert!(
+        first >= Duration::from_millis(400),
+        "first navdata after {first:?}"
+    );
+}
