@@ -574,15 +574,27 @@ impl Drone {
     }
 
     /// Takes off: checks the drone is landed, not in emergency and charged, sends FTRIM on the
-    /// ground, then REF take-off until navdata says FLYING or HOVERING; lands on timeout.
+    /// ground, then REF take-off until navdata says FLYING or HOVERING; lands on timeout. A stop
+    /// (a signal, or one asked before) is an error here; [`Drone::takeoff_until`] reports it.
     pub fn takeoff(&self) -> Result<()> {
-        self.takeoff_until(&mut || false).map(|_| ())
+        if self.takeoff_until(&mut || false)? {
+            Ok(())
+        } else {
+            Err(Error::Link(
+                "take-off stopped: a stop was requested (the drone lands)".into(),
+            ))
+        }
     }
 
     /// [`Drone::takeoff`], asking `stop` every 10 ms whether a stop was requested: then (or
     /// when a stop reached the AT thread, a signal) it returns `Ok(false)` and the drone lands;
     /// `Ok(true)` once airborne.
     pub fn takeoff_until(&self, stop: &mut dyn FnMut() -> bool) -> Result<bool> {
+        if interrupt_requested() {
+            return Err(Error::Link(
+                "refusing take-off: this process was asked to stop (a signal or a panic)".into(),
+            ));
+        }
         let st = self.wait_navdata(Duration::from_secs(3))?;
         let s = st.state();
         let limits = self.shared.config.limits;

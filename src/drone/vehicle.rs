@@ -127,6 +127,10 @@ impl DroneVehicle {
     /// Flat trim, take-off, then climb to [`DroneSettings::altitude_m`]; the flight clock starts.
     /// A stop asked for during the climb ends it early and is returned (the drone lands).
     pub fn takeoff(&mut self) -> Result<Option<StopReason>> {
+        if let Some(reason) = self.stop.reason() {
+            // Asked to stop before the take-off: it stays on the ground.
+            return Ok(Some(reason));
+        }
         let mut stopped = None;
         let airborne = {
             let (drone, stop, keys) = (&self.drone, &self.stop, &mut self.keys);
