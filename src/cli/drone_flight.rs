@@ -36,16 +36,26 @@ pub struct FlightArgs {
     #[arg(long, value_name = "S", conflicts_with = "sim")]
     pub max_seconds: Option<f64>,
     /// Hover when no navdata has arrived for this many seconds (with --drone; a Wi-Fi stall).
-    #[arg(long, value_name = "S", default_value_t = 0.5, conflicts_with = "sim")]
-    pub hover_after: f64,
+    #[arg(
+        long = "hover-after",
+        value_name = "S",
+        default_value_t = 0.5,
+        conflicts_with = "sim"
+    )]
+    pub hover_after_s: f64,
     /// Land when no navdata has arrived for this many seconds (with --drone; above --hover-after).
-    #[arg(long, value_name = "S", default_value_t = 2.0, conflicts_with = "sim")]
-    pub land_after: f64,
+    #[arg(
+        long = "land-after",
+        value_name = "S",
+        default_value_t = 2.0,
+        conflicts_with = "sim"
+    )]
+    pub land_after_s: f64,
 }
 
 /// Checks the flags (defaults: pitch 0.1, altitude 1.0 m) and that the start key can be read.
 pub fn options(mut config: DroneConfig, flight: &FlightArgs) -> anyhow::Result<Options> {
-    let (hover, land) = (flight.hover_after, flight.land_after);
+    let (hover, land) = (flight.hover_after_s, flight.land_after_s);
     if !(hover.is_finite() && hover > 0.0 && land.is_finite() && land > hover && land <= 60.0) {
         bail!(
             "invalid --hover-after {hover} / --land-after {land} (seconds, 0 < hover < land <= 60)"
