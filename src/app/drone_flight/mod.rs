@@ -13,6 +13,7 @@ pub use report::{land_reason_name, Event, Failure, Phase, Report, SessionReport}
 
 use crate::drone::client::{install_safety_hooks, DroneConfig};
 use crate::drone::navdata::state;
+use crate::drone::navlog::FlightPhase;
 use crate::drone::setup;
 use crate::drone::vehicle::{DroneKeys, DroneSettings, DroneVehicle, KeyAction};
 use crate::flight::{Ending, NoRecorder, Recorder, Vehicle};
@@ -20,9 +21,11 @@ use crate::policy::{ForwardFlag, PilotInput};
 use crate::session::Pilot;
 use crate::stop::StopHandle;
 use crate::{Error, Result};
-use logged::{Logged, Recording};
+use logged::{Logged, PhasedRecorder, Recording};
 use report::at;
+use std::cell::Cell;
 use std::path::PathBuf;
+use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 /// Horizontal field of view of the AR.Drone 2.0 front camera, degrees (as the simulator's).
@@ -235,9 +238,27 @@ fn fly(
     on_event: &mut dyn FnMut(Event<'_>) -> Result<()>,
 ) -> std::result::Result<Option<Ending>, Failure> {
     let mut say = |msg: &str| on_event(Event::Progress(msg)).map_err(at(Phase::Caller));
+    // After a crash or a motor cut the drone stays in emergency until it is cleared (issue 11).
+    let drone = vehicle.drone();
+    if let Some(bits) = drone
+        .clear_emergency(EMERGENCY_CLEAR_TIMEOUT)
+        .map_err(at(Phase::Preflight))?
+    {
+        say(&format!(
+            "the drone was in emergency (state bits set: {}): cleared it on the ground \
+             (REF bit 8 toggled until state bit 31 dropped)",
+            state::names(bits & REPORTED_FAULTS).join(" ")
+        ))?;
+    }
+    say("pre-flight check: navdata, video, battery, faults")?;
+    if !preflight(vehicle.drone()).map_err(at(Phase::Preflight))? {
+        // A signal on the ground: nothing to land.
+        return Ok(Some(Ending::Stopped));
+    }
     say("flat trim and take-off")?;
-    if vehicle.takeoff().map_err(at(Phase::TakeOff))?.is_some() {
-        // A stop asked for during the climb: the shared part lands.
+    if let Some(reason) = vehicle.takeoff().map_err(at(Phase::TakeOff))? {
+        // A stop asked for during the take-off or the climb: the shared part lands.
+        say(&format!("{} during the take-off: landing", reason.name()))?;
         return Ok(Some(Ending::Stopped));
     }
     let st = vehicle.status();
@@ -256,13 +277,27 @@ fn fly(
     say("forward: q or Esc lands, ! cuts the motors")?;
     vehicle.set_read_keys(reads_keys && pilot.vehicle_reads_keys());
     let start = Instant::now();
+    let phase = Rc::new(Cell::new(FlightPhase::Hover));
+    let mut phased;
     let (recorder, log): (&mut dyn Recorder, _) = match recording {
-        Some(r) => (&mut r.session, Some(&mut r.navlog)),
+        Some(r) => {
+            phased = PhasedRecorder {
+                session: &mut r.session,
+                phase: Rc::clone(&phase),
+            };
+            (&mut phased, Some(&mut r.navlog))
+        }
         None => (&mut NoRecorder, None),
     };
     let stop = vehicle.stop_handle();
     let forward = ForwardFlag::new();
-    let mut logged = Logged::new(vehicle, log, opts.max.map(|m| start + m), forward.clone());
+    let mut logged = Logged::new(
+        vehicle,
+        log,
+        opts.max.map(|m| start + m),
+        forward.clone(),
+        phase,
+    );
     let result = pilot.fly(Forward {
         vehicle: &mut logged,
         recorder,
@@ -277,6 +312,46 @@ fn fly(
     // The loop ended after recording its last frame: that frame's navdata row follows.
     logged.flush_pending().map_err(at(Phase::SaveSession))?;
     Ok(Some(ending))
+}
+
+/// How long [`fly`] toggles REF bit 8 to clear a latched emergency before giving up.
+pub const EMERGENCY_CLEAR_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// The state bits named when an emergency is cleared: emergency and every fault or alarm.
+pub const REPORTED_FAULTS: u32 = state::EMERGENCY
+    | state::LAND_FAULTS
+    | state::USER_EL
+    | state::WIND
+    | state::VBAT_LOW
+    | state::COM_LOST;
+
+/// Windows of [`PREFLIGHT_WINDOW`] the gate waits for before it refuses the take-off (the
+/// first frame takes a moment: the video connection, an IDR).
+pub const PREFLIGHT_WINDOWS: u32 = 5;
+
+/// One measurement window of the pre-flight gate before take-off.
+pub const PREFLIGHT_WINDOW: Duration = Duration::from_secs(1);
+
+/// The pre-flight gate of [`crate::drone::safety::gate`] before take-off: up to
+/// [`PREFLIGHT_WINDOWS`] windows, each judged whole; fails naming each rule of the last one.
+/// `Ok(false)`: a terminating signal came first (no take-off, and not an error).
+fn preflight(drone: &crate::drone::client::Drone) -> Result<bool> {
+    let mut failed = Vec::new();
+    for _ in 0..PREFLIGHT_WINDOWS {
+        if crate::stop::signalled() {
+            return Ok(false);
+        }
+        failed = drone.preflight(PREFLIGHT_WINDOW).1;
+        if failed.is_empty() {
+            return Ok(true);
+        }
+    }
+    let limits = drone.config().limits;
+    let why: Vec<String> = failed.iter().map(|f| f.describe(&limits)).collect();
+    Err(Error::Link(format!(
+        "refusing take-off: {}",
+        why.join("; ")
+    )))
 }
 
 /// Hovers until the start key; `Some(ending)` when the flight must end instead.
