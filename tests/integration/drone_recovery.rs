@@ -298,14 +298,25 @@ fn check_passes_a_ready_emulator_and_fails_when_navdata_dies_mid_window() {
     assert!(String::from_utf8_lossy(&out.stdout)
         .trim_end()
         .ends_with("ok"));
-    // Navdata goes silent 1.5 s into a 2.5 s window: the window is judged whole.
-    let out = std::thread::scope(|s| {
-        s.spawn(|| {
-            std::thread::sleep(Duration::from_millis(1500));
-            emu.silence_navdata(true);
-        });
-        check(&emu, "2.5")
-    });
+    // Navdata goes silent about 1 s into a 2.5 s window: the window is judged whole. The
+    // silence is timed from the navdata the new client gets (a slow process start must not
+    // put it before the window).
+    let before = emu.status().navdata_to;
+    let child = Command::new(env!("CARGO_BIN_EXE_sudav"))
+        .args(["check", "--drone", "127.0.0.1", "--seconds", "2.5"])
+        .args(port_args(&emu))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    // The new client's wake-up moves the navdata to its socket.
+    while emu.status().navdata_to == before && t0.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(1000));
+    emu.silence_navdata(true);
+    let out = wait_with_limit(child, Duration::from_secs(30));
     let log = text(&out);
     assert!(!out.status.success(), "{log}");
     assert!(
