@@ -78,7 +78,7 @@ impl Default for GuidedOptions {
             seed: d.seed,
             keep_every: d.keep_every,
             landmarks: d.landmarks,
-            lambda: d.lambda,
+            lambda: Some(dagger::PERSON_LAMBDA),
             gamma_scale: d.gamma_scale,
             hold: HeadingHold {
                 gain_per_rad: 2.0,

@@ -76,7 +76,8 @@ pub struct Args {
     #[arg(long, value_parser = non_negative, allow_negative_numbers = true)]
     pub hold_gain: Option<f64>,
     /// Ridge lambda (0: choose it by leave-one-out, which favours too small a ridge on
-    /// near-duplicate neighbouring frames) [default: 0.01].
+    /// near-duplicate neighbouring frames) [default: 0.01; 0.03 with --labeller person or
+    /// --pilot, whose labels are noisier].
     #[arg(long, value_parser = non_negative, allow_negative_numbers = true)]
     pub lambda: Option<f64>,
     /// Multiple of the median-heuristic kernel width gamma (below 1: a smoother model)
@@ -201,7 +202,12 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
         Some(LabellerArg::Person) => {
             let base = match opts.labeller {
                 Labeller::Person(p) => p,
-                Labeller::Oracle => PersonLabeller::default(),
+                Labeller::Oracle => {
+                    if args.lambda.is_none() {
+                        opts.lambda = Some(dagger::PERSON_LAMBDA);
+                    }
+                    PersonLabeller::default()
+                }
             };
             let p = PersonLabeller {
                 noise_sd: args.label_noise.unwrap_or(base.noise_sd),

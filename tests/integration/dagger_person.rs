@@ -113,6 +113,8 @@ fn person_run_and_train_build_the_same_joint_policy() {
     let gate = dagger1.gate.clone().unwrap();
     assert_eq!(gate.power, 1.0);
     assert!(gate.model.shares_support(&dagger1.avoid));
+    // A person's labels get the person ridge unless --lambda is given.
+    assert_eq!(dagger1.avoid.lambda(), sudav::app::dagger::PERSON_LAMBDA);
 
     // train on the sessions of iterations 0 and 1 with DAgger's flags and iteration 1's seed.
     let flags = |seed: &str| -> Vec<String> {
@@ -124,7 +126,7 @@ fn person_run_and_train_build_the_same_joint_policy() {
             "--landmarks",
             "60",
             "--lambda",
-            "0.01",
+            "0.03",
             "--gamma-scale",
             "0.25",
             "--keep-every",

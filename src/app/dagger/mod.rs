@@ -51,6 +51,11 @@ pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
 /// and the held-out seeds.
 pub const VALIDATION_SEED_OFFSET: u64 = 2_000_000;
 
+/// The ridge of runs labelled by a person (scripted or at the terminal) unless one is given: their
+/// labels carry noise and 0.1 steps, which the oracle's 0.01 fits (BENCHMARKS.md, "Choosing the
+/// ridge for a person's labels").
+pub const PERSON_LAMBDA: f64 = 0.03;
+
 /// The delivered model's directory inside a run: a copy of the validation-chosen iteration's.
 pub const DELIVERED_MODEL: &str = "model";
 
