@@ -372,6 +372,45 @@ pub fn install_safety_hooks() -> Result<()> {
     Ok(())
 }
 
+/// Reads what a flight view shows of a connected drone ([`Drone::status_handle`]); cheap to
+/// clone, and reading it allocates nothing.
+#[derive(Clone)]
+pub struct StatusHandle(Arc<Shared>);
+
+impl StatusHandle {
+    /// The drone's control state, battery, altitude and the age of its navdata and video now.
+    pub fn glance(&self) -> Glance {
+        let g = self.0.lock();
+        let now = Instant::now();
+        let demo = g.navdata.as_ref().and_then(|n| n.demo);
+        Glance {
+            ctrl_state: demo.map(|d| ctrl::name(d.major())),
+            battery_percent: demo.map(|d| d.battery_percent),
+            altitude_m: demo.map(|d| d.altitude_mm as f32 / 1000.0),
+            navdata_age: g.navdata_at.map(|t| now.duration_since(t)),
+            video_age: g.frame_at.map(|t| now.duration_since(t)),
+            hover: g.hover,
+        }
+    }
+}
+
+/// What a flight view shows of the drone (see [`StatusHandle::glance`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Glance {
+    /// The navdata's major control state by its SDK name (`FLYING`, `HOVERING`, ...).
+    pub ctrl_state: Option<&'static str>,
+    /// Battery charge, percent.
+    pub battery_percent: Option<u32>,
+    /// Altitude above the ground, metres.
+    pub altitude_m: Option<f32>,
+    /// Time since the last navdata packet.
+    pub navdata_age: Option<Duration>,
+    /// Time since the last decoded video frame.
+    pub video_age: Option<Duration>,
+    /// Why the client holds the drone in a hover, if it does.
+    pub hover: Option<HoverReason>,
+}
+
 /// A connected drone. Commands go through the AT thread; drop lands it.
 pub struct Drone {
     shared: Arc<Shared>,
@@ -461,6 +500,11 @@ impl Drone {
             video_gap_max: g.video_gap_max,
             clearing_emergency: g.clearing_emergency.is_some(),
         }
+    }
+
+    /// A handle that reads the drone's state for a view from elsewhere while it flies.
+    pub fn status_handle(&self) -> StatusHandle {
+        StatusHandle(Arc::clone(&self.shared))
     }
 
     /// Starts a new window for [`Status::navdata_gap_max`] and [`Status::video_gap_max`].

@@ -3,6 +3,8 @@
 //! Everything here renders into strings (reusable buffers); nothing prints. `cli/term.rs` owns
 //! the terminal (raw mode, alternate screen) and writes these lines to it.
 
+use crate::drone::client::Glance;
+use crate::drone::safety::HoverReason;
 use crate::image::GrayFrame;
 use std::fmt::Write as _;
 
@@ -169,6 +171,50 @@ pub fn label_strip(
         .collect()
 }
 
+/// The drone's line in the flight views: `FLYING  battery 80 %  altitude 1.02 m  14.8 fps
+/// navdata 0.03 s  video 0.07 s` (the navdata control state, the frame rate of the control
+/// loop, the time since the last navdata packet and the last decoded frame; `--` for what is
+/// not known yet), then `  HOVER: navdata silent` or `  HOVER: video silent` while the client
+/// holds the drone in a hover because a stream stalled.
+pub fn drone_status_line(g: &Glance, fps: Option<f64>) -> String {
+    let mut s = String::with_capacity(96);
+    s.push_str(g.ctrl_state.unwrap_or("--"));
+    match g.battery_percent {
+        Some(b) => {
+            let _ = write!(s, "  battery {b} %");
+        }
+        None => s.push_str("  battery -- %"),
+    }
+    match g.altitude_m {
+        Some(a) if a.is_finite() => {
+            let _ = write!(s, "  altitude {a:.2} m");
+        }
+        _ => s.push_str("  altitude -- m"),
+    }
+    match fps {
+        Some(f) if f.is_finite() => {
+            let _ = write!(s, "  {f:.1} fps");
+        }
+        _ => s.push_str("  -- fps"),
+    }
+    for (name, age) in [("navdata", g.navdata_age), ("video", g.video_age)] {
+        match age {
+            Some(a) => {
+                let _ = write!(s, "  {name} {:.2} s", a.as_secs_f64());
+            }
+            None => {
+                let _ = write!(s, "  {name} -- s");
+            }
+        }
+    }
+    match g.hover {
+        Some(HoverReason::NavdataSilent) => s.push_str("  HOVER: navdata silent"),
+        Some(HoverReason::VideoSilent) => s.push_str("  HOVER: video silent"),
+        _ => {}
+    }
+    s
+}
+
 /// Truncates `s` to at most `cols` characters (for status lines on narrow terminals).
 pub fn clip(s: &str, cols: usize) -> String {
     s.chars().take(cols).collect()
@@ -189,6 +235,44 @@ mod tests {
         assert_eq!(label_strip(10, 5, l, 0, None, None), "|+..+");
         assert_eq!(label_strip(3, 80, |i| i == 2, 0, None, None), "|.#");
         assert_eq!(label_strip(0, 10, l, 0, None, None), "");
+    }
+
+    #[test]
+    fn the_drone_status_line_shows_each_value_with_its_unit() {
+        use std::time::Duration;
+        let g = Glance {
+            ctrl_state: Some("FLYING"),
+            battery_percent: Some(73),
+            altitude_m: Some(1.016),
+            navdata_age: Some(Duration::from_millis(34)),
+            video_age: Some(Duration::from_millis(1250)),
+            hover: None,
+        };
+        // 1.016 m -> 1.02; 14.84 fps -> 14.8; 34 ms -> 0.03 s; 1250 ms -> 1.25 s.
+        assert_eq!(
+            drone_status_line(&g, Some(14.84)),
+            "FLYING  battery 73 %  altitude 1.02 m  14.8 fps  navdata 0.03 s  video 1.25 s"
+        );
+        let stalled = Glance {
+            ctrl_state: Some("HOVERING"),
+            hover: Some(HoverReason::NavdataSilent),
+            ..g
+        };
+        assert_eq!(
+            drone_status_line(&stalled, None),
+            "HOVERING  battery 73 %  altitude 1.02 m  -- fps  navdata 0.03 s  video 1.25 s  \
+             HOVER: navdata silent"
+        );
+        // A hover because nothing is commanded is no stall: nothing is added.
+        let idle = Glance {
+            hover: Some(HoverReason::NoMotion),
+            ..g
+        };
+        assert!(!drone_status_line(&idle, Some(15.0)).contains("HOVER"));
+        assert_eq!(
+            drone_status_line(&Glance::default(), None),
+            "--  battery -- %  altitude -- m  -- fps  navdata -- s  video -- s"
+        );
     }
 
     #[test]
