@@ -20,6 +20,7 @@ mod integration {
     mod drone_client;
     mod drone_config;
     mod drone_fly_e2e;
+    mod drone_fly_view;
     mod drone_fuzz;
     mod drone_h264;
     mod drone_recovery;

@@ -59,6 +59,10 @@ pub struct FlightArgs {
         conflicts_with = "sim"
     )]
     pub land_after_s: f64,
+    /// Show the flight in an OpenCV window (the camera, the yaw command, the drone's state)
+    /// instead of in the terminal (with --drone; the keys are still read in the terminal).
+    #[arg(long, conflicts_with = "sim")]
+    pub window: bool,
 }
 
 /// Checks the flags (defaults: pitch 0.1, altitude 1.0 m) and that the start key can be read.

@@ -14,6 +14,7 @@ pub mod record;
 pub mod relabel;
 pub mod term;
 pub mod train;
+pub mod watch;
 
 /// Prints an error as one line, `error: <what>`, with its causes joined by `: `.
 pub fn report_error(err: &anyhow::Error) {

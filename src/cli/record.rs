@@ -108,15 +108,10 @@ struct FlightView {
     term: Terminal,
     blocks: HalfBlocks,
     lines: Vec<String>,
-    /// A real drone: space switches forward flight, not the loop, and q lands.
-    drone: bool,
 }
 
 const HELP: &str =
     "\u{2190}/\u{2192} steer (shift: more)  \u{2193} centre  space start/pause  q end";
-const DRONE_HELP: &str =
-    "\u{2190}/\u{2192} steer (shift: more)  \u{2193} centre  space forward/hover  \
-     q/Esc land  ! cut motors";
 
 impl PilotView for FlightView {
     fn show(&mut self, obs: &Observation, s: &PilotStatus) -> sudav::Result<()> {
@@ -133,11 +128,10 @@ impl PilotView for FlightView {
         let bar = fc.max(21).min(cols.saturating_sub(14)).max(3);
         self.lines
             .push(clip(&yaw_bar("yaw", Some(s.yaw), bar), cols));
-        let state = match (s.flying, self.drone) {
-            (true, false) => "FLYING",
-            (false, false) => "PAUSED (space to fly)",
-            (true, true) => "FORWARD",
-            (false, true) => "HOVERING (space: forward)",
+        let state = if s.flying {
+            "FLYING"
+        } else {
+            "PAUSED (space to fly)"
         };
         let pos = obs.pose.map_or(String::new(), |p| {
             format!("  x {:.1} m  y {:.1} m", p.x_m, p.y_m)
@@ -147,8 +141,7 @@ impl PilotView for FlightView {
             s.frames, obs.t_s, s.pilot
         );
         self.lines.push(clip(&status, cols));
-        let help = if self.drone { DRONE_HELP } else { HELP };
-        self.lines.push(clip(help, cols));
+        self.lines.push(clip(HELP, cols));
         self.term
             .draw(&self.lines)
             .map_err(|e| sudav::Error::Terminal(format!("terminal output: {e}")))
@@ -216,7 +209,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             term: Terminal::enter()?,
             blocks: HalfBlocks::new(),
             lines: Vec::new(),
-            drone: false,
         };
         let mut cockpit = Cockpit::new(
             source,
@@ -261,7 +253,6 @@ pub(crate) fn fly_person(
         term: Terminal::enter()?,
         blocks: HalfBlocks::new(),
         lines: Vec::new(),
-        drone: false,
     };
     let opts = CockpitOptions {
         dt,

@@ -10,6 +10,8 @@ use std::sync::Once;
 pub struct Terminal {
     out: io::Stdout,
     buf: Vec<u8>,
+    /// Raw mode was already on (the drone flight's keys): it stays on after the drop.
+    was_raw: bool,
 }
 
 static PANIC_HOOK: Once = Once::new();
@@ -31,6 +33,7 @@ impl Terminal {
                 previous(info);
             }));
         });
+        let was_raw = terminal::is_raw_mode_enabled().unwrap_or(false);
         terminal::enable_raw_mode()?;
         let mut out = io::stdout();
         if let Err(e) = execute!(out, terminal::EnterAlternateScreen, cursor::Hide) {
@@ -40,6 +43,7 @@ impl Terminal {
         Ok(Terminal {
             out,
             buf: Vec::new(),
+            was_raw,
         })
     }
 
@@ -67,6 +71,11 @@ impl Terminal {
 
 impl Drop for Terminal {
     fn drop(&mut self) {
-        restore();
+        if self.was_raw {
+            // Whoever turned raw mode on turns it off (the drone flight, after the landing).
+            let _ = execute!(io::stdout(), cursor::Show, terminal::LeaveAlternateScreen);
+        } else {
+            restore();
+        }
     }
 }

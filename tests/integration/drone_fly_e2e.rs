@@ -142,6 +142,17 @@ fn fly_drone_takes_off_flies_the_model_forward_and_lands() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("ending: timeout, landed"), "{log}");
     assert!(stdout.contains("frame -> PCMD latency: mean"), "{log}");
+    // Not a terminal: no view, the progress lines as they were.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !stdout.contains("\x1b[?1049h") && !stderr.contains("\x1b[?1049h"),
+        "{log}"
+    );
+    assert!(!stdout.contains('\u{2580}'), "no camera view in a pipe");
+    assert!(
+        stderr.contains("forward: q or Esc lands, ! cuts the motors"),
+        "{log}"
+    );
 
     let s = Session::open(&session_dir).unwrap();
     assert_eq!(s.meta.source, Source::Drone);

@@ -88,6 +88,11 @@ fn a_person_flies_the_drone_with_the_keyboard_in_a_pty_and_q_lands() {
         // The cockpit: the camera view, the yaw bar and the status, flying forward.
         p.expect(Regex("FORWARD  frame [1-9]")).unwrap();
         p.expect("\u{2580}").unwrap();
+        // The drone's line beside the cockpit's: control state, battery and altitude.
+        p.expect(Regex(
+            r"(FLYING|HOVERING)  battery [0-9]{1,3} %  altitude [0-9]+\.[0-9]{2} m  ",
+        ))
+        .unwrap();
         p.send("\x1b[C\x1b[C").unwrap(); // right, right
         p.expect("yaw +0.40").unwrap();
         p.expect(Regex("FORWARD  frame [2-9][0-9] ")).unwrap();

@@ -7,11 +7,13 @@
 mod logged;
 mod pilots;
 mod report;
+mod watch;
 
 pub use pilots::{ModelPilot, PersonPilot, ViewFactory};
 pub use report::{land_reason_name, Event, Failure, Phase, Report, SessionReport};
+pub use watch::{Borrowed, FrameRate, WatchStatus, Watched, Watcher, WatcherFactory, VIEW_PERIOD};
 
-use crate::drone::client::{install_safety_hooks, DroneConfig};
+use crate::drone::client::{install_safety_hooks, DroneConfig, StatusHandle};
 use crate::drone::navdata::state;
 use crate::drone::navlog::FlightPhase;
 use crate::drone::setup;
@@ -102,6 +104,8 @@ pub struct Forward<'a> {
     pub stop: StopHandle,
     /// Forward flight on or off (the pilot's start/stop key); read before each command.
     pub forward: ForwardFlag,
+    /// The drone's state for a view.
+    pub status: StatusHandle,
 }
 
 /// Who steers the drone's yaw in forward flight.
@@ -290,6 +294,7 @@ fn fly(
         None => (&mut NoRecorder, None),
     };
     let stop = vehicle.stop_handle();
+    let status = vehicle.drone().status_handle();
     let forward = ForwardFlag::new();
     let mut logged = Logged::new(
         vehicle,
@@ -303,6 +308,7 @@ fn fly(
         recorder,
         stop,
         forward,
+        status,
     });
     flown.land_attempted = logged.land_attempted;
     flown.forward_s = start.elapsed().as_secs_f64();

@@ -1,7 +1,9 @@
 //! The two drone pilots: a trained model ([`ModelPilot`]) and a person in the cockpit
 //! ([`PersonPilot`]), whose yaw is flown and written as each frame's label.
 
+use super::watch::{Borrowed, Watched, WatcherFactory};
 use super::{DronePilot, Forward};
+use crate::drone::client::StatusHandle;
 use crate::flight::{self, Ending};
 use crate::keys::KeySource;
 use crate::policy::{
@@ -17,6 +19,7 @@ pub struct ModelPilot {
     dir: PathBuf,
     policy: ModelPolicy,
     frame_size: (usize, usize),
+    view: Option<WatcherFactory>,
 }
 
 impl ModelPilot {
@@ -31,7 +34,15 @@ impl ModelPilot {
             frame_size: (spec.width, spec.height),
             dir,
             policy,
+            view: None,
         })
+    }
+
+    /// Shows the forward flight on the view `view` makes when it starts (the camera, the yaw
+    /// command, the drone's state); without one nothing is shown.
+    pub fn with_view(mut self, view: WatcherFactory) -> Self {
+        self.view = Some(view);
+        self
     }
 
     /// The frame size the model's features need (the drone's video is resized to it).
@@ -52,12 +63,20 @@ impl DronePilot for ModelPilot {
     }
 
     fn fly(&mut self, forward: Forward<'_>) -> Result<(Ending, usize)> {
-        flight::run(forward.vehicle, &mut self.policy, forward.recorder)
+        let Some(make) = &mut self.view else {
+            return flight::run(forward.vehicle, &mut self.policy, forward.recorder);
+        };
+        let view = make()?;
+        let mut watched = Watched::new(Box::new(Borrowed(&mut self.policy)), view)
+            .drone(forward.status, forward.forward);
+        // The view ends (it leaves the terminal) when `watched` is dropped, before the landing.
+        flight::run(forward.vehicle, &mut watched, forward.recorder)
     }
 }
 
-/// Makes the person's view of the forward flight when it starts (it takes over the terminal).
-pub type ViewFactory<'v> = Box<dyn FnMut() -> Result<Box<dyn PilotView + 'v>> + 'v>;
+/// Makes the person's view of the forward flight when it starts (it takes over the terminal),
+/// given the drone's state to show beside the camera.
+pub type ViewFactory<'v> = Box<dyn FnMut(StatusHandle) -> Result<Box<dyn PilotView + 'v>> + 'v>;
 
 /// A person at the keyboard or with a gamepad, seeing the camera through a view.
 pub struct PersonPilot<'v> {
@@ -112,7 +131,7 @@ impl DronePilot for PersonPilot<'_> {
             Some(j) => YawSource::Joystick(Box::new(j)),
             None => YawSource::Keyboard,
         };
-        let mut view = (self.view)()?;
+        let mut view = (self.view)(forward.status.clone())?;
         let opts = CockpitOptions {
             // The video paces the loop: each frame is steered as soon as it arrives.
             real_time: false,

@@ -23,6 +23,8 @@ use sudav::session::Session;
 /// The person at this terminal.
 struct TerminalPerson {
     kind: PilotKind,
+    /// `--window`: the person's drone flights in an OpenCV window.
+    window: bool,
     dt: Duration,
     ui: Ui,
 }
@@ -58,7 +60,7 @@ impl Person for TerminalPerson {
         wait_for_takeoff()?;
         let report = match model {
             Some(pilot) => drone_flight::fly(flight, pilot),
-            None => record::drone::person_pilot(self.kind)
+            None => record::drone::person_pilot(self.kind, self.window)
                 .and_then(|mut pilot| drone_flight::fly(flight, &mut pilot)),
         }
         .map_err(terminal_error)?;
@@ -211,6 +213,7 @@ pub fn run(args: &Args, kind: PilotKind) -> anyhow::Result<()> {
     };
     let mut person = TerminalPerson {
         kind,
+        window: args.flight.window,
         dt: Duration::from_secs_f64(opts.sim.vehicle.dt_s),
         ui: Ui {
             fps: DEFAULT_FPS,

@@ -1,11 +1,14 @@
 //! `sudav fly --drone IP --model MODEL`: the drone flight of [`sudav::app::drone_flight`] with
-//! the model's yaw at the control rate.
+//! the model's yaw at the control rate, shown as it flies forward (the camera, the yaw, the
+//! drone's state: [`crate::cli::watch`]) on the terminal or in a window.
 
 use super::Args;
 use crate::cli::drone_flight;
+use crate::cli::watch::{ModelView, Screen, DRONE_HELP};
 use anyhow::{bail, Context};
+use std::io::IsTerminal;
 use std::net::IpAddr;
-use sudav::app::drone_flight::ModelPilot;
+use sudav::app::drone_flight::{ModelPilot, Watcher};
 use sudav::policy::ComposedPolicy;
 
 /// Runs the drone flight.
@@ -18,6 +21,20 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("cannot load the model {}", model_dir.display()))?;
     let mut pilot = ModelPilot::new(model_dir.clone(), model)
         .with_context(|| format!("model {}", model_dir.display()))?;
+    // The view of the forward flight: in a window, or on the terminal when there is one (not
+    // when the output goes to a file or a pipe: the progress lines stay as they are).
+    let tty = std::io::stdout().is_terminal() && std::io::stdin().is_terminal();
+    if args.flight.window || tty {
+        let window = args.flight.window;
+        pilot = pilot.with_view(Box::new(move || -> sudav::Result<Box<dyn Watcher>> {
+            let screen = if window {
+                Screen::window()?
+            } else {
+                Screen::terminal(DRONE_HELP)?
+            };
+            Ok(Box::new(ModelView { screen }))
+        }));
+    }
     opts.config.frame_size = pilot.frame_size();
     opts.output = args.output.clone();
     opts.overwrite = args.overwrite;

@@ -2,16 +2,18 @@
 //! [`sudav::app::drone_flight`] with a person steering the yaw through the cockpit, seeing the
 //! camera in the terminal; the pilot's yaw is flown and written as each frame's label.
 
-use super::{Args, FlightView, PilotKind};
+use super::{Args, PilotKind};
 use crate::cli::drone_flight;
 use crate::cli::keys::TerminalKeys;
-use crate::cli::term::Terminal;
+use crate::cli::watch::{Panel, Screen};
 use anyhow::bail;
 use std::io::IsTerminal;
 use std::net::IpAddr;
-use sudav::app::drone_flight::PersonPilot;
-use sudav::policy::{Joystick, PilotView};
-use sudav::tui::HalfBlocks;
+use std::time::Instant;
+use sudav::app::drone_flight::{FrameRate, PersonPilot, WatchStatus, VIEW_PERIOD};
+use sudav::drone::client::StatusHandle;
+use sudav::flight::Observation;
+use sudav::policy::{Joystick, PilotStatus, PilotView};
 
 /// Runs the recorded drone flight.
 pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
@@ -29,26 +31,84 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
     let mut opts = drone_flight::options(args.ports.config(ip), &args.flight)?;
     opts.output = Some(args.output.clone());
     opts.overwrite = args.overwrite;
-    let mut pilot = person_pilot(kind)?;
+    let mut pilot = person_pilot(kind, args.flight.window)?;
     drone_flight::run(&opts, &mut pilot, args.json)
 }
 
-/// The person flying the drone from the terminal (the cockpit view of the camera) with the
-/// keyboard or a gamepad.
-pub fn person_pilot(kind: PilotKind) -> anyhow::Result<PersonPilot<'static>> {
+/// The help line of the person flying the drone.
+const DRONE_HELP: &str =
+    "\u{2190}/\u{2192} steer (shift: more)  \u{2193} centre  space forward/hover  \
+     q/Esc land  ! cut motors";
+
+/// The person flying the drone from the terminal (the cockpit view of the camera and the
+/// drone's state, in the terminal or with `window` in an OpenCV window) with the keyboard or
+/// a gamepad.
+pub fn person_pilot(kind: PilotKind, window: bool) -> anyhow::Result<PersonPilot<'static>> {
     let joystick = match kind {
         PilotKind::Joystick => Some(Joystick::open()?),
         _ => None,
     };
-    let view = Box::new(|| -> sudav::Result<Box<dyn PilotView>> {
-        let term = Terminal::enter()
-            .map_err(|e| sudav::Error::Terminal(format!("cannot take over the terminal: {e}")))?;
-        Ok(Box::new(FlightView {
-            term,
-            blocks: HalfBlocks::new(),
-            lines: Vec::new(),
-            drone: true,
-        }))
-    });
+    let view = Box::new(
+        move |drone: StatusHandle| -> sudav::Result<Box<dyn PilotView>> {
+            let screen = if window {
+                Screen::window()?
+            } else {
+                Screen::terminal(DRONE_HELP)?
+            };
+            Ok(Box::new(CockpitView {
+                screen,
+                drone,
+                rate: FrameRate::new(),
+                last_index: None,
+                last_post: None,
+            }))
+        },
+    );
     Ok(PersonPilot::new(joystick, Box::new(TerminalKeys), view))
+}
+
+/// The cockpit's view of the drone flight: each frame's status (at most every
+/// [`VIEW_PERIOD`]) with the drone's, drawn by a [`Screen`] on its own thread.
+struct CockpitView {
+    screen: Screen,
+    drone: StatusHandle,
+    rate: FrameRate,
+    last_index: Option<usize>,
+    last_post: Option<Instant>,
+}
+
+impl PilotView for CockpitView {
+    fn show(&mut self, obs: &Observation, s: &PilotStatus) -> sudav::Result<()> {
+        let now = Instant::now();
+        // The cockpit also redraws a frame while it waits for keys: count each frame once.
+        if self.last_index != Some(obs.index) {
+            self.last_index = Some(obs.index);
+            self.rate.frame(now);
+        }
+        if self
+            .last_post
+            .is_some_and(|t| now.saturating_duration_since(t) < VIEW_PERIOD)
+        {
+            return Ok(());
+        }
+        self.last_post = Some(now);
+        let panel = Panel {
+            mode: if s.flying {
+                "FORWARD"
+            } else {
+                "HOVERING (space: forward)"
+            },
+            pilot: s.pilot,
+            t_s: obs.t_s,
+            pose: obs.pose,
+            status: WatchStatus {
+                yaw: s.yaw,
+                forward: s.flying,
+                frames: s.frames,
+                fps: self.rate.fps(),
+                drone: Some(self.drone.glance()),
+            },
+        };
+        self.screen.post(obs, &panel)
+    }
 }

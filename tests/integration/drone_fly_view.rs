@@ -1,0 +1,116 @@
+//! `sudav fly --drone 127.0.0.1 --model M` in a real pseudo-terminal against the in-process
+//! emulator on loopback ports: while the model flies forward the screen shows the camera in
+//! half-blocks, the yaw bar and the drone's status (control state, battery, altitude, frame
+//! rate, navdata and video age); q still lands, and the alternate screen is left before the
+//! summary.
+
+use expectrl::{Eof, Regex};
+use std::process::Command;
+use std::sync::Arc;
+use std::time::Duration;
+use sudav::emulator::state::{Battery, EmulatedDroneSettings, Major};
+use sudav::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Ports};
+use sudav::sim::SimSettings;
+
+use crate::common::sim::{open_forest, TempDir};
+
+/// The emulator with a battery that stays at 77 %, so the view's value is known.
+fn emulator() -> EmulatorHandle {
+    let settings = SimSettings::default();
+    Emulator::start(EmulatorConfig {
+        ports: Ports::ephemeral(),
+        forest: Some(Arc::new(open_forest(&settings))),
+        sim: settings,
+        drone: EmulatedDroneSettings {
+            battery: Battery {
+                start_pct: 77.0,
+                drain_pct_per_s: 0.0,
+                ..Battery::default()
+            },
+            ..EmulatedDroneSettings::default()
+        },
+        ..EmulatorConfig::default()
+    })
+    .unwrap()
+}
+
+fn group(c: &expectrl::Captures, i: usize) -> String {
+    String::from_utf8_lossy(c.get(i).expect("a capture group")).to_string()
+}
+
+#[test]
+fn fly_drone_shows_the_camera_and_the_drone_status_while_flying_and_q_lands() {
+    let tmp = TempDir::new("fly-view");
+    let model = tmp.0.join("model");
+    crate::common::sim::tiny_model().save(&model).unwrap();
+    let emu = emulator();
+    let p = emu.ports();
+    assert!(p.ip.is_loopback(), "loopback only");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
+    cmd.args(["fly", "--drone", "127.0.0.1"])
+        .args(["--at-port", &p.at.to_string()])
+        .args(["--navdata-port", &p.navdata.to_string()])
+        .args(["--video-port", &p.video.to_string()])
+        .arg("--model")
+        .arg(&model)
+        .args(["--start-now", "--altitude", "0.5", "--pitch", "0.1"])
+        .args(["--max-seconds", "60"]);
+    let mut s = expectrl::Session::spawn(cmd).unwrap();
+    s.get_process_mut().set_window_size(100, 40).unwrap();
+    s.set_expect_timeout(Some(Duration::from_secs(40)));
+    s.expect("forward: q or Esc lands, ! cuts the motors")
+        .unwrap();
+    // The view: the alternate screen, the camera, the yaw bar, the flight's line.
+    s.expect("\x1b[?1049h").unwrap();
+    s.expect("\u{2580}").unwrap();
+    s.expect(Regex(r"yaw [+-][01]\.[0-9]{2} \[[-#]*\|[-#]*\]"))
+        .unwrap();
+    s.expect(Regex(
+        "FORWARD  frame [1-9][0-9]*  t [0-9]+\\.[0-9] s  pilot model",
+    ))
+    .unwrap();
+    // The drone's line, once the frame rate of a full second is known.
+    let line = s
+        .expect(Regex(
+            r"(FLYING|HOVERING)  battery 77 %  altitude ([0-9]+\.[0-9]{2}) m  ([0-9]+\.[0-9]) fps  navdata ([0-9]+\.[0-9]{2}) s  video ([0-9]+\.[0-9]{2}) s",
+        ))
+        .unwrap();
+    let altitude: f64 = group(&line, 2).parse().unwrap();
+    let fps: f64 = group(&line, 3).parse().unwrap();
+    let navdata_age: f64 = group(&line, 4).parse().unwrap();
+    let video_age: f64 = group(&line, 5).parse().unwrap();
+    // The emulator takes off to 1 m and holds its height (0.5 m was asked: no descent).
+    let z = emu.status().pose.z_m;
+    assert!(
+        (altitude - z).abs() < 0.1 && altitude > 0.5,
+        "the drone's altitude {z:.2} m shown as {altitude} m"
+    );
+    assert!(fps > 3.0 && fps < 100.0, "frames flown per second: {fps}");
+    assert!(navdata_age < 0.5, "navdata flowing: {navdata_age} s");
+    assert!(video_age < 1.0, "video flowing: {video_age} s");
+    // The camera in half-blocks: a full row of cells (a 320-wide frame fits 100 columns).
+    let frame = s.expect(Regex("(\u{2580}[^\r\n]*){50}")).unwrap();
+    assert!(!frame.is_empty());
+    assert!(
+        matches!(emu.status().major, Major::Flying | Major::Hovering),
+        "still in the air"
+    );
+    s.send("q").unwrap();
+    let out = s.expect(Eof).unwrap();
+    let mut bytes = out.before().to_vec();
+    for m in out.matches() {
+        bytes.extend_from_slice(m);
+    }
+    let tail = String::from_utf8_lossy(&bytes).to_string();
+    let end: String = {
+        let chars: Vec<char> = tail.chars().collect();
+        chars[chars.len().saturating_sub(1500)..].iter().collect()
+    };
+    assert_eq!(emu.status().major, Major::Landed, "q landed: {end}");
+    let left = tail
+        .rfind("\x1b[?1049l")
+        .expect("left the alternate screen");
+    let summary = tail.find("flight: ").expect("the summary");
+    assert!(left < summary, "the view ended before the summary: {end}");
+    assert!(tail.contains("ending: stopped, landed"), "{end}");
+}
