@@ -10,6 +10,7 @@ use rayon::prelude::*;
 use crate::flight::{NoRecorder, Policy, Recorder};
 use crate::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
 use crate::sim::{self, plot, FlightMetrics, Forest, SimSettings, Totals};
+use crate::stop::StopHandle;
 use crate::{Error, Result};
 
 /// The session metadata of a simulator flight in the forest of `seed` (the one place the
@@ -53,6 +54,9 @@ pub struct Options<'a> {
     pub threads: Option<usize>,
     /// Keep each forest and flown path in [`Report::kept`] (for plots).
     pub keep_paths: bool,
+    /// Ends each flight with a policy once a stop is requested of it (`None`: flights end only
+    /// in the simulator).
+    pub stop: Option<StopHandle>,
 }
 
 /// Makes the policy that flies a forest (`None`: the oracle expert, through
@@ -141,12 +145,13 @@ fn fly_one(
             .map(Arc::new)
             .and_then(|forest| {
                 let mut policy = make(&forest)?;
-                let flight = sim::fly(
+                let flight = sim::fly_until(
                     forest.clone(),
                     settings,
                     policy.as_mut(),
                     recorder,
                     opts.render_frames,
+                    opts.stop.as_ref(),
                 )?;
                 Ok((forest, flight))
             }),

@@ -563,6 +563,7 @@ fn model_flight(
         }),
         threads: None,
         keep_paths: false,
+        stop: None,
     };
     let policy = |_: &Arc<Forest>| -> Result<Box<dyn Policy>> {
         Ok(Box::new(ModelPolicy::with_spec(model.clone(), &opts.spec)?))

@@ -12,17 +12,21 @@ use std::net::IpAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::Context;
+use anyhow::{bail, Context};
+use std::io::IsTerminal;
 
 use super::check::PortArgs;
 use super::drone_flight::FlightArgs;
 
+use super::watch::{Screen, SimView, SIM_HELP};
+use sudav::app::drone_flight::Watched;
 use sudav::app::fly_forests;
 use sudav::flight::Policy;
 use sudav::policy::{ComposedPolicy, ModelPolicy};
 use sudav::session::Pilot;
 use sudav::sim::metrics::ending_name;
 use sudav::sim::{FlightMetrics, Forest, SimSettings, Totals};
+use sudav::stop::StopHandle;
 
 /// Arguments of `sudav fly`.
 #[derive(clap::Args)]
@@ -75,6 +79,12 @@ pub struct Args {
     /// Threads for flying forests in parallel (default: all cores).
     #[arg(long, value_name = "N", conflicts_with = "drone")]
     pub threads: Option<usize>,
+    /// Watch the flight (with --sim --model, one forest, in a terminal): the camera in
+    /// half-blocks, the yaw bar, the position and the frame rate, flown at the simulator's
+    /// control rate (real time) instead of as fast as it runs; q, Esc or Ctrl-C end it. With
+    /// --drone the view is on whenever there is a terminal.
+    #[arg(long, requires = "model", conflicts_with_all = ["drone", "no_frames"])]
+    pub view: bool,
 }
 
 /// What flies (exactly one).
@@ -124,10 +134,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => Pilot::Expert,
     };
     let settings = load_settings(&args)?;
+    if args.view {
+        if args.forests != 1 {
+            bail!("--view shows one flight: pass --forests 1 (the default)");
+        }
+        if !(std::io::stdout().is_terminal() && std::io::stdin().is_terminal()) {
+            bail!("--view needs a terminal (stdin and stdout)");
+        }
+    }
+    let stop = args.view.then(StopHandle::new);
     let seeds: Vec<u64> = (0..args.forests)
         .map(|i| args.seed.wrapping_add(i))
         .collect();
-    let progress = indicatif::ProgressBar::new(seeds.len() as u64);
+    let progress = if args.view {
+        // The view owns the screen.
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(seeds.len() as u64)
+    };
     progress.set_style(
         indicatif::ProgressStyle::with_template(
             "{bar:40} {pos}/{len} forests {elapsed} (eta {eta})",
@@ -145,10 +169,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }),
         threads: args.threads.map(|n| n.max(1)),
         keep_paths: false,
+        stop: stop.clone(),
     };
+    let dt = std::time::Duration::from_secs_f64(settings.vehicle.dt_s);
     let model_policy = model.as_ref().map(|m| {
+        let stop = stop.clone();
         move |_: &Arc<Forest>| -> sudav::Result<Box<dyn Policy>> {
-            Ok(Box::new(ModelPolicy::new(m.clone())?))
+            let policy = Box::new(ModelPolicy::new(m.clone())?);
+            match &stop {
+                Some(stop) => {
+                    let view = SimView {
+                        screen: Screen::terminal(SIM_HELP)?,
+                        stop: stop.clone(),
+                    };
+                    Ok(Box::new(Watched::new(policy, Box::new(view)).paced(dt)))
+                }
+                None => Ok(policy),
+            }
         }
     });
     let policy: fly_forests::PolicyFor<'_> = match &model_policy {

@@ -5,12 +5,17 @@
 //! copies the frame into a reused buffer (skipping it while the drawer takes the previous one),
 //! so a slow terminal never holds a command back.
 
+use crate::cli::keys::TerminalKeys;
 use crate::cli::term::Terminal;
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
+use std::time::Duration;
 use sudav::app::drone_flight::{WatchStatus, Watcher};
 use sudav::flight::{Observation, SimPose};
 use sudav::image::GrayFrame;
+use sudav::keys::KeySource;
+use sudav::policy::{key_input, PilotInput};
+use sudav::stop::{StopHandle, StopReason};
 use sudav::tui::{clip, drone_status_line, fit_size, yaw_bar, HalfBlocks};
 
 /// The help line of a model flying the drone.
@@ -327,6 +332,36 @@ impl Watcher for ModelView {
         };
         let panel = Panel {
             mode,
+            pilot: "model",
+            t_s: obs.t_s,
+            pose: obs.pose,
+            status: *status,
+        };
+        self.screen.post(obs, &panel)
+    }
+}
+
+/// The help line of `fly --sim --view`.
+pub const SIM_HELP: &str = "q or Esc ends the flight";
+
+/// A model flying the simulator as a [`Watcher`]: each view posted to a [`Screen`]; q, Esc
+/// or Ctrl-C (read from the terminal, in raw mode, at each view) request `stop`.
+pub struct SimView {
+    /// The screen.
+    pub screen: Screen,
+    /// Ends the flight (see `sudav::sim::fly_until`).
+    pub stop: StopHandle,
+}
+
+impl Watcher for SimView {
+    fn show(&mut self, obs: &Observation, status: &WatchStatus) -> sudav::Result<()> {
+        while let Some(key) = TerminalKeys.next_key(Duration::ZERO)? {
+            if key_input(&key) == Some(PilotInput::Quit) {
+                self.stop.request(StopReason::Quit);
+            }
+        }
+        let panel = Panel {
+            mode: "FLYING",
             pilot: "model",
             t_s: obs.t_s,
             pose: obs.pose,

@@ -27,6 +27,8 @@ pub use vehicle::SimVehicle;
 
 use crate::flight::{self, Ending, Policy, Recorder, SimPose};
 use crate::image::GrayFrame;
+use crate::policy::StopSwitch;
+use crate::stop::StopHandle;
 use crate::Result;
 
 /// A finished simulated flight: its metrics and the positions flown.
@@ -57,11 +59,35 @@ pub fn fly(
     recorder: &mut dyn Recorder,
     render_frames: bool,
 ) -> Result<Flight> {
+    fly_until(forest, settings, policy, recorder, render_frames, None)
+}
+
+/// [`fly`] that a stop requested of `stop` ends after the current frame (the metrics' ending is
+/// then [`Ending::Stopped`]).
+pub fn fly_until(
+    forest: Arc<Forest>,
+    settings: &SimSettings,
+    policy: &mut dyn Policy,
+    recorder: &mut dyn Recorder,
+    render_frames: bool,
+    stop: Option<&StopHandle>,
+) -> Result<Flight> {
     let mut vehicle = SimVehicle::new(forest, settings)?;
     vehicle.set_render_frames(render_frames);
-    flight::run(&mut vehicle, policy, recorder)?;
+    let ending = match stop {
+        Some(stop) => {
+            let mut switch = StopSwitch::new(&mut vehicle, stop.clone());
+            flight::run(&mut switch, policy, recorder)?.0
+        }
+        None => flight::run(&mut vehicle, policy, recorder)?.0,
+    };
+    let mut metrics = vehicle.metrics().clone();
+    if metrics.ending.is_none() {
+        // Ended from outside the simulator (a stop).
+        metrics.ending = Some(ending);
+    }
     Ok(Flight {
-        metrics: vehicle.metrics().clone(),
+        metrics,
         path: vehicle.path().to_vec(),
     })
 }

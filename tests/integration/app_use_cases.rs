@@ -173,6 +173,7 @@ fn fly_forests_saves_a_session_per_forest_and_flies_as_the_expert_does() {
         }),
         threads: Some(2),
         keep_paths: true,
+        stop: None,
     };
     let flown = Mutex::new(Vec::new());
     let r = fly_forests::run(&opts, None, &|fly_forests::Event::Flown(m)| {

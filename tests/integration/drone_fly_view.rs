@@ -2,7 +2,7 @@
 //! emulator on loopback ports: while the model flies forward the screen shows the camera in
 //! half-blocks, the yaw bar and the drone's status (control state, battery, altitude, frame
 //! rate, navdata and video age); q still lands, and the alternate screen is left before the
-//! summary.
+//! summary. And `fly --sim --model --view`: the same view of the simulator, in real time.
 
 use expectrl::{Eof, Regex};
 use std::process::Command;
@@ -113,4 +113,47 @@ fn fly_drone_shows_the_camera_and_the_drone_status_while_flying_and_q_lands() {
     let summary = tail.find("flight: ").expect("the summary");
     assert!(left < summary, "the view ended before the summary: {end}");
     assert!(tail.contains("ending: stopped, landed"), "{end}");
+}
+
+/// `sudav fly --sim --model M --view` in a pseudo-terminal: the camera, the yaw bar, the
+/// position and the frame rate while it flies in real time; q ends the flight (ending
+/// `stopped` in the table) and the alternate screen is left before the table.
+#[test]
+fn fly_sim_view_shows_the_flight_and_q_ends_it() {
+    let tmp = TempDir::new("fly-sim-view");
+    let model = tmp.0.join("model");
+    crate::common::sim::tiny_model().save(&model).unwrap();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
+    cmd.args(["fly", "--sim", "--view", "--model"]).arg(&model);
+    let mut s = expectrl::Session::spawn(cmd).unwrap();
+    s.get_process_mut().set_window_size(100, 40).unwrap();
+    s.set_expect_timeout(Some(Duration::from_secs(30)));
+    s.expect("\x1b[?1049h").unwrap();
+    s.expect(Regex("(\u{2580}[^\r\n]*){50}")).unwrap();
+    s.expect(Regex(r"yaw [+-][01]\.[0-9]{2} \[[-#]*\|[-#]*\]"))
+        .unwrap();
+    s.expect(Regex(
+        r"FLYING  frame [1-9][0-9]*  t [0-9]+\.[0-9] s  x [0-9]+\.[0-9] m  y -?[0-9]+\.[0-9] m  pilot model",
+    ))
+    .unwrap();
+    // Real time: the control rate of the simulator (15 Hz), not thousands of frames a second.
+    let line = s.expect(Regex(r"simulator  ([0-9]+\.[0-9]) fps")).unwrap();
+    let fps: f64 = group(&line, 1).parse().unwrap();
+    assert!(
+        (10.0..=17.0).contains(&fps),
+        "paced at the control rate: {fps}"
+    );
+    s.send("q").unwrap();
+    let out = s.expect(Eof).unwrap();
+    let mut bytes = out.before().to_vec();
+    for m in out.matches() {
+        bytes.extend_from_slice(m);
+    }
+    let tail = String::from_utf8_lossy(&bytes).to_string();
+    let left = tail
+        .rfind("\x1b[?1049l")
+        .expect("left the alternate screen");
+    let table = tail.find("total: 1 forests").expect("the table");
+    assert!(left < table, "{tail}");
+    assert!(tail.contains("stopped"), "the flight ended by q: {tail}");
 }

@@ -474,6 +474,7 @@ fn evaluate(
         sessions: None,
         threads: None,
         keep_paths: offset == EVAL_SEED_OFFSET,
+        stop: None,
     };
     let policy = |_: &Arc<Forest>| -> Result<Box<dyn Policy>> {
         let pilot = ModelPolicy::with_spec(model.clone(), &opts.spec)?.with_hold(opts.hold);
