@@ -65,6 +65,8 @@ struct Slot {
     panel: Panel,
     fresh: bool,
     quit: bool,
+    /// The drawer has ended (and given the terminal back).
+    done: bool,
     error: Option<String>,
 }
 
@@ -75,6 +77,7 @@ impl Default for Slot {
             panel: Panel::default(),
             fresh: false,
             quit: false,
+            done: false,
             error: None,
         }
     }
@@ -97,6 +100,9 @@ pub struct Screen {
     thread: Option<JoinHandle<()>>,
 }
 
+/// How long dropping a [`Screen`] waits for its drawer to finish.
+const STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(1);
+
 /// The title of the `--window` view.
 const WINDOW: &str = "sudav flight";
 
@@ -111,6 +117,15 @@ impl Screen {
 
     /// Opens an OpenCV window and draws there (the terminal keeps its progress lines and keys).
     pub fn window() -> sudav::Result<Screen> {
+        // Without a display OpenCV's GUI backend aborts the process: refuse first.
+        let set = |v: &str| std::env::var_os(v).is_some_and(|s| !s.is_empty());
+        if cfg!(target_os = "linux")
+            && !(set("DISPLAY") || set("WAYLAND_DISPLAY") || set("QT_QPA_PLATFORM"))
+        {
+            return Err(sudav::Error::Terminal(
+                "--window needs a display (neither DISPLAY nor WAYLAND_DISPLAY is set)".into(),
+            ));
+        }
         Self::start(Output::Window, "")
     }
 
@@ -159,16 +174,34 @@ impl Screen {
         slot.panel = *panel;
         slot.fresh = true;
         drop(slot);
-        self.mailbox.ready.notify_one();
+        self.mailbox.ready.notify_all();
         Ok(())
     }
 
+    /// Ends the drawer and waits up to [`STOP_WAIT`] for it to give the terminal back; a drawer
+    /// stuck on a stalled terminal is left behind rather than holding up the landing.
     fn stop(&mut self) {
-        lock(&self.mailbox).quit = true;
-        self.mailbox.ready.notify_one();
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
+        let Some(thread) = self.thread.take() else {
+            return;
+        };
+        let deadline = std::time::Instant::now() + STOP_WAIT;
+        let mut slot = lock(&self.mailbox);
+        slot.quit = true;
+        self.mailbox.ready.notify_all();
+        while !slot.done {
+            let now = std::time::Instant::now();
+            if now >= deadline {
+                return;
+            }
+            slot = self
+                .mailbox
+                .ready
+                .wait_timeout(slot, deadline - now)
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
         }
+        drop(slot);
+        let _ = thread.join();
     }
 }
 
@@ -197,6 +230,7 @@ fn draw_loop(
             match opencv::highgui::named_window(WINDOW, opencv::highgui::WINDOW_AUTOSIZE) {
                 Ok(()) => window = Some(WindowCanvas::default()),
                 Err(e) => {
+                    lock(mb).done = true;
                     let _ = opened.send(Err(format!("cannot open a window (--window): {e}")));
                     return;
                 }
@@ -211,7 +245,15 @@ fn draw_loop(
         let panel = {
             let mut slot = lock(mb);
             while !slot.fresh && !slot.quit {
-                slot = mb.ready.wait(slot).unwrap_or_else(|e| e.into_inner());
+                let (next, _) = mb
+                    .ready
+                    .wait_timeout(slot, std::time::Duration::from_millis(100))
+                    .unwrap_or_else(|e| e.into_inner());
+                slot = next;
+                if window.is_some() && !slot.fresh {
+                    // Keep the window responsive before the first frame (take-off, hover).
+                    let _ = opencv::highgui::wait_key(1);
+                }
             }
             if slot.quit {
                 break;
@@ -237,7 +279,10 @@ fn draw_loop(
     if window.is_some() {
         let _ = opencv::highgui::destroy_window(WINDOW);
     }
-    // `term` drops here: the alternate screen is left.
+    // The alternate screen is left before the screen's owner goes on.
+    drop(term);
+    lock(mb).done = true;
+    mb.ready.notify_all();
 }
 
 /// The screen's lines: the camera, the yaw bar, the flight's line, the drone's, the help.

@@ -157,3 +157,56 @@ fn fly_sim_view_shows_the_flight_and_q_ends_it() {
     assert!(left < table, "{tail}");
     assert!(tail.contains("stopped"), "the flight ended by q: {tail}");
 }
+
+/// `fly --drone --window` with OpenCV's window on Qt's offscreen platform: the window view
+/// draws every status line while the model flies (stdout is a pipe), and the flight lands.
+/// Without any display the flag is refused before anything connects (no emulator at all).
+#[test]
+fn fly_drone_window_flies_offscreen_and_without_a_display_is_refused_on_the_ground() {
+    let tmp = TempDir::new("fly-window");
+    let model = tmp.0.join("model");
+    crate::common::sim::tiny_model().save(&model).unwrap();
+    let emu = emulator();
+    let p = emu.ports();
+    assert!(p.ip.is_loopback(), "loopback only");
+    let fly = |env: &[(&str, &str)], unset: &[&str]| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
+        cmd.args(["fly", "--drone", "127.0.0.1"])
+            .args(["--at-port", &p.at.to_string()])
+            .args(["--navdata-port", &p.navdata.to_string()])
+            .args(["--video-port", &p.video.to_string()])
+            .arg("--model")
+            .arg(&model)
+            .args(["--start-now", "--window", "--max-seconds", "3"])
+            .args(["--altitude", "0.5"])
+            .stdin(std::process::Stdio::null());
+        for v in unset {
+            cmd.env_remove(v);
+        }
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        cmd.output().unwrap()
+    };
+    let out = fly(&[("QT_QPA_PLATFORM", "offscreen")], &[]);
+    let log = format!(
+        "{:?}\n{}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{log}");
+    assert!(log.contains("ending: timeout, landed"), "{log}");
+    assert_eq!(emu.status().major, Major::Landed, "{log}");
+    let takeoffs = emu.status().flat_trims;
+
+    let out = fly(&[], &["DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("--window needs a display"), "{err}");
+    assert!(
+        !err.contains("connecting"),
+        "refused before connecting: {err}"
+    );
+    assert_eq!(emu.status().flat_trims, takeoffs, "no second flight");
+}

@@ -8,7 +8,7 @@ use crate::cli::watch::{ModelView, Screen, DRONE_HELP};
 use anyhow::{bail, Context};
 use std::io::IsTerminal;
 use std::net::IpAddr;
-use sudav::app::drone_flight::{ModelPilot, Watcher};
+use sudav::app::drone_flight::{ModelPilot, Watcher, WatcherFactory};
 use sudav::policy::ComposedPolicy;
 
 /// Runs the drone flight.
@@ -25,18 +25,28 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
     // when the output goes to a file or a pipe: the progress lines stay as they are).
     let tty = std::io::stdout().is_terminal() && std::io::stdin().is_terminal();
     if args.flight.window || tty {
-        let window = args.flight.window;
-        pilot = pilot.with_view(Box::new(move || -> sudav::Result<Box<dyn Watcher>> {
-            let screen = if window {
-                Screen::window()?
-            } else {
-                Screen::terminal(DRONE_HELP)?
-            };
-            Ok(Box::new(ModelView { screen }))
-        }));
+        pilot = pilot.with_view(view_factory(args.flight.window)?);
     }
     opts.config.frame_size = pilot.frame_size();
     opts.output = args.output.clone();
     opts.overwrite = args.overwrite;
     drone_flight::run(&opts, &mut pilot, args.json)
+}
+
+/// The model's view of the forward flight: on the terminal, or with `window` in an OpenCV
+/// window opened now (so that a missing display fails before the take-off, not in the air).
+pub fn view_factory(window: bool) -> anyhow::Result<WatcherFactory> {
+    let mut opened = if window {
+        Some(Screen::window().context("--window")?)
+    } else {
+        None
+    };
+    Ok(Box::new(move || -> sudav::Result<Box<dyn Watcher>> {
+        let screen = match opened.take() {
+            Some(s) => s,
+            None if window => Screen::window()?,
+            None => Screen::terminal(DRONE_HELP)?,
+        };
+        Ok(Box::new(ModelView { screen }))
+    }))
 }

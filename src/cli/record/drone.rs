@@ -6,7 +6,7 @@ use super::{Args, PilotKind};
 use crate::cli::drone_flight;
 use crate::cli::keys::TerminalKeys;
 use crate::cli::watch::{Panel, Screen};
-use anyhow::bail;
+use anyhow::{bail, Context};
 use std::io::IsTerminal;
 use std::net::IpAddr;
 use std::time::Instant;
@@ -48,12 +48,18 @@ pub fn person_pilot(kind: PilotKind, window: bool) -> anyhow::Result<PersonPilot
         PilotKind::Joystick => Some(Joystick::open()?),
         _ => None,
     };
+    // A window opens now, so that a missing display fails before the take-off.
+    let mut opened = if window {
+        Some(Screen::window().context("--window")?)
+    } else {
+        None
+    };
     let view = Box::new(
         move |drone: StatusHandle| -> sudav::Result<Box<dyn PilotView>> {
-            let screen = if window {
-                Screen::window()?
-            } else {
-                Screen::terminal(DRONE_HELP)?
+            let screen = match opened.take() {
+                Some(s) => s,
+                None if window => Screen::window()?,
+                None => Screen::terminal(DRONE_HELP)?,
             };
             Ok(Box::new(CockpitView {
                 screen,
