@@ -6,7 +6,7 @@
 //! groups below.
 
 use crate::cli::out::outln;
-mod drone;
+pub(crate) mod drone;
 
 use std::net::IpAddr;
 use std::path::PathBuf;

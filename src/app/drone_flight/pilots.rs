@@ -45,6 +45,11 @@ impl ModelPilot {
         self
     }
 
+    /// Sets or removes the view of [`ModelPilot::with_view`].
+    pub fn set_view(&mut self, view: Option<WatcherFactory>) {
+        self.view = view;
+    }
+
     /// The frame size the model's features need (the drone's video is resized to it).
     pub fn frame_size(&self) -> (usize, usize) {
         self.frame_size

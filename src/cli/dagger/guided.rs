@@ -59,7 +59,11 @@ impl Person for TerminalPerson {
     ) -> sudav::Result<DroneReport> {
         wait_for_takeoff()?;
         let report = match model {
-            Some(pilot) => drone_flight::fly(flight, pilot),
+            Some(pilot) => crate::cli::fly::drone::view_factory(self.window).and_then(|view| {
+                // The person watches the model's flight as `fly --drone` shows it.
+                pilot.set_view(Some(view));
+                drone_flight::fly(flight, pilot)
+            }),
             None => record::drone::person_pilot(self.kind, self.window)
                 .and_then(|mut pilot| drone_flight::fly(flight, &mut pilot)),
         }
