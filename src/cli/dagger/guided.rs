@@ -23,6 +23,8 @@ use sudav::session::Session;
 /// The person at this terminal.
 struct TerminalPerson {
     kind: PilotKind,
+    /// `--window`: the person's drone flights in an OpenCV window.
+    window: bool,
     dt: Duration,
     ui: Ui,
 }
@@ -57,8 +59,12 @@ impl Person for TerminalPerson {
     ) -> sudav::Result<DroneReport> {
         wait_for_takeoff()?;
         let report = match model {
-            Some(pilot) => drone_flight::fly(flight, pilot),
-            None => record::drone::person_pilot(self.kind)
+            Some(pilot) => crate::cli::fly::drone::view_factory(self.window).and_then(|view| {
+                // The person watches the model's flight as `fly --drone` shows it.
+                pilot.set_view(Some(view));
+                drone_flight::fly(flight, pilot)
+            }),
+            None => record::drone::person_pilot(self.kind, self.window)
                 .and_then(|mut pilot| drone_flight::fly(flight, &mut pilot)),
         }
         .map_err(terminal_error)?;
@@ -211,6 +217,7 @@ pub fn run(args: &Args, kind: PilotKind) -> anyhow::Result<()> {
     };
     let mut person = TerminalPerson {
         kind,
+        window: args.flight.window,
         dt: Duration::from_secs_f64(opts.sim.vehicle.dt_s),
         ui: Ui {
             fps: DEFAULT_FPS,
