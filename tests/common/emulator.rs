@@ -22,6 +22,20 @@ pub fn start(video: bool) -> EmulatorHandle {
     })
 }
 
+/// An emulator with video on ephemeral 127.0.0.1 ports, flying the forest of
+/// [`crate::common::sim::open_forest`] (a few trunks well off the flight line).
+pub fn in_open_forest() -> EmulatorHandle {
+    let settings = sudav::sim::SimSettings::default();
+    start_with(EmulatorConfig {
+        ports: Ports::ephemeral(),
+        forest: Some(std::sync::Arc::new(crate::common::sim::open_forest(
+            &settings,
+        ))),
+        sim: settings,
+        ..EmulatorConfig::default()
+    })
+}
+
 /// An emulator from `config` (its ports should be ephemeral).
 pub fn start_with(config: EmulatorConfig) -> EmulatorHandle {
     match Emulator::start(config) {

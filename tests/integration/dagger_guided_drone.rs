@@ -8,13 +8,11 @@ use expectrl::{Eof, Regex};
 use std::path::Path;
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Duration;
 use sudav::app::guided::{drone_session_dir, GuidedReport};
 use sudav::emulator::state::Major;
-use sudav::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Ports};
+use sudav::emulator::EmulatorHandle;
 use sudav::session::{Pilot, Session, Source};
-use sudav::sim::{Forest, SimSettings, Trunk};
 
 fn bin() -> String {
     std::env::var("SUDAV_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_sudav").to_string())
@@ -22,20 +20,7 @@ fn bin() -> String {
 
 /// The emulator in a forest with a few trunks well off the flight line.
 fn emulator() -> EmulatorHandle {
-    let settings = SimSettings::default();
-    let trunks = vec![
-        Trunk::new(12.0, 46.0, 0.3),
-        Trunk::new(15.0, 55.0, 0.3),
-        Trunk::new(20.0, 48.0, 0.25),
-    ];
-    let forest = Forest::from_trunks(trunks, &settings).unwrap();
-    Emulator::start(EmulatorConfig {
-        ports: Ports::ephemeral(),
-        forest: Some(Arc::new(forest)),
-        sim: settings,
-        ..EmulatorConfig::default()
-    })
-    .unwrap()
+    crate::common::emulator::in_open_forest()
 }
 
 fn spawn(emu: &EmulatorHandle, args: &[&str], dir: &Path) -> expectrl::session::Session {

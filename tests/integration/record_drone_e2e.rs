@@ -6,12 +6,10 @@
 use expectrl::{Eof, Regex};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Duration;
 use sudav::emulator::state::Major;
-use sudav::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Ports};
+use sudav::emulator::EmulatorHandle;
 use sudav::session::{Pilot, Session, Source};
-use sudav::sim::{Forest, SimSettings, Trunk};
 
 /// The binary under test (`SUDAV_BIN` overrides it, as in record_cli.rs).
 fn bin() -> String {
@@ -20,20 +18,7 @@ fn bin() -> String {
 
 /// The emulator in a forest with a few trunks well off the flight line.
 fn emulator() -> EmulatorHandle {
-    let settings = SimSettings::default();
-    let trunks = vec![
-        Trunk::new(12.0, 46.0, 0.3),
-        Trunk::new(15.0, 55.0, 0.3),
-        Trunk::new(20.0, 48.0, 0.25),
-    ];
-    let forest = Forest::from_trunks(trunks, &settings).unwrap();
-    Emulator::start(EmulatorConfig {
-        ports: Ports::ephemeral(),
-        forest: Some(Arc::new(forest)),
-        sim: settings,
-        ..EmulatorConfig::default()
-    })
-    .unwrap()
+    crate::common::emulator::in_open_forest()
 }
 
 fn record_cmd(emu: &EmulatorHandle, pilot: &str, dir: &std::path::Path) -> Command {
