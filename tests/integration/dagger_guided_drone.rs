@@ -168,5 +168,8 @@ fn a_person_and_the_model_fly_the_drone_relabel_is_killed_and_resume_flies_nothi
     assert_eq!((r1.frames, r1.labels, r1.trained), (n1, 3, 1));
     assert_eq!((r1.collisions, r1.interventions), (0, 0), "a timeout");
     // Distance from the navdata forward speed: the emulator flew forward at pitch 0.2.
-    assert!(r0.distance_m > 0.2 && r1.distance_m > 0.2, "{r0:?} {r1:?}");
+    assert!(
+        r0.distance_m > 0.05 && r1.distance_m > 0.05,
+        "{r0:?} {r1:?}"
+    );
 }

@@ -76,16 +76,23 @@ impl Person for TerminalPerson {
 /// Waits for Enter before a take-off (the person may be walking the drone to its start); q,
 /// Esc or Ctrl-C stop the run there, to be resumed.
 fn wait_for_takeoff() -> sudav::Result<()> {
-    drone_flight::say(
-        false,
-        "Enter takes off; q stops the run here (--resume goes on from here)",
-    )?;
+    // Raw mode before the prompt: a key pressed once it shows is read as that key (in cooked
+    // mode the terminal would turn Enter into a line feed first).
     crossterm::terminal::enable_raw_mode()
         .map_err(|e| sudav::Error::Terminal(format!("cannot set the terminal to raw mode: {e}")))?;
+    if let Err(e) = drone_flight::say(
+        true,
+        "Enter takes off; q stops the run here (--resume goes on from here)",
+    ) {
+        let _ = crossterm::terminal::disable_raw_mode();
+        return Err(e);
+    }
     let key = loop {
         match TerminalKeys.next_key(Duration::from_millis(200)) {
             Ok(Some(k)) if k.kind == KeyKind::Press => match k.key {
                 Key::Enter => break Ok(()),
+                // A line feed typed before raw mode (Ctrl-J) is an Enter too.
+                Key::Char('j') if k.ctrl => break Ok(()),
                 Key::Char('q') | Key::Esc => break Err(()),
                 Key::Char('c') if k.ctrl => break Err(()),
                 _ => {}
