@@ -580,7 +580,13 @@ fn packet_loss_and_latency_impair_the_navdata_the_client_sees() {
         ..EmulatorConfig::default()
     });
     let drone = connect(&emu);
-    drone.wait_navdata(Duration::from_secs(5)).unwrap();
+    // Any navdata, not demo mode: at this loss the configuration handshake (a CONFIG and its
+    // ACK per key) may give up, which is not what is measured here.
+    let t0 = Instant::now();
+    while drone.status().navdata_packets == 0 {
+        assert!(t0.elapsed() < Duration::from_secs(5), "no navdata");
+        std::thread::sleep(Duration::from_millis(5));
+    }
     std::thread::sleep(Duration::from_secs(3));
     let (got, generated) = (drone.status().navdata_packets, emu.status().navdata_seq);
     drone.shutdown().unwrap();
