@@ -222,6 +222,31 @@ fn flight_name(seed: Option<u64>) -> String {
     }
 }
 
+/// One flight of an iteration: a simulator forest, or the drone's flight.
+#[derive(Clone, Copy)]
+enum Flight<'a> {
+    Forest(u64),
+    Drone(&'a drone_flight::Options),
+}
+
+impl Flight<'_> {
+    /// The forest's seed (`None` on the drone).
+    fn seed(self) -> Option<u64> {
+        match self {
+            Flight::Forest(seed) => Some(seed),
+            Flight::Drone(_) => None,
+        }
+    }
+
+    /// What is flown, for the progress events.
+    fn what(self) -> String {
+        match self {
+            Flight::Forest(seed) => format!("forest {seed}"),
+            Flight::Drone(_) => "the drone".into(),
+        }
+    }
+}
+
 /// Runs (or, on a directory holding part of a run with the same options, continues) the loop
 /// under `out`, the person flying and relabelling through `person`; `drone` is the drone flight
 /// of a run with [`GuidedOptions::drone`] (its `output` is set per flight).
@@ -298,13 +323,12 @@ pub fn run(
     for row in &report.iterations {
         on_event(Event::Iteration(row));
     }
-    // The flights of each iteration: a forest seed each in the simulator, one drone flight.
-    let seeds: Vec<Option<u64>> = if opts.drone {
-        vec![None]
-    } else {
-        (0..opts.train_forests as u64)
-            .map(|i| Some(opts.seed + i))
-            .collect()
+    // The flights of each iteration: a forest each in the simulator, one drone flight.
+    let flights: Vec<Flight> = match drone {
+        Some(d) => vec![Flight::Drone(d)],
+        None => (0..opts.train_forests as u64)
+            .map(|i| Flight::Forest(opts.seed + i))
+            .collect(),
     };
     let mut model: Option<ComposedPolicy> = None;
     for k in 0..=opts.iterations {
@@ -323,49 +347,32 @@ pub fn run(
         };
         let t0 = Instant::now();
         std::fs::create_dir_all(&iter_dir).map_err(|e| Error::io(&iter_dir, e))?;
-        for &seed in &seeds {
-            let dir = iter_dir.join(flight_name(seed));
+        for &flight in &flights {
+            let dir = iter_dir.join(flight_name(flight.seed()));
             if needs_flight(&dir)? {
-                let what = match seed {
-                    Some(seed) => format!("forest {seed}"),
-                    None => "the drone".into(),
-                };
-                match (&previous, seed, drone) {
-                    (None, Some(seed), _) => {
-                        on_event(Event::Phase {
-                            iteration: k,
-                            what: format!("you fly {what}"),
-                        });
-                        person_flight(opts, seed, &dir, person)?;
+                on_event(Event::Phase {
+                    iteration: k,
+                    what: match previous {
+                        None => format!("you fly {}", flight.what()),
+                        Some(_) => format!("the model flies {}", flight.what()),
+                    },
+                });
+                match (flight, &previous) {
+                    (Flight::Forest(seed), None) => person_flight(opts, seed, &dir, person)?,
+                    (Flight::Forest(seed), Some(m)) => model_flight(opts, seed, &iter_dir, m, k)?,
+                    (Flight::Drone(d), previous) => {
+                        drone_flight_into(d, &dir, out, k, previous.as_ref(), person)?
                     }
-                    (Some(m), Some(seed), _) => {
-                        on_event(Event::Phase {
-                            iteration: k,
-                            what: format!("the model flies {what}"),
-                        });
-                        model_flight(opts, seed, &iter_dir, m, k)?;
-                    }
-                    (previous, None, Some(flight)) => {
-                        on_event(Event::Phase {
-                            iteration: k,
-                            what: match previous {
-                                None => format!("you fly {what}"),
-                                Some(_) => format!("the model flies {what}"),
-                            },
-                        });
-                        drone_flight_into(flight, &dir, out, k, previous.as_ref(), person)?;
-                    }
-                    (_, None, None) => unreachable!("drone flights only in drone runs"),
                 }
             }
             let Some(m) = &previous else { continue };
-            let done = iter_dir.join(format!("{}.relabelled", flight_name(seed)));
+            let done = iter_dir.join(format!("{}.relabelled", flight_name(flight.seed())));
             if !done.exists() {
                 on_event(Event::Phase {
                     iteration: k,
-                    what: match seed {
-                        Some(seed) => format!("you relabel the flight of forest {seed}"),
-                        None => "you relabel the drone's flight".into(),
+                    what: match flight {
+                        Flight::Forest(seed) => format!("you relabel the flight of forest {seed}"),
+                        Flight::Drone(_) => "you relabel the drone's flight".into(),
                     },
                 });
                 person.relabel(&Session::open(&dir)?, m)?;
@@ -386,8 +393,8 @@ pub fn run(
         let mut ws = Workspace::new(&opts.spec)?;
         let mut buffer = vec![0.0f32; opts.spec.len()];
         let (mut x, mut y, mut h) = (Vec::new(), Vec::new(), Vec::new());
-        for &seed in &seeds {
-            let session = Session::open(iter_dir.join(flight_name(seed)))?;
+        for &flight in &flights {
+            let session = Session::open(iter_dir.join(flight_name(flight.seed())))?;
             let headings = session_headings(&session)?;
             let flown = session.flown();
             row.frames += flown.len();
@@ -512,7 +519,8 @@ fn drone_flight_into(
         return Err(Error::invalid(
             "drone flight",
             format!(
-                "iteration {k}: the flight failed ({:?}: {}); its session {} is kept and                  --resume goes on from it",
+                "iteration {k}: the flight failed ({:?}: {}); its session {} is kept and \
+                 --resume goes on from it",
                 f.phase,
                 f.error,
                 dir.display()

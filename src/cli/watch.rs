@@ -129,6 +129,25 @@ impl Screen {
         Self::start(Output::Window, "")
     }
 
+    /// Makes a screen each time it is called: an OpenCV window with `window` (the first one
+    /// opened now, so that a missing display fails on the ground, not in the air), else the
+    /// terminal with `help` as the last line.
+    pub fn opener(
+        window: bool,
+        help: &'static str,
+    ) -> anyhow::Result<impl FnMut() -> sudav::Result<Screen>> {
+        let mut opened = if window {
+            Some(anyhow::Context::context(Screen::window(), "--window")?)
+        } else {
+            None
+        };
+        Ok(move || match opened.take() {
+            Some(s) => Ok(s),
+            None if window => Screen::window(),
+            None => Screen::terminal(help),
+        })
+    }
+
     fn start(output: Output, help: &'static str) -> sudav::Result<Screen> {
         let mailbox = Arc::new(Mailbox {
             slot: Mutex::new(Slot::default()),

@@ -678,8 +678,9 @@ impl Drone {
     }
 
     /// Takes off: waits for the configuration ([`Drone::wait_configured`]), checks the drone is
-    /// landed, not in emergency and charged, sends FTRIM on the ground, then REF take-off until navdata says FLYING or HOVERING; lands on timeout. A stop
-    /// (a signal, or one asked before) is an error here; [`Drone::takeoff_until`] reports it.
+    /// landed, not in emergency and charged, sends FTRIM on the ground, then REF take-off until
+    /// navdata says FLYING or HOVERING; lands on timeout. A stop (a signal, or one asked before)
+    /// is an error here; [`Drone::takeoff_until`] reports it.
     pub fn takeoff(&self) -> Result<()> {
         if self.takeoff_until(&mut || false)? {
             Ok(())

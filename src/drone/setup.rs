@@ -45,18 +45,7 @@ pub const CONTROL_YAW_RAD_S: f32 = 100.0 * std::f32::consts::PI / 180.0;
 
 /// CRC-32 (IEEE 802.3, reflected, as PNG and zlib; the SDK's `ardrone_crc_32`).
 pub fn crc32(bytes: &[u8]) -> u32 {
-    let mut c = 0xFFFF_FFFFu32;
-    for &b in bytes {
-        c ^= u32::from(b);
-        for _ in 0..8 {
-            c = if c & 1 != 0 {
-                0xEDB8_8320 ^ (c >> 1)
-            } else {
-                c >> 1
-            };
-        }
-    }
-    c ^ 0xFFFF_FFFF
+    crc32fast::hash(bytes)
 }
 
 /// A multiconfig id as the SDK prints it: 8 lowercase hex digits (`"%08x"`).

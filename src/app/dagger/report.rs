@@ -96,7 +96,8 @@ pub fn choose(rows: &[IterationReport]) -> Option<Chosen> {
         Some((rate, distance_m, iteration)) => Chosen {
             iteration,
             reason: format!(
-                "best on the validation forests: {:.0} % flown, mean {distance_m:.1} m                  (ties go to the longer distance, then the later iteration)",
+                "best on the validation forests: {:.0} % flown, mean {distance_m:.1} m \
+                 (ties go to the longer distance, then the later iteration)",
                 100.0 * rate
             ),
         },

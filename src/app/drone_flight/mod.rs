@@ -11,7 +11,9 @@ mod watch;
 
 pub use pilots::{ModelPilot, PersonPilot, ViewFactory};
 pub use report::{land_reason_name, Event, Failure, Phase, Report, SessionReport};
-pub use watch::{Borrowed, FrameRate, WatchStatus, Watched, Watcher, WatcherFactory, VIEW_PERIOD};
+pub use watch::{
+    Borrowed, FrameRate, ViewThrottle, WatchStatus, Watched, Watcher, WatcherFactory, VIEW_PERIOD,
+};
 
 use crate::drone::client::{install_safety_hooks, DroneConfig, StatusHandle};
 use crate::drone::navdata::state;

@@ -73,6 +73,26 @@ impl FrameRate {
     }
 }
 
+/// Whether a view is due: true at most once every [`VIEW_PERIOD`].
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ViewThrottle {
+    last: Option<Instant>,
+}
+
+impl ViewThrottle {
+    /// True (and the period restarts) when no view was due in the last [`VIEW_PERIOD`].
+    pub fn due(&mut self, now: Instant) -> bool {
+        if self
+            .last
+            .is_some_and(|t| now.saturating_duration_since(t) < VIEW_PERIOD)
+        {
+            return false;
+        }
+        self.last = Some(now);
+        true
+    }
+}
+
 /// A policy whose frames and commands are shown on a [`Watcher`] (at most every
 /// [`VIEW_PERIOD`]), optionally paced at a control period (the simulator, which would otherwise
 /// fly faster than anyone can watch).
@@ -83,7 +103,7 @@ pub struct Watched<'a> {
     forward: Option<ForwardFlag>,
     pace: Option<Duration>,
     next_tick: Option<Instant>,
-    last_view: Option<Instant>,
+    throttle: ViewThrottle,
     rate: FrameRate,
     frames: usize,
 }
@@ -98,7 +118,7 @@ impl<'a> Watched<'a> {
             forward: None,
             pace: None,
             next_tick: None,
-            last_view: None,
+            throttle: ViewThrottle::default(),
             rate: FrameRate::new(),
             frames: 0,
         }
@@ -124,10 +144,7 @@ impl Policy for Watched<'_> {
         self.frames += 1;
         let now = Instant::now();
         self.rate.frame(now);
-        if self
-            .last_view
-            .is_none_or(|t| now.saturating_duration_since(t) >= VIEW_PERIOD)
-        {
+        if self.throttle.due(now) {
             let status = WatchStatus {
                 yaw,
                 forward: self.forward.as_ref().is_none_or(ForwardFlag::is_on),
@@ -136,7 +153,6 @@ impl Policy for Watched<'_> {
                 drone: self.drone.as_ref().map(StatusHandle::glance),
             };
             self.view.show(obs, &status)?;
-            self.last_view = Some(now);
         }
         if let Some(dt) = self.pace {
             let tick = self.next_tick.map_or(now, |t| t + dt);

@@ -36,17 +36,8 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
 /// The model's view of the forward flight: on the terminal, or with `window` in an OpenCV
 /// window opened now (so that a missing display fails before the take-off, not in the air).
 pub fn view_factory(window: bool) -> anyhow::Result<WatcherFactory> {
-    let mut opened = if window {
-        Some(Screen::window().context("--window")?)
-    } else {
-        None
-    };
+    let mut screen = Screen::opener(window, DRONE_HELP)?;
     Ok(Box::new(move || -> sudav::Result<Box<dyn Watcher>> {
-        let screen = match opened.take() {
-            Some(s) => s,
-            None if window => Screen::window()?,
-            None => Screen::terminal(DRONE_HELP)?,
-        };
-        Ok(Box::new(ModelView { screen }))
+        Ok(Box::new(ModelView { screen: screen()? }))
     }))
 }

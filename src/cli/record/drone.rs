@@ -6,11 +6,11 @@ use super::{Args, PilotKind};
 use crate::cli::drone_flight;
 use crate::cli::keys::TerminalKeys;
 use crate::cli::watch::{Panel, Screen};
-use anyhow::{bail, Context};
+use anyhow::bail;
 use std::io::IsTerminal;
 use std::net::IpAddr;
 use std::time::Instant;
-use sudav::app::drone_flight::{FrameRate, PersonPilot, WatchStatus, VIEW_PERIOD};
+use sudav::app::drone_flight::{FrameRate, PersonPilot, ViewThrottle, WatchStatus};
 use sudav::drone::client::StatusHandle;
 use sudav::flight::Observation;
 use sudav::policy::{Joystick, PilotStatus, PilotView};
@@ -48,25 +48,15 @@ pub fn person_pilot(kind: PilotKind, window: bool) -> anyhow::Result<PersonPilot
         PilotKind::Joystick => Some(Joystick::open()?),
         _ => None,
     };
-    // A window opens now, so that a missing display fails before the take-off.
-    let mut opened = if window {
-        Some(Screen::window().context("--window")?)
-    } else {
-        None
-    };
+    let mut screen = Screen::opener(window, DRONE_HELP)?;
     let view = Box::new(
         move |drone: StatusHandle| -> sudav::Result<Box<dyn PilotView>> {
-            let screen = match opened.take() {
-                Some(s) => s,
-                None if window => Screen::window()?,
-                None => Screen::terminal(DRONE_HELP)?,
-            };
             Ok(Box::new(CockpitView {
-                screen,
+                screen: screen()?,
                 drone,
                 rate: FrameRate::new(),
                 last_index: None,
-                last_post: None,
+                throttle: ViewThrottle::default(),
             }))
         },
     );
@@ -74,13 +64,13 @@ pub fn person_pilot(kind: PilotKind, window: bool) -> anyhow::Result<PersonPilot
 }
 
 /// The cockpit's view of the drone flight: each frame's status (at most every
-/// [`VIEW_PERIOD`]) with the drone's, drawn by a [`Screen`] on its own thread.
+/// [`sudav::app::drone_flight::VIEW_PERIOD`]) with the drone's, drawn by a [`Screen`] on its own thread.
 struct CockpitView {
     screen: Screen,
     drone: StatusHandle,
     rate: FrameRate,
     last_index: Option<usize>,
-    last_post: Option<Instant>,
+    throttle: ViewThrottle,
 }
 
 impl PilotView for CockpitView {
@@ -91,13 +81,9 @@ impl PilotView for CockpitView {
             self.last_index = Some(obs.index);
             self.rate.frame(now);
         }
-        if self
-            .last_post
-            .is_some_and(|t| now.saturating_duration_since(t) < VIEW_PERIOD)
-        {
+        if !self.throttle.due(now) {
             return Ok(());
         }
-        self.last_post = Some(now);
         let panel = Panel {
             mode: if s.flying {
                 "FORWARD"
