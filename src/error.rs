@@ -76,6 +76,9 @@ pub enum Error {
         /// The lock file.
         lock: PathBuf,
     },
+    /// The person stopped the run where it can be resumed (not a failure).
+    #[error("{0}")]
+    Stopped(String),
     /// The process's signal handlers could not be installed.
     #[error("{0}")]
     Signal(String),

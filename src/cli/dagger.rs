@@ -23,7 +23,8 @@ pub struct Args {
     /// Wi-Fi, 127.0.0.1 for `sudav emulate`): each iteration is one flight from take-off to
     /// landing (Enter takes off; the person flies iteration 0 as `sudav record --drone` does,
     /// the model the later ones as `sudav fly --drone` does, with its safety keys and rules),
-    /// then the relabel terminal opens on the flight. With --resume, give --drone again.
+    /// then the relabel terminal opens on the flight. With --resume, give --drone again, with
+    /// the flight flags (--altitude, --max-seconds, ...) for the flights still to come.
     #[arg(
         long,
         value_name = "IP",

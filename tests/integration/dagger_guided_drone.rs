@@ -85,7 +85,19 @@ fn a_person_and_the_model_fly_the_drone_relabel_is_killed_and_resume_flies_nothi
         let watcher = s.spawn(|| count_takeoffs(&emu, &done));
         // A failed expectation panics: the watcher must stop then too, or the scope never ends.
         let _stop = SetOnDrop(&done);
+        // q at the take-off prompt stops the run there, without an error and without flying.
         let mut p = spawn(&emu, &start, &dir);
+        p.expect("Enter takes off").unwrap();
+        p.send("q").unwrap();
+        p.expect("stopped before the take-off: `sudav dagger --drone IP --pilot keyboard --resume")
+            .unwrap();
+        p.expect(Eof).unwrap();
+        assert!(
+            p.get_process_mut().wait().unwrap()
+                == expectrl::WaitStatus::Exited(p.get_process().pid(), 0)
+        );
+        // The flight flags are the invocation's, not the run's: given again.
+        let mut p = spawn(&emu, &["--max-seconds", "4", "--resume"], &dir);
         // Iteration 0: the person's flight.
         p.expect("Enter takes off").unwrap();
         p.send("\r").unwrap();

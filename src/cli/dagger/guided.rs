@@ -105,9 +105,7 @@ fn wait_for_takeoff() -> sudav::Result<()> {
         }
     };
     let _ = crossterm::terminal::disable_raw_mode();
-    key.map_err(|()| {
-        sudav::Error::Terminal("stopped before the take-off: --resume goes on from here".into())
-    })
+    key.map_err(|()| sudav::Error::Stopped("stopped before the take-off".into()))
 }
 
 /// The options of the flags given, over `base`.
@@ -245,8 +243,23 @@ pub fn run(args: &Args, kind: PilotKind) -> anyhow::Result<()> {
             }
         }
     };
-    guided::run(&opts, &out, &mut person, drone.as_ref(), &mut on_event)
-        .with_context(|| format!("guided dagger run in {}", out.display()))?;
+    match guided::run(&opts, &out, &mut person, drone.as_ref(), &mut on_event) {
+        Ok(_) => {}
+        Err(sudav::Error::Stopped(what)) => {
+            // Asked for, so not an error: the run waits in its directory.
+            outln!(
+                "{what}: `sudav dagger --drone IP --pilot {} --resume {}` goes on from here",
+                opts.device,
+                out.display()
+            );
+            return Ok(());
+        }
+        Err(e) => {
+            return Err(
+                anyhow::Error::new(e).context(format!("guided dagger run in {}", out.display()))
+            )
+        }
+    }
     if let Some(e) = closed {
         return Err(e);
     }
