@@ -16,6 +16,10 @@ struct Cli {
 enum Command {
     /// Time the feature extractor, the renderer and the kernel ridge model on built-in inputs.
     Bench(cli::bench::Args),
+    /// Fly trained models through the same simulator forests and print them side by side
+    /// (success rate, mean distance, collisions), warning of a model flown in simulator settings
+    /// it was not trained in.
+    Compare(cli::compare::Args),
     /// Fly a vehicle (the simulator) with a policy (the expert or a trained model) and report metrics.
     Fly(cli::fly::Args),
     /// Compute the feature matrix of a session (cached beside it) or of images, as .npy.
@@ -47,6 +51,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => cli::bench::run(args),
+        Command::Compare(args) => cli::compare::run(args),
         Command::Fly(args) => cli::fly::run(args),
         Command::Features(args) => cli::features::run(args),
         Command::Dagger(args) => cli::dagger::run(args),

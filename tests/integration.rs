@@ -10,7 +10,10 @@ mod common;
 mod integration {
     mod app_use_cases;
     mod bad_input_bounds;
+    mod bench_cli;
+    mod camera_geometry;
     mod cli_lost_output;
+    mod compare_cli;
     mod dagger_cli;
     mod dagger_guided;
     mod dagger_guided_drone;

@@ -1,6 +1,7 @@
 //! Flying N simulator forests in parallel (`fly --sim`, DAgger's held-out evaluation): each
 //! forest from its seed, a policy made for it, and, when asked, the flight saved as a session
-//! `DIR/forest-SEED/` with its `metrics.json` and a top-down `plot.png`.
+//! `DIR/forest-SEED/` with its `metrics.json` and a top-down `plot.png` and `plot.svg` (the
+//! SVG with the expert's path beside a policy's, flown again only for the plot).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -8,19 +9,20 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use crate::flight::{NoRecorder, Policy, Recorder};
+use crate::image::{INPUT_HEIGHT, INPUT_WIDTH};
 use crate::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
 use crate::sim::{self, plot, FlightMetrics, Forest, SimSettings, Totals};
 use crate::stop::StopHandle;
 use crate::{Error, Result};
 
 /// The session metadata of a simulator flight in the forest of `seed` (the one place the
-/// session's camera is made from the simulator's camera settings).
+/// session's camera is made from the simulator's camera settings): the frames are the camera's
+/// turned into the features' input.
 pub fn sim_session_meta(settings: &SimSettings, seed: u64, pilot: Pilot) -> Result<SessionMeta> {
-    let c = &settings.camera;
     let camera = Camera {
-        width: c.width,
-        height: c.height,
-        hfov_deg: c.hfov_deg,
+        width: INPUT_WIDTH,
+        height: INPUT_HEIGHT,
+        hfov_deg: settings.camera.view_hfov_deg(),
     };
     let mut meta = SessionMeta::new(Source::Sim, camera, pilot);
     meta.seed = Some(seed);
@@ -159,18 +161,45 @@ fn fly_one(
     .map_err(in_forest)?;
     if let Some(w) = &mut writer {
         w.finish(flight.metrics.ending)?;
-        save_flight(w.dir(), &forest, &flight)?;
+        let (who, legend) = match &w.meta().pilot {
+            Pilot::Model { path } => (format!("model {path}"), "model"),
+            Pilot::Expert => ("the expert".to_string(), "expert"),
+            Pilot::Human { .. } => ("a person".to_string(), "person"),
+        };
+        // The expert's own flight is the flown path; a policy's is shown beside the expert's.
+        let expert = match policy {
+            None => None,
+            Some(_) => Some(sim::expert_path(&forest, settings).map_err(in_forest)?),
+        };
+        save_flight(w.dir(), &forest, &flight, (&who, legend), expert.as_deref())?;
     }
     Ok((forest, flight))
 }
 
-/// Writes `metrics.json` and `plot.png` into the session directory `sub`.
-fn save_flight(sub: &Path, forest: &Forest, flight: &sim::Flight) -> Result<()> {
+/// Writes `metrics.json`, `plot.png` and `plot.svg` into the session directory `sub`.
+fn save_flight(
+    sub: &Path,
+    forest: &Forest,
+    flight: &sim::Flight,
+    (who, legend): (&str, &str),
+    expert_path: Option<&[(f64, f64)]>,
+) -> Result<()> {
     plot::write_png(
         &sub.join("plot.png"),
         forest,
         &flight.path,
         flight.failure_point(),
+    )?;
+    plot::write_svg(
+        &sub.join("plot.svg"),
+        &plot::TopDown {
+            forest,
+            title: &sim::plot_title(flight, who),
+            path: &flight.path,
+            pilot: legend,
+            failure: flight.failure_point(),
+            expert_path,
+        },
     )?;
     let json = serde_json::to_string_pretty(&flight.metrics)
         .map_err(|e| Error::invalid("metrics", e.to_string()))?;

@@ -435,7 +435,7 @@ pub fn run(
                 }
                 .into(),
             });
-            let policy = match previous {
+            let mut policy = match previous {
                 None => {
                     if y.is_empty() {
                         return Err(Error::invalid(
@@ -469,6 +469,9 @@ pub fn run(
                     p
                 }
             };
+            if !opts.drone {
+                policy_fit::set_sim_settings(&mut policy, &opts.sim)?;
+            }
             policy.save(&model_dir)?;
             policy
         };
@@ -709,6 +712,11 @@ mod tests {
         let p1 = ComposedPolicy::load(&out.join("iter-1/model")).unwrap();
         let frames = |p: &ComposedPolicy| p.joint.as_ref().unwrap().frames;
         assert_eq!(frames(&p1), frames(&p0) + 4);
+        // Both record the simulator settings they were trained in (`sudav compare` reads them).
+        for p in [&p0, &p1] {
+            let trained_in = p.avoid.provenance.sim_settings.as_ref().unwrap();
+            assert_eq!(trained_in["forest"]["trunks"], 110);
+        }
         // 4: a finished run asks nothing more of the person; other options are refused.
         let again = run(&opts, &out, &mut person, None, &mut |_| {}).unwrap();
         assert_eq!(again, report);

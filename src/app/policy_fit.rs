@@ -98,6 +98,21 @@ pub fn fit(
     }
 }
 
+/// Records the simulator settings the training flights were flown in, in every model of
+/// `policy` (what `sudav compare` checks a flight's settings against).
+pub fn set_sim_settings(
+    policy: &mut ComposedPolicy,
+    settings: &crate::sim::SimSettings,
+) -> Result<()> {
+    let value =
+        serde_json::to_value(settings).map_err(|e| Error::invalid("settings", e.to_string()))?;
+    Arc::make_mut(&mut policy.avoid).provenance.sim_settings = Some(value.clone());
+    if let Some(g) = &mut policy.gate {
+        Arc::make_mut(&mut g.model).provenance.sim_settings = Some(value);
+    }
+    Ok(())
+}
+
 /// Records the DAgger iteration and the sessions in every model of `policy`.
 pub fn set_provenance(policy: &mut ComposedPolicy, iteration: Option<u32>, sessions: &[String]) {
     let avoid = Arc::make_mut(&mut policy.avoid);

@@ -1,16 +1,19 @@
-//! `sudav bench`: times the hot paths on built-in inputs and prints a table or one JSON object.
-//!
-//! Each section (features, renderer, model) is one function that adds its figures to the JSON
-//! map and its rows to the table.
+//! `sudav bench`: times the hot paths on built-in inputs (`app::bench`) and prints each figure
+//! as hyperfine does (mean ± σ, min … max over the runs), or one JSON object.
 
 use crate::cli::out::outln;
-use anyhow::Context;
 use serde_json::{Map, Value};
-use std::time::Instant;
-use sudav::features::{extract_frames, synth, Family, FeatureSpec, Workspace};
+use sudav::app::bench::{self, Event, Figure, Section};
 
 /// Arguments of `sudav bench`.
 #[derive(clap::Args)]
+#[command(after_help = "\
+Every section runs --warmup times uncounted, then --runs times; each figure is shown as its \
+mean ± sample standard deviation and its min … max over the counted runs (a figure is itself \
+a median or a rate inside one run, as its label says). With --json each key (`features_ms`, \
+`fit_s_4000`, ...: the keys of BENCHMARKS.md) holds an object \
+{\"mean\", \"stddev\", \"min\", \"max\", \"runs\", \"unit\"}; `threads` is the thread count of \
+the multi-threaded figures.")]
 pub struct Args {
     /// Print one JSON object instead of the table.
     #[arg(long)]
@@ -18,18 +21,26 @@ pub struct Args {
     /// Threads for the multi-threaded figures (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Sections to run, comma-separated: features, render, model (the model section fits
-    /// n = 4000 and 8500 exact models on d = 2646 and takes a minute or two).
+    /// Sections to run, comma-separated: features, render, model (one run of the model section
+    /// fits n = 4000 and 8500 exact models on d = 2646 and takes a minute or two).
     #[arg(long, value_delimiter = ',', default_value = "features,render,model")]
-    pub sections: Vec<Section>,
-    /// Model section at a quarter of the sizes (keys get a `_quick` suffix).
+    pub sections: Vec<SectionArg>,
+    /// Counted runs of each section (default: 5 for features and render, 1 for model).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=10_000))]
+    pub runs: Option<u64>,
+    /// Uncounted warm-up runs before each section's counted runs (default: 1 for features and
+    /// render, 0 for model).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(0..=10_000))]
+    pub warmup: Option<u64>,
+    /// Model section at a quarter of the sizes (the labels give the sizes used; the JSON keys
+    /// keep their full-size names with `_quick` appended).
     #[arg(long)]
     pub quick: bool,
 }
 
 /// A part of `sudav bench`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Section {
+pub enum SectionArg {
     /// The feature extractor.
     Features,
     /// The simulator's renderer.
@@ -38,183 +49,14 @@ pub enum Section {
     Model,
 }
 
-/// One table row: figure, value, unit.
-pub struct Row {
-    /// What was measured.
-    pub name: String,
-    /// The figure.
-    pub value: f64,
-    /// Its unit.
-    pub unit: &'static str,
-}
-
-/// Collected figures of all sections.
-#[derive(Default)]
-pub struct Report {
-    /// The JSON object (`--json`).
-    pub json: Map<String, Value>,
-    /// The table rows.
-    pub rows: Vec<Row>,
-}
-
-impl Report {
-    /// Adds one figure under JSON key `key`, shown in the table as `name`.
-    pub fn add(&mut self, key: &str, name: &str, value: f64, unit: &'static str) {
-        self.json.insert(key.to_string(), Value::from(value));
-        self.rows.push(Row {
-            name: name.to_string(),
-            value,
-            unit,
-        });
-    }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        0.0
-    } else {
-        v[v.len() / 2]
-    }
-}
-
-/// CPU time of the calling thread, seconds.
-fn thread_cpu_s() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid timespec to write to; the clock id is a constant the OS knows.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    if rc != 0 {
-        return 0.0;
-    }
-    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
-}
-
-/// Median wall-clock and thread-CPU milliseconds per frame of `f` over `passes` passes.
-fn time_per_frame<F: FnMut(usize) -> anyhow::Result<()>>(
-    frames: usize,
-    passes: usize,
-    mut f: F,
-) -> anyhow::Result<(f64, f64)> {
-    let mut wall = Vec::with_capacity(frames * passes);
-    let mut cpu = Vec::with_capacity(frames * passes);
-    for _ in 0..passes {
-        for i in 0..frames {
-            let c = thread_cpu_s();
-            let t = Instant::now();
-            f(i)?;
-            wall.push(t.elapsed().as_secs_f64() * 1e3);
-            cpu.push((thread_cpu_s() - c) * 1e3);
+impl From<SectionArg> for Section {
+    fn from(s: SectionArg) -> Self {
+        match s {
+            SectionArg::Features => Section::Features,
+            SectionArg::Render => Section::Render,
+            SectionArg::Model => Section::Model,
         }
     }
-    Ok((median(wall), median(cpu)))
-}
-
-/// The feature extractor: per family, total (single thread), and batch throughput.
-pub fn features_section(threads: usize, report: &mut Report) -> anyhow::Result<()> {
-    let spec = FeatureSpec::default();
-    let frames = synth::forest_frames(16, spec.width, spec.height, 2024);
-    let mut ws = Workspace::new(&spec)?;
-    let mut out = vec![0.0f32; spec.len()];
-    // Warm up caches and the branch predictor.
-    for f in &frames {
-        ws.extract(f, &mut out)?;
-    }
-    let passes = 8;
-    let mut family = |fam: Family| {
-        time_per_frame(frames.len(), passes, |i| {
-            Ok(ws.extract_family(&frames[i], fam, &mut out)?)
-        })
-    };
-    let (tensor, _) = family(Family::Tensor)?;
-    let (radon, _) = family(Family::Radon)?;
-    let (laws, _) = family(Family::Laws)?;
-    let (total, total_cpu) = time_per_frame(frames.len(), passes, |i| {
-        Ok(ws.extract(&frames[i], &mut out)?)
-    })?;
-    report.add("tensor_ms", "structure tensor", tensor, "ms/frame");
-    report.add("radon_ms", "radon", radon, "ms/frame");
-    report.add("laws_ms", "laws", laws, "ms/frame");
-    report.add(
-        "features_ms",
-        "features total (1 thread, median)",
-        total,
-        "ms/frame",
-    );
-    report.add(
-        "features_cpu_ms",
-        "features total, thread CPU time (median)",
-        total_cpu,
-        "ms/frame",
-    );
-
-    let batch: Vec<_> = (0..64).flat_map(|_| frames.iter().cloned()).collect();
-    let rate = |pool: &rayon::ThreadPool| -> anyhow::Result<f64> {
-        let t = Instant::now();
-        pool.install(|| extract_frames(&batch, &spec, &|_| {}))?;
-        Ok(batch.len() as f64 / t.elapsed().as_secs_f64())
-    };
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .context("thread pool")?;
-    let many = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .context("thread pool")?;
-    rate(&one)?; // warm-up
-    rate(&many)?;
-    // Alternate the two so that a change in the machine's speed hits both alike.
-    let (mut ones, mut manys) = (Vec::new(), Vec::new());
-    for _ in 0..5 {
-        ones.push(rate(&one)?);
-        manys.push(rate(&many)?);
-    }
-    let (fps_1t, fps_mt) = (median(ones), median(manys));
-    report.add(
-        "features_fps_1t",
-        "features batch, 1 thread",
-        fps_1t,
-        "frames/s",
-    );
-    report.add(
-        "features_fps_mt",
-        &format!("features batch, {threads} threads"),
-        fps_mt,
-        "frames/s",
-    );
-    report.add(
-        "features_threads",
-        "threads for the batch figure",
-        threads as f64,
-        "",
-    );
-    Ok(())
-}
-
-/// The simulator's renderer: 320 x 240 frames per second on one thread.
-pub fn render_section(report: &mut Report) -> anyhow::Result<()> {
-    sudav::sim::bench_render_fps(200)?; // warm-up
-    let fps = median(
-        (0..3)
-            .map(|_| sudav::sim::bench_render_fps(2000))
-            .collect::<Result<_, _>>()?,
-    );
-    report.add("render_fps", "render 320x240 (1 thread)", fps, "frames/s");
-    Ok(())
-}
-
-/// Kernel ridge: exact fit, LOO selection, incremental update, prediction, frame to yaw.
-pub fn model_section(threads: usize, quick: bool, report: &mut Report) -> anyhow::Result<()> {
-    let figures = sudav::model::bench::run(threads, quick)?;
-    for (key, value) in figures {
-        let unit = if key.contains("_ms_") { "ms" } else { "s" };
-        let v = value.as_f64().unwrap_or(f64::NAN);
-        report.add(&key, &key.replace('_', " "), v, unit);
-    }
-    Ok(())
 }
 
 /// Runs the benchmarks.
@@ -226,23 +68,98 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map(|n| n.get())
             .unwrap_or(1),
     };
-    let mut report = Report::default();
-    if args.sections.contains(&Section::Features) {
-        features_section(threads, &mut report)?;
-    }
-    if args.sections.contains(&Section::Render) {
-        render_section(&mut report)?;
-    }
-    if args.sections.contains(&Section::Model) {
-        model_section(threads, args.quick, &mut report)?;
-    }
+    // Each section once, in the order of the three sections.
+    let sections: Vec<Section> = [SectionArg::Features, SectionArg::Render, SectionArg::Model]
+        .into_iter()
+        .filter(|s| args.sections.contains(s))
+        .map(Section::from)
+        .collect();
+    let opts = bench::Options {
+        sections,
+        threads,
+        runs: args.runs.map(|n| n as usize),
+        warmup: args.warmup.map(|n| n as usize),
+        quick: args.quick,
+    };
+    // On stderr (indicatif's default), hidden when it is not a terminal.
+    let progress = indicatif::ProgressBar::new_spinner();
+    progress.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} {msg} {elapsed}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+    );
+    progress.enable_steady_tick(std::time::Duration::from_millis(120));
+    let report = bench::run(&opts, &mut |event| match event {
+        Event::Run {
+            section,
+            index,
+            of,
+            warmup,
+        } => progress.set_message(format!(
+            "{}: {} {index}/{of}",
+            section.name(),
+            if warmup { "warm-up run" } else { "run" }
+        )),
+    })?;
+    progress.finish_and_clear();
     if args.json {
-        outln!("{}", Value::Object(report.json));
+        let mut json = Map::new();
+        for f in &report.figures {
+            let mut value = serde_json::to_value(f.summary)?;
+            if let Value::Object(map) = &mut value {
+                map.insert("unit".into(), f.unit.into());
+            }
+            json.insert(f.key.clone(), value);
+        }
+        json.insert("threads".into(), report.threads.into());
+        outln!("{}", Value::Object(json));
     } else {
-        let width = report.rows.iter().map(|r| r.name.len()).max().unwrap_or(0);
-        for r in &report.rows {
-            outln!("{:<width$}  {:>10.3} {}", r.name, r.value, r.unit);
+        for (i, f) in report.figures.iter().enumerate() {
+            if i > 0 {
+                outln!("");
+            }
+            print_figure(f)?;
         }
     }
     Ok(())
+}
+
+/// One figure as hyperfine prints a command's time.
+fn print_figure(f: &Figure) -> anyhow::Result<()> {
+    let s = &f.summary;
+    let kind = if f.unit == "s" || f.unit == "ms" || f.unit.starts_with("ms/") {
+        "Time"
+    } else {
+        "Rate"
+    };
+    let u = f.unit;
+    outln!("{}  [{}]", f.label, f.key);
+    let head = format!("{kind} (mean ± σ):");
+    outln!(
+        "  {head:<18}  {:>10} {u} ± {:>9} {u}",
+        number(s.mean),
+        number(s.stddev)
+    );
+    outln!(
+        "  {:<18}  {:>10} {u} … {:>9} {u}    {} run{}",
+        "Range (min … max):",
+        number(s.min),
+        number(s.max),
+        s.runs,
+        if s.runs == 1 { "" } else { "s" }
+    );
+    Ok(())
+}
+
+/// Four significant figures or so, never in exponent form.
+fn number(v: f64) -> String {
+    let a = v.abs();
+    if a >= 1000.0 {
+        format!("{v:.0}")
+    } else if a >= 100.0 {
+        format!("{v:.1}")
+    } else if a >= 10.0 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:.3}")
+    }
 }

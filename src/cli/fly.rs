@@ -65,12 +65,13 @@ pub struct Args {
     pub no_frames: bool,
     /// Directory to save the flights in: each as a session DIR/forest-SEED/ (session.json,
     /// frames/, flown.csv, labels.csv) with the flight's metrics.json and a top-down plot.png
-    /// (trunks, flown path, red cross where it failed) beside the session files.
+    /// (trunks, flown path, red cross where it failed) and plot.svg (the same with a title, a
+    /// legend, a scale bar and, for a model, the expert's path) beside the session files.
     #[arg(short = 'o', long, value_name = "DIR")]
     pub output: Option<PathBuf>,
     /// Replace sessions that already exist in DIR (otherwise an existing session is an error);
     /// each replaced session's old files (frames, CSV files, navdata.csv, feature cache,
-    /// metrics.json, plot.png) are removed first.
+    /// metrics.json, plot.png, plot.svg) are removed first.
     #[arg(long, alias = "force", requires = "output")]
     pub overwrite: bool,
     /// Print the totals (and every flight's metrics under "flights") as one JSON object.
@@ -211,7 +212,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// The settings from the file (if any) and the flags.
 fn load_settings(args: &Args) -> anyhow::Result<SimSettings> {
-    let mut settings = match &args.sim_settings {
+    sim_settings(
+        args.sim_settings.as_deref(),
+        args.variation,
+        args.trunks,
+        args.speed,
+    )
+}
+
+/// The simulator settings from `file` (if any) with `--variation`, `--trunks` and `--speed`
+/// over them (`fly --sim`, `compare --sim`).
+pub(crate) fn sim_settings(
+    file: Option<&std::path::Path>,
+    variation: bool,
+    trunks: Option<usize>,
+    speed: Option<f64>,
+) -> anyhow::Result<SimSettings> {
+    let mut settings = match file {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("cannot read {}", path.display()))?;
@@ -225,13 +242,13 @@ fn load_settings(args: &Args) -> anyhow::Result<SimSettings> {
         }
         None => SimSettings::default(),
     };
-    if args.variation {
+    if variation {
         settings.variation = true;
     }
-    if let Some(n) = args.trunks {
+    if let Some(n) = trunks {
         settings.forest.trunks = n;
     }
-    if let Some(v) = args.speed {
+    if let Some(v) = speed {
         settings.vehicle.speed_mps = v;
     }
     settings.validate()?;

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod check;
+pub mod compare;
 pub mod dagger;
 pub mod drone_flight;
 pub mod emulate;

@@ -2,7 +2,7 @@
 //! crops to the displayed size and area-averages the luma to the feature frame size; and an
 //! encoder (both via the `openh264` crate) that the emulator streams with.
 
-use crate::image::resize::AreaResize;
+use crate::image::FeatureInput;
 use crate::image::GrayFrame;
 use crate::{Error, Result};
 use openh264::decoder::Decoder;
@@ -44,7 +44,7 @@ pub struct H264Decoder {
     luma: Vec<u8>,
     width: usize,
     height: usize,
-    resize: AreaResize,
+    to_input: FeatureInput,
     decoded: u64,
     skipped: u64,
     errors: u64,
@@ -60,7 +60,7 @@ impl H264Decoder {
             luma: Vec::new(),
             width: 0,
             height: 0,
-            resize: AreaResize::default(),
+            to_input: FeatureInput::default(),
             decoded: 0,
             skipped: 0,
             errors: 0,
@@ -113,10 +113,11 @@ impl H264Decoder {
         (&self.luma, self.width, self.height)
     }
 
-    /// Area-averages the last decoded luma into `out` (its size is the target size).
+    /// Turns the last decoded luma into the features' input `out` (its size is the target size)
+    /// by [`FeatureInput`], as every camera frame is.
     pub fn gray_into(&mut self, out: &mut GrayFrame) {
         let (w, h) = (self.width, self.height);
-        self.resize.resize(&self.luma, w, h, w, out);
+        self.to_input.convert_raw(&self.luma, w, h, w, out);
     }
 
     /// Decodes one access unit and returns it as a `width` x `height` gray frame, if one is ready.

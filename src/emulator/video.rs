@@ -1,6 +1,7 @@
 //! The emulated drone's camera stream: render the view (front camera through the simulator's
-//! renderer, bottom camera as the ground below), scale it to the coded size, encode it with a
-//! real H.264 encoder and schedule IDR frames.
+//! renderer at its camera size, 640 x 360 by default, bottom camera as the ground below), scale
+//! it to the coded size when that differs (1280 x 720), encode it with a real H.264 encoder and
+//! schedule IDR frames.
 
 use std::sync::Arc;
 
@@ -12,14 +13,15 @@ use crate::Result;
 use super::world::Pose;
 use crate::geometry::{heading_axes, Point2};
 
-/// Width of the frames the camera renders before scaling (the simulator's camera).
-pub const RENDER_WIDTH: usize = 320;
-/// Height of the frames the camera renders before scaling.
-pub const RENDER_HEIGHT: usize = 240;
+/// Width of the render buffer at start (the drone's 360p); each camera then draws its own size.
+pub const RENDER_WIDTH: usize = 640;
+/// Height of the render buffer at start.
+pub const RENDER_HEIGHT: usize = 360;
 
 /// A camera view of the world at a pose (the simulator's forward renderer implements this).
 pub trait CameraView: Send {
-    /// Renders the view from `pose` into `out` (320 x 240).
+    /// Renders the view from `pose` into `out` (the front camera resizes it to its camera's
+    /// size; the bottom camera draws at `out`'s size).
     fn render(&mut self, pose: &Pose, out: &mut GrayFrame);
 }
 
@@ -31,7 +33,8 @@ pub struct ForestCamera {
 }
 
 impl ForestCamera {
-    /// A front camera in `forest` with the simulator's camera settings (320 x 240 is expected).
+    /// A front camera in `forest` with the simulator's camera settings (their size is what is
+    /// encoded: the default 640 x 360 as it is at 360p).
     pub fn new(forest: Arc<Forest>, settings: SimSettings) -> Self {
         ForestCamera {
             forest,

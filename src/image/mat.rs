@@ -1,7 +1,7 @@
 //! OpenCV `Mat`s (decoded video frames, images a caller holds) as gray frames: the one
 //! Mat-to-gray conversion, OpenCV's BT.601 `cvtColor`.
 
-use super::resize::AreaResize;
+use super::input::FeatureInput;
 use super::{FrameSource, GrayFrame};
 use crate::{Error, Result};
 use opencv::core::{Mat, CV_8U};
@@ -52,12 +52,12 @@ pub fn gray<'a>(mat: &'a Mat, buf: &'a mut Mat) -> Result<&'a Mat> {
 }
 
 /// Turns decoded frames into gray frames of a fixed size the way the drone's video is: 8-bit
-/// BT.601 luma ([`gray`]), then the area resize. Keeps its buffers, so a stream of frames of one
+/// BT.601 luma ([`gray`]), then [`FeatureInput`]. Keeps its buffers, so a stream of frames of one
 /// size allocates nothing per frame.
 #[derive(Default)]
 pub struct MatToFrame {
     gray: Mat,
-    resize: AreaResize,
+    to_input: FeatureInput,
 }
 
 impl MatToFrame {
@@ -65,8 +65,9 @@ impl MatToFrame {
     pub fn convert(&mut self, mat: &Mat, out: &mut GrayFrame) -> Result<()> {
         let src = gray(mat, &mut self.gray)?;
         let (w, h) = (src.cols() as usize, src.rows() as usize);
-        self.resize
-            .resize(src.data_bytes().map_err(cv)?, w, h, w, out);
+        let stride = src.step1_def().map_err(cv)?;
+        self.to_input
+            .convert_raw(src.data_bytes().map_err(cv)?, w, h, stride, out);
         Ok(())
     }
 }

@@ -1,11 +1,15 @@
 //! The 8-bit gray frame type that vehicles produce, sessions store and features read, and the
 //! conversion of any image to it.
 //!
+//! - [`input`]: the one conversion of a camera frame into the features' 320 x 240 input.
 //! - [`resize`]: the one area-averaging resize.
 //! - [`mat`]: OpenCV `Mat`s (decoded video) to gray frames, the one Mat-to-gray conversion.
 
+pub mod input;
 pub mod mat;
 pub mod resize;
+
+pub use input::{FeatureInput, INPUT_HEIGHT, INPUT_WIDTH};
 
 /// An 8-bit gray image, row-major, `width * height` bytes.
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -10,6 +10,9 @@ pub struct AreaResize {
     key: (usize, usize, usize, usize),
     xs: Vec<Vec<(usize, f32)>>,
     ys: Vec<Vec<(usize, f32)>>,
+    /// When every output column covers exactly two neighbouring source columns (halving, as
+    /// 640 -> 320): the first column and both weights, for a loop without the nested tables.
+    pairs: Vec<(usize, f32, f32)>,
     row: Vec<f32>,
 }
 
@@ -107,18 +110,34 @@ impl AreaResize {
             self.key = (sw, sh, dw, dh);
             self.xs = spans(sw, dw);
             self.ys = spans(sh, dh);
+            let two = |x: &Vec<(usize, f32)>| x.len() == 2 && x[1].0 == x[0].0 + 1;
+            self.pairs = if self.xs.iter().all(two) {
+                self.xs.iter().map(|x| (x[0].0, x[0].1, x[1].1)).collect()
+            } else {
+                Vec::new()
+            };
         }
         self.row.resize(dw, 0.0);
         for (oy, ys) in self.ys.iter().enumerate() {
             self.row.iter_mut().for_each(|v| *v = 0.0);
             for &(sy, wy) in ys {
                 let line = &src[sy * stride..sy * stride + sw];
-                for (acc, xs) in self.row.iter_mut().zip(&self.xs) {
-                    let s: f32 = xs
-                        .iter()
-                        .map(|&(sx, wx)| wx * Into::<f32>::into(line[sx]))
-                        .sum();
-                    *acc += wy * s;
+                if self.pairs.is_empty() {
+                    for (acc, xs) in self.row.iter_mut().zip(&self.xs) {
+                        let s: f32 = xs
+                            .iter()
+                            .map(|&(sx, wx)| wx * Into::<f32>::into(line[sx]))
+                            .sum();
+                        *acc += wy * s;
+                    }
+                } else {
+                    // The same operations in the same order as the sum above (no fused
+                    // multiply-add), so the values are bit for bit the same.
+                    for (acc, &(sx, w0, w1)) in self.row.iter_mut().zip(&self.pairs) {
+                        let s =
+                            w0 * Into::<f32>::into(line[sx]) + w1 * Into::<f32>::into(line[sx + 1]);
+                        *acc += wy * s;
+                    }
                 }
             }
             emit(oy, &self.row);
@@ -152,5 +171,32 @@ mod tests {
         let mut out = GrayFrame::new(16, 16);
         AreaResize::default().resize(&src, 16, 16, 16, &mut out);
         assert_eq!(out.data, src);
+    }
+
+    #[test]
+    fn the_two_column_loop_gives_the_general_loops_values() {
+        // 640 x 360 -> 320 x 240 takes the two-column loop; the same weights through the
+        // general loop (a copy whose pair table is cleared after each table build) must agree.
+        let mut x: u32 = 7;
+        let src: Vec<u8> = (0..640 * 360)
+            .map(|_| {
+                x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                (x >> 24) as u8
+            })
+            .collect();
+        let mut fast = AreaResize::default();
+        let mut a = GrayFrame::new(320, 240);
+        fast.resize(&src, 640, 360, 640, &mut a);
+        assert!(!fast.pairs.is_empty());
+        let mut general = AreaResize {
+            key: (640, 360, 320, 240),
+            xs: spans(640, 320),
+            ys: spans(360, 240),
+            ..AreaResize::default()
+        };
+        let mut b = GrayFrame::new(320, 240);
+        general.resize(&src, 640, 360, 640, &mut b);
+        assert!(general.pairs.is_empty());
+        assert_eq!(a, b);
     }
 }

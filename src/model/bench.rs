@@ -3,7 +3,6 @@
 use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
-use serde_json::{Map, Value};
 
 use super::{FitOptions, KernelRidge, Model};
 use crate::Result;
@@ -96,36 +95,69 @@ pub fn predict_one_ms(model: &Model, queries: &[f32], reps: usize) -> f64 {
     times[times.len() / 2]
 }
 
+/// One model figure of a run: its JSON key, a label with the sizes actually used, its unit and
+/// its value.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Timing {
+    /// The JSON key (`fit_s_4000`; `_quick` appended for the quarter sizes).
+    pub key: String,
+    /// What was measured, with the sizes of this run (`exact fit, n = 1000`).
+    pub label: String,
+    /// `s` or `ms`.
+    pub unit: &'static str,
+    /// The figure.
+    pub value: f64,
+}
+
 /// All model figures of `sudav bench --json`: `fit_s_4000`, `fit_s_8000`, `select_s_4000`,
 /// `update_s_8000_500`, `predict_ms_5000` (and `refit_s_8500` for the update's ratio).
-/// `quick` shrinks every n by 4 for smoke tests (keys keep their names, with `_quick`).
-pub fn run(threads: usize, quick: bool) -> Result<Map<String, Value>> {
+/// `quick` shrinks every n by 4 for smoke tests: the keys keep their names with `_quick`
+/// appended (so they never pass for full-size figures), the labels give the sizes used.
+pub fn run(threads: usize, quick: bool) -> Result<Vec<Timing>> {
     let s = if quick { 4 } else { 1 };
     let tag = if quick { "_quick" } else { "" };
-    let mut out = Map::new();
+    let mut out = Vec::new();
+    let mut add = |key: &str, label: String, unit: &'static str, value: f64| {
+        out.push(Timing {
+            key: format!("{key}{tag}"),
+            label,
+            unit,
+            value,
+        })
+    };
     let (x, y) = synthetic(8500 / s, D, 1);
     let n4 = 4000 / s;
-    out.insert(
-        format!("fit_s_4000{tag}"),
-        fit_seconds(&x[..n4 * D], &y[..n4], D, threads)?.into(),
+    add(
+        "fit_s_4000",
+        format!("exact fit, fixed gamma and lambda, n = {n4}"),
+        "s",
+        fit_seconds(&x[..n4 * D], &y[..n4], D, threads)?,
     );
-    out.insert(
-        format!("select_s_4000{tag}"),
-        select_seconds(&x[..n4 * D], &y[..n4], D, threads)?.into(),
+    add(
+        "select_s_4000",
+        format!("fit with gamma and LOO lambda selection, n = {n4}"),
+        "s",
+        select_seconds(&x[..n4 * D], &y[..n4], D, threads)?,
     );
     let n8 = 8000 / s;
-    out.insert(
-        format!("fit_s_8000{tag}"),
-        fit_seconds(&x[..n8 * D], &y[..n8], D, threads)?.into(),
+    add(
+        "fit_s_8000",
+        format!("exact fit, fixed gamma and lambda, n = {n8}"),
+        "s",
+        fit_seconds(&x[..n8 * D], &y[..n8], D, threads)?,
     );
     let m = 500 / s;
-    out.insert(
-        format!("update_s_8000_500{tag}"),
-        update_seconds(&x[..(n8 + m) * D], &y[..n8 + m], D, n8, threads)?.into(),
+    add(
+        "update_s_8000_500",
+        format!("update of n = {n8} with {m} frames"),
+        "s",
+        update_seconds(&x[..(n8 + m) * D], &y[..n8 + m], D, n8, threads)?,
     );
-    out.insert(
-        format!("refit_s_8500{tag}"),
-        fit_seconds(&x[..(n8 + m) * D], &y[..n8 + m], D, threads)?.into(),
+    add(
+        "refit_s_8500",
+        format!("exact refit, n = {}", n8 + m),
+        "s",
+        fit_seconds(&x[..(n8 + m) * D], &y[..n8 + m], D, threads)?,
     );
     let n5 = 5000 / s;
     let opts = FitOptions {
@@ -142,13 +174,17 @@ pub fn run(threads: usize, quick: bool) -> Result<Map<String, Value>> {
             ..opts
         },
     )?;
-    out.insert(
-        format!("predict_ms_5000{tag}"),
-        predict_one_ms(&model, &x[n5 * D..(n5 + 200) * D], 200).into(),
+    add(
+        "predict_ms_5000",
+        format!("one-frame prediction, n = {n5} (1 thread, median of 200)"),
+        "ms",
+        predict_one_ms(&model, &x[n5 * D..(n5 + 200) * D], 200),
     );
-    out.insert(
-        format!("frame_to_yaw_ms_5000{tag}"),
-        frame_to_yaw_ms(&model, 200)?.into(),
+    add(
+        "frame_to_yaw_ms_5000",
+        format!("frame to yaw: features and prediction, n = {n5} (1 thread, median of 200)"),
+        "ms",
+        frame_to_yaw_ms(&model, 200)?,
     );
     Ok(out)
 }

@@ -45,6 +45,9 @@ struct ModelJson {
     loo_rmse: Option<f64>,
     sessions: Vec<String>,
     dagger_iteration: Option<u32>,
+    /// The simulator settings of the training flights (absent in older files and where unknown).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    sim_settings: Option<serde_json::Value>,
     fit: FitReport,
     files: Files,
     notes: String,
@@ -110,6 +113,7 @@ impl Model {
             loo_rmse: self.report.loo_rmse,
             sessions: self.provenance.sessions.clone(),
             dagger_iteration: self.provenance.dagger_iteration,
+            sim_settings: self.provenance.sim_settings.clone(),
             fit: self.report.clone(),
             files: Files {
                 support: "support.npy".into(),
@@ -258,6 +262,7 @@ impl Model {
             provenance: Provenance {
                 sessions: j.sessions,
                 dagger_iteration: j.dagger_iteration,
+                sim_settings: j.sim_settings,
             },
             report: j.fit,
         })

@@ -153,6 +153,10 @@ pub struct Provenance {
     pub sessions: Vec<String>,
     /// DAgger iteration that produced the model, if any.
     pub dagger_iteration: Option<u32>,
+    /// The simulator settings the training flights were flown in, as JSON (opaque here: the
+    /// model knows nothing of flying), when the trainer knew them.
+    #[serde(default)]
+    pub sim_settings: Option<serde_json::Value>,
 }
 
 /// State kept by exact models so frames can be added later.

@@ -42,12 +42,12 @@ pub struct Camera {
 }
 
 impl Default for Camera {
-    /// The AR.Drone 2.0 front camera as the simulator renders it: 320 x 240, 92 degrees.
+    /// The AR.Drone 2.0 front camera as the features read it: 320 x 240, 81 degrees.
     fn default() -> Self {
         Camera {
             width: 320,
             height: 240,
-            hfov_deg: 92.0,
+            hfov_deg: 81.0,
         }
     }
 }

@@ -37,7 +37,7 @@ impl SessionWriter {
     /// Creates the session in `dir` (made if missing). An existing session there is an error
     /// unless `overwrite` is set, which removes the session's own files first (session.json,
     /// flown.csv, labels.csv, navdata.csv, frames/, the feature cache features/, and the
-    /// metrics.json and plot.png `fly -o` writes beside it), leaving anything else.
+    /// metrics.json, plot.png and plot.svg `fly -o` writes beside it), leaving anything else.
     ///
     /// When `meta.pilot` is a demonstrator (a person or the expert), each flown command is also
     /// appended to `labels.csv` as that frame's label, labelled by the pilot's token.
@@ -341,6 +341,7 @@ fn remove_session_files(dir: &Path) -> Result<()> {
         NAVDATA_FILE,
         METRICS_FILE,
         PLOT_FILE,
+        PLOT_SVG_FILE,
     ] {
         atomic::sweep(&dir.join(name));
         for suffix in ["", ".tmp"] {
@@ -369,5 +370,7 @@ const NAVDATA_FILE: &str = "navdata.csv";
 const METRICS_FILE: &str = "metrics.json";
 /// See [`METRICS_FILE`].
 const PLOT_FILE: &str = "plot.png";
+/// See [`METRICS_FILE`]: the plot as SVG, with a title, a legend, a scale bar and the expert's path.
+const PLOT_SVG_FILE: &str = "plot.svg";
 /// The session's feature cache (`crate::features::cache`).
 const FEATURES_DIR: &str = "features";

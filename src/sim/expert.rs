@@ -183,7 +183,7 @@ impl OracleExpert {
         let cam = &self.settings.camera;
         let grow = self.settings.vehicle.radius_m + e.margin_m;
         let horizon = e.horizon_m;
-        let tan_half = (cam.hfov_deg.to_radians() / 2.0).tan();
+        let tan_half = (cam.view_hfov_deg().to_radians() / 2.0).tan();
         let (x, y, h) = (pose.x_m, pose.y_m, pose.heading_rad);
         let origin = Point2::new(x, y);
         self.points.clear();

@@ -8,6 +8,7 @@
 
 pub mod expert;
 pub mod forest;
+pub mod lens;
 pub mod metrics;
 pub mod plot;
 pub mod render;
@@ -20,6 +21,7 @@ use std::time::Instant;
 
 pub use expert::OracleExpert;
 pub use forest::{Appearance, Forest, Trunk};
+pub use lens::{Calibration, Lens, ARDRONE_FRONT};
 pub use metrics::{FlightMetrics, Totals};
 pub use render::Renderer;
 pub use settings::SimSettings;
@@ -111,10 +113,38 @@ pub fn fly_expert(
     Ok((forest, flight))
 }
 
-/// Single-threaded rendering speed, frames per second: renders `frames` default 320 x 240
-/// frames along a straight line through the forest of seed 0.
-pub fn bench_render_fps(frames: usize) -> Result<f64> {
-    let settings = SimSettings::default();
+/// The path the oracle expert flies through `forest` from the start of `settings` (pose only,
+/// no frames rendered; deterministic): what a plot shows beside a model's flight.
+pub fn expert_path(forest: &Arc<Forest>, settings: &SimSettings) -> Result<Vec<(f64, f64)>> {
+    let mut expert = OracleExpert::new(forest.clone(), settings)?;
+    let flight = fly(
+        forest.clone(),
+        settings,
+        &mut expert,
+        &mut flight::NoRecorder,
+        false,
+    )?;
+    Ok(flight.path)
+}
+
+/// The title of a flight's top-down plot: the forest's seed, who flew, how it ended, how far.
+pub fn plot_title(flight: &Flight, who: &str) -> String {
+    format!(
+        "forest seed {}, flown by {who}: {}, {:.1} m along x",
+        flight.metrics.seed,
+        metrics::ending_name(flight.metrics.ending),
+        flight.metrics.distance_x_m
+    )
+}
+
+/// Single-threaded speed of a simulator frame as a flight makes it, frames per second: renders
+/// `frames` frames of `camera` (the default: the drone's 640 x 360) along a straight line
+/// through the forest of seed 0 and turns each into the features' 320 x 240 input.
+pub fn bench_render_fps(frames: usize, camera: &settings::CameraSettings) -> Result<f64> {
+    let settings = SimSettings {
+        camera: camera.clone(),
+        ..SimSettings::default()
+    };
     let forest = Forest::generate(0, &settings)?;
     let mut renderer = Renderer::new(
         &settings.camera,
@@ -122,6 +152,7 @@ pub fn bench_render_fps(frames: usize) -> Result<f64> {
         &forest.appearance,
     )?;
     let mut frame = GrayFrame::new(settings.camera.width, settings.camera.height);
+    let (mut to_input, mut input) = (crate::image::FeatureInput::default(), GrayFrame::new(0, 0));
     let frames = frames.max(1);
     let start = Instant::now();
     for i in 0..frames {
@@ -131,7 +162,8 @@ pub fn bench_render_fps(frames: usize) -> Result<f64> {
             heading_rad: (i as f64 * 0.03).sin() * 0.5,
         };
         renderer.render(&forest, &pose, &mut frame);
-        std::hint::black_box(&frame);
+        to_input.convert(&frame, &mut input);
+        std::hint::black_box(&input);
     }
     Ok(frames as f64 / start.elapsed().as_secs_f64())
 }

@@ -1,5 +1,6 @@
-//! A top-down PNG of a flight: forest bounds, trunks as discs, the flown path, start and the
-//! point of failure. `x` runs to the right and `y` downwards, so a right turn (positive yaw)
+//! A top-down plot of a flight, as PNG ([`draw`]: forest bounds, trunks as discs, the flown
+//! path, start and the point of failure) and as SVG ([`top_down_svg`]: the same with a title, a
+//! legend, a scale bar and the expert's path beside the flown one). `x` runs to the right and `y` downwards, so a right turn (positive yaw)
 //! curves clockwise on the plot.
 
 use std::path::Path;
@@ -119,5 +120,320 @@ fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), width: f64, color: Rgb
             width / 2.0 + 0.3,
             color,
         );
+    }
+}
+
+/// What a top-down SVG shows.
+pub struct TopDown<'a> {
+    /// The forest.
+    pub forest: &'a Forest,
+    /// The title above the plot.
+    pub title: &'a str,
+    /// The flown path, metres.
+    pub path: &'a [(f64, f64)],
+    /// Who flew it, for the legend (`model`, `expert`).
+    pub pilot: &'a str,
+    /// Where the flight failed, if it did.
+    pub failure: Option<(f64, f64)>,
+    /// The oracle expert's path through the same forest from the same start, drawn beside the
+    /// flown one when the caller has it.
+    pub expert_path: Option<&'a [(f64, f64)]>,
+}
+
+/// Height of the title band above the forest, pixels.
+const TITLE_PX: f64 = 28.0;
+/// Height of the legend and scale bar band below the forest, pixels.
+const FOOTER_PX: f64 = 34.0;
+/// Width of the narrowest plot, pixels (room for the legend and the scale bar).
+const MIN_WIDTH_PX: f64 = 420.0;
+
+/// The scale bar's length for a forest `length_m` long: the longest 1, 2 or 5 times a power of
+/// ten metres that is at most a fifth of the forest (at least 1 m).
+pub fn scale_bar_m(length_m: f64) -> f64 {
+    let target = (length_m / 5.0).max(1.0);
+    let decade = 10f64.powf(target.log10().floor());
+    [5.0, 2.0, 1.0]
+        .into_iter()
+        .map(|k| k * decade)
+        .find(|&m| m <= target * (1.0 + 1e-12))
+        .unwrap_or(decade)
+}
+
+/// The top-down plot as SVG text: a title, the forest (bounds, the goal line, trunks to scale),
+/// the flown path, the expert's path if given, start and failure marks, a legend and a scale
+/// bar (`<g class="scale-bar" data-metres="M">`, whose line is `M * PX_PER_M` pixels long).
+pub fn top_down_svg(p: &TopDown<'_>) -> String {
+    use std::fmt::Write;
+    let f = p.forest;
+    let w = (f.length_m * PX_PER_M + 2.0 * BORDER).max(MIN_WIDTH_PX);
+    let forest_h = f.width_m * PX_PER_M + 2.0 * BORDER;
+    let h = TITLE_PX + forest_h + FOOTER_PX;
+    let to_px = |x: f64, y: f64| (BORDER + x * PX_PER_M, TITLE_PX + BORDER + y * PX_PER_M);
+    let points = |path: &[(f64, f64)]| {
+        path.iter()
+            .map(|&(x, y)| {
+                let (px, py) = to_px(x, y);
+                format!("{px:.1},{py:.1}")
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w:.0}\" height=\"{h:.0}\" \
+         viewBox=\"0 0 {w:.0} {h:.0}\" font-family=\"sans-serif\" font-size=\"12\">\n\
+         <rect width=\"100%\" height=\"100%\" fill=\"#fafaf5\"/>\n\
+         <text class=\"title\" x=\"{BORDER}\" y=\"19\" font-size=\"14\">{}</text>",
+        xml_escape(p.title)
+    );
+    let (x0, y0) = to_px(0.0, 0.0);
+    let (x1, y1) = to_px(f.length_m, f.width_m);
+    let _ = writeln!(
+        s,
+        "<rect class=\"forest\" x=\"{x0}\" y=\"{y0}\" width=\"{:.1}\" height=\"{:.1}\" \
+         fill=\"#e2ecd6\" stroke=\"#3c3c3c\"/>\n\
+         <line class=\"goal\" x1=\"{x1}\" y1=\"{y0}\" x2=\"{x1}\" y2=\"{y1}\" stroke=\"#28a03c\" \
+         stroke-width=\"2\"/>",
+        x1 - x0,
+        y1 - y0
+    );
+    let _ = writeln!(s, "<g class=\"trunks\" fill=\"#6e4e30\">");
+    for t in &f.trunks {
+        let (cx, cy) = to_px(t.x, t.y);
+        let _ = writeln!(
+            s,
+            "<circle cx=\"{cx:.1}\" cy=\"{cy:.1}\" r=\"{:.2}\"/>",
+            (t.r * PX_PER_M).max(1.2)
+        );
+    }
+    let _ = writeln!(s, "</g>");
+    let expert_colour = "#f28e2b";
+    let flown_colour = "#1e5adc";
+    if let Some(e) = p.expert_path.filter(|e| e.len() > 1) {
+        let _ = writeln!(
+            s,
+            "<polyline class=\"path expert\" points=\"{}\" fill=\"none\" stroke=\"{expert_colour}\" \
+             stroke-width=\"1.6\" stroke-dasharray=\"5 3\"/>",
+            points(e)
+        );
+    }
+    if p.path.len() > 1 {
+        let _ = writeln!(
+            s,
+            "<polyline class=\"path flown\" points=\"{}\" fill=\"none\" stroke=\"{flown_colour}\" \
+             stroke-width=\"1.6\"/>",
+            points(p.path)
+        );
+    }
+    if let Some(&(sx, sy)) = p.path.first() {
+        let (cx, cy) = to_px(sx, sy);
+        let _ = writeln!(
+            s,
+            "<circle class=\"start\" cx=\"{cx:.1}\" cy=\"{cy:.1}\" r=\"3.5\" fill=\"#28a03c\"/>"
+        );
+    }
+    if let Some((fx, fy)) = p.failure {
+        let (cx, cy) = to_px(fx, fy);
+        let _ = writeln!(
+            s,
+            "<path class=\"failure\" d=\"M{:.1},{:.1}L{:.1},{:.1}M{:.1},{:.1}L{:.1},{:.1}\" \
+             stroke=\"#dc1e1e\" stroke-width=\"2\"/>",
+            cx - 6.0,
+            cy - 6.0,
+            cx + 6.0,
+            cy + 6.0,
+            cx - 6.0,
+            cy + 6.0,
+            cx + 6.0,
+            cy - 6.0
+        );
+    }
+    // The footer: the legend on the left, the scale bar on the right.
+    let fy = TITLE_PX + forest_h + 18.0;
+    let mut entries: Vec<(String, String)> = vec![(
+        format!(
+            "<line x1=\"0\" y1=\"-4\" x2=\"18\" y2=\"-4\" stroke=\"{flown_colour}\" \
+             stroke-width=\"2\"/>"
+        ),
+        format!("{} path", p.pilot),
+    )];
+    if p.expert_path.is_some() {
+        entries.push((
+            format!(
+                "<line x1=\"0\" y1=\"-4\" x2=\"18\" y2=\"-4\" stroke=\"{expert_colour}\" \
+                 stroke-width=\"2\" stroke-dasharray=\"5 3\"/>"
+            ),
+            "expert path".into(),
+        ));
+    }
+    entries.push((
+        "<circle cx=\"9\" cy=\"-4\" r=\"3\" fill=\"#6e4e30\"/>".into(),
+        "trunk".into(),
+    ));
+    if p.failure.is_some() {
+        entries.push((
+            "<path d=\"M4,-9L14,1M4,1L14,-9\" stroke=\"#dc1e1e\" stroke-width=\"2\"/>".into(),
+            "failure".into(),
+        ));
+    }
+    let _ = writeln!(s, "<g class=\"legend\">");
+    let mut x = BORDER;
+    for (mark, label) in &entries {
+        let _ = writeln!(
+            s,
+            "<g class=\"legend-entry\" transform=\"translate({x:.1},{fy:.1})\">{mark}\
+             <text x=\"23\" y=\"0\">{}</text></g>",
+            xml_escape(label)
+        );
+        x += 30.0 + 7.0 * label.chars().count() as f64;
+    }
+    let _ = writeln!(s, "</g>");
+    let bar_m = scale_bar_m(f.length_m);
+    let bar_px = bar_m * PX_PER_M;
+    let bx1 = w - BORDER;
+    let bx0 = bx1 - bar_px;
+    let _ = writeln!(
+        s,
+        "<g class=\"scale-bar\" data-metres=\"{bar_m}\">\
+         <line x1=\"{bx0:.1}\" y1=\"{fy:.1}\" x2=\"{bx1:.1}\" y2=\"{fy:.1}\" stroke=\"#000\" \
+         stroke-width=\"2\"/>\
+         <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{bar_m} m</text></g>",
+        (bx0 + bx1) / 2.0,
+        fy - 5.0
+    );
+    let _ = writeln!(s, "</svg>");
+    s
+}
+
+/// `text` with the characters XML gives meaning to escaped.
+fn xml_escape(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// Writes [`top_down_svg`] of `plot` at `path_svg` (atomically, [`crate::atomic`]).
+pub fn write_svg(path_svg: &Path, plot: &TopDown<'_>) -> Result<()> {
+    crate::atomic::write(path_svg, top_down_svg(plot).as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scale_bar_is_a_round_fifth_or_less_of_the_forest() {
+        // 200 / 5 = 40 -> 20; 20 / 5 = 4 -> 2; 30 / 5 = 6 -> 5; 3 / 5 -> at least 1.
+        assert_eq!(scale_bar_m(200.0), 20.0);
+        assert_eq!(scale_bar_m(20.0), 2.0);
+        assert_eq!(scale_bar_m(30.0), 5.0);
+        assert_eq!(scale_bar_m(50.0), 10.0);
+        assert_eq!(scale_bar_m(3.0), 1.0);
+    }
+
+    /// The number in the first `attr="..."` of `text`.
+    fn attr(text: &str, attr: &str) -> f64 {
+        let key = format!("{attr}=\"");
+        let start = text
+            .find(&key)
+            .unwrap_or_else(|| panic!("no {attr} in {text}"))
+            + key.len();
+        let end = start + text[start..].find('"').unwrap();
+        text[start..end].parse().unwrap()
+    }
+
+    /// The element of class `class` (its text up to the end of its group or tag).
+    fn element<'a>(svg: &'a str, class: &str) -> Option<&'a str> {
+        let start = svg.find(&format!("class=\"{class}\""))?;
+        let rest = &svg[start..];
+        let end = rest.find("</g>").or_else(|| rest.find("/>"))?;
+        Some(&rest[..end])
+    }
+
+    fn forest(length_m: f64) -> Forest {
+        let mut settings = crate::sim::SimSettings::default();
+        settings.forest.length_m = length_m;
+        let trunks = vec![super::super::Trunk::new(length_m / 2.0, 50.0, 0.3)];
+        Forest::from_trunks(trunks, &settings).unwrap()
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn scale_bar_title_and_legend_match_the_plot(
+            length_m in 12.0f64..400.0,
+            with_expert: bool,
+            failed: bool,
+        ) {
+            let f = forest(length_m);
+            let path = vec![(2.0, 50.0), (length_m / 3.0, 51.0), (length_m / 2.0 - 1.0, 50.0)];
+            let expert = [(2.0, 50.0), (length_m / 2.0, 48.0), (length_m, 49.0)];
+            let svg = top_down_svg(&TopDown {
+                forest: &f,
+                title: "forest <7> & co",
+                path: &path,
+                pilot: "model",
+                failure: failed.then_some((length_m / 2.0 - 1.0, 50.0)),
+                expert_path: with_expert.then_some(&expert[..]),
+            });
+            proptest::prop_assert!(svg.contains(">forest &lt;7&gt; &amp; co</text>"));
+            // The bar is as long in pixels as its metres at the plot's scale, the forest
+            // rectangle too, and the bar is a round length within a fifth of the forest.
+            let bar = element(&svg, "scale-bar").unwrap();
+            let metres = attr(bar, "data-metres");
+            let px = attr(bar, "x2") - attr(bar, "x1");
+            proptest::prop_assert!((px - metres * PX_PER_M).abs() < 0.11, "{bar}");
+            proptest::prop_assert!(bar.contains(&format!(">{metres} m</text>")), "{bar}");
+            proptest::prop_assert!(metres <= (length_m / 5.0).max(1.0) && metres * 10.0 > length_m / 5.0);
+            let rect = element(&svg, "forest").unwrap();
+            proptest::prop_assert!((attr(rect, "width") - length_m * PX_PER_M).abs() < 0.06);
+            // The bar lies inside the picture.
+            proptest::prop_assert!(attr(bar, "x1") >= 0.0 && attr(bar, "x2") <= attr(&svg, "width"));
+            let legend = &svg[svg.find("class=\"legend\"").unwrap()..];
+            let legend = &legend[..legend.find("class=\"scale-bar\"").unwrap()];
+            proptest::prop_assert!(legend.contains(">model path</text>"));
+            proptest::prop_assert!(legend.contains(">trunk</text>"));
+            proptest::prop_assert_eq!(legend.contains(">expert path</text>"), with_expert);
+            proptest::prop_assert_eq!(legend.contains(">failure</text>"), failed);
+            proptest::prop_assert_eq!(svg.contains("class=\"path expert\""), with_expert);
+            proptest::prop_assert_eq!(svg.contains("class=\"failure\""), failed);
+            proptest::prop_assert!(svg.contains("class=\"path flown\""));
+            let trunks = element(&svg, "trunks").unwrap();
+            proptest::prop_assert_eq!(trunks.matches("<circle").count(), f.trunks.len());
+            proptest::prop_assert!(svg.contains("class=\"start\""));
+        }
+    }
+
+    #[test]
+    fn paths_are_drawn_at_the_plot_scale() {
+        let f = forest(40.0);
+        let svg = top_down_svg(&TopDown {
+            forest: &f,
+            title: "t",
+            path: &[(0.0, 0.0), (10.0, 2.0)],
+            pilot: "expert",
+            failure: None,
+            expert_path: None,
+        });
+        // (0, 0) is the forest's corner at (BORDER, TITLE_PX + BORDER); 10 m is 50 px.
+        let flown = element(&svg, "path flown").unwrap();
+        let (x0, y0) = (BORDER, TITLE_PX + BORDER);
+        let want = format!(
+            "points=\"{:.1},{:.1} {:.1},{:.1}\"",
+            x0,
+            y0,
+            x0 + 10.0 * PX_PER_M,
+            y0 + 2.0 * PX_PER_M
+        );
+        assert!(flown.contains(&want), "{flown} has no {want}");
+        // The expert flew it: one path, labelled as the expert's, and no second one.
+        assert_eq!(svg.matches(">expert path</text>").count(), 1);
+        assert!(!svg.contains("class=\"path expert\""));
+    }
+
+    #[test]
+    fn escapes_what_xml_reads() {
+        assert_eq!(xml_escape("a<b & \"c\">"), "a&lt;b &amp; &quot;c&quot;&gt;");
     }
 }

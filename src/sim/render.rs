@@ -5,6 +5,7 @@
 //! [`Renderer::new`]; [`Renderer::render`] allocates nothing.
 
 use super::forest::{Appearance, Forest};
+use super::lens::{Lens, LensRemap};
 use super::settings::CameraSettings;
 use super::texture::{texture_rng, tileable_noise, to_gray, Mip, PADDED};
 use crate::flight::SimPose;
@@ -87,11 +88,37 @@ pub struct Renderer {
     coverage: Vec<f32>,
     depth: Vec<f32>,
     trunk: Vec<usize>,
+    /// A calibrated lens: the pinhole view is rendered into its scratch frame, then remapped.
+    lens: Option<Box<LensStage>>,
+}
+
+/// The remap of a calibrated lens and the pinhole view it reads.
+#[derive(Clone, Debug)]
+struct LensStage {
+    remap: LensRemap,
+    scratch: GrayFrame,
 }
 
 impl Renderer {
     /// A renderer for `camera` at `altitude_m` above the ground, drawing a forest of look `look`.
     pub fn new(camera: &CameraSettings, altitude_m: f64, look: &Appearance) -> Result<Renderer> {
+        if let Some(cal) = camera.lens.calibration(camera.width, camera.height) {
+            let remap = LensRemap::new(&cal)?;
+            let (sw, sh) = remap.source;
+            let pinhole = CameraSettings {
+                width: sw,
+                height: sh,
+                hfov_deg: remap.source_hfov_deg(),
+                lens: Lens::Pinhole,
+                ..camera.clone()
+            };
+            let mut r = Renderer::new(&pinhole, altitude_m, look)?;
+            r.lens = Some(Box::new(LensStage {
+                remap,
+                scratch: GrayFrame::new(sw, sh),
+            }));
+            return Ok(r);
+        }
         let (w, h) = (camera.width, camera.height);
         if w == 0 || h == 0 || !(camera.hfov_deg > 0.0 && camera.hfov_deg < 180.0) {
             return Err(Error::invalid(
@@ -240,16 +267,29 @@ impl Renderer {
             coverage: vec![0.0; w],
             depth: vec![f32::INFINITY; w],
             trunk: vec![usize::MAX; w],
+            lens: None,
         })
     }
 
-    /// The focal length in pixels, `(width / 2) / tan(hfov / 2)`.
+    /// The focal length in pixels of the pinhole view, `(width / 2) / tan(hfov / 2)`.
     pub fn focal_px(&self) -> f64 {
         self.focal
     }
 
     /// Renders the view from `pose` in `forest` into `out` (resized if it is not the camera's size).
     pub fn render(&mut self, forest: &Forest, pose: &SimPose, out: &mut GrayFrame) {
+        match self.lens.take() {
+            Some(mut stage) => {
+                self.render_pinhole(forest, pose, &mut stage.scratch);
+                stage.remap.apply(&stage.scratch, out);
+                self.lens = Some(stage);
+            }
+            None => self.render_pinhole(forest, pose, out),
+        }
+    }
+
+    /// Renders the pinhole view (the whole frame for a pinhole lens) into `out`.
+    fn render_pinhole(&mut self, forest: &Forest, pose: &SimPose, out: &mut GrayFrame) {
         let (w, h) = (self.width, self.height);
         if out.width != w || out.height != h || out.data.len() != w * h {
             *out = GrayFrame::new(w, h);
@@ -260,8 +300,8 @@ impl Renderer {
         self.draw_trunks(&mut out.data);
     }
 
-    /// Fraction of each column covered by a trunk in the last frame (0, 0.5 or 1 with
-    /// anti-aliasing).
+    /// Fraction of each column of the pinhole view covered by a trunk in the last frame (0, 0.5
+    /// or 1 with anti-aliasing).
     pub fn coverage(&self) -> &[f32] {
         &self.coverage
     }

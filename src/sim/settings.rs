@@ -1,5 +1,6 @@
 //! Every number of the simulator: forest, vehicle, camera and expert, as one serde struct.
 
+use super::lens::Lens;
 use serde::{Deserialize, Serialize};
 
 /// All simulator settings; missing fields in a JSON file take the defaults of `docs/simulator.md`.
@@ -62,7 +63,8 @@ pub struct VehicleSettings {
     pub timeout_s: f64,
 }
 
-/// The pinhole camera and the renderer's look.
+/// The camera (by default the AR.Drone 2.0 front camera's 640 x 360 at 81 degrees) and the
+/// renderer's look.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CameraSettings {
@@ -70,8 +72,11 @@ pub struct CameraSettings {
     pub width: usize,
     /// Image height, pixels.
     pub height: usize,
-    /// Horizontal field of view, degrees.
+    /// Horizontal field of view of the pinhole lens, degrees (a calibrated lens has its own).
     pub hfov_deg: f64,
+    /// The lens: `"pinhole"`, `"ardrone_front"` (the drone's published calibration, with its
+    /// barrel distortion) or `{"plumb_bob": {...}}`.
+    pub lens: Lens,
     /// Trunks farther than this are not drawn (they are lost in the fog), metres.
     pub max_range_m: f64,
     /// Distance at which the fog hides half of a trunk's or the ground's contrast, metres.
@@ -177,12 +182,35 @@ impl Default for VehicleSettings {
     }
 }
 
-impl Default for CameraSettings {
-    fn default() -> Self {
+impl CameraSettings {
+    /// The horizontal field of view the frames show, degrees: `hfov_deg` for a pinhole, the
+    /// calibration's along its principal row otherwise.
+    pub fn view_hfov_deg(&self) -> f64 {
+        self.lens
+            .calibration(self.width, self.height)
+            .and_then(|c| c.hfov_deg())
+            .unwrap_or(self.hfov_deg)
+    }
+
+    /// The old default camera: a 320 x 240 pinhole at 92 degrees (Parrot's diagonal figure
+    /// taken as horizontal), with which the first figures of BENCHMARKS.md were measured.
+    pub fn pinhole_92() -> Self {
         CameraSettings {
             width: 320,
             height: 240,
             hfov_deg: 92.0,
+            ..CameraSettings::default()
+        }
+    }
+}
+
+impl Default for CameraSettings {
+    fn default() -> Self {
+        CameraSettings {
+            width: 640,
+            height: 360,
+            hfov_deg: 81.0,
+            lens: Lens::Pinhole,
             max_range_m: 50.0,
             fog_half_m: 14.0,
             antialias: true,
@@ -357,6 +385,15 @@ impl SimSettings {
                 "camera.hfov_deg",
                 format!("must lie in 1..170, not {}", c.hfov_deg),
             ));
+        }
+        if let Some(cal) = c.lens.calibration(c.width, c.height) {
+            cal.validate()?;
+            if cal.hfov_deg().is_none() {
+                return Err(crate::Error::invalid(
+                    "camera.lens",
+                    "the distortion folds over inside the image",
+                ));
+            }
         }
         Ok(())
     }

@@ -9,7 +9,7 @@ use super::metrics::FlightMetrics;
 use super::render::Renderer;
 use super::settings::SimSettings;
 use crate::flight::{Ending, Observation, SimPose, Step, Vehicle};
-use crate::image::GrayFrame;
+use crate::image::{FeatureInput, GrayFrame, INPUT_HEIGHT, INPUT_WIDTH};
 use crate::{Error, Result};
 
 /// The simulated drone in a forest; implements [`Vehicle`].
@@ -17,6 +17,9 @@ pub struct SimVehicle {
     settings: SimSettings,
     forest: Arc<Forest>,
     renderer: Renderer,
+    /// The camera's frame before it becomes the features' input.
+    camera_frame: GrayFrame,
+    to_input: FeatureInput,
     render_frames: bool,
     pose: SimPose,
     steps: usize,
@@ -43,6 +46,8 @@ impl SimVehicle {
         };
         let mut vehicle = SimVehicle {
             settings: settings.clone(),
+            camera_frame: GrayFrame::new(settings.camera.width, settings.camera.height),
+            to_input: FeatureInput::default(),
             renderer,
             render_frames: true,
             pose,
@@ -102,7 +107,8 @@ impl SimVehicle {
         self.metrics.ending
     }
 
-    /// Renders the view from the current pose into `out` (no allocation once `out` has the size).
+    /// Renders the camera's view from the current pose into `out` (the camera's size; no
+    /// allocation once `out` has it).
     pub fn render_into(&mut self, out: &mut GrayFrame) {
         self.renderer.render(&self.forest, &self.pose, out);
     }
@@ -138,8 +144,10 @@ impl Vehicle for SimVehicle {
             self.started = Some(Instant::now());
         }
         let frame = if self.render_frames {
-            let mut frame = GrayFrame::new(self.settings.camera.width, self.settings.camera.height);
-            self.renderer.render(&self.forest, &self.pose, &mut frame);
+            self.renderer
+                .render(&self.forest, &self.pose, &mut self.camera_frame);
+            let mut frame = GrayFrame::new(INPUT_WIDTH, INPUT_HEIGHT);
+            self.to_input.convert(&self.camera_frame, &mut frame);
             frame
         } else {
             GrayFrame::new(0, 0)

@@ -3,6 +3,7 @@
 // Each binary uses only some of the helpers.
 #![allow(dead_code)]
 
+pub mod cli;
 pub mod drone_fake;
 pub mod emulator;
 pub mod sim;

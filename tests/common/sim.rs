@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use sudav::features::{extract_frames, FeatureSpec};
 use sudav::flight::SimPose;
-use sudav::image::GrayFrame;
+use sudav::image::{FeatureInput, GrayFrame};
 use sudav::model::{FitOptions, KernelRidge, Model};
 use sudav::sim::{Forest, Renderer, SimSettings, Trunk};
 
@@ -59,8 +59,10 @@ pub fn tiny_model() -> Model {
                 y_m: 50.0 + 0.3 * f64::from(i % 3),
                 heading_rad: 0.1 * f64::from(i - 3),
             };
-            let mut frame = GrayFrame::new(1, 1);
-            r.render(&forest, &pose, &mut frame);
+            let mut camera = GrayFrame::new(1, 1);
+            r.render(&forest, &pose, &mut camera);
+            let mut frame = GrayFrame::new(0, 0);
+            FeatureInput::default().convert(&camera, &mut frame);
             frame
         })
         .collect();
@@ -113,16 +115,16 @@ pub fn sim_session(
     max_frames: usize,
 ) -> Option<sudav::flight::Ending> {
     use sudav::flight::{Step, Vehicle};
-    use sudav::session::{Camera, Pilot, SessionMeta, SessionWriter, Source};
+    use sudav::session::{Pilot, SessionWriter};
     let settings = SimSettings::default();
+    let seed = forest.seed;
     let mut v = sudav::sim::SimVehicle::new(std::sync::Arc::new(forest), &settings).unwrap();
-    let cam = Camera {
-        width: settings.camera.width,
-        height: settings.camera.height,
-        hfov_deg: settings.camera.hfov_deg,
-    };
-    let mut meta = SessionMeta::new(Source::Sim, cam, Pilot::Model { path: "m".into() });
-    meta.vehicle = serde_json::to_value(&settings).unwrap();
+    let meta = sudav::app::fly_forests::sim_session_meta(
+        &settings,
+        seed,
+        Pilot::Model { path: "m".into() },
+    )
+    .unwrap();
     let mut w = SessionWriter::create(dir, meta, false).unwrap();
     let mut ending = None;
     for _ in 0..max_frames {

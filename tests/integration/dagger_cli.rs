@@ -110,12 +110,18 @@ fn dagger_runs_resumes_and_saves_gated_models() {
         std::fs::read(out_dir.join(format!("iter-{chosen}/model/avoid/alpha.npy"))).unwrap()
     );
     assert!(out_dir.join("paths").join("forest-1000000.png").is_file());
+    let svg = std::fs::read_to_string(out_dir.join("paths").join("forest-1000000.svg")).unwrap();
+    assert!(svg.contains("class=\"path expert\"") && svg.contains("class=\"scale-bar\""));
     // Iteration 1's training flights were flown by iteration 0's model and relabelled by the
     // expert: every frame has a label.
     let s = Session::open(out_dir.join("iter-1").join("train-0")).unwrap();
     assert!(s.frame_count() > 0);
     assert_eq!(s.labels().len(), s.frame_count());
     let model = gated_model(&out_dir.join("iter-1").join("model"));
+    // It records the simulator settings it was trained in (what `sudav compare` checks).
+    let trained_in = model.avoid.provenance.sim_settings.as_ref().unwrap();
+    assert_eq!(trained_in["forest"]["length_m"], 22.0);
+    assert_eq!(trained_in["forest"]["trunks"], 110);
 
     // The gate matters: the command flown is the avoidance plus the gated hold, and with the
     // shared kernel distances it equals the gate model's own full prediction.

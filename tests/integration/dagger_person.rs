@@ -113,8 +113,13 @@ fn person_run_and_train_build_the_same_joint_policy() {
     let gate = dagger1.gate.clone().unwrap();
     assert_eq!(gate.power, 1.0);
     assert!(gate.model.shares_support(&dagger1.avoid));
-    // A person's labels get the person ridge unless --lambda is given.
-    assert_eq!(dagger1.avoid.lambda(), sudav::app::dagger::PERSON_LAMBDA);
+    // A person's labels get the person ridge unless --lambda is given (the factorisation may
+    // raise it by a few parts in a billion where the kernel matrix is nearly singular).
+    let lambda = dagger1.avoid.lambda();
+    assert!(
+        (lambda / sudav::app::dagger::PERSON_LAMBDA - 1.0).abs() < 1e-6,
+        "lambda {lambda}"
+    );
 
     // train on the sessions of iterations 0 and 1 with DAgger's flags and iteration 1's seed.
     let flags = |seed: &str| -> Vec<String> {

@@ -9,7 +9,7 @@ use std::time::Duration;
 use sudav::features::{extract_paths, FeatureSpec};
 use sudav::flight::{Step, Vehicle};
 use sudav::model::{FitOptions, KernelRidge};
-use sudav::session::{Camera, Pilot, Session, SessionMeta, SessionWriter, Source};
+use sudav::session::{Pilot, Session, SessionWriter};
 use sudav::sim::{Forest, OracleExpert, SimSettings, SimVehicle};
 
 /// The binary under test (`SUDAV_BIN` overrides it: see tests/integration/record_cli.rs).
@@ -25,14 +25,9 @@ fn fixture(root: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
     let forest = Arc::new(Forest::generate(4, &settings).unwrap());
     let mut v = SimVehicle::new(forest, &settings).unwrap();
     let dir = root.join("flight");
-    let cam = Camera {
-        width: 320,
-        height: 240,
-        hfov_deg: settings.camera.hfov_deg,
-    };
-    let mut meta = SessionMeta::new(Source::Sim, cam, Pilot::Model { path: "m".into() });
-    meta.seed = Some(4);
-    meta.vehicle = serde_json::to_value(&settings).unwrap();
+    let meta =
+        sudav::app::fly_forests::sim_session_meta(&settings, 4, Pilot::Model { path: "m".into() })
+            .unwrap();
     let mut w = SessionWriter::create(&dir, meta, false).unwrap();
     for i in 0..FRAMES {
         let obs = v.observe().unwrap();

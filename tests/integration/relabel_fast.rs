@@ -223,11 +223,7 @@ fn drone_sessions_give_the_policy_the_navdata_heading_from_the_first_frame() {
         &forest.appearance,
     )
     .unwrap();
-    let cam = Camera {
-        width: 320,
-        height: 240,
-        hfov_deg: 92.0,
-    };
+    let cam = Camera::default();
     let meta = SessionMeta::new(Source::Drone, cam, Pilot::Model { path: "m".into() });
     let mut w = SessionWriter::create(&dir, meta, false).unwrap();
     let mut log = NavdataLog::create(&dir).unwrap();
@@ -249,8 +245,10 @@ fn drone_sessions_give_the_policy_the_navdata_heading_from_the_first_frame() {
             y_m: 50.0,
             heading_rad: 0.0,
         };
-        let mut frame = sudav::image::GrayFrame::new(1, 1);
-        r.render(&forest, &pose, &mut frame);
+        let mut camera = sudav::image::GrayFrame::new(1, 1);
+        r.render(&forest, &pose, &mut camera);
+        let mut frame = sudav::image::GrayFrame::new(0, 0);
+        sudav::image::FeatureInput::default().convert(&camera, &mut frame);
         // As DroneVehicle::heading: psi less the first one, wrapped.
         let heading = psi.map(|p| {
             let r: f32 = *reference.get_or_insert(p);

@@ -83,7 +83,7 @@ fn output_dir_holds_a_session_and_a_plot_per_forest() {
     );
     for seed in [1, 2] {
         let sub = dir.join(format!("forest-{seed:06}"));
-        assert!(sub.join("plot.png").is_file());
+        assert!(sub.join("plot.png").is_file() && sub.join("plot.svg").is_file());
         let metrics: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(sub.join("metrics.json")).unwrap())
                 .unwrap();
@@ -118,4 +118,54 @@ fn bad_settings_file_is_a_clear_error() {
     );
     let out = sudav().args(["fly", "--expert"]).output().unwrap();
     assert!(!out.status.success());
+}
+
+/// The `points` of the polyline of class `class` in `svg`.
+fn polyline_points(svg: &str, class: &str) -> Option<String> {
+    let at = svg.find(&format!("class=\"{class}\" points=\""))?;
+    let rest = &svg[at..];
+    let start = rest.find("points=\"")? + "points=\"".len();
+    let end = start + rest[start..].find('"')?;
+    Some(rest[start..end].to_string())
+}
+
+#[test]
+fn a_model_flights_svg_plot_shows_the_expert_flying_the_same_forest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let settings = short_forest_settings(tmp.path());
+    let model = tmp.path().join("model");
+    crate::common::sim::tiny_model().save(&model).unwrap();
+    let fly = |policy: &[&str], out: &std::path::Path| {
+        let o = sudav()
+            .args(["fly", "--sim", "--seed", "3", "-o"])
+            .arg(out)
+            .arg("--sim-settings")
+            .arg(&settings)
+            .args(policy)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(out.join("forest-000003").join("plot.svg")).unwrap()
+    };
+    let model_arg = model.display().to_string();
+    let by_model = fly(&["--model", &model_arg], &tmp.path().join("m"));
+    let by_expert = fly(&["--expert"], &tmp.path().join("e"));
+    // The expert flown for the model's plot is the expert's own flight, point for point.
+    let expert_in_model_plot = polyline_points(&by_model, "path expert").expect("expert path");
+    assert_eq!(
+        Some(expert_in_model_plot),
+        polyline_points(&by_expert, "path flown")
+    );
+    assert!(polyline_points(&by_model, "path flown").is_some());
+    // The expert's own plot draws its path once; the legend says whose each line is.
+    assert!(polyline_points(&by_expert, "path expert").is_none());
+    assert!(by_model.contains(">model path</text>") && by_model.contains(">expert path</text>"));
+    assert!(
+        by_model.contains(&format!("flown by model {model_arg}")),
+        "{by_model}"
+    );
+    assert!(by_expert.contains("flown by the expert"));
+    // A 20 m forest gets a 2 m scale bar (its pixel length: the unit tests of sim::plot).
+    assert!(by_model.contains("data-metres=\"2\""), "{by_model}");
+    assert!(by_model.contains(">2 m</text>"));
 }

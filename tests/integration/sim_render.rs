@@ -1,10 +1,20 @@
 //! Renderer tests: determinism, pinhole geometry of a trunk dead ahead, left/right convention,
-//! mirror symmetry.
+//! mirror symmetry (on the 320 x 240 pinhole at 92 degrees, whose numbers are easy to check by
+//! hand), the default camera's size, and the calibrated lens's geometry.
 
 use sha2::{Digest, Sha256};
 use sudav::flight::SimPose;
 use sudav::image::GrayFrame;
-use sudav::sim::{Forest, Renderer, SimSettings, Trunk};
+use sudav::sim::settings::CameraSettings;
+use sudav::sim::{Forest, Lens, Renderer, SimSettings, Trunk, ARDRONE_FRONT};
+
+/// Settings with the 320 x 240 pinhole camera at 92 degrees.
+fn pinhole_320() -> SimSettings {
+    SimSettings {
+        camera: CameraSettings::pinhole_92(),
+        ..SimSettings::default()
+    }
+}
 
 fn render(forest: &Forest, settings: &SimSettings, pose: SimPose) -> (GrayFrame, Renderer) {
     let mut r = Renderer::new(
@@ -72,7 +82,7 @@ fn frame_has_the_camera_size_and_is_not_flat() {
     let (frame, _) = render(&forest, &settings, pose(2.0, 50.0, 0.0));
     assert_eq!(
         (frame.width, frame.height, frame.data.len()),
-        (320, 240, 320 * 240)
+        (640, 360, 640 * 360)
     );
     let mean = frame.data.iter().map(|&v| v as f64).sum::<f64>() / frame.data.len() as f64;
     let var = frame
@@ -92,7 +102,7 @@ fn pinhole_width(f: f64, r: f64, d: f64) -> f64 {
 
 #[test]
 fn trunk_dead_ahead_has_the_pinhole_width_and_grows_when_near() {
-    let settings = SimSettings::default();
+    let settings = pinhole_320();
     let empty = Forest::from_trunks(vec![], &settings).unwrap();
     let mut last_width = 0.0;
     for (d, r) in [(20.0, 0.3), (10.0, 0.3), (5.0, 0.2), (2.0, 0.1)] {
@@ -143,7 +153,7 @@ fn trunk_dead_ahead_has_the_pinhole_width_and_grows_when_near() {
 #[test]
 fn a_trunk_on_the_right_side_of_the_forest_is_on_the_right_of_the_image() {
     // At heading 0 the vehicle's right is +y.
-    let settings = SimSettings::default();
+    let settings = pinhole_320();
     let forest = Forest::from_trunks(vec![Trunk::new(10.0, 53.0, 0.3)], &settings).unwrap();
     let (_, r) = render(&forest, &settings, pose(2.0, 50.0, 0.0));
     let cols: Vec<usize> = (0..320).filter(|&c| r.coverage()[c] > 0.0).collect();
@@ -168,7 +178,7 @@ fn a_trunk_on_the_right_side_of_the_forest_is_on_the_right_of_the_image() {
 
 #[test]
 fn mirrored_forest_renders_a_mirrored_frame() {
-    let settings = SimSettings::default();
+    let settings = pinhole_320();
     let forest = Forest::generate(5, &settings).unwrap();
     let mirror = forest.mirrored_y();
     let other = Forest::generate(6, &settings).unwrap();
@@ -212,11 +222,74 @@ fn mirrored_forest_renders_a_mirrored_frame() {
 
 #[test]
 fn rendering_reuses_the_frame_buffer() {
-    let settings = SimSettings::default();
+    let settings = pinhole_320();
     let forest = Forest::generate(2, &settings).unwrap();
     let mut r = Renderer::new(&settings.camera, 1.5, &forest.appearance).unwrap();
     let mut frame = GrayFrame::new(320, 240);
     let ptr = frame.data.as_ptr();
     r.render(&forest, &pose(30.0, 50.0, 5.0), &mut frame);
     assert_eq!(ptr, frame.data.as_ptr());
+}
+
+#[test]
+fn the_default_camera_is_the_drones_640_by_360_at_81_degrees() {
+    let settings = SimSettings::default();
+    let forest = Forest::from_trunks(vec![], &settings).unwrap();
+    let (frame, r) = render(&forest, &settings, pose(2.0, 50.0, 0.0));
+    assert_eq!((frame.width, frame.height), (640, 360));
+    assert!((r.focal_px() - 320.0 / 40.5f64.to_radians().tan()).abs() < 1e-9);
+}
+
+/// The column (OpenCV convention, pixel centres at integers) where the calibrated lens shows the
+/// undistorted normalised x `x_u` in row `v`, by bisection on the calibration.
+fn lens_column(x_u: f64, v: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, 639.0);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if ARDRONE_FRONT.pixel_ray(mid, v).unwrap().0 < x_u {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+#[test]
+fn the_drone_lens_bends_a_trunk_as_its_calibration_says() {
+    let settings = SimSettings {
+        camera: CameraSettings {
+            lens: Lens::ArdroneFront,
+            ..CameraSettings::default()
+        },
+        ..SimSettings::default()
+    };
+    // Its field of view is the calibration's, about 70 degrees along the principal row.
+    let hfov = settings.camera.view_hfov_deg();
+    assert!((68.0..72.0).contains(&hfov), "{hfov}");
+    let empty = Forest::from_trunks(vec![], &settings).unwrap();
+    let forest = Forest::from_trunks(vec![Trunk::new(10.0, 53.0, 0.08)], &settings).unwrap();
+    let (frame, _) = render(&forest, &settings, pose(2.0, 50.0, 0.0));
+    let (bg, _) = render(&empty, &settings, pose(2.0, 50.0, 0.0));
+    assert_eq!((frame.width, frame.height), (640, 360));
+    // The trunk's axis is the vertical line x_u = 3 / 8 (its near side a little nearer).
+    let mut columns = Vec::new();
+    for v in [4usize, 40, 80, 120] {
+        let differ: Vec<usize> = (0..640)
+            .filter(|&u| (frame.get(u, v) as i32 - bg.get(u, v) as i32).abs() > 12)
+            .collect();
+        assert!(!differ.is_empty(), "row {v}: no trunk");
+        let centre = differ.iter().sum::<usize>() as f64 / differ.len() as f64;
+        let expected = lens_column(3.0 / 8.0, v as f64);
+        assert!(
+            (centre - expected).abs() < 1.5,
+            "row {v}: trunk at column {centre}, calibration {expected}"
+        );
+        columns.push(centre);
+    }
+    // Barrel distortion: the straight trunk bows out towards the principal row (cy = 136).
+    assert!(
+        columns[3] - columns[0] > 4.0,
+        "a straight trunk should bend: {columns:?}"
+    );
 }

@@ -742,7 +742,8 @@ fn iterate(
             iteration,
             what: "fitting",
         });
-        let (fitted, fit_report) = fit(&data, opts, iteration)?;
+        let (mut fitted, fit_report) = fit(&data, opts, iteration)?;
+        policy_fit::set_sim_settings(&mut fitted, &opts.sim)?;
         fitted.save(&iter_dir.join("model"))?;
         on_event(Event::Phase {
             iteration,
@@ -820,9 +821,32 @@ fn write_plots(
     crate::atomic::write(&path, svg.as_bytes())?;
     let dir: PathBuf = out.join("paths");
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    for (forest, flight) in &eval.kept {
+    // The expert's paths beside the model's: one flight per forest, without frames, on all cores.
+    let experts = eval
+        .kept
+        .par_iter()
+        .map(|(forest, _)| sim::expert_path(forest, &opts.sim))
+        .collect::<Result<Vec<_>>>()?;
+    for ((forest, flight), expert) in eval.kept.iter().zip(experts) {
         let png = dir.join(format!("forest-{}.png", flight.metrics.seed));
         sim::plot::write_png(&png, forest, &flight.path, flight.failure_point())?;
+        sim::plot::write_svg(
+            &png.with_extension("svg"),
+            &sim::plot::TopDown {
+                forest,
+                title: &sim::plot_title(
+                    flight,
+                    &format!(
+                        "iteration {}'s model",
+                        report.iterations.len().saturating_sub(1)
+                    ),
+                ),
+                path: &flight.path,
+                pilot: "model",
+                failure: flight.failure_point(),
+                expert_path: Some(&expert),
+            },
+        )?;
     }
     Ok(())
 }

@@ -32,8 +32,9 @@ use std::path::PathBuf;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
-/// Horizontal field of view of the AR.Drone 2.0 front camera, degrees (as the simulator's).
-pub const HFOV_DEG: f64 = 92.0;
+/// Horizontal field of view of the AR.Drone 2.0 front camera, degrees: the simulator's default
+/// camera, after the ROS AR.Drone simulator's model of it.
+pub const HFOV_DEG: f64 = 81.0;
 
 /// The flight settings shared by `fly --drone` and `record --drone` (checked by [`Options::new`]).
 #[derive(Clone, Debug)]
