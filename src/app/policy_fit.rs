@@ -106,11 +106,17 @@ pub fn set_sim_settings(
 ) -> Result<()> {
     let value =
         serde_json::to_value(settings).map_err(|e| Error::invalid("settings", e.to_string()))?;
-    Arc::make_mut(&mut policy.avoid).provenance.sim_settings = Some(value.clone());
-    if let Some(g) = &mut policy.gate {
-        Arc::make_mut(&mut g.model).provenance.sim_settings = Some(value);
-    }
+    record_sim_settings(policy, Some(value));
     Ok(())
+}
+
+/// Records the simulator settings (as `session.json` holds them; `None`: unknown, or the
+/// training frames came from more than one) in every model of `policy`.
+pub fn record_sim_settings(policy: &mut ComposedPolicy, settings: Option<serde_json::Value>) {
+    Arc::make_mut(&mut policy.avoid).provenance.sim_settings = settings.clone();
+    if let Some(g) = &mut policy.gate {
+        Arc::make_mut(&mut g.model).provenance.sim_settings = settings;
+    }
 }
 
 /// Records the DAgger iteration and the sessions in every model of `policy`.

@@ -5,7 +5,7 @@
 use crate::features::{cache::cached_features, FeatureSpec};
 use crate::npy::{read_matrix_f32, read_vector_f64};
 use crate::policy::HeadingHold;
-use crate::session::Session;
+use crate::session::{Session, Source};
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -32,6 +32,9 @@ pub struct TrainingSet {
     /// The heading at each labelled frame, where the session records it
     /// ([`super::headings::session_headings`]: the simulator's pose, the drone's navdata psi).
     pub headings: Vec<Option<f64>>,
+    /// The simulator settings every input was flown in, when all are simulator sessions flown
+    /// in the same settings (`None` otherwise): what `sudav compare` checks a model against.
+    pub sim_settings: Option<serde_json::Value>,
 }
 
 impl TrainingSet {
@@ -129,6 +132,9 @@ pub fn gather(
     }
     let mut set = TrainingSet::default();
     let mut label_files = labels.iter();
+    // `None` until an input is read; then the settings all inputs share, `Some(None)` if any
+    // input is not a simulator session or the settings differ.
+    let mut shared: Option<Option<serde_json::Value>> = None;
     for input in inputs {
         let (rows, d, y, headings) = if is_npy(input) {
             let (x, d) = read_matrix_f32(input)?;
@@ -161,6 +167,7 @@ pub fn gather(
                 ));
             }
             let headings = vec![None; y.len()];
+            shared = Some(None);
             (x, d, y, headings)
         } else {
             let (lab, it) = session_labels(input, keep_every, on_event)?;
@@ -173,7 +180,14 @@ pub fn gather(
             }
             set.dagger_iteration = set.dagger_iteration.max(it);
             let done = progress(input);
-            let frames = Session::open(input)?.frame_paths();
+            let session = Session::open(input)?;
+            let settings = (session.meta.source == Source::Sim && session.meta.vehicle.is_object())
+                .then(|| session.meta.vehicle.clone());
+            shared = Some(match shared {
+                None => settings,
+                Some(earlier) => earlier.filter(|e| Some(e) == settings.as_ref()),
+            });
+            let frames = session.frame_paths();
             let cached = cached_features(input, &frames, spec, &*done)?;
             drop(done);
             if let Some(why) = &cached.not_cached {
@@ -220,5 +234,6 @@ pub fn gather(
         set.headings.extend(headings);
         set.sources.push(input.display().to_string());
     }
+    set.sim_settings = shared.flatten();
     Ok(set)
 }

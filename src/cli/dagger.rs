@@ -4,7 +4,7 @@
 mod guided;
 
 use crate::cli::out::{self, outln, warnln};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
@@ -372,18 +372,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .ok();
     }
     let json = args.json;
+    if args.resume.is_none() {
+        let out = args.output.as_deref().unwrap_or(Path::new("dagger-out"));
+        tell_disk_need(&opts, out)?;
+    }
     if !json {
         outln!("{}", report::table_header());
     }
     // The loop's events cannot fail: a closed stdout is remembered and reported at the end.
     let mut closed: Option<anyhow::Error> = None;
+    let mut bar = PhaseBar::default();
     let mut on_event = |event: Event| match event {
         Event::Phase { iteration, what } => {
+            bar.clear();
             if !json {
                 warnln!("[iteration {iteration}] {what}");
             }
         }
+        Event::Progress { done, total, .. } => bar.progress(done, total),
+        Event::Fitting {
+            frames, expected_s, ..
+        } => bar.fitting(frames, expected_s),
         Event::Iteration(row) => {
+            bar.clear();
             if !json && closed.is_none() {
                 if let Err(e) = out::stdout_line(format_args!("{}", report::table_row(row))) {
                     closed = Some(e);
@@ -409,6 +420,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             (out, report)
         }
     };
+    bar.clear();
     let report = report.with_context(|| format!("dagger run in {}", out.display()))?;
     if let Some(e) = closed {
         return Err(e);
@@ -446,4 +458,110 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The progress of the current phase on stderr: a bar with an ETA while forests are flown or
+/// sessions reloaded, a spinner with the expected time while a model is fitted (drawn only
+/// when stderr is a terminal).
+#[derive(Default)]
+struct PhaseBar(Option<indicatif::ProgressBar>);
+
+impl PhaseBar {
+    fn progress(&mut self, done: usize, total: usize) {
+        let bar = self.0.get_or_insert_with(|| {
+            let bar = indicatif::ProgressBar::new(total as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "  {bar:40} {pos}/{len} {elapsed} (eta {eta})",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            bar
+        });
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    }
+
+    fn fitting(&mut self, frames: usize, expected_s: Option<f64>) {
+        self.clear();
+        let bar = indicatif::ProgressBar::new_spinner();
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("  {spinner} {msg} {elapsed}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+        );
+        bar.set_message(match expected_s {
+            Some(s) => format!("{frames} frames, about {s:.0} s:"),
+            None => format!("{frames} frames:"),
+        });
+        bar.enable_steady_tick(std::time::Duration::from_millis(200));
+        self.0 = Some(bar);
+    }
+
+    fn clear(&mut self) {
+        if let Some(bar) = self.0.take() {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+/// Says on stderr what the run will write and warns when the disk holding `out` has less free.
+fn tell_disk_need(opts: &DaggerOptions, out: &Path) -> anyhow::Result<()> {
+    let need = dagger::disk_need(opts)?;
+    warnln!(
+        "this run writes about {} frames ({}) into {}",
+        need.frames,
+        human_bytes(need.bytes),
+        out.display()
+    );
+    // The nearest directory that exists: `out` may be made by the run.
+    let existing = out.ancestors().find(|p| p.is_dir()).unwrap_or(out);
+    let existing = if existing.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        existing
+    };
+    if let Ok(free) = fs4::available_space(existing) {
+        if free < need.bytes {
+            warnln!(
+                "warning: only {} free on the disk of {}: the run stops when it fills (the \
+                 iterations finished by then are kept, and --resume goes on)",
+                human_bytes(free),
+                existing.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Bytes in the largest unit that keeps a number of at least 1 (decimal units, as `df -H`).
+fn human_bytes(bytes: u64) -> String {
+    const UNITS: [&str; 4] = ["kB", "MB", "GB", "TB"];
+    let mut value = bytes as f64;
+    let mut unit = "B";
+    for u in UNITS {
+        if value < 1000.0 {
+            break;
+        }
+        value /= 1000.0;
+        unit = u;
+    }
+    if unit == "B" {
+        format!("{bytes} B")
+    } else {
+        format!("{value:.1} {unit}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::human_bytes;
+
+    #[test]
+    fn bytes_are_shown_in_the_largest_unit_with_a_leading_digit() {
+        assert_eq!(human_bytes(0), "0 B");
+        assert_eq!(human_bytes(999), "999 B");
+        assert_eq!(human_bytes(1000), "1.0 kB");
+        assert_eq!(human_bytes(3_400_000_000), "3.4 GB");
+        assert_eq!(human_bytes(12_345_678_901_234), "12.3 TB");
+    }
 }

@@ -220,6 +220,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     sudav::model::par_for(args.threads),
                 )
                 .with_context(|| format!("updating {}", base.display()))?;
+            keep_sim_settings(&mut policy, set.sim_settings.as_ref());
             let sessions = [policy.avoid.provenance.sessions.clone(), set.sources].concat();
             policy_fit::set_provenance(
                 &mut policy,
@@ -240,6 +241,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         // A model flown with a heading hold learned the label less that hold: so do the new rows.
         let y = set.targets(policy.hold, base)?;
+        keep_sim_settings(&mut policy, set.sim_settings.as_ref());
         let report = policy
             .update(&set.x, &y, None)
             .with_context(|| format!("updating {}", base.display()))?;
@@ -311,7 +313,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.dagger_iteration.or(set.dagger_iteration),
         &set.sources,
     );
+    policy_fit::record_sim_settings(&mut policy, set.sim_settings);
     policy.save(&args.output)?;
     print_report(&args.output, &report, t0.elapsed().as_secs_f64())?;
     Ok(())
+}
+
+/// An updated model keeps the simulator settings it was trained in only if the new frames were
+/// flown in the same ones.
+fn keep_sim_settings(policy: &mut ComposedPolicy, new: Option<&serde_json::Value>) {
+    let old = policy.avoid.provenance.sim_settings.clone();
+    if old.is_some() && old.as_ref() != new {
+        policy_fit::record_sim_settings(policy, None);
+    }
 }

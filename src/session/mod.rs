@@ -22,7 +22,7 @@ mod writer;
 pub use labels::{Label, LabelWriter};
 pub use meta::{rfc3339_utc, Camera, Pilot, SessionMeta, Source, FORMAT};
 pub use reader::{FlownRow, Session};
-pub use writer::SessionWriter;
+pub use writer::{stored_frame_bytes, SessionWriter};
 
 use std::fmt;
 use std::path::{Path, PathBuf};

@@ -301,6 +301,17 @@ fn mark_last_collided(path: &Path) -> Result<()> {
     }
 }
 
+/// The bytes a frame takes in a session's `frames/` (its PNG, as [`SessionWriter`] encodes it):
+/// for estimating what a run will write before it starts.
+pub fn stored_frame_bytes(frame: &GrayFrame) -> Result<usize> {
+    let mut png = Vec::new();
+    encode_png(frame, &mut png).map_err(|reason| Error::Image {
+        path: PathBuf::from(FRAMES_DIR),
+        reason,
+    })?;
+    Ok(png.len())
+}
+
 /// Encodes an 8-bit gray PNG into `out` (cleared first).
 fn encode_png(frame: &GrayFrame, out: &mut Vec<u8>) -> std::result::Result<(), String> {
     out.clear();

@@ -202,3 +202,127 @@ fn fly_forests_saves_a_session_per_forest_and_flies_as_the_expert_does() {
     let e = fly_forests::run(&opts, None, &|_| {}).err().unwrap();
     assert!(e.to_string().contains("already holds a session"), "{e}");
 }
+
+/// What one event of the DAgger loop said, kept for the test to read after the run.
+#[derive(Debug, PartialEq)]
+enum Heard {
+    Phase(usize, String),
+    Progress(usize, usize, usize),
+    Fitting(usize, usize, bool),
+    Row(usize),
+}
+
+fn listener(heard: &mut Vec<Heard>) -> impl FnMut(sudav::app::dagger::Event) + '_ {
+    use sudav::app::dagger::Event;
+    move |e| {
+        heard.push(match e {
+            Event::Phase { iteration, what } => Heard::Phase(iteration, what.to_string()),
+            Event::Progress {
+                iteration,
+                done,
+                total,
+            } => Heard::Progress(iteration, done, total),
+            Event::Fitting {
+                iteration,
+                frames,
+                expected_s,
+            } => {
+                assert!(frames > 0);
+                assert!(expected_s.is_none_or(|s| s.is_finite() && s >= 0.0));
+                Heard::Fitting(iteration, frames, expected_s.is_some())
+            }
+            Event::Iteration(row) => Heard::Row(row.iteration),
+        })
+    }
+}
+
+#[test]
+fn dagger_reports_the_progress_of_every_phase_on_the_callers_thread() {
+    use sudav::app::dagger::{self, DaggerOptions};
+    let tmp = TempDir::new("dagger-progress");
+    let mut sim = SimSettings::default();
+    sim.forest.length_m = 15.0;
+    sim.forest.trunks = 75;
+    let opts = DaggerOptions {
+        iterations: 1,
+        train_forests: 2,
+        eval_forests: 1,
+        validation_forests: 1,
+        landmarks: Some(40),
+        sim,
+        ..DaggerOptions::default()
+    };
+    let out = tmp.0.join("run");
+    let mut heard = Vec::new();
+    let report = dagger::run(&opts, &out, &mut listener(&mut heard)).unwrap();
+    assert_eq!(report.iterations.len(), 2);
+    // Each iteration: the flights' count 1..=2, the fit (its expected time known from the second
+    // fit on), the held-out and validation flights' counts, then the row.
+    let mut expected = Vec::new();
+    for k in 0..2 {
+        let flier = if k == 0 { "expert" } else { "model" };
+        expected.push(Heard::Phase(
+            k,
+            format!("{flier} flies the training forests"),
+        ));
+        expected.extend((1..=2).map(|n| Heard::Progress(k, n, 2)));
+        expected.push(Heard::Phase(k, "fitting".into()));
+        expected.push(Heard::Fitting(k, report.iterations[k].train_frames, k > 0));
+        expected.push(Heard::Phase(k, "evaluating on held-out forests".into()));
+        expected.push(Heard::Progress(k, 1, 1));
+        expected.push(Heard::Phase(k, "evaluating on validation forests".into()));
+        expected.push(Heard::Progress(k, 1, 1));
+        expected.push(Heard::Row(k));
+    }
+    assert_eq!(heard, expected);
+
+    // The disk estimate made before a run, against what the expert's iteration 0 wrote (its
+    // flights reach the end of these short forests).
+    let need = dagger::disk_need(&DaggerOptions {
+        iterations: 0,
+        ..opts.clone()
+    })
+    .unwrap();
+    let (mut frames, mut bytes) = (0u64, 0u64);
+    for seed in 0..2 {
+        let dir = out.join("iter-0").join(format!("train-{seed}"));
+        frames += Session::open(&dir).unwrap().frame_count() as u64;
+        bytes += dir_bytes(&dir);
+    }
+    let ratio = |a: u64, b: u64| a as f64 / b as f64;
+    assert!(
+        (0.9..1.1).contains(&ratio(need.frames, frames)),
+        "{need:?} for {frames} frames"
+    );
+    assert!(
+        (0.6..1.6).contains(&ratio(need.bytes, bytes)),
+        "{need:?} for {bytes} bytes"
+    );
+
+    // A resume that adds an iteration counts the saved sessions it reloads (2 iterations x 2).
+    let mut heard = Vec::new();
+    dagger::resume(&out, Some(2), &mut listener(&mut heard)).unwrap();
+    let reloads: Vec<&Heard> = heard
+        .iter()
+        .filter(|h| matches!(h, Heard::Progress(1, _, 4)))
+        .collect();
+    let want: Vec<Heard> = (1..=4).map(|n| Heard::Progress(1, n, 4)).collect();
+    assert_eq!(reloads, want.iter().collect::<Vec<_>>());
+    assert!(heard.contains(&Heard::Phase(2, "model flies the training forests".into())));
+}
+
+/// Bytes of the files under `dir`, recursively.
+fn dir_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            let meta = e.metadata().unwrap();
+            if meta.is_dir() {
+                dir_bytes(&e.path())
+            } else {
+                meta.len()
+            }
+        })
+        .sum()
+}

@@ -221,3 +221,79 @@ fn a_model_trained_on_simulator_sessions_is_checked_against_their_settings() {
         "{stderr}"
     );
 }
+
+#[test]
+fn train_records_the_settings_of_its_simulator_sessions_so_compare_needs_no_sessions() {
+    let tmp = TempDir::new("train-settings");
+    let (settings_file, settings) = short_settings(&tmp.0);
+    let sessions = tmp.0.join("flights");
+    succeeded(
+        sudav()
+            .args(["fly", "--sim", "--expert", "--forests", "2", "--seed", "3"])
+            .arg("--sim-settings")
+            .arg(&settings_file)
+            .arg("-o")
+            .arg(&sessions)
+            .output()
+            .unwrap(),
+    );
+    let model = tmp.0.join("model");
+    let train = |inputs: &[PathBuf], out: &Path| {
+        succeeded(
+            sudav()
+                .args(["train", "--landmarks", "30"])
+                .args(inputs)
+                .arg("-o")
+                .arg(out)
+                .output()
+                .unwrap(),
+        )
+    };
+    let flights = [
+        sessions.join("forest-000003"),
+        sessions.join("forest-000004"),
+    ];
+    train(&flights, &model);
+    let recorded = |dir: &Path| {
+        sudav::policy::ComposedPolicy::load(dir)
+            .unwrap()
+            .avoid
+            .provenance
+            .sim_settings
+            .clone()
+    };
+    assert_eq!(
+        recorded(&model),
+        Some(serde_json::to_value(&settings).unwrap())
+    );
+
+    // Another session flown in other settings: a model of both records none of them.
+    let other = tmp.0.join("other");
+    succeeded(
+        sudav()
+            .args(["fly", "--sim", "--expert", "--forests", "1", "--seed", "5"])
+            .arg("-o")
+            .arg(&other)
+            .output()
+            .unwrap(),
+    );
+    let mixed = tmp.0.join("mixed");
+    train(&[flights[0].clone(), other.join("forest-000005")], &mixed);
+    assert_eq!(recorded(&mixed), None);
+
+    // With the sessions gone, compare still knows what the first model was trained in.
+    std::fs::remove_dir_all(&sessions).unwrap();
+    let out = sudav()
+        .args(["compare", "--sim", "--forests", "1", "--json"])
+        .arg("--sim-settings")
+        .arg(&settings_file)
+        .arg("--model")
+        .arg(&model)
+        .output()
+        .unwrap();
+    let compared = json_of(&out);
+    assert_eq!(
+        compared["models"][0]["training_settings"], "match",
+        "{compared}"
+    );
+}

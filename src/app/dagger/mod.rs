@@ -145,8 +145,54 @@ pub enum Event<'a> {
         /// What it is doing.
         what: &'a str,
     },
+    /// Steps of the current phase finished so far: flights flown, or saved sessions reloaded
+    /// (sent after each one, so a caller can show progress and an ETA).
+    Progress {
+        /// The iteration.
+        iteration: usize,
+        /// Steps finished.
+        done: usize,
+        /// Steps in the phase.
+        total: usize,
+    },
+    /// The fit of the current iteration started.
+    Fitting {
+        /// The iteration.
+        iteration: usize,
+        /// Frames it fits.
+        frames: usize,
+        /// Its expected duration: the previous fit's, scaled by the frames (a Nystroem fit's cost
+        /// grows about linearly with them); `None` for the run's first fit.
+        expected_s: Option<f64>,
+    },
     /// An iteration finished.
     Iteration(&'a IterationReport),
+}
+
+/// Runs `work` on a scoped thread while this thread hears its ticks: `on_tick(n)` after the
+/// n-th. The loop's caller hears its events on its own thread (they need not be `Send`), while
+/// the flights run on the rayon pool.
+fn counting<T: Send>(
+    work: impl FnOnce(&(dyn Fn() + Sync)) -> T + Send,
+    mut on_tick: impl FnMut(usize),
+) -> T {
+    let (tx, rx) = std::sync::mpsc::channel::<()>();
+    std::thread::scope(|s| {
+        let worker = s.spawn(move || {
+            let tick = move || {
+                // The receiver outlives the work: a send cannot fail but is ignored if it does.
+                let _ = tx.send(());
+            };
+            work(&tick)
+        });
+        for (n, ()) in rx.iter().enumerate() {
+            on_tick(n + 1);
+        }
+        match worker.join() {
+            Ok(value) => value,
+            Err(panic) => std::panic::resume_unwind(panic),
+        }
+    })
 }
 
 /// The labelled frames aggregated so far: row-major features, expert labels.
@@ -468,6 +514,7 @@ fn evaluate(
     opts: &DaggerOptions,
     offset: u64,
     forests: usize,
+    tick: &(dyn Fn() + Sync),
 ) -> Result<fly_forests::Report> {
     let seeds: Vec<u64> = (0..forests as u64)
         .map(|j| opts.seed + offset + j)
@@ -485,7 +532,7 @@ fn evaluate(
         let pilot = ModelPolicy::with_spec(model.clone(), &opts.spec)?.with_hold(opts.hold);
         Ok(Box::new(pilot))
     };
-    fly_forests::run(&flights, Some(&policy), &|_| {})
+    fly_forests::run(&flights, Some(&policy), &|_| tick())
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
@@ -552,6 +599,42 @@ pub fn clear(out: &Path) -> Result<()> {
         removed.map_err(|e| Error::io(&path, e))?;
     }
     Ok(())
+}
+
+/// What a run writes to disk, estimated before it starts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DiskNeed {
+    /// Frames its training flights record, each flown straight to the forest's end (a flight that
+    /// ends in a collision records fewer; one that weaves, a few more).
+    pub frames: u64,
+    /// Bytes of those frames as the sessions store them (a frame of the first training forest
+    /// encoded as the session writer encodes it) and of their `flown.csv` and `labels.csv`
+    /// rows.
+    pub bytes: u64,
+}
+
+/// A `flown.csv` row of a simulator frame and its `labels.csv` row, bytes (rounded up).
+const ROW_BYTES: u64 = 160;
+
+/// Estimates what a run with `opts` writes: its training sessions hold nearly all of it (the
+/// models, reports and plots are small beside the frames).
+pub fn disk_need(opts: &DaggerOptions) -> Result<DiskNeed> {
+    opts.sim.validate()?;
+    let v = &opts.sim.vehicle;
+    let f = &opts.sim.forest;
+    let steps = ((f.length_m - f.start_x_m).max(0.0) / (v.speed_mps * v.dt_s))
+        .min(v.timeout_s / v.dt_s)
+        .ceil() as u64
+        + 1;
+    let flights = (opts.iterations as u64 + 1) * opts.train_forests as u64;
+    let mut vehicle = sim::SimVehicle::new(forest_for(opts.seed, &opts.sim)?, &opts.sim)?;
+    let first = crate::flight::Vehicle::observe(&mut vehicle)?;
+    let per_frame = crate::session::stored_frame_bytes(&first.frame)? as u64 + ROW_BYTES;
+    let frames = steps * flights;
+    Ok(DiskNeed {
+        frames,
+        bytes: frames * per_frame,
+    })
 }
 
 /// Runs the loop, writing models, `report.json` and plots under `out`; `on_event` hears progress.
@@ -647,8 +730,9 @@ pub fn resume(
     let mut buffer = vec![0.0; opts.spec.len()];
     let gated = is_gated(&opts);
     let person = person_of(&opts).is_some();
+    let sessions = done * opts.train_forests;
     for k in 0..done {
-        for seed in train_seeds(&opts) {
+        for (j, seed) in train_seeds(&opts).into_iter().enumerate() {
             let mut expert = OracleExpert::new(forest_for(seed, &opts.sim)?, &opts.sim)?;
             let session =
                 Session::open(out.join(format!("iter-{k}")).join(format!("train-{seed}")))?;
@@ -680,6 +764,11 @@ pub fn resume(
                     )),
                 }
             }
+            on_event(Event::Progress {
+                iteration: done - 1,
+                done: k * opts.train_forests + j + 1,
+                total: sessions,
+            });
         }
     }
     let model = ComposedPolicy::load(&out.join(format!("iter-{}", done - 1)).join("model"))?;
@@ -713,6 +802,8 @@ fn iterate(
     let start = Instant::now();
     let earlier = report.total_seconds;
     let train_seeds = train_seeds(opts);
+    // The previous fit's duration and frames, for the next fit's expected duration.
+    let mut last_fit: Option<(f64, usize)> = None;
     for iteration in report.iterations.len()..=opts.iterations {
         let t0 = Instant::now();
         let what = if iteration == 0 {
@@ -722,13 +813,27 @@ fn iterate(
         };
         on_event(Event::Phase { iteration, what });
         let iter_dir = out.join(format!("iter-{iteration}"));
-        let flights = train_seeds
-            .par_iter()
-            .map(|&s| {
-                let dir = iter_dir.join(format!("train-{s}"));
-                train_flight(s, model.as_ref(), opts, &dir, iteration)
-            })
-            .collect::<Result<Vec<_>>>()?;
+        let total = train_seeds.len();
+        let flights = counting(
+            |tick| {
+                train_seeds
+                    .par_iter()
+                    .map(|&s| {
+                        let dir = iter_dir.join(format!("train-{s}"));
+                        let flight = train_flight(s, model.as_ref(), opts, &dir, iteration);
+                        tick();
+                        flight
+                    })
+                    .collect::<Result<Vec<_>>>()
+            },
+            |done| {
+                on_event(Event::Progress {
+                    iteration,
+                    done,
+                    total,
+                })
+            },
+        )?;
         let train_ok = flights.iter().filter(|f| f.flight.metrics.success).count();
         let visited: usize = flights.iter().map(|f| f.flight.metrics.frames).sum();
         for f in &flights {
@@ -742,28 +847,55 @@ fn iterate(
             iteration,
             what: "fitting",
         });
+        let frames = data.y.len();
+        on_event(Event::Fitting {
+            iteration,
+            frames,
+            expected_s: last_fit.map(|(s, n)| s * frames as f64 / n.max(1) as f64),
+        });
+        let fit_start = Instant::now();
         let (mut fitted, fit_report) = fit(&data, opts, iteration)?;
+        last_fit = Some((fit_start.elapsed().as_secs_f64(), frames));
         policy_fit::set_sim_settings(&mut fitted, &opts.sim)?;
         fitted.save(&iter_dir.join("model"))?;
         on_event(Event::Phase {
             iteration,
             what: "evaluating on held-out forests",
         });
-        let eval = evaluate(&fitted, opts, EVAL_SEED_OFFSET, opts.eval_forests)?;
+        let eval = counting(
+            |tick| evaluate(&fitted, opts, EVAL_SEED_OFFSET, opts.eval_forests, tick),
+            |done| {
+                on_event(Event::Progress {
+                    iteration,
+                    done,
+                    total: opts.eval_forests,
+                })
+            },
+        )?;
         let validation = if opts.validation_forests > 0 {
             on_event(Event::Phase {
                 iteration,
                 what: "evaluating on validation forests",
             });
-            Some(
-                evaluate(
-                    &fitted,
-                    opts,
-                    VALIDATION_SEED_OFFSET,
-                    opts.validation_forests,
-                )?
-                .totals,
-            )
+            let report = counting(
+                |tick| {
+                    evaluate(
+                        &fitted,
+                        opts,
+                        VALIDATION_SEED_OFFSET,
+                        opts.validation_forests,
+                        tick,
+                    )
+                },
+                |done| {
+                    on_event(Event::Progress {
+                        iteration,
+                        done,
+                        total: opts.validation_forests,
+                    })
+                },
+            )?;
+            Some(report.totals)
         } else {
             None
         };
