@@ -514,7 +514,8 @@ fn evaluate(
     opts: &DaggerOptions,
     offset: u64,
     forests: usize,
-    tick: &(dyn Fn() + Sync),
+    iteration: usize,
+    on_event: &mut dyn FnMut(Event),
 ) -> Result<fly_forests::Report> {
     let seeds: Vec<u64> = (0..forests as u64)
         .map(|j| opts.seed + offset + j)
@@ -532,7 +533,16 @@ fn evaluate(
         let pilot = ModelPolicy::with_spec(model.clone(), &opts.spec)?.with_hold(opts.hold);
         Ok(Box::new(pilot))
     };
-    fly_forests::run(&flights, Some(&policy), &|_| tick())
+    counting(
+        |tick| fly_forests::run(&flights, Some(&policy), &|_| tick()),
+        |done| {
+            on_event(Event::Progress {
+                iteration,
+                done,
+                total: forests,
+            })
+        },
+    )
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
@@ -862,38 +872,26 @@ fn iterate(
             iteration,
             what: "evaluating on held-out forests",
         });
-        let eval = counting(
-            |tick| evaluate(&fitted, opts, EVAL_SEED_OFFSET, opts.eval_forests, tick),
-            |done| {
-                on_event(Event::Progress {
-                    iteration,
-                    done,
-                    total: opts.eval_forests,
-                })
-            },
+        let eval = evaluate(
+            &fitted,
+            opts,
+            EVAL_SEED_OFFSET,
+            opts.eval_forests,
+            iteration,
+            on_event,
         )?;
         let validation = if opts.validation_forests > 0 {
             on_event(Event::Phase {
                 iteration,
                 what: "evaluating on validation forests",
             });
-            let report = counting(
-                |tick| {
-                    evaluate(
-                        &fitted,
-                        opts,
-                        VALIDATION_SEED_OFFSET,
-                        opts.validation_forests,
-                        tick,
-                    )
-                },
-                |done| {
-                    on_event(Event::Progress {
-                        iteration,
-                        done,
-                        total: opts.validation_forests,
-                    })
-                },
+            let report = evaluate(
+                &fitted,
+                opts,
+                VALIDATION_SEED_OFFSET,
+                opts.validation_forests,
+                iteration,
+                on_event,
             )?;
             Some(report.totals)
         } else {
