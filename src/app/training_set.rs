@@ -104,6 +104,66 @@ fn session_labels(
     Ok((labels, session.meta.dagger_iteration))
 }
 
+/// The features of the labelled frames `lab` from the features `session` stores, when it
+/// stores them with `spec` for every one of those frames; `None` when a session with frames
+/// should compute them from its frames instead. A session without frames that cannot give them
+/// is an error naming it and what is missing.
+fn stored_rows(
+    session: &Session,
+    lab: &[(usize, f64, Option<f64>)],
+    spec: &FeatureSpec,
+    keep_every: usize,
+) -> Result<Option<Vec<f32>>> {
+    let stored = session.stored_features()?;
+    let dir = session.dir().display();
+    let Some(stored) = stored else {
+        if session.has_frames() {
+            return Ok(None);
+        }
+        return Err(Error::invalid(
+            "session",
+            format!(
+                "{dir} was written without its frames and stores no features (its writer was \
+                 killed before the flight finished?)"
+            ),
+        ));
+    };
+    if stored.spec != *spec {
+        if session.has_frames() {
+            return Ok(None);
+        }
+        return Err(Error::invalid(
+            "session",
+            format!(
+                "{dir} was written without its frames and stores features of another feature \
+                 spec than this one ({} features against {}): train with the spec of the run \
+                 that wrote it",
+                stored.spec.len(),
+                spec.len()
+            ),
+        ));
+    }
+    let mut x = Vec::with_capacity(lab.len() * spec.len());
+    for &(frame, _, _) in lab {
+        match stored.row(frame) {
+            Some(row) => x.extend_from_slice(row),
+            None if session.has_frames() => return Ok(None),
+            None => {
+                let every = stored.frames.get(1).map_or(1, |f| f - stored.frames[0]);
+                return Err(Error::invalid(
+                    "session",
+                    format!(
+                        "{dir} was written without its frames and stores the features of one \
+                         frame in {every} only, but frame {frame} has a label (--keep-every \
+                         {keep_every}): train with --keep-every {every}"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(Some(x))
+}
+
 /// A progress callback for one session's feature extraction (frames done since the last call);
 /// dropped when that session's features are ready.
 pub type Progress = Box<dyn Fn(usize) + Sync>;
@@ -187,35 +247,43 @@ pub fn gather(
                 None => settings,
                 Some(earlier) => earlier.filter(|e| Some(e) == settings.as_ref()),
             });
-            let frames = session.frame_paths();
-            let cached = cached_features(input, &frames, spec, &*done)?;
-            drop(done);
-            if let Some(why) = &cached.not_cached {
-                on_event(Event::Warning(&format!(
-                    "the features of {} are not cached (computed again next time): {why}",
-                    input.display()
-                )));
-            }
-            let m = cached.matrix;
-            let mut x = Vec::with_capacity(lab.len() * m.cols);
-            let mut y = Vec::with_capacity(lab.len());
-            let mut headings = Vec::with_capacity(lab.len());
-            for (frame, yaw, heading) in lab {
-                if frame >= m.rows {
-                    return Err(Error::parse(
-                        input.join("labels.csv"),
-                        0,
-                        format!(
-                            "label for frame {frame}, but the session has {} frames",
-                            m.rows
-                        ),
-                    ));
+            if let Some(rows) = stored_rows(&session, &lab, spec, keep_every)? {
+                done(lab.len());
+                drop(done);
+                let y = lab.iter().map(|&(_, yaw, _)| yaw).collect();
+                let headings = lab.iter().map(|&(_, _, h)| h).collect();
+                (rows, spec.len(), y, headings)
+            } else {
+                let frames = session.frame_paths();
+                let cached = cached_features(input, &frames, spec, &*done)?;
+                drop(done);
+                if let Some(why) = &cached.not_cached {
+                    on_event(Event::Warning(&format!(
+                        "the features of {} are not cached (computed again next time): {why}",
+                        input.display()
+                    )));
                 }
-                x.extend_from_slice(m.row(frame));
-                y.push(yaw);
-                headings.push(heading);
+                let m = cached.matrix;
+                let mut x = Vec::with_capacity(lab.len() * m.cols);
+                let mut y = Vec::with_capacity(lab.len());
+                let mut headings = Vec::with_capacity(lab.len());
+                for (frame, yaw, heading) in lab {
+                    if frame >= m.rows {
+                        return Err(Error::parse(
+                            input.join("labels.csv"),
+                            0,
+                            format!(
+                                "label for frame {frame}, but the session has {} frames",
+                                m.rows
+                            ),
+                        ));
+                    }
+                    x.extend_from_slice(m.row(frame));
+                    y.push(yaw);
+                    headings.push(heading);
+                }
+                (x, m.cols, y, headings)
             }
-            (x, m.cols, y, headings)
         };
         if set.d != 0 && d != set.d {
             return Err(Error::invalid(

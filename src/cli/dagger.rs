@@ -68,6 +68,12 @@ pub struct Args {
     /// [default: 3].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     pub keep_every: Option<u64>,
+    /// Keep every visited frame of the training flights as a PNG (about 3 GB for the defaults),
+    /// for `sudav relabel` or to look at them. Without it each training session keeps its rows,
+    /// labels and the features of its kept frames: all that --resume and `sudav train` need
+    /// (about 0.35 GB). The guided loop (--pilot) always keeps them.
+    #[arg(long, conflicts_with = "pilot")]
+    pub keep_frames: bool,
     /// Nystroem landmarks per model (bounds the per-frame cost); 0 fits the exact model
     /// [default: 2000].
     #[arg(long)]
@@ -186,6 +192,9 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
     if let Some(m) = args.landmarks {
         opts.landmarks = (m > 0).then_some(m);
     }
+    if args.keep_frames {
+        opts.keep_frames = true;
+    }
     if let Some(g) = args.hold_gain {
         opts.hold = (g > 0.0).then_some(sudav::policy::HeadingHold {
             gain_per_rad: g,
@@ -287,6 +296,12 @@ fn differences(args: &Args, saved: &DaggerOptions) -> anyhow::Result<Vec<String>
         json!(asked.keep_every),
         json!(saved.keep_every),
     );
+    check(
+        "--keep-frames",
+        args.keep_frames,
+        json!(asked.keep_frames),
+        json!(saved.keep_frames),
+    );
     let landmarks = |o: &DaggerOptions| json!(o.landmarks.unwrap_or(0));
     check(
         "--landmarks",
@@ -374,6 +389,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let json = args.json;
     if args.resume.is_none() {
         let out = args.output.as_deref().unwrap_or(Path::new("dagger-out"));
+        // Refused before the estimate, which is about a run that will not start.
+        if dagger::holds_run(out) && !args.overwrite {
+            bail!(
+                "{} already holds a DAgger run: continue it with --resume {0} or start over \
+                 with --overwrite",
+                out.display()
+            );
+        }
         tell_disk_need(&opts, out)?;
     }
     if !json {
@@ -456,6 +479,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             out.display(),
             report.total_seconds
         );
+        if !opts.keep_frames {
+            outln!(
+                "the training sessions keep their rows, labels and features, not their frames \
+                 (a run with --keep-frames keeps them, for relabel)"
+            );
+        }
     }
     Ok(())
 }
@@ -507,12 +536,23 @@ impl PhaseBar {
 /// Says on stderr what the run will write and warns when the disk holding `out` has less free.
 fn tell_disk_need(opts: &DaggerOptions, out: &Path) -> anyhow::Result<()> {
     let need = dagger::disk_need(opts)?;
-    warnln!(
-        "this run writes about {} frames ({}) into {}",
-        need.frames,
-        human_bytes(need.bytes),
-        out.display()
-    );
+    if opts.keep_frames {
+        warnln!(
+            "this run writes about {} frames ({}) into {}",
+            need.frames,
+            human_bytes(need.bytes),
+            out.display()
+        );
+    } else {
+        warnln!(
+            "this run visits about {} frames and writes their features and labels ({}) into {} \
+             (--keep-frames would add {} of frames)",
+            need.frames,
+            human_bytes(need.bytes),
+            out.display(),
+            human_bytes(need.frame_bytes)
+        );
+    }
     // The nearest directory that exists: `out` may be made by the run.
     let existing = out.ancestors().find(|p| p.is_dir()).unwrap_or(out);
     let existing = if existing.as_os_str().is_empty() {

@@ -73,6 +73,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         for w in &opened.warnings {
             warnln!("warning: {w}");
         }
+        opened.require_frames("`sudav features`")?;
         let frames = opened.frame_paths();
         if frames.is_empty() {
             bail!(

@@ -70,6 +70,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         for w in &opened.warnings {
             warnln!("warning: {w}");
         }
+        opened.require_frames("`sudav predict`")?;
         let paths = opened.frame_paths();
         let pb = super::train::progress(paths.len() as u64, "features");
         let cached = cached_features(&args.input, &paths, &spec, &|n| pb.inc(n as u64))?;
@@ -111,6 +112,7 @@ fn as_flown(args: &Args, policy: ComposedPolicy, t0: Instant) -> anyhow::Result<
     for w in &session.warnings {
         warnln!("warning: {w}");
     }
+    session.require_frames("`sudav predict --as-flown`")?;
     let hold = policy.hold;
     let mut flown = AsFlown::new(&session, ModelPolicy::new(policy)?)?;
     let n = session.frame_count();

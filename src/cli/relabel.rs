@@ -68,6 +68,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.expert {
         return run_expert(&session);
     }
+    session.require_frames("`sudav relabel` (which shows them)")?;
     let Some(model_dir) = &args.model else {
         bail!("give --model MODEL, or --expert")
     };

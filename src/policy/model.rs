@@ -77,7 +77,32 @@ impl ModelPolicy {
     /// leaves the hold out): the avoidance model's yaw plus the hold (scaled by the gate,
     /// [`Gate::value`], for a gated policy), clamped to `[-1, 1]`.
     pub fn command_of(&mut self, frame: &GrayFrame, heading: Option<f64>) -> Result<f32> {
-        let learned = self.yaw_of(frame)?;
+        self.features.extract(frame, &mut self.buffer)?;
+        self.command_of_buffer(heading)
+    }
+
+    /// [`ModelPolicy::command_of`] for a frame whose features are already known (a session's
+    /// stored features): the same command as from the frame that made them.
+    pub fn command_of_features(&mut self, features: &[f32], heading: Option<f64>) -> Result<f32> {
+        if features.len() != self.buffer.len() {
+            return Err(Error::invalid(
+                "features",
+                format!(
+                    "{} features, the policy's spec makes {}",
+                    features.len(),
+                    self.buffer.len()
+                ),
+            ));
+        }
+        self.buffer.copy_from_slice(features);
+        self.command_of_buffer(heading)
+    }
+
+    /// The command for the features in `self.buffer`.
+    fn command_of_buffer(&mut self, heading: Option<f64>) -> Result<f32> {
+        let learned = self
+            .model
+            .try_predict_one(&self.buffer, &mut self.predict)?;
         let hold = match (&self.hold, heading) {
             (Some(h), Some(heading)) => h.command(heading),
             _ => 0.0,

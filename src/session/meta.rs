@@ -114,6 +114,10 @@ pub struct SessionMeta {
     /// How the flight ended; written when the writer finishes (absent if it was killed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ending: Option<Ending>,
+    /// Whether `frames/` holds a PNG per row (absent: true). `false`: a session written without
+    /// its frames, which stores the features of some of them instead (`stored-features.npy`).
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    pub frames: bool,
     /// Fields this version does not know; kept so that rewriting session.json loses nothing.
     #[serde(flatten)]
     pub extra: serde_json::Map<String, serde_json::Value>,
@@ -133,9 +137,18 @@ impl SessionMeta {
             created: rfc3339_utc(SystemTime::now()),
             sudav_version: env!("CARGO_PKG_VERSION").to_string(),
             ending: None,
+            frames: true,
             extra: serde_json::Map::new(),
         }
     }
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 /// Formats a time as RFC 3339 in UTC with whole seconds, e.g. `2026-12-13T05:00:00Z`.

@@ -6,6 +6,8 @@
 //!   frames/        000000.png, 000001.png, ...  (8-bit gray)
 //!   flown.csv      frame,t_s,yaw_flown,source[,x_m,y_m,heading_rad,collided]
 //!   labels.csv     frame,yaw,labeller   (append-only; the last label of a frame wins)
+//!   stored-features.npy, stored-features.json   the kept frames' features (sessions written
+//!                  without frames/, `"frames": false` in session.json)
 //! ```
 //!
 //! Writers are crash-safe against a killed process: files are written under a temporary name and
@@ -17,11 +19,13 @@ pub(crate) mod csvline;
 mod labels;
 mod meta;
 mod reader;
+mod stored;
 mod writer;
 
 pub use labels::{Label, LabelWriter};
 pub use meta::{rfc3339_utc, Camera, Pilot, SessionMeta, Source, FORMAT};
 pub use reader::{FlownRow, Session};
+pub use stored::{StoredFeatures, STORED_FORMAT};
 pub use writer::{stored_frame_bytes, SessionWriter};
 
 use std::fmt;
@@ -33,6 +37,10 @@ pub const META_FILE: &str = "session.json";
 pub const FRAMES_DIR: &str = "frames";
 /// The flown commands, one row per frame.
 pub const FLOWN_FILE: &str = "flown.csv";
+/// The stored features of a session written without its frames (`stored`): one row per stored frame.
+pub const FEATURES_FILE: &str = "stored-features.npy";
+/// The index of [`FEATURES_FILE`]: the feature spec and the frame of each row.
+pub const STORED_FILE: &str = "stored-features.json";
 /// The labels, append-only.
 pub const LABELS_FILE: &str = "labels.csv";
 /// The header of `flown.csv` for drone and video sessions.

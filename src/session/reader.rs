@@ -47,15 +47,18 @@ impl Session {
     /// Errors (naming the file and line): no or malformed `session.json`, an unknown format
     /// version, a malformed header, a row with the wrong number of fields, an unparsable or
     /// non-finite number, a yaw or label outside `[-1, 1]`, duplicate, out-of-order or missing
-    /// frame numbers, a row whose PNG does not exist, a label for a frame that does not exist.
+    /// frame numbers, a row whose PNG does not exist (in a session with frames), a label for a
+    /// frame that does not exist.
     /// Warnings (the row or file is skipped): a torn last line of `flown.csv` or `labels.csv`,
     /// frame PNGs without a row, leftover temporary files.
     pub fn open(dir: impl AsRef<Path>) -> Result<Session> {
         let dir = dir.as_ref().to_path_buf();
         let meta = read_meta(&dir)?;
         let mut warnings = Vec::new();
-        let flown = read_flown(&dir, &mut warnings)?;
-        scan_frames(&dir, flown.len(), &mut warnings)?;
+        let flown = read_flown(&dir, meta.frames, &mut warnings)?;
+        if meta.frames {
+            scan_frames(&dir, flown.len(), &mut warnings)?;
+        }
         let labels = read_labels(&dir, flown.len(), &mut warnings)?;
         Ok(Session {
             dir,
@@ -74,6 +77,35 @@ impl Session {
     /// The number of frames (rows of `flown.csv`).
     pub fn frame_count(&self) -> usize {
         self.flown.len()
+    }
+
+    /// Whether the session holds its frames (`frames/`); one written without them stores the
+    /// features of some frames instead ([`Session::stored_features`]).
+    pub fn has_frames(&self) -> bool {
+        self.meta.frames
+    }
+
+    /// An error naming the session when it was written without its frames: `what` needs them
+    /// (relabelling shows them, `features` and `predict` compute from them).
+    pub fn require_frames(&self, what: &str) -> Result<()> {
+        if self.meta.frames {
+            return Ok(());
+        }
+        Err(Error::invalid(
+            "session",
+            format!(
+                "{} was written without its frames (a `dagger --sim` run without \
+                 --keep-frames), so {what} cannot read them; it stores the features of its kept \
+                 frames, which `train` and `dagger --resume` use",
+                self.dir.display()
+            ),
+        ))
+    }
+
+    /// The features the session stores in place of frames (`None` when it stores none).
+    /// Errors name the file (see `docs/session-format.md`).
+    pub fn stored_features(&self) -> Result<Option<super::StoredFeatures>> {
+        super::stored::read(&self.dir, self.flown.len())
     }
 
     /// The PNG paths of all frames, in frame order (only frames with a `flown.csv` row).
@@ -96,6 +128,7 @@ impl Session {
                 format!("{i}: the session has {} frames", self.flown.len()),
             ));
         }
+        self.require_frames("this command")?;
         let path = self.frame_path(i);
         let img = image::open(&path).map_err(|e| Error::Image {
             path: path.clone(),
@@ -167,7 +200,7 @@ fn read_meta(dir: &Path) -> Result<SessionMeta> {
     serde_json::from_value(value).map_err(|e| Error::parse(&path, 0, e.to_string()))
 }
 
-fn read_flown(dir: &Path, warnings: &mut Vec<Warning>) -> Result<Vec<FlownRow>> {
+fn read_flown(dir: &Path, frames: bool, warnings: &mut Vec<Warning>) -> Result<Vec<FlownRow>> {
     let path = dir.join(FLOWN_FILE);
     let bytes = fs::read(&path).map_err(|e| Error::io(&path, e))?;
     let text = String::from_utf8(bytes).map_err(|e| {
@@ -234,7 +267,7 @@ fn read_flown(dir: &Path, warnings: &mut Vec<Warning>) -> Result<Vec<FlownRow>> 
             ));
         }
         let png = frame_path_in(dir, row.frame);
-        if !png.is_file() {
+        if frames && !png.is_file() {
             return Err(Error::parse(
                 &path,
                 l.number,

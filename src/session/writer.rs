@@ -3,7 +3,8 @@
 use super::labels::{LabelWriter, LABEL_FILE_START};
 use super::meta::{SessionMeta, Source, FORMAT};
 use super::{frame_path_in, is_valid_token, FLOWN_FILE, FLOWN_HEADER, FLOWN_HEADER_SIM};
-use super::{FRAMES_DIR, LABELS_FILE, META_FILE};
+use super::{FEATURES_FILE, FRAMES_DIR, LABELS_FILE, META_FILE, STORED_FILE};
+use crate::features::FeatureSpec;
 use crate::flight::{Ending, Observation, Recorder};
 use crate::image::GrayFrame;
 use crate::{atomic, Error, Result};
@@ -19,6 +20,9 @@ use std::path::{Path, PathBuf};
 /// Order per frame: the PNG is written as `frames/.NNNNNN.png.tmp-PID` and renamed to its name, then
 /// its `flown.csv` row is appended in one write (and, when the pilot is a demonstrator, its label
 /// to `labels.csv`). A row therefore exists only for a complete frame.
+///
+/// A session whose `meta.frames` is false is written without `frames/`: the rows only, and the
+/// features of the frames the caller keeps ([`SessionWriter::store_features`]).
 pub struct SessionWriter {
     dir: PathBuf,
     meta: SessionMeta,
@@ -36,8 +40,9 @@ pub struct SessionWriter {
 impl SessionWriter {
     /// Creates the session in `dir` (made if missing). An existing session there is an error
     /// unless `overwrite` is set, which removes the session's own files first (session.json,
-    /// flown.csv, labels.csv, navdata.csv, frames/, the feature cache features/, and the
-    /// metrics.json, plot.png and plot.svg `fly -o` writes beside it), leaving anything else.
+    /// flown.csv, labels.csv, navdata.csv, frames/, the stored features, the feature cache
+    /// features/, and the metrics.json, plot.png and plot.svg `fly -o` writes beside it),
+    /// leaving anything else.
     ///
     /// When `meta.pilot` is a demonstrator (a person or the expert), each flown command is also
     /// appended to `labels.csv` as that frame's label, labelled by the pilot's token.
@@ -57,9 +62,16 @@ impl SessionWriter {
         }
         fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
         let frames_dir = dir.join(FRAMES_DIR);
-        let occupied = [META_FILE, FLOWN_FILE, LABELS_FILE, NAVDATA_FILE]
-            .iter()
-            .any(|f| dir.join(f).exists())
+        let occupied = [
+            META_FILE,
+            FLOWN_FILE,
+            LABELS_FILE,
+            NAVDATA_FILE,
+            FEATURES_FILE,
+            STORED_FILE,
+        ]
+        .iter()
+        .any(|f| dir.join(f).exists())
             || dir_has_entries(&frames_dir)?;
         if occupied {
             if !overwrite {
@@ -73,7 +85,9 @@ impl SessionWriter {
             }
             remove_session_files(&dir)?;
         }
-        fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
+        if meta.frames {
+            fs::create_dir_all(&frames_dir).map_err(|e| Error::io(&frames_dir, e))?;
+        }
 
         let sim_columns = meta.source == Source::Sim;
         let header = if sim_columns {
@@ -221,13 +235,15 @@ impl SessionWriter {
         }
         self.line.push('\n');
 
-        let path = frame_path_in(&self.dir, i);
-        encode_png(frame, &mut self.png).map_err(|reason| Error::Image {
-            path: path.clone(),
-            reason,
-        })?;
-        // The frames directory is new or was emptied by `create`: no leftovers to sweep.
-        atomic::write_opts(&path, &self.png, atomic::Options::FRESH)?;
+        if self.meta.frames {
+            let path = frame_path_in(&self.dir, i);
+            encode_png(frame, &mut self.png).map_err(|reason| Error::Image {
+                path: path.clone(),
+                reason,
+            })?;
+            // The frames directory is new or was emptied by `create`: no leftovers to sweep.
+            atomic::write_opts(&path, &self.png, atomic::Options::FRESH)?;
+        }
         let flown_path = self.dir.join(FLOWN_FILE);
         self.flown
             .write_all(self.line.as_bytes())
@@ -238,6 +254,24 @@ impl SessionWriter {
         }
         self.frames += 1;
         Ok(i)
+    }
+
+    /// Stores the features of `frames` (increasing frame numbers already written; `x` row-major,
+    /// one row of `spec.len()` per frame), replacing any stored before: what a session without
+    /// frames keeps for training and resuming (`stored-features.npy` and `.json`).
+    pub fn store_features(
+        &mut self,
+        spec: &FeatureSpec,
+        frames: &[usize],
+        x: &[f32],
+    ) -> Result<()> {
+        if let Some(&last) = frames.last().filter(|&&f| f >= self.frames) {
+            return Err(Error::invalid(
+                "stored features",
+                format!("frame {last}, but {} frames were written", self.frames),
+            ));
+        }
+        super::stored::write(&self.dir, spec, frames, x)
     }
 
     /// Records how the flight ended in `session.json` and syncs the files to disk. A
@@ -353,6 +387,8 @@ fn remove_session_files(dir: &Path) -> Result<()> {
         METRICS_FILE,
         PLOT_FILE,
         PLOT_SVG_FILE,
+        FEATURES_FILE,
+        STORED_FILE,
     ] {
         atomic::sweep(&dir.join(name));
         for suffix in ["", ".tmp"] {

@@ -289,6 +289,11 @@ fn dagger_reports_the_progress_of_every_phase_on_the_callers_thread() {
         frames += Session::open(&dir).unwrap().frame_count() as u64;
         bytes += dir_bytes(&dir);
     }
+    // Without keep_frames (the default) the sessions hold rows, labels and the kept frames'
+    // features: no frames/, and the PNGs the estimate leaves out would be most of the bytes.
+    let dir = out.join("iter-0").join("train-0");
+    assert!(!dir.join("frames").exists() && dir.join("stored-features.npy").is_file());
+    assert!(need.frame_bytes > 2 * need.bytes, "{need:?}");
     let ratio = |a: u64, b: u64| a as f64 / b as f64;
     assert!(
         (0.9..1.1).contains(&ratio(need.frames, frames)),

@@ -77,7 +77,14 @@ fn dagger_runs_resumes_and_saves_gated_models() {
         "60",
     ];
     let out = sudav()
-        .args(["dagger", "--sim", "--iterations", "1", "--json"])
+        .args([
+            "dagger",
+            "--sim",
+            "--iterations",
+            "1",
+            "--json",
+            "--keep-frames",
+        ])
         .args(common)
         .arg("--sim-settings")
         .arg(&settings)
@@ -117,6 +124,18 @@ fn dagger_runs_resumes_and_saves_gated_models() {
     let s = Session::open(out_dir.join("iter-1").join("train-0")).unwrap();
     assert!(s.frame_count() > 0);
     assert_eq!(s.labels().len(), s.frame_count());
+    // --keep-frames keeps every frame as a PNG, and the features stored beside them (what a
+    // resume reads) are those of the PNGs, every 3rd frame.
+    assert!(s.has_frames() && s.frame_path(s.frame_count() - 1).is_file());
+    let stored = s.stored_features().unwrap().unwrap();
+    let want: Vec<usize> = (0..s.frame_count()).step_by(3).collect();
+    assert_eq!(stored.frames, want);
+    let mut ws = sudav::features::Workspace::new(&stored.spec).unwrap();
+    let mut row = vec![0.0; stored.spec.len()];
+    for &i in &[0, want[want.len() / 2], *want.last().unwrap()] {
+        ws.extract(&s.load_frame(i).unwrap(), &mut row).unwrap();
+        assert_eq!(stored.row(i).unwrap(), &row[..], "frame {i}");
+    }
     let model = gated_model(&out_dir.join("iter-1").join("model"));
     // It records the simulator settings it was trained in (what `sudav compare` checks).
     let trained_in = model.avoid.provenance.sim_settings.as_ref().unwrap();

@@ -23,21 +23,25 @@ fn ok(out: &std::process::Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-/// The commands a policy flies for every frame of the sessions (at their simulator headings).
+/// The commands a policy flies for the stored frames of the sessions (at their simulator
+/// headings): a run without --keep-frames stores the features of its kept frames, not frames.
 fn commands(policy: &ComposedPolicy, sessions: &[PathBuf]) -> Vec<f32> {
     let mut pilot = ModelPolicy::new(policy.clone()).unwrap();
     let mut out = Vec::new();
     for dir in sessions {
         let s = Session::open(dir).unwrap();
-        for (i, row) in s.flown().iter().enumerate().step_by(7) {
-            let heading = row.pose.map(|p| p.heading_rad);
+        assert!(!s.has_frames() && !dir.join("frames").exists());
+        let stored = s.stored_features().unwrap().unwrap();
+        for &i in stored.frames.iter().step_by(3) {
+            let heading = s.flown()[i].pose.map(|p| p.heading_rad);
             out.push(
                 pilot
-                    .command_of(&s.load_frame(i).unwrap(), heading)
+                    .command_of_features(stored.row(i).unwrap(), heading)
                     .unwrap(),
             );
         }
     }
+    assert!(out.len() > 10);
     out
 }
 
@@ -207,4 +211,35 @@ fn person_run_and_train_build_the_same_joint_policy() {
         "the update adds iteration 1's kept labelled frames"
     );
     assert_ne!(commands(&up, &probe), commands(&before, &probe));
+
+    // The sessions store every 3rd frame's features: other frames cannot be trained on, and
+    // relabel, which shows frames, says what the session lacks.
+    let out = sudav()
+        .arg("train")
+        .args(sessions(&run, 0..=0))
+        .args(["--keep-every", "1", "-o"])
+        .arg(tmp.path().join("every"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("train-0") && err.contains("one frame in 3") && err.contains("--keep-every 3"),
+        "{err}"
+    );
+    let out = sudav()
+        .arg("relabel")
+        .arg(run.join("iter-1/train-0"))
+        .arg("--model")
+        .arg(run.join("iter-0/model"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("iter-1/train-0")
+            && err.contains("without its frames")
+            && err.contains("--keep-frames"),
+        "{err}"
+    );
 }

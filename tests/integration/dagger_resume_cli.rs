@@ -59,6 +59,17 @@ fn an_existing_run_is_refused_overwritten_or_resumed_with_its_own_options() {
         .output()
         .unwrap();
     assert!(first.status.success(), "{}", log(&first));
+    // It says what it writes before it starts, and at the end that it kept no frames.
+    let text = log(&first);
+    assert!(
+        text.contains("writes their features and labels")
+            && text.contains("--keep-frames would add"),
+        "{text}"
+    );
+    assert!(
+        String::from_utf8_lossy(&first.stdout).contains("not their frames"),
+        "{text}"
+    );
     let row0 = String::from_utf8_lossy(&first.stdout)
         .lines()
         .find(|l| l.trim_start().starts_with("0 "))
@@ -78,6 +89,10 @@ fn an_existing_run_is_refused_overwritten_or_resumed_with_its_own_options() {
     assert!(
         text.contains("--resume") && text.contains("--overwrite"),
         "{text}"
+    );
+    assert!(
+        !text.contains("this run visits"),
+        "no estimate for a run that does not start: {text}"
     );
 
     // --resume with flags that differ from the run's: each named with both values.
@@ -102,6 +117,17 @@ fn an_existing_run_is_refused_overwritten_or_resumed_with_its_own_options() {
     assert!(
         text.contains("--lambda: given 0.5, the run has 0.01"),
         "{text}"
+    );
+    let keep = sudav()
+        .args(["dagger", "--sim", "--keep-frames", "--resume"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    let keep_text = log(&keep);
+    assert!(!keep.status.success(), "{keep_text}");
+    assert!(
+        keep_text.contains("--keep-frames: given true, the run has false"),
+        "{keep_text}"
     );
     assert!(
         !text.contains("--landmarks:"),

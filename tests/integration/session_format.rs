@@ -437,3 +437,57 @@ fn frame_with_wrong_size_fails_to_load_with_its_path() {
     assert!(err.contains("000000.png"), "{err}");
     assert!(s.load_frame(2).is_err());
 }
+
+#[test]
+fn a_session_without_frames_keeps_its_rows_labels_and_stored_features() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("s");
+    let mut m = meta(Source::Sim, Pilot::Expert);
+    m.frames = false;
+    let mut w = SessionWriter::create(&dir, m, false).unwrap();
+    for i in 0..7 {
+        w.write(&obs(i), yaw(i), false).unwrap();
+    }
+    let spec = sudav::features::FeatureSpec::default();
+    let d = spec.len();
+    let x: Vec<f32> = (0..3 * d).map(|v| v as f32 * 0.5).collect();
+    // A frame not yet written cannot be stored.
+    assert!(w
+        .store_features(&spec, &[0, 3, 7], &vec![0.0; 3 * d])
+        .is_err());
+    w.store_features(&spec, &[0, 3, 6], &x).unwrap();
+    w.finish(Some(Ending::ReachedEnd)).unwrap();
+    assert!(!dir.join("frames").exists());
+    let text = fs::read_to_string(dir.join("session.json")).unwrap();
+    assert!(text.contains("\"frames\": false"), "{text}");
+
+    let s = Session::open(&dir).unwrap();
+    assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+    assert!(!s.has_frames());
+    assert_eq!((s.frame_count(), s.labels().len()), (7, 7));
+    assert_eq!(s.flown()[6].pose, obs(6).pose);
+    let stored = s.stored_features().unwrap().unwrap();
+    assert_eq!(stored.frames, vec![0, 3, 6]);
+    assert_eq!(stored.row(3).unwrap(), &x[d..2 * d]);
+    assert_eq!(stored.spec, spec);
+    // What needs the pixels says the session has none, naming it.
+    let e = s.load_frame(2).unwrap_err().to_string();
+    assert!(
+        e.contains(&dir.display().to_string()) && e.contains("without its frames"),
+        "{e}"
+    );
+
+    // A session written with frames (no "frames" key) reads as before, and overwriting a
+    // frameless one removes its stored features.
+    let mut w = SessionWriter::create(&dir, meta(Source::Sim, Pilot::Expert), true).unwrap();
+    w.write(&obs(0), yaw(0), false).unwrap();
+    w.finish(None).unwrap();
+    assert!(
+        !dir.join("stored-features.npy").exists() && !dir.join("stored-features.json").exists()
+    );
+    let s = Session::open(&dir).unwrap();
+    assert!(s.has_frames() && s.stored_features().unwrap().is_none());
+    assert!(!fs::read_to_string(dir.join("session.json"))
+        .unwrap()
+        .contains("\"frames\""));
+}

@@ -95,6 +95,16 @@ pub struct DaggerOptions {
     /// Who labels the visited frames.
     #[serde(default)]
     pub labeller: Labeller,
+    /// Keep every visited frame of the training flights as a PNG (for `relabel`, or to study
+    /// them). Without it a training session keeps its rows, labels and the features of its kept
+    /// frames (`stored-features.npy`): all that resuming and `train` need, at about a thirtieth
+    /// of the disk. Runs saved before the option kept their frames.
+    #[serde(default = "kept_before_the_option")]
+    pub keep_frames: bool,
+}
+
+fn kept_before_the_option() -> bool {
+    true
 }
 
 /// Who labels the frames of a run.
@@ -132,6 +142,7 @@ impl Default for DaggerOptions {
             lambda: Some(0.01),
             gamma_scale: 0.25,
             labeller: Labeller::Oracle,
+            keep_frames: false,
         }
     }
 }
@@ -223,6 +234,8 @@ struct Collector {
     /// Gated runs: the avoidance is the target and the gate is learned beside it.
     gated: bool,
     gate: Vec<f64>,
+    /// The frame number of each row of `x` (stored in the session beside its rows).
+    stored: Vec<usize>,
     /// Person-labelled runs: the expert's command at every frame (what the person steers by),
     /// and the number and heading of every kept frame; the labels come after the flight.
     person: Option<PersonLabeller>,
@@ -246,6 +259,7 @@ impl Collector {
         if frame.is_multiple_of(self.keep_every) {
             self.features.extract(&obs.frame, &mut self.buffer)?;
             self.x.extend_from_slice(&self.buffer);
+            self.stored.push(frame);
             self.kept.push((frame, pose.heading_rad));
         }
         Ok(())
@@ -303,11 +317,12 @@ impl Recorder for Collector {
         if let Some(relabels) = &mut self.relabels {
             relabels.append(frame, label, "expert")?;
         }
-        if !obs.index.is_multiple_of(self.keep_every) {
+        if !frame.is_multiple_of(self.keep_every) {
             return Ok(());
         }
         self.features.extract(&obs.frame, &mut self.buffer)?;
         self.x.extend_from_slice(&self.buffer);
+        self.stored.push(frame);
         match parts {
             Some(parts) => {
                 self.y.push(parts.avoid);
@@ -405,6 +420,7 @@ pub fn train_flight(
     };
     let mut meta = sim_session_meta(&opts.sim, seed, pilot)?;
     meta.dagger_iteration = Some(iteration as u32);
+    meta.frames = opts.keep_frames;
     let session = SessionWriter::create(dir, meta, true)?;
     let person = person_of(opts);
     let relabels = match model {
@@ -423,6 +439,7 @@ pub fn train_flight(
         y: Vec::new(),
         gated: is_gated(opts),
         gate: Vec::new(),
+        stored: Vec::new(),
         person,
         truth: Vec::new(),
         kept: Vec::new(),
@@ -438,6 +455,10 @@ pub fn train_flight(
             sim::fly(forest, &opts.sim, &mut pilot, &mut collector, true)?
         }
     };
+    // Before the ending: a session with an ending has its stored features.
+    collector
+        .session
+        .store_features(&opts.spec, &collector.stored, &collector.x)?;
     collector.session.finish(flight.metrics.ending)?;
     if let Some(relabels) = &mut collector.relabels {
         relabels.sync()?;
@@ -577,7 +598,7 @@ pub fn saved_run(out: &Path) -> Result<Option<SavedRun>> {
 }
 
 /// Whether `out` holds (part of) a run: its options, its report or an iteration directory.
-fn holds_run(out: &Path) -> bool {
+pub fn holds_run(out: &Path) -> bool {
     out.join(OPTIONS_FILE).exists() || out.join(REPORT_FILE).exists() || out.join("iter-0").exists()
 }
 
@@ -617,10 +638,12 @@ pub struct DiskNeed {
     /// Frames its training flights record, each flown straight to the forest's end (a flight that
     /// ends in a collision records fewer; one that weaves, a few more).
     pub frames: u64,
-    /// Bytes of those frames as the sessions store them (a frame of the first training forest
-    /// encoded as the session writer encodes it) and of their `flown.csv` and `labels.csv`
-    /// rows.
+    /// Bytes the sessions store: the `flown.csv` and `labels.csv` rows of those frames, the
+    /// features of every kept one, and with `keep_frames` their PNGs (a frame of the first
+    /// training forest encoded as the session writer encodes it).
     pub bytes: u64,
+    /// Of `bytes`, the frames' PNGs (what `keep_frames` adds, or would add without it).
+    pub frame_bytes: u64,
 }
 
 /// A `flown.csv` row of a simulator frame and its `labels.csv` row, bytes (rounded up).
@@ -639,11 +662,17 @@ pub fn disk_need(opts: &DaggerOptions) -> Result<DiskNeed> {
     let flights = (opts.iterations as u64 + 1) * opts.train_forests as u64;
     let mut vehicle = sim::SimVehicle::new(forest_for(opts.seed, &opts.sim)?, &opts.sim)?;
     let first = crate::flight::Vehicle::observe(&mut vehicle)?;
-    let per_frame = crate::session::stored_frame_bytes(&first.frame)? as u64 + ROW_BYTES;
+    let png = crate::session::stored_frame_bytes(&first.frame)? as u64;
     let frames = steps * flights;
+    let kept = steps.div_ceil(opts.keep_every.max(1) as u64) * flights;
+    let frame_bytes = frames * png;
+    let bytes = frames * ROW_BYTES
+        + kept * opts.spec.len() as u64 * 4
+        + if opts.keep_frames { frame_bytes } else { 0 };
     Ok(DiskNeed {
         frames,
-        bytes: frames * per_frame,
+        bytes,
+        frame_bytes,
     })
 }
 
@@ -747,6 +776,18 @@ pub fn resume(
             let session =
                 Session::open(out.join(format!("iter-{k}")).join(format!("train-{seed}")))?;
             data.visited += session.frame_count();
+            let stored = session.stored_features()?;
+            if let Some(stored) = &stored {
+                if stored.spec != opts.spec {
+                    return Err(Error::invalid(
+                        "stored features",
+                        format!(
+                            "{} stores features of another spec than the run's options.json",
+                            session.dir().display()
+                        ),
+                    ));
+                }
+            }
             for (i, row) in session.flown().iter().enumerate() {
                 if i % opts.keep_every.max(1) != 0 {
                     continue;
@@ -754,8 +795,26 @@ pub fn resume(
                 let (Some(label), Some(pose)) = (session.labels().get(&i), row.pose) else {
                     continue;
                 };
-                ws.extract(&session.load_frame(i)?, &mut buffer)?;
-                data.x.extend_from_slice(&buffer);
+                match &stored {
+                    Some(stored) => {
+                        let features = stored.row(i).ok_or_else(|| {
+                            Error::invalid(
+                                "stored features",
+                                format!(
+                                    "{}: frame {i} is kept for training but its features are \
+                                     not stored",
+                                    session.dir().display()
+                                ),
+                            )
+                        })?;
+                        data.x.extend_from_slice(features);
+                    }
+                    // A run saved before sessions stored their features: from the frames.
+                    None => {
+                        ws.extract(&session.load_frame(i)?, &mut buffer)?;
+                        data.x.extend_from_slice(&buffer);
+                    }
+                }
                 if person {
                     data.y.push(f64::from(label.yaw));
                     data.headings.push(pose.heading_rad);
