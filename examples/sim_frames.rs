@@ -39,6 +39,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             break;
         }
     }
-    plot::write_png(&dir.join("plot.png"), &forest, vehicle.path(), None)?;
+    plot::write_png(
+        &dir.join("plot.png"),
+        &plot::TopDown {
+            forest: &forest,
+            title: "the expert's flight",
+            path: vehicle.path(),
+            pilot: "expert",
+            failure: None,
+            expert_path: None,
+        },
+    )?;
     Ok(())
 }

@@ -184,23 +184,17 @@ fn save_flight(
     (who, legend): (&str, &str),
     expert_path: Option<&[(f64, f64)]>,
 ) -> Result<()> {
-    plot::write_png(
-        &sub.join("plot.png"),
+    let title = sim::plot_title(flight, who);
+    let plot = plot::TopDown {
         forest,
-        &flight.path,
-        flight.failure_point(),
-    )?;
-    plot::write_svg(
-        &sub.join("plot.svg"),
-        &plot::TopDown {
-            forest,
-            title: &sim::plot_title(flight, who),
-            path: &flight.path,
-            pilot: legend,
-            failure: flight.failure_point(),
-            expert_path,
-        },
-    )?;
+        title: &title,
+        path: &flight.path,
+        pilot: legend,
+        failure: flight.failure_point(),
+        expert_path,
+    };
+    plot::write_png(&sub.join("plot.png"), &plot)?;
+    plot::write_svg(&sub.join("plot.svg"), &plot)?;
     let json = serde_json::to_string_pretty(&flight.metrics)
         .map_err(|e| Error::invalid("metrics", e.to_string()))?;
     crate::atomic::write(&sub.join("metrics.json"), (json + "\n").as_bytes())

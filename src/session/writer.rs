@@ -417,7 +417,7 @@ const NAVDATA_FILE: &str = "navdata.csv";
 const METRICS_FILE: &str = "metrics.json";
 /// See [`METRICS_FILE`].
 const PLOT_FILE: &str = "plot.png";
-/// See [`METRICS_FILE`]: the plot as SVG, with a title, a legend, a scale bar and the expert's path.
+/// See [`METRICS_FILE`]: the plot as SVG (the PNG shows the same).
 const PLOT_SVG_FILE: &str = "plot.svg";
 /// The session's feature cache (`crate::features::cache`).
 const FEATURES_DIR: &str = "features";

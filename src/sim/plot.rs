@@ -1,7 +1,9 @@
-//! A top-down plot of a flight, as PNG ([`draw`]: forest bounds, trunks as discs, the flown
-//! path, start and the point of failure) and as SVG ([`top_down_svg`]: the same with a title, a
-//! legend, a scale bar and the expert's path beside the flown one). `x` runs to the right and `y` downwards, so a right turn (positive yaw)
-//! curves clockwise on the plot.
+//! A top-down plot of a flight ([`TopDown`]: the forest's bounds, trunks to scale, the flown
+//! path, the expert's path beside it, start and the point of failure, with a title, a legend
+//! and a scale bar), as SVG ([`top_down_svg`]) and as PNG ([`top_down_image`], the text in
+//! OpenCV's built-in Hershey font, so no font file is needed). [`draw`] is the bare forest and
+//! path. `x` runs to the right and `y` downwards, so a right turn (positive yaw) curves
+//! clockwise on the plot.
 
 use std::path::Path;
 
@@ -15,15 +17,9 @@ pub const PX_PER_M: f64 = 5.0;
 /// Border around the forest, pixels.
 const BORDER: f64 = 12.0;
 
-/// Writes the top-down plot of `forest` with `path` (positions in metres) and, if the flight
-/// failed, a cross at `failure`, as a PNG at `path_png` (atomically, [`crate::atomic`]).
-pub fn write_png(
-    path_png: &Path,
-    forest: &Forest,
-    path: &[(f64, f64)],
-    failure: Option<(f64, f64)>,
-) -> Result<()> {
-    let img = draw(forest, path, failure);
+/// Writes [`top_down_image`] of `plot` as a PNG at `path_png` (atomically, [`crate::atomic`]).
+pub fn write_png(path_png: &Path, plot: &TopDown<'_>) -> Result<()> {
+    let img = top_down_image(plot)?;
     let mut png = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .map_err(|e| Error::Image {
@@ -33,11 +29,168 @@ pub fn write_png(
     crate::atomic::write(path_png, &png)
 }
 
-/// The plot as an image.
+/// The bare plot as an image: the forest, `path` (metres) and, if the flight failed, a cross
+/// at `failure`; no text ([`top_down_image`] adds the title, legend and scale bar).
 pub fn draw(forest: &Forest, path: &[(f64, f64)], failure: Option<(f64, f64)>) -> RgbImage {
+    draw_with(forest, path, failure, None)
+}
+
+/// The expert's path colour (orange, dashed), as in the SVG.
+const EXPERT_RGB: Rgb<u8> = Rgb([242, 142, 43]);
+/// The flown path's colour (blue), as in the SVG.
+const FLOWN_RGB: Rgb<u8> = Rgb([30, 90, 220]);
+/// The trunks' colour.
+const TRUNK_RGB: Rgb<u8> = Rgb([110, 78, 48]);
+/// The failure cross's colour.
+const FAILURE_RGB: Rgb<u8> = Rgb([220, 30, 30]);
+/// The background colour.
+const BACKGROUND_RGB: Rgb<u8> = Rgb([250, 250, 245]);
+
+/// The top-down plot as an image of the size of [`top_down_svg`]'s, showing the same: the
+/// title above the forest, the expert's path dashed under the flown one, and below them the
+/// legend on the left and the scale bar (`scale_bar_m` metres, labelled) on the right.
+pub fn top_down_image(p: &TopDown<'_>) -> Result<RgbImage> {
+    let f = p.forest;
+    let plot = draw_with(f, p.path, p.failure, p.expert_path);
+    let w = (f.length_m * PX_PER_M + 2.0 * BORDER)
+        .max(MIN_WIDTH_PX)
+        .round() as u32;
+    let forest_h = plot.height();
+    let top = TITLE_PX as u32;
+    let h = top + forest_h + FOOTER_PX as u32;
+    let mut img = RgbImage::from_pixel(w.max(plot.width()), h, BACKGROUND_RGB);
+    image::imageops::replace(&mut img, &plot, 0, i64::from(top));
+    let mut texts: Vec<(String, f64, f64, f64)> =
+        vec![(p.title.to_string(), BORDER, 19.0, TITLE_SCALE)];
+    // The footer: the legend on the left, the scale bar on the right.
+    let fy = f64::from(top + forest_h) + 18.0;
+    let mut x = BORDER;
+    let mut entry = |img: &mut RgbImage, label: String, mark: &dyn Fn(&mut RgbImage, f64)| {
+        mark(img, x);
+        let advance = text_width(&label, TEXT_SCALE);
+        texts.push((label, x + 23.0, fy, TEXT_SCALE));
+        x += 30.0 + advance;
+    };
+    let line_mark = |colour: Rgb<u8>, dashed: bool| {
+        move |img: &mut RgbImage, x: f64| {
+            let segments: &[(f64, f64)] = if dashed {
+                &[(0.0, 5.0), (8.0, 13.0), (16.0, 18.0)]
+            } else {
+                &[(0.0, 18.0)]
+            };
+            for &(a, b) in segments {
+                line(img, (x + a, fy - 4.0), (x + b, fy - 4.0), 2.0, colour);
+            }
+        }
+    };
+    entry(
+        &mut img,
+        format!("{} path", p.pilot),
+        &line_mark(FLOWN_RGB, false),
+    );
+    if p.expert_path.is_some() {
+        entry(&mut img, "expert path".into(), &line_mark(EXPERT_RGB, true));
+    }
+    entry(&mut img, "trunk".into(), &|img: &mut RgbImage, x: f64| {
+        disc(img, x + 9.0, fy - 4.0, 3.0, TRUNK_RGB)
+    });
+    if p.failure.is_some() {
+        entry(&mut img, "failure".into(), &|img: &mut RgbImage, x: f64| {
+            line(
+                img,
+                (x + 4.0, fy - 9.0),
+                (x + 14.0, fy + 1.0),
+                2.0,
+                FAILURE_RGB,
+            );
+            line(
+                img,
+                (x + 4.0, fy + 1.0),
+                (x + 14.0, fy - 9.0),
+                2.0,
+                FAILURE_RGB,
+            );
+        });
+    }
+    let bar_m = scale_bar_m(f.length_m);
+    let bx1 = f64::from(img.width()) - BORDER;
+    let bx0 = bx1 - bar_m * PX_PER_M;
+    // One pixel row per line of the bar's 2-pixel width, exactly its length.
+    for row in [fy as u32 - 1, fy as u32] {
+        for px in bx0.round() as u32..bx1.round() as u32 {
+            img.put_pixel(px, row, Rgb([0, 0, 0]));
+        }
+    }
+    let label = format!("{bar_m} m");
+    let lw = text_width(&label, TEXT_SCALE);
+    texts.push((label, (bx0 + bx1 - lw) / 2.0, fy - 6.0, TEXT_SCALE));
+    put_texts(&mut img, &texts)?;
+    Ok(img)
+}
+
+/// The font scale of the legend and the scale bar's label (about the SVG's 12 px text).
+const TEXT_SCALE: f64 = 0.4;
+/// The font scale of the title (about the SVG's 14 px).
+const TITLE_SCALE: f64 = 0.5;
+
+/// The width in pixels of `text` in the Hershey simplex font at `scale`.
+fn text_width(text: &str, scale: f64) -> f64 {
+    let mut baseline = 0;
+    opencv::imgproc::get_text_size(
+        text,
+        opencv::imgproc::FONT_HERSHEY_SIMPLEX,
+        scale,
+        1,
+        &mut baseline,
+    )
+    .map_or(7.0 * text.chars().count() as f64, |s| f64::from(s.width))
+}
+
+/// Draws each `(text, x, baseline y, scale)` onto `img` in OpenCV's Hershey simplex font, dark
+/// gray, anti-aliased.
+fn put_texts(img: &mut RgbImage, texts: &[(String, f64, f64, f64)]) -> Result<()> {
+    use opencv::core::{Mat, Point, Scalar, CV_8UC3};
+    use opencv::prelude::*;
+    let cv = |e: opencv::Error| Error::invalid("plot text", e.to_string());
+    let (w, h) = (img.width() as i32, img.height() as i32);
+    let mut mat = Mat::new_rows_cols_with_default(h, w, CV_8UC3, Scalar::all(0.0)).map_err(cv)?;
+    mat.data_bytes_mut()
+        .map_err(cv)?
+        .copy_from_slice(img.as_raw());
+    for (text, x, y, scale) in texts {
+        // The Hershey fonts have ASCII glyphs only; others would show as `?`.
+        let ascii: String = text
+            .chars()
+            .map(|c| if c.is_ascii() { c } else { '?' })
+            .collect();
+        opencv::imgproc::put_text(
+            &mut mat,
+            &ascii,
+            Point::new(*x as i32, *y as i32),
+            opencv::imgproc::FONT_HERSHEY_SIMPLEX,
+            *scale,
+            Scalar::new(30.0, 30.0, 30.0, 0.0),
+            1,
+            opencv::imgproc::LINE_AA,
+            false,
+        )
+        .map_err(cv)?;
+    }
+    let bytes: &mut [u8] = &mut *img;
+    bytes.copy_from_slice(mat.data_bytes().map_err(cv)?);
+    Ok(())
+}
+
+/// [`draw`], with the expert's path dashed under the flown one when given.
+fn draw_with(
+    forest: &Forest,
+    path: &[(f64, f64)],
+    failure: Option<(f64, f64)>,
+    expert_path: Option<&[(f64, f64)]>,
+) -> RgbImage {
     let w = (forest.length_m * PX_PER_M + 2.0 * BORDER).ceil() as u32;
     let h = (forest.width_m * PX_PER_M + 2.0 * BORDER).ceil() as u32;
-    let mut img = RgbImage::from_pixel(w, h, Rgb([250, 250, 245]));
+    let mut img = RgbImage::from_pixel(w, h, BACKGROUND_RGB);
     let to_px = |x: f64, y: f64| (BORDER + x * PX_PER_M, BORDER + y * PX_PER_M);
     // Forest floor and bounds.
     let (x0, y0) = to_px(0.0, 0.0);
@@ -54,18 +207,25 @@ pub fn draw(forest: &Forest, path: &[(f64, f64)], failure: Option<(f64, f64)>) -
     line(&mut img, (x1, y0), (x1, y1), 2.0, Rgb([40, 160, 60]));
     for t in &forest.trunks {
         let (cx, cy) = to_px(t.x, t.y);
-        disc(
-            &mut img,
-            cx,
-            cy,
-            (t.r * PX_PER_M).max(1.2),
-            Rgb([110, 78, 48]),
-        );
+        disc(&mut img, cx, cy, (t.r * PX_PER_M).max(1.2), TRUNK_RGB);
+    }
+    if let Some(expert) = expert_path {
+        // Dashes of 5 px with 3 px gaps along the path, as the SVG's stroke-dasharray.
+        let mut along = 0.0;
+        for pair in expert.windows(2) {
+            let a = to_px(pair[0].0, pair[0].1);
+            let b = to_px(pair[1].0, pair[1].1);
+            let len = (b.0 - a.0).hypot(b.1 - a.1);
+            if along % 8.0 < 5.0 {
+                line(&mut img, a, b, 1.6, EXPERT_RGB);
+            }
+            along += len;
+        }
     }
     for pair in path.windows(2) {
         let a = to_px(pair[0].0, pair[0].1);
         let b = to_px(pair[1].0, pair[1].1);
-        line(&mut img, a, b, 1.6, Rgb([30, 90, 220]));
+        line(&mut img, a, b, 1.6, FLOWN_RGB);
     }
     if let Some(&(sx, sy)) = path.first() {
         let (cx, cy) = to_px(sx, sy);
@@ -73,7 +233,7 @@ pub fn draw(forest: &Forest, path: &[(f64, f64)], failure: Option<(f64, f64)>) -
     }
     if let Some((fx, fy)) = failure {
         let (cx, cy) = to_px(fx, fy);
-        let red = Rgb([220, 30, 30]);
+        let red = FAILURE_RGB;
         line(
             &mut img,
             (cx - 6.0, cy - 6.0),
@@ -403,6 +563,64 @@ mod tests {
             proptest::prop_assert_eq!(trunks.matches("<circle").count(), f.trunks.len());
             proptest::prop_assert!(svg.contains("class=\"start\""));
         }
+    }
+
+    /// Pixels of `img` in the rows `rows` that are darker than `level` in every channel.
+    fn dark(img: &RgbImage, rows: std::ops::Range<u32>, level: u8) -> usize {
+        rows.flat_map(|y| (0..img.width()).map(move |x| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y).0.iter().all(|&c| c < level))
+            .count()
+    }
+
+    #[test]
+    fn the_png_shows_what_the_svg_shows() -> Result<()> {
+        let f = forest(200.0);
+        let path = [(2.0, 50.0), (60.0, 52.0), (99.0, 50.0)];
+        let expert = [(2.0, 50.0), (100.0, 46.0), (200.0, 49.0)];
+        let plot = |title: &'static str, with_expert: bool| TopDown {
+            forest: &f,
+            title,
+            path: &path,
+            pilot: "model",
+            failure: Some((99.0, 50.0)),
+            expert_path: with_expert.then_some(&expert[..]),
+        };
+        let img = top_down_image(&plot("forest 1000007: collision at 99.0 m", true))?;
+        let svg = top_down_svg(&plot("t", true));
+        assert_eq!(f64::from(img.width()), attr(&svg, "width"));
+        assert_eq!(f64::from(img.height()), attr(&svg, "height"));
+        // A title is drawn in the band above the forest, and nothing else is.
+        let title_band = 0..TITLE_PX as u32;
+        assert!(dark(&img, title_band.clone(), 120) > 100);
+        let untitled = top_down_image(&plot("", true))?;
+        assert_eq!(dark(&untitled, title_band, 120), 0);
+        // The scale bar: a black run exactly as long as its metres at the plot's scale.
+        let footer = img.height() - FOOTER_PX as u32..img.height();
+        let bar_m = scale_bar_m(200.0);
+        let longest = footer
+            .clone()
+            .map(|y| {
+                let mut run = 0;
+                let mut best = 0;
+                for x in 0..img.width() {
+                    run = if img.get_pixel(x, y).0 == [0, 0, 0] {
+                        run + 1
+                    } else {
+                        0
+                    };
+                    best = best.max(run);
+                }
+                best
+            })
+            .max()
+            .unwrap_or(0);
+        assert_eq!(f64::from(longest), bar_m * PX_PER_M);
+        // The legend's words are in the footer; the expert's orange only when it is given.
+        assert!(dark(&img, footer, 120) > 200);
+        let orange = |img: &RgbImage| img.pixels().filter(|p| **p == EXPERT_RGB).count();
+        assert!(orange(&img) > 50);
+        assert_eq!(orange(&top_down_image(&plot("t", false))?), 0);
+        Ok(())
     }
 
     #[test]

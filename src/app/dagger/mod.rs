@@ -1018,24 +1018,23 @@ fn write_plots(
         .collect::<Result<Vec<_>>>()?;
     for ((forest, flight), expert) in eval.kept.iter().zip(experts) {
         let png = dir.join(format!("forest-{}.png", flight.metrics.seed));
-        sim::plot::write_png(&png, forest, &flight.path, flight.failure_point())?;
-        sim::plot::write_svg(
-            &png.with_extension("svg"),
-            &sim::plot::TopDown {
-                forest,
-                title: &sim::plot_title(
-                    flight,
-                    &format!(
-                        "iteration {}'s model",
-                        report.iterations.len().saturating_sub(1)
-                    ),
-                ),
-                path: &flight.path,
-                pilot: "model",
-                failure: flight.failure_point(),
-                expert_path: Some(&expert),
-            },
-        )?;
+        let title = sim::plot_title(
+            flight,
+            &format!(
+                "iteration {}'s model",
+                report.iterations.len().saturating_sub(1)
+            ),
+        );
+        let plot = sim::plot::TopDown {
+            forest,
+            title: &title,
+            path: &flight.path,
+            pilot: "model",
+            failure: flight.failure_point(),
+            expert_path: Some(&expert),
+        };
+        sim::plot::write_png(&png, &plot)?;
+        sim::plot::write_svg(&png.with_extension("svg"), &plot)?;
     }
     Ok(())
 }
