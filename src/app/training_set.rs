@@ -255,7 +255,8 @@ pub fn gather(
                 (rows, spec.len(), y, headings)
             } else {
                 let frames = session.frame_paths();
-                let cached = cached_features(input, &frames, spec, &*done)?;
+                let size = (session.meta.camera.width, session.meta.camera.height);
+                let cached = cached_features(input, &frames, size, spec, &*done)?;
                 drop(done);
                 if let Some(why) = &cached.not_cached {
                     on_event(Event::Warning(&format!(

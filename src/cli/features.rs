@@ -75,6 +75,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         opened.require_frames("`sudav features`")?;
         let frames = opened.frame_paths();
+        let size = (opened.meta.camera.width, opened.meta.camera.height);
         if frames.is_empty() {
             bail!(
                 "no frames in session {} (flown.csv has no rows)",
@@ -82,8 +83,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         let pb = progress(frames.len());
-        let cached =
-            pool.install(|| cache::cached_features(dir, &frames, &spec, &|n| pb.inc(n as u64)))?;
+        let cached = pool
+            .install(|| cache::cached_features(dir, &frames, size, &spec, &|n| pb.inc(n as u64)))?;
         pb.finish_and_clear();
         let key = cache::cache_key(&spec, &frames)?;
         let what = match &cached.not_cached {

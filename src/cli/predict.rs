@@ -73,7 +73,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         opened.require_frames("`sudav predict`")?;
         let paths = opened.frame_paths();
         let pb = super::train::progress(paths.len() as u64, "features");
-        let cached = cached_features(&args.input, &paths, &spec, &|n| pb.inc(n as u64))?;
+        let size = (opened.meta.camera.width, opened.meta.camera.height);
+        let cached = cached_features(&args.input, &paths, size, &spec, &|n| pb.inc(n as u64))?;
         if let Some(why) = &cached.not_cached {
             warnln!("warning: the features are not cached (computed again next time): {why}");
         }

@@ -102,3 +102,17 @@ pub fn extract_paths(
         ws.extract(&frame, out)
     })
 }
+
+/// [`extract_paths`] of a session's frames, each of which must be `size` (the session camera's
+/// width and height): one of another size is an error naming it and both sizes.
+pub fn extract_session_paths(
+    paths: &[PathBuf],
+    size: (usize, usize),
+    spec: &FeatureSpec,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<FeatureMatrix> {
+    extract_with(paths.len(), spec, progress, |i, ws, out| {
+        let frame = crate::image::load_session_frame(&paths[i], size, spec.width, spec.height)?;
+        ws.extract(&frame, out)
+    })
+}

@@ -1,7 +1,7 @@
 //! The feature matrix of a session directory, cached beside it and keyed by the spec and the
 //! frames so that a changed spec or a changed frame recomputes it.
 
-use super::batch::{extract_paths, FeatureMatrix};
+use super::batch::{extract_session_paths, FeatureMatrix};
 use super::FeatureSpec;
 use crate::error::{Error, Result};
 use sha2::{Digest, Sha256};
@@ -48,7 +48,8 @@ pub struct Cached {
     pub not_cached: Option<Error>,
 }
 
-/// The feature matrix of the frames `paths` of session `dir` (one row per path, in order), read
+/// The feature matrix of the frames `paths` of session `dir` (one row per path, in order; each
+/// frame `size`, the session camera's width and height, or an error naming it), read
 /// from the cache when it matches the spec and the frames, else computed in parallel and cached;
 /// `progress(n)` hears that `n` more frames are done (all of them at once on a cache hit). A
 /// cache that cannot be written is not an error: [`Cached::not_cached`] says why.
@@ -59,7 +60,8 @@ pub struct Cached {
 /// ```no_run
 /// use sudav::features::{cache::cached_features, FeatureSpec};
 /// let paths = vec![std::path::PathBuf::from("session/frames/000000.png")];
-/// let m = cached_features("session".as_ref(), &paths, &FeatureSpec::default(), &|_| {}).unwrap();
+/// let spec = FeatureSpec::default();
+/// let m = cached_features("session".as_ref(), &paths, (320, 240), &spec, &|_| {}).unwrap();
 /// if let Some(why) = &m.not_cached {
 ///     eprintln!("warning: features not cached: {why}");
 /// }
@@ -68,6 +70,7 @@ pub struct Cached {
 pub fn cached_features(
     dir: &Path,
     paths: &[PathBuf],
+    size: (usize, usize),
     spec: &FeatureSpec,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Cached> {
@@ -85,7 +88,7 @@ pub fn cached_features(
             }
         }
     }
-    let m = extract_paths(paths, spec, progress)?;
+    let m = extract_session_paths(paths, size, spec, progress)?;
     let folder = dir.join("features");
     let saved = std::fs::create_dir_all(&folder)
         .map_err(|e| Error::io(&folder, e))

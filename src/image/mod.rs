@@ -217,6 +217,32 @@ pub fn load_frame(path: &Path, width: usize, height: usize) -> Result<GrayFrame>
     })
 }
 
+/// [`load_frame`] of a session's frame, which must be `size` (its camera's width and height):
+/// another size is an [`Error::Image`] naming the file and both sizes, as
+/// `Session::load_frame` says it.
+pub fn load_session_frame(
+    path: &Path,
+    size: (usize, usize),
+    width: usize,
+    height: usize,
+) -> Result<GrayFrame> {
+    let img = decode(path)?;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    if (w, h) != size {
+        return Err(Error::Image {
+            path: path.to_path_buf(),
+            reason: format!(
+                "{w}x{h}, but session.json's camera is {}x{}",
+                size.0, size.1
+            ),
+        });
+    }
+    convert(&img, width, height).map_err(|e| Error::Image {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })
+}
+
 impl FrameSource for PathBuf {
     fn luma(&self) -> Result<(usize, usize, Vec<f32>)> {
         self.as_path().luma()

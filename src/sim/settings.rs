@@ -247,6 +247,9 @@ pub const MAX_DT_S: f64 = 1.0;
 pub const MAX_TIMEOUT_S: f64 = 86_400.0;
 /// The most simulator steps of one flight (`vehicle.timeout_s / vehicle.dt_s`).
 pub const MAX_STEPS: f64 = 10_000_000.0;
+/// The largest fraction of the forest's area its trunks may cover (their mean disc area times
+/// their number).
+pub const MAX_TRUNK_COVER: f64 = 0.5;
 /// The most cells of the forest's trunk grid.
 pub const MAX_GRID_CELLS: f64 = 4_000_000.0;
 
@@ -342,6 +345,27 @@ impl SimSettings {
                 format!(
                     "must be >= radius_min_m ({}), not {}",
                     f.radius_min_m, f.radius_max_m
+                ),
+            ));
+        }
+        // Random placement of non-overlapping discs jams at about 55 % of the area: more is never
+        // placed, and near it the placement spends minutes failing.
+        let (a, b) = (f.radius_min_m, f.radius_max_m);
+        let cover = f.trunks as f64 * std::f64::consts::PI * (a * a + a * b + b * b)
+            / 3.0
+            / (f.length_m * f.width_m);
+        if cover > MAX_TRUNK_COVER {
+            let most = (f.trunks as f64 * MAX_TRUNK_COVER / cover).floor();
+            return Err(crate::Error::invalid(
+                "forest.trunks",
+                format!(
+                    "{} trunks of radius {a}..{b} m would cover {:.0} % of the {} x {} m forest; \
+                     at most {:.0} % can be placed apart (at most {most} such trunks)",
+                    f.trunks,
+                    cover * 100.0,
+                    f.length_m,
+                    f.width_m,
+                    MAX_TRUNK_COVER * 100.0
                 ),
             ));
         }

@@ -31,6 +31,20 @@ fn simulator_settings_are_bounded() {
         err.contains("forest.trunks") && err.contains("at most 1000000"),
         "{err}"
     );
+    // The most trunks allowed cannot be placed apart in the default forest: refused at once
+    // (placement used to try for minutes), saying how many fit.
+    let err = refused(&sudav(&[
+        "fly",
+        "--sim",
+        "--expert",
+        "--no-frames",
+        "--trunks",
+        "1000000",
+    ]));
+    assert!(
+        err.contains("forest.trunks") && err.contains("at most 50 %") && err.contains("73"),
+        "{err}"
+    );
     let tmp = tempfile::tempdir().unwrap();
     for (json, field, bound) in [
         (r#"{"vehicle": {"dt_s": 5.0}}"#, "vehicle.dt_s", "at most 1"),
@@ -40,9 +54,29 @@ fn simulator_settings_are_bounded() {
             "more than 10000000",
         ),
         (
+            r#"{"vehicle": {"dt_s": 1e-6}}"#,
+            "vehicle.dt_s",
+            "more than 10000000",
+        ),
+        (
             r#"{"forest": {"length_m": 1e9}}"#,
             "forest.length_m",
             "at most 10000",
+        ),
+        (
+            r#"{"forest": {"trunks": 1000000000}}"#,
+            "forest.trunks",
+            "at most 1000000",
+        ),
+        (
+            r#"{"forest": {"width_m": 1e9}}"#,
+            "forest.width_m",
+            "at most 10000",
+        ),
+        (
+            r#"{"vehicle": {"timeout_s": 1e12}}"#,
+            "vehicle.timeout_s",
+            "at most 86400",
         ),
     ] {
         let path = tmp.path().join("sim.json");

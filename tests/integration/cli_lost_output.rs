@@ -1,5 +1,6 @@
 //! A reader or a terminal that goes away: a closed stdout or stderr (`sudav ... | true`) ends a
-//! command quietly instead of a panic, and a drone flight ended by SIGHUP, SIGTERM or a closed
+//! command quietly instead of a panic, and a drone flight ended by SIGHUP, SIGTERM, SIGQUIT,
+//! SIGINT, SIGPIPE or a closed
 //! pipe still lands the drone (the emulator sees a land command) and closes its session.
 
 use std::path::{Path, PathBuf};
@@ -225,6 +226,16 @@ fn sighup_lands_the_drone_and_closes_the_session() {
 #[test]
 fn sigterm_lands_the_drone_and_closes_the_session() {
     signal_ends_the_flight_with_a_landing(libc::SIGTERM, "term");
+}
+
+#[test]
+fn sigquit_lands_the_drone_and_closes_the_session() {
+    signal_ends_the_flight_with_a_landing(libc::SIGQUIT, "quit");
+}
+
+#[test]
+fn sigint_lands_the_drone_and_closes_the_session() {
+    signal_ends_the_flight_with_a_landing(libc::SIGINT, "int");
 }
 
 #[test]

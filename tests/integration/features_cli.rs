@@ -279,3 +279,90 @@ fn features_and_predict_print_the_sessions_warnings() {
         );
     }
 }
+
+#[test]
+fn a_session_frame_of_another_size_is_an_error_naming_it_in_every_command() {
+    let tmp = tempfile::tempdir().unwrap();
+    let good = tmp.path().join("good");
+    write_session(&good, 4);
+    let model = tmp.path().join("model");
+    let out = sudav()
+        .arg("train")
+        .arg(&good)
+        .arg("-o")
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bad = tmp.path().join("bad");
+    write_session(&bad, 4);
+    image::GrayImage::from_pixel(10, 10, image::Luma([90]))
+        .save(bad.join("frames").join("000002.png"))
+        .unwrap();
+    // The same rule as relabel and dagger (Session::load_frame): the frame, its size and the
+    // camera's, never a silent resample.
+    let runs: [Vec<std::ffi::OsString>; 3] = [
+        vec!["features".into(), bad.clone().into()],
+        vec![
+            "train".into(),
+            bad.clone().into(),
+            "-o".into(),
+            tmp.path().join("m2").into(),
+        ],
+        vec!["predict".into(), model.clone().into(), bad.clone().into()],
+    ];
+    for args in runs {
+        let out = sudav().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(
+            err.contains("000002.png") && err.contains("10x10") && err.contains("320x240"),
+            "{args:?}: {err}"
+        );
+    }
+}
+
+#[test]
+fn a_killed_cache_writers_temporary_is_never_read_and_is_swept_by_the_next_write() {
+    let tmp = tempfile::tempdir().unwrap();
+    let session = tmp.path().join("s");
+    write_session(&session, 3);
+    let run = || {
+        let out = sudav().arg("features").arg(&session).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    run();
+    let cache = session.join("features");
+    let names = || -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(&cache)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let key = names()[0].clone();
+    // A writer killed mid-write (pid 999999 runs nothing) left its temporary, without the cache.
+    std::fs::remove_file(cache.join(&key)).unwrap();
+    let stale = format!(".{key}.tmp-999999");
+    std::fs::write(cache.join(&stale), b"torn").unwrap();
+    run();
+    assert_eq!(
+        names(),
+        vec![key],
+        "the stale temporary is swept, the cache rewritten"
+    );
+    // The session itself still opens without a word about it.
+    assert!(sudav::session::Session::open(&session)
+        .unwrap()
+        .warnings
+        .is_empty());
+}

@@ -271,3 +271,35 @@ fn a_policy_directory_is_replaced_whole_and_an_unrelated_directory_is_not() {
     assert!(err.contains("refusing to replace"), "{err}");
     assert_eq!(std::fs::read(other.join("todo.txt")).unwrap(), b"keep me");
 }
+
+#[test]
+fn temporaries_an_older_writer_left_inside_a_model_are_ignored_and_go_with_the_old_model() {
+    let tmp = TempDir::new("model-leftovers");
+    let (x, y, rows) = data(&tmp.0, 12, 1.0);
+    let out = tmp.0.join("m");
+    let first = train(&tmp.0, &x, &y, &out, &[], None);
+    assert!(first.status.success(), "{}", log(&first));
+    let before = predictions(&out, &rows);
+    // What a writer killed inside the directory left (the names of the file-by-file scheme).
+    for name in [
+        ".model.json.tmp-999999",
+        ".alpha.npy.tmp-999999",
+        "model.json.tmp",
+    ] {
+        std::fs::write(out.join(name), b"{ torn").unwrap();
+    }
+    assert_eq!(
+        predictions(&out, &rows),
+        before,
+        "the leftovers are not read"
+    );
+    let again = train(&tmp.0, &x, &y, &out, &["--overwrite"], None);
+    assert!(again.status.success(), "{}", log(&again));
+    let left: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("tmp"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+    assert!(hidden(&tmp.0).is_empty(), "{:?}", hidden(&tmp.0));
+}

@@ -157,6 +157,29 @@ fn expert_records_without_a_person_and_keyboard_needs_a_terminal() {
     assert_eq!(std::fs::read(dir.join("notes.txt")).unwrap(), b"mine");
     let s2 = Session::open(&dir).unwrap();
     assert_eq!(s2.flown(), s.flown(), "deterministic for a seed");
+    // The flag's own name does the same.
+    std::fs::write(dir.join("navdata.csv"), b"frame,t_s\n0,0\n").unwrap();
+    let over = Command::new(bin())
+        .args([
+            "record",
+            "--sim",
+            "--seed",
+            "2",
+            "--pilot",
+            "expert",
+            "--overwrite",
+            "-o",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        over.status.success(),
+        "{}",
+        String::from_utf8_lossy(&over.stderr)
+    );
+    assert!(!dir.join("navdata.csv").exists());
+    assert_eq!(Session::open(&dir).unwrap().flown(), s.flown());
 
     let kb = Command::new(bin())
         .args(["record", "--sim", "--pilot", "keyboard", "-o"])

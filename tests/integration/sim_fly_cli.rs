@@ -95,9 +95,23 @@ fn output_dir_holds_a_session_and_a_plot_per_forest() {
         assert_eq!(session.frame_count(), frames);
         assert_eq!(session.labels().len(), frames);
     }
-    // A second run does not silently replace the sessions; --overwrite does.
-    assert!(!run(&[]).status.success());
+    // A second run does not silently replace the sessions (the refusal names the flag);
+    // --overwrite does, clearing what the old session held (a stale feature cache) and
+    // keeping the user's own files.
+    let refused = run(&[]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        err.contains("already holds a session") && err.contains("--overwrite"),
+        "{err}"
+    );
+    let sub = dir.join(format!("forest-{:06}", 1));
+    std::fs::create_dir_all(sub.join("features")).unwrap();
+    std::fs::write(sub.join("features").join("0123.npy"), b"stale").unwrap();
+    std::fs::write(sub.join("notes.txt"), b"mine").unwrap();
     assert!(run(&["--overwrite"]).status.success());
+    assert!(!sub.join("features").exists(), "the old cache is gone");
+    assert_eq!(std::fs::read(sub.join("notes.txt")).unwrap(), b"mine");
 }
 
 #[test]
