@@ -223,7 +223,8 @@ fn the_expert_pilot_is_refused_on_a_drone() {
     assert!(err.contains("needs a terminal"), "{err}");
 }
 
-/// A terminal that goes away (SIGHUP) or a `kill` (SIGTERM) during `record --drone`: the drone
+/// A terminal that goes away (SIGHUP), a `kill` (SIGTERM, SIGQUIT) or a closed pipe (SIGPIPE)
+/// during `record --drone`: the drone
 /// lands by command and the session is closed with its ending.
 fn record_signal_lands(signal: i32) {
     let tmp = tempfile::tempdir().unwrap();
@@ -260,4 +261,14 @@ fn record_drone_lands_on_sighup() {
 #[test]
 fn record_drone_lands_on_sigterm() {
     record_signal_lands(libc::SIGTERM);
+}
+
+#[test]
+fn record_drone_lands_on_sigquit() {
+    record_signal_lands(libc::SIGQUIT);
+}
+
+#[test]
+fn record_drone_lands_on_sigpipe() {
+    record_signal_lands(libc::SIGPIPE);
 }
