@@ -224,8 +224,8 @@ fn the_expert_pilot_is_refused_on_a_drone() {
 }
 
 /// A terminal that goes away (SIGHUP), a `kill` (SIGTERM, SIGQUIT) or a closed pipe (SIGPIPE)
-/// during `record --drone`: the drone
-/// lands by command and the session is closed with its ending.
+/// during `record --drone`: the drone lands by command and the session is closed with its
+/// ending.
 fn record_signal_lands(signal: i32) {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("flight");
