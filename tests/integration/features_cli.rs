@@ -286,17 +286,14 @@ fn a_session_frame_of_another_size_is_an_error_naming_it_in_every_command() {
     let good = tmp.path().join("good");
     write_session(&good, 4);
     let model = tmp.path().join("model");
-    let out = sudav()
-        .arg("train")
-        .arg(&good)
-        .arg("-o")
-        .arg(&model)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    crate::common::cli::succeeded(
+        sudav()
+            .arg("train")
+            .arg(&good)
+            .arg("-o")
+            .arg(&model)
+            .output()
+            .unwrap(),
     );
     let bad = tmp.path().join("bad");
     write_session(&bad, 4);
@@ -332,12 +329,7 @@ fn a_killed_cache_writers_temporary_is_never_read_and_is_swept_by_the_next_write
     let session = tmp.path().join("s");
     write_session(&session, 3);
     let run = || {
-        let out = sudav().arg("features").arg(&session).output().unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        crate::common::cli::succeeded(sudav().arg("features").arg(&session).output().unwrap());
     };
     run();
     let cache = session.join("features");

@@ -173,11 +173,7 @@ fn expert_records_without_a_person_and_keyboard_needs_a_terminal() {
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(
-        over.status.success(),
-        "{}",
-        String::from_utf8_lossy(&over.stderr)
-    );
+    crate::common::cli::succeeded(over);
     assert!(!dir.join("navdata.csv").exists());
     assert_eq!(Session::open(&dir).unwrap().flown(), s.flown());
 
