@@ -83,7 +83,7 @@ type SessionLabels = (Vec<(usize, f64, Option<f64>)>, Option<u32>);
 /// frame replaces an earlier one), and the session's DAgger iteration.
 fn session_labels(
     dir: &Path,
-    keep_every: usize,
+    keep_every: Option<usize>,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<SessionLabels> {
     let session = Session::open(dir)?;
@@ -95,7 +95,7 @@ fn session_labels(
     let labels = session
         .labels()
         .iter()
-        .filter(|(&f, _)| f.is_multiple_of(keep_every.max(1)))
+        .filter(|(&f, _)| f.is_multiple_of(keep_every.unwrap_or(1).max(1)))
         .map(|(&f, l)| {
             let heading = headings.get(f).copied().flatten();
             (f, f64::from(l.yaw), heading)
@@ -106,13 +106,15 @@ fn session_labels(
 
 /// The features of the labelled frames `lab` from the features `session` stores, when it
 /// stores them with `spec` for every one of those frames; `None` when a session with frames
-/// should compute them from its frames instead. A session without frames that cannot give them
-/// is an error naming it and what is missing.
+/// should compute them from its frames instead. Of a session without frames, `keep_every`
+/// `None` takes the labelled frames it stores (dropping the others from `lab`, with a warning);
+/// a frame it cannot give is otherwise an error naming the session and what is missing.
 fn stored_rows(
     session: &Session,
-    lab: &[(usize, f64, Option<f64>)],
+    lab: &mut Vec<(usize, f64, Option<f64>)>,
     spec: &FeatureSpec,
-    keep_every: usize,
+    keep_every: Option<usize>,
+    on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<Option<Vec<f32>>> {
     let stored = session.stored_features()?;
     let dir = session.dir().display();
@@ -143,19 +145,31 @@ fn stored_rows(
             ),
         ));
     }
+    let every = stored.frames.get(1).map_or(1, |f| f - stored.frames[0]);
+    if !session.has_frames() && keep_every.is_none() {
+        let before = lab.len();
+        lab.retain(|&(frame, _, _)| stored.row(frame).is_some());
+        if lab.len() < before {
+            on_event(Event::Warning(&format!(
+                "{dir} was written without its frames and stores the features of one frame in \
+                 {every}: {} of its {before} labelled frames are used",
+                lab.len()
+            )));
+        }
+    }
     let mut x = Vec::with_capacity(lab.len() * spec.len());
-    for &(frame, _, _) in lab {
+    for &(frame, _, _) in lab.iter() {
         match stored.row(frame) {
             Some(row) => x.extend_from_slice(row),
             None if session.has_frames() => return Ok(None),
             None => {
-                let every = stored.frames.get(1).map_or(1, |f| f - stored.frames[0]);
+                let asked = keep_every.unwrap_or(1);
                 return Err(Error::invalid(
                     "session",
                     format!(
                         "{dir} was written without its frames and stores the features of one \
                          frame in {every} only, but frame {frame} has a label (--keep-every \
-                         {keep_every}): train with --keep-every {every}"
+                         {asked}): train with --keep-every {every}, or without --keep-every"
                     ),
                 ));
             }
@@ -170,12 +184,14 @@ pub type Progress = Box<dyn Fn(usize) + Sync>;
 
 /// Reads every input with `spec` (features of sessions, reporting to the progress callback
 /// `progress` makes for each; of a session only the labelled frames whose number is a multiple
-/// of `keep_every`, as DAgger keeps them) and checks they agree on the number of features.
+/// of `keep_every`, as DAgger keeps them, or with `None` every labelled frame it can give: of a
+/// session written without frames, those whose features it stores) and checks they agree on
+/// the number of features.
 pub fn gather(
     inputs: &[PathBuf],
     labels: &[PathBuf],
     spec: &FeatureSpec,
-    keep_every: usize,
+    keep_every: Option<usize>,
     progress: &dyn Fn(&Path) -> Progress,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<TrainingSet> {
@@ -230,7 +246,7 @@ pub fn gather(
             shared = Some(None);
             (x, d, y, headings)
         } else {
-            let (lab, it) = session_labels(input, keep_every, on_event)?;
+            let (mut lab, it) = session_labels(input, keep_every, on_event)?;
             if lab.is_empty() {
                 on_event(Event::Warning(&format!(
                     "{} has no labelled frames (labels.csv); skipped",
@@ -247,7 +263,7 @@ pub fn gather(
                 None => settings,
                 Some(earlier) => earlier.filter(|e| Some(e) == settings.as_ref()),
             });
-            if let Some(rows) = stored_rows(&session, &lab, spec, keep_every)? {
+            if let Some(rows) = stored_rows(&session, &mut lab, spec, keep_every, on_event)? {
                 done(lab.len());
                 drop(done);
                 let y = lab.iter().map(|&(_, yaw, _)| yaw).collect();

@@ -83,9 +83,10 @@ pub struct Args {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Of each session use only the labelled frames whose number is a multiple of K (DAgger
-    /// keeps every 3rd frame).
-    #[arg(long, default_value_t = 1, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
-    pub keep_every: u64,
+    /// keeps every 3rd frame) [default: every labelled frame; of a session `dagger --sim` wrote
+    /// without its frames, those whose features it stores].
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    pub keep_every: Option<u64>,
 }
 
 /// The designs of `--design`.
@@ -114,7 +115,7 @@ pub fn gather(
     inputs: &[PathBuf],
     labels: &[PathBuf],
     spec: &FeatureSpec,
-    keep_every: usize,
+    keep_every: Option<usize>,
 ) -> anyhow::Result<TrainingSet> {
     let bar = |input: &Path| -> training_set::Progress {
         let pb = progress(0, &format!("features {}", input.display()))
@@ -185,7 +186,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             bail!("invalid --gamma-scale {v}: must be finite and positive");
         }
     }
-    let keep_every = usize::try_from(args.keep_every).unwrap_or(usize::MAX);
+    let keep_every = args
+        .keep_every
+        .map(|k| usize::try_from(k).unwrap_or(usize::MAX));
     // One writer of the output from here to the save (a second `train -o` is refused at once).
     let _lock = sudav::atomic::DirLock::acquire(&args.output)?;
     let in_place = args

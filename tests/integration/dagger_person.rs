@@ -45,6 +45,12 @@ fn commands(policy: &ComposedPolicy, sessions: &[PathBuf]) -> Vec<f32> {
     out
 }
 
+/// The stderr of a command that succeeded.
+fn ok_err(out: &std::process::Output) -> String {
+    ok(out);
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
 fn sessions(run: &Path, iterations: std::ops::RangeInclusive<usize>) -> Vec<PathBuf> {
     iterations
         .flat_map(|k| (0..2).map(move |s| run.join(format!("iter-{k}/train-{s}"))))
@@ -227,6 +233,30 @@ fn person_run_and_train_build_the_same_joint_policy() {
         err.contains("train-0") && err.contains("one frame in 3") && err.contains("--keep-every 3"),
         "{err}"
     );
+    // Without --keep-every, train takes the labelled frames the sessions store, and says so.
+    let plain = tmp.path().join("plain");
+    let out = sudav()
+        .arg("train")
+        .args(sessions(&run, 0..=0))
+        .args(["--landmarks", "60", "-o"])
+        .arg(&plain)
+        .output()
+        .unwrap();
+    let err = ok_err(&out);
+    assert!(
+        err.contains("stores the features of one frame in 3"),
+        "{err}"
+    );
+    // Exactly the labelled frames of every 3rd, the ones it stores.
+    let kept0: usize = sessions(&run, 0..=0)
+        .iter()
+        .map(|d| {
+            let s = Session::open(d).unwrap();
+            s.labels().keys().filter(|f| *f % 3 == 0).count()
+        })
+        .sum();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains(&format!(": n {kept0} ")), "{stdout}");
     let out = sudav()
         .arg("relabel")
         .arg(run.join("iter-1/train-0"))

@@ -303,7 +303,7 @@ fn drone_sessions_give_the_policy_the_navdata_heading_from_the_first_frame() {
         std::slice::from_ref(&dir),
         &[],
         &sudav::features::FeatureSpec::default(),
-        1,
+        None,
         &|_| Box::new(|_| {}),
         &mut |_| {},
     )
