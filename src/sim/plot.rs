@@ -60,8 +60,16 @@ pub fn top_down_image(p: &TopDown<'_>) -> Result<RgbImage> {
     let h = top + forest_h + FOOTER_PX as u32;
     let mut img = RgbImage::from_pixel(w.max(plot.width()), h, BACKGROUND_RGB);
     image::imageops::replace(&mut img, &plot, 0, i64::from(top));
+    // A title wider than the picture is drawn smaller, down to the legend's size.
+    let room = f64::from(img.width()) - 2.0 * BORDER;
+    let wide = text_width(p.title, TITLE_SCALE);
+    let title_scale = if wide > room {
+        (TITLE_SCALE * room / wide).max(TEXT_SCALE * 0.8)
+    } else {
+        TITLE_SCALE
+    };
     let mut texts: Vec<(String, f64, f64, f64)> =
-        vec![(p.title.to_string(), BORDER, 19.0, TITLE_SCALE)];
+        vec![(p.title.to_string(), BORDER, 19.0, title_scale)];
     // The footer: the legend on the left, the scale bar on the right.
     let fy = f64::from(top + forest_h) + 18.0;
     let mut x = BORDER;
@@ -593,7 +601,24 @@ mod tests {
         let title_band = 0..TITLE_PX as u32;
         assert!(dark(&img, title_band.clone(), 120) > 100);
         let untitled = top_down_image(&plot("", true))?;
-        assert_eq!(dark(&untitled, title_band, 120), 0);
+        assert_eq!(dark(&untitled, title_band.clone(), 120), 0);
+        // A title too long for a narrow forest is drawn smaller, inside the picture.
+        let narrow = forest(30.0);
+        let long = top_down_image(&TopDown {
+            forest: &narrow,
+            ..plot(
+                "forest seed 1000000, flown by model run/model: collision, 18.9 m along x",
+                true,
+            )
+        })?;
+        let right_edge = (long.width() - 3)..long.width();
+        let past = title_band
+            .clone()
+            .flat_map(|y| right_edge.clone().map(move |x| (x, y)))
+            .filter(|&(x, y)| long.get_pixel(x, y).0.iter().all(|&c| c < 200))
+            .count();
+        assert_eq!(past, 0, "the title runs off the picture");
+        assert!(dark(&long, title_band, 160) > 50);
         // The scale bar: a black run exactly as long as its metres at the plot's scale.
         let footer = img.height() - FOOTER_PX as u32..img.height();
         let bar_m = scale_bar_m(200.0);
