@@ -346,13 +346,24 @@ pub fn top_down_svg(p: &TopDown<'_>) -> String {
             .collect::<Vec<_>>()
             .join(" ")
     };
+    // A sans-serif character is about 0.55 em wide: a title too long for the picture gets a
+    // smaller font, down to 10 px, as the PNG's does.
+    let title_px = {
+        let wide = 14.0 * 0.55 * p.title.chars().count() as f64;
+        let room = w - 2.0 * BORDER;
+        if wide > room {
+            (14.0 * room / wide).max(10.0)
+        } else {
+            14.0
+        }
+    };
     let mut s = String::new();
     let _ = writeln!(
         s,
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w:.0}\" height=\"{h:.0}\" \
          viewBox=\"0 0 {w:.0} {h:.0}\" font-family=\"sans-serif\" font-size=\"12\">\n\
          <rect width=\"100%\" height=\"100%\" fill=\"#fafaf5\"/>\n\
-         <text class=\"title\" x=\"{BORDER}\" y=\"19\" font-size=\"14\">{}</text>",
+         <text class=\"title\" x=\"{BORDER}\" y=\"19\" font-size=\"{title_px:.1}\">{}</text>",
         xml_escape(p.title)
     );
     let (x0, y0) = to_px(0.0, 0.0);
@@ -618,6 +629,18 @@ mod tests {
             .filter(|&(x, y)| long.get_pixel(x, y).0.iter().all(|&c| c < 200))
             .count();
         assert_eq!(past, 0, "the title runs off the picture");
+        let svg_long = top_down_svg(&TopDown {
+            forest: &narrow,
+            ..plot(
+                "forest seed 1000000, flown by model run/model: collision, 18.9 m along x",
+                true,
+            )
+        });
+        assert!(attr(element(&svg_long, "title").unwrap_or(""), "font-size") < 14.0);
+        assert_eq!(
+            attr(element(&svg, "title").unwrap_or(""), "font-size"),
+            14.0
+        );
         assert!(dark(&long, title_band, 160) > 50);
         // The scale bar: a black run exactly as long as its metres at the plot's scale.
         let footer = img.height() - FOOTER_PX as u32..img.height();
