@@ -24,6 +24,7 @@ mod integration {
     mod drone_config;
     mod drone_fly_e2e;
     mod drone_fly_view;
+    mod drone_fly_window;
     mod drone_fuzz;
     mod drone_h264;
     mod drone_recovery;

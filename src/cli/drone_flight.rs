@@ -60,7 +60,8 @@ pub struct FlightArgs {
     )]
     pub land_after_s: f64,
     /// Show the flight in an OpenCV window (the camera, the yaw command, the drone's state)
-    /// instead of in the terminal (with --drone; the keys are still read in the terminal).
+    /// instead of in the terminal (with --drone; q, Esc and ! work in the window as in the
+    /// terminal, which must still be there for the start key).
     #[arg(long, conflicts_with = "sim")]
     pub window: bool,
 }

@@ -5,7 +5,7 @@
 
 mod view;
 
-use super::keys::key_event;
+use super::keys::{key_event, next_window_key};
 use super::term::Terminal;
 use crate::cli::out::{outln, warnln};
 use anyhow::{bail, Context};
@@ -43,7 +43,7 @@ pub struct Args {
     #[arg(long)]
     pub expert: bool,
     /// Show the frame in an OpenCV window instead of the terminal (needs a display); the keys
-    /// are still read in the terminal.
+    /// work in the window as in the terminal.
     #[arg(long)]
     pub window: bool,
     /// The playback rate, frames per second (space plays; `[` / `]` change it; 0.5 to 30).
@@ -202,6 +202,12 @@ pub(crate) fn interactive(
             let now = t0.elapsed().as_secs_f64();
             let mut model = |i: usize| as_flown.command(i).ok();
             outcomes.extend(state.key_at(&key_event(&key), now, &mut model));
+        }
+        // Keys pressed in the --window view count as the terminal's.
+        while let Some(key) = next_window_key() {
+            let now = t0.elapsed().as_secs_f64();
+            let mut model = |i: usize| as_flown.command(i).ok();
+            outcomes.extend(state.key_at(&key, now, &mut model));
         }
         if let Some(j) = joystick.as_deref_mut() {
             let now = t0.elapsed().as_secs_f64();

@@ -270,8 +270,9 @@ fn draw_loop(
                     .unwrap_or_else(|e| e.into_inner());
                 slot = next;
                 if window.is_some() && !slot.fresh {
-                    // Keep the window responsive before the first frame (take-off, hover).
-                    let _ = opencv::highgui::wait_key(1);
+                    // Keep the window responsive (and its keys read) before the first frame:
+                    // take-off, hover.
+                    crate::cli::keys::pump_window();
                 }
             }
             if slot.quit {
@@ -376,7 +377,7 @@ impl WindowCanvas {
         }
         opencv::core::vconcat2(&self.scaled, &self.band, &mut self.canvas)?;
         opencv::highgui::imshow(WINDOW, &self.canvas)?;
-        let _ = opencv::highgui::wait_key(1)?;
+        crate::cli::keys::pump_window();
         Ok(())
     }
 }

@@ -141,9 +141,9 @@ impl Window {
         Ok(())
     }
 
-    /// Lets the window redraw.
+    /// Lets the window redraw and keeps a key pressed in it for the relabel loop.
     pub fn pump(&self) {
-        let _ = opencv::highgui::wait_key(1);
+        crate::cli::keys::pump_window();
     }
 }
 

@@ -1,0 +1,191 @@
+//! `--window` on a real X display (Xvfb, keys typed by xdotool through the XTEST extension, as
+//! a person's keyboard would): a key pressed in the OpenCV window of `fly --drone` reaches the
+//! drone's safety keys (q lands), and one pressed in `relabel --window` reaches the relabel
+//! state machine. `.ci/run` installs Xvfb and xdotool; without them these tests fail saying so.
+
+use expectrl::Eof;
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use sudav::emulator::state::Major;
+
+use crate::common::sim::TempDir;
+
+/// An Xvfb server on a display it chose itself; killed when dropped.
+struct Display {
+    child: Child,
+    name: String,
+}
+
+impl Display {
+    fn start() -> Display {
+        let mut child = Command::new("Xvfb")
+            .args([
+                "-displayfd",
+                "1",
+                "-screen",
+                "0",
+                "1280x1024x24",
+                "-nolisten",
+                "tcp",
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("Xvfb (Debian package xvfb; .ci/run installs it)");
+        let mut line = String::new();
+        let stdout = child.stdout.take().expect("Xvfb's stdout");
+        BufReader::new(stdout)
+            .read_line(&mut line)
+            .expect("Xvfb prints its display");
+        let n: u32 = line.trim().parse().expect("a display number");
+        Display {
+            child,
+            name: format!(":{n}"),
+        }
+    }
+
+    /// Runs xdotool on this display and returns its standard output.
+    fn xdotool(&self, args: &[&str]) -> String {
+        let out = Command::new("xdotool")
+            .args(args)
+            .env("DISPLAY", &self.name)
+            .output()
+            .expect("xdotool (Debian package xdotool; .ci/run installs it)");
+        String::from_utf8_lossy(&out.stdout).to_string()
+    }
+
+    /// The id of the window named `name`, waiting up to 30 s for it.
+    fn window(&self, name: &str) -> String {
+        let t0 = Instant::now();
+        loop {
+            let found = self.xdotool(&["search", "--name", name]);
+            if let Some(id) = found.lines().next() {
+                return id.trim().to_string();
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "no window named {name:?} on {}",
+                self.name
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    /// Focuses window `id` and types `key` there (XTEST: real key events, as a keyboard's).
+    fn press_in(&self, id: &str, key: &str) {
+        self.xdotool(&["windowfocus", "--sync", id]);
+        self.xdotool(&["key", "--clearmodifiers", key]);
+    }
+}
+
+impl Drop for Display {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The output of a finished pty session, as text.
+fn rest(s: &mut expectrl::Session) -> String {
+    let out = s.expect(Eof).unwrap();
+    let mut bytes = out.before().to_vec();
+    for m in out.matches() {
+        bytes.extend_from_slice(m);
+    }
+    String::from_utf8_lossy(&bytes).to_string()
+}
+
+#[test]
+fn q_pressed_in_the_window_of_fly_drone_lands_the_drone() {
+    let display = Display::start();
+    let tmp = TempDir::new("fly-window");
+    let model = tmp.0.join("model");
+    crate::common::sim::tiny_model().save(&model).unwrap();
+    let emu = crate::common::emulator::in_open_forest();
+    let p = emu.ports();
+    assert!(p.ip.is_loopback(), "loopback only");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
+    cmd.args(["fly", "--drone", "127.0.0.1"])
+        .args(["--at-port", &p.at.to_string()])
+        .args(["--navdata-port", &p.navdata.to_string()])
+        .args(["--video-port", &p.video.to_string()])
+        .arg("--model")
+        .arg(&model)
+        .args(["--start-now", "--altitude", "0.5", "--pitch", "0.1"])
+        .args(["--max-seconds", "60", "--window"])
+        .env("DISPLAY", &display.name)
+        .env("XDG_RUNTIME_DIR", &tmp.0);
+    let mut s = expectrl::Session::spawn(cmd).unwrap();
+    s.set_expect_timeout(Some(Duration::from_secs(40)));
+    s.expect("forward: q or Esc lands, ! cuts the motors")
+        .unwrap();
+    let id = display.window("sudav flight");
+    // Forward flight has begun and the window shows it; the terminal gets no key at all.
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(
+        matches!(emu.status().major, Major::Flying | Major::Hovering),
+        "in the air before the key"
+    );
+    let t0 = Instant::now();
+    display.press_in(&id, "q");
+    let tail = rest(&mut s);
+    assert!(
+        t0.elapsed() < Duration::from_secs(20),
+        "q in the window ended the flight well before --max-seconds"
+    );
+    assert!(tail.contains("ending: stopped, landed"), "{tail}");
+    assert_eq!(emu.status().major, Major::Landed, "{tail}");
+}
+
+#[test]
+fn keys_pressed_in_the_relabel_window_label_frames() {
+    use sudav::flight::Vehicle;
+    let display = Display::start();
+    let tmp = TempDir::new("relabel-window");
+    let dir = tmp.0.join("flight");
+    let settings = sudav::sim::SimSettings::default();
+    let forest = std::sync::Arc::new(crate::common::sim::open_forest(&settings));
+    let mut v = sudav::sim::SimVehicle::new(forest, &settings).unwrap();
+    let meta = sudav::app::fly_forests::sim_session_meta(
+        &settings,
+        0,
+        sudav::session::Pilot::Model { path: "m".into() },
+    )
+    .unwrap();
+    let mut w = sudav::session::SessionWriter::create(&dir, meta, false).unwrap();
+    for _ in 0..6 {
+        let obs = v.observe().unwrap();
+        w.write(&obs, 0.0, false).unwrap();
+        v.command(0.0).unwrap();
+    }
+    w.finish(None).unwrap();
+    let model = tmp.0.join("model");
+    crate::common::sim::tiny_model().save(&model).unwrap();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
+    cmd.arg("relabel")
+        .arg(&dir)
+        .arg("--model")
+        .arg(&model)
+        .arg("--window")
+        .env("DISPLAY", &display.name)
+        .env("XDG_RUNTIME_DIR", &tmp.0);
+    let mut s = expectrl::Session::spawn(cmd).unwrap();
+    s.get_process_mut().set_window_size(110, 40).unwrap();
+    s.set_expect_timeout(Some(Duration::from_secs(30)));
+    s.expect("frame 0/5").unwrap();
+    let id = display.window("sudav relabel");
+    // In the window, not the terminal: right twice (+0.2), Enter saves frame 0 and moves on.
+    for key in ["Right", "Right", "Return"] {
+        display.press_in(&id, key);
+        std::thread::sleep(Duration::from_millis(400));
+    }
+    s.expect("frame 1/5").unwrap();
+    display.press_in(&id, "q");
+    let tail = rest(&mut s);
+    let session = sudav::session::Session::open(&dir).unwrap();
+    let labels = session.labels();
+    assert_eq!(labels.len(), 1, "{labels:?} {tail}");
+    assert!((labels[&0].yaw - 0.2).abs() < 1e-6, "{labels:?}");
+    assert_eq!(labels[&0].labeller, "human");
+}
