@@ -3,7 +3,9 @@
 //! the yaw bar, the flight's line and the drone's (control state, battery, altitude, frame
 //! rate, navdata and video age). A [`Screen`] draws on its own thread: the control loop only
 //! copies the frame into a reused buffer (skipping it while the drawer takes the previous one),
-//! so a slow terminal never holds a command back.
+//! so a slow terminal never holds a command back. Every `--window` view is drawn by one thread
+//! that lives as long as the process: Qt (Debian's OpenCV GUI) binds itself to the first thread
+//! that opens a window, and a window opened later from another thread blocks forever.
 
 use crate::cli::keys::TerminalKeys;
 use crate::cli::term::Terminal;
@@ -103,6 +105,9 @@ pub struct Screen {
 /// How long dropping a [`Screen`] waits for its drawer to finish.
 const STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(1);
 
+/// How long opening a [`Screen`] waits for its drawer to open the terminal or the window.
+const OPEN_WAIT: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// The title of the `--window` view.
 const WINDOW: &str = "sudav flight";
 
@@ -155,21 +160,41 @@ impl Screen {
         });
         let (opened_tx, opened_rx) = std::sync::mpsc::channel();
         let mb = Arc::clone(&mailbox);
-        let thread = std::thread::Builder::new()
-            .name("flight-view".into())
-            .spawn(move || draw_loop(&mb, output, help, &opened_tx))
-            .map_err(|e| sudav::Error::Terminal(format!("cannot start the view thread: {e}")))?;
-        let mut screen = Screen {
-            mailbox,
-            thread: Some(thread),
+        let thread = match output {
+            Output::Window => {
+                gui_thread()?
+                    .send(WindowJob {
+                        mailbox: mb,
+                        opened: opened_tx,
+                    })
+                    .map_err(|_| sudav::Error::Terminal("the window thread ended".into()))?;
+                None
+            }
+            Output::Terminal(_) => Some(
+                std::thread::Builder::new()
+                    .name("flight-view".into())
+                    .spawn(move || draw_loop(&mb, output, help, &opened_tx))
+                    .map_err(|e| {
+                        sudav::Error::Terminal(format!("cannot start the view thread: {e}"))
+                    })?,
+            ),
         };
-        match opened_rx.recv() {
+        let mut screen = Screen { mailbox, thread };
+        // A window thread still stuck on an earlier view must not hold up this one for ever.
+        match opened_rx.recv_timeout(OPEN_WAIT) {
             Ok(Ok(())) => Ok(screen),
             Ok(Err(e)) => {
                 screen.stop();
                 Err(sudav::Error::Terminal(e))
             }
-            Err(_) => {
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                screen.stop();
+                Err(sudav::Error::Terminal(format!(
+                    "the view did not open within {} s",
+                    OPEN_WAIT.as_secs()
+                )))
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
                 screen.stop();
                 Err(sudav::Error::Terminal("the view thread ended".into()))
             }
@@ -197,12 +222,11 @@ impl Screen {
         Ok(())
     }
 
-    /// Ends the drawer and waits up to [`STOP_WAIT`] for it to give the terminal back; a drawer
-    /// stuck on a stalled terminal is left behind rather than holding up the landing.
+    /// Ends the drawer and waits up to [`STOP_WAIT`] for it to give the terminal back (or close
+    /// the window); a drawer stuck on a stalled terminal is left behind rather than holding up
+    /// the landing.
     fn stop(&mut self) {
-        let Some(thread) = self.thread.take() else {
-            return;
-        };
+        let thread = self.thread.take();
         let deadline = std::time::Instant::now() + STOP_WAIT;
         let mut slot = lock(&self.mailbox);
         slot.quit = true;
@@ -220,8 +244,38 @@ impl Screen {
                 .0;
         }
         drop(slot);
-        let _ = thread.join();
+        if let Some(thread) = thread {
+            let _ = thread.join();
+        }
     }
+}
+
+/// One `--window` view for the window thread to draw until its mailbox says quit.
+struct WindowJob {
+    mailbox: Arc<Mailbox>,
+    opened: std::sync::mpsc::Sender<Result<(), String>>,
+}
+
+/// The window thread's queue (started on first use).
+static WINDOW_THREAD: Mutex<Option<std::sync::mpsc::Sender<WindowJob>>> = Mutex::new(None);
+
+/// The queue of the thread that makes every OpenCV window call, started if it is not running.
+fn gui_thread() -> sudav::Result<std::sync::mpsc::Sender<WindowJob>> {
+    let mut gui = WINDOW_THREAD.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(tx) = gui.as_ref() {
+        return Ok(tx.clone());
+    }
+    let (tx, rx) = std::sync::mpsc::channel::<WindowJob>();
+    std::thread::Builder::new()
+        .name("window".into())
+        .spawn(move || {
+            for job in rx {
+                draw_loop(&job.mailbox, Output::Window, "", &job.opened);
+            }
+        })
+        .map_err(|e| sudav::Error::Terminal(format!("cannot start the window thread: {e}")))?;
+    *gui = Some(tx.clone());
+    Ok(tx)
 }
 
 impl Drop for Screen {
@@ -298,6 +352,8 @@ fn draw_loop(
     }
     if window.is_some() {
         let _ = opencv::highgui::destroy_window(WINDOW);
+        // Lets Qt take the window off the screen now, not at the next view.
+        crate::cli::keys::pump_window();
     }
     // The alternate screen is left before the screen's owner goes on.
     drop(term);

@@ -189,3 +189,52 @@ fn keys_pressed_in_the_relabel_window_label_frames() {
     assert!((labels[&0].yaw - 0.2).abs() < 1e-6, "{labels:?}");
     assert_eq!(labels[&0].labeller, "human");
 }
+
+/// The guided loop on the drone with `--window`: the person's flight and then the model's each
+/// open a window, one after the other (Qt serves windows on one thread: a second window from
+/// a new thread used to block for ever, before the second take-off).
+#[test]
+fn the_guided_loop_opens_a_window_for_each_flight() {
+    let display = Display::start();
+    let tmp = TempDir::new("guided-window");
+    let dir = tmp.0.join("run");
+    let emu = crate::common::emulator::in_open_forest();
+    let p = emu.ports();
+    assert!(p.ip.is_loopback(), "loopback only");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
+    cmd.args(["dagger", "--drone", "127.0.0.1", "--pilot", "keyboard"])
+        .args(["--at-port", &p.at.to_string()])
+        .args(["--navdata-port", &p.navdata.to_string()])
+        .args(["--video-port", &p.video.to_string()])
+        .args(["--altitude", "0.5", "--pitch", "0.2", "--window"])
+        .args([
+            "--iterations",
+            "1",
+            "--landmarks",
+            "30",
+            "--max-seconds",
+            "3",
+            "-o",
+        ])
+        .arg(&dir)
+        .env("DISPLAY", &display.name)
+        .env("XDG_RUNTIME_DIR", &tmp.0);
+    let mut s = expectrl::Session::spawn(cmd).unwrap();
+    s.get_process_mut().set_window_size(120, 50).unwrap();
+    s.set_expect_timeout(Some(Duration::from_secs(60)));
+    for flight in ["the person's", "the model's"] {
+        s.expect("Enter takes off").unwrap();
+        s.send("\r").unwrap();
+        s.expect("space or Enter starts forward flight").unwrap();
+        s.send(" ").unwrap();
+        let id = display.window("sudav flight");
+        assert!(!id.is_empty(), "{flight} flight has its window");
+        s.expect("ending: timeout, landed").unwrap();
+    }
+    // The relabelling of the model's flight, in the terminal.
+    s.expect(expectrl::Regex("frame 0/[0-9]+")).unwrap();
+    s.send("q").unwrap();
+    s.expect("wrote ").unwrap();
+    let tail = rest(&mut s);
+    assert_eq!(emu.status().major, Major::Landed, "{tail}");
+}

@@ -117,7 +117,9 @@ fn fps(v: f64) -> String {
     }
 }
 
-/// An OpenCV window showing the frame (`--window`).
+/// An OpenCV window showing the frame (`--window`), drawn on the calling thread: only for a
+/// process that opens no other window (Qt serves windows on the first thread that opened one;
+/// the guided loop's relabelling, which follows flights with windows, stays in the terminal).
 pub struct Window;
 
 const WINDOW: &str = "sudav relabel";
