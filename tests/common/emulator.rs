@@ -13,6 +13,20 @@ pub const TAKEOFF: u32 = BASE + 512;
 /// REF emergency toggle value.
 pub const EMERGENCY: u32 = BASE + 256;
 
+/// The flags that point a drone command at the emulator's `ports` (its IP is 127.0.0.1).
+pub fn drone_args(ports: &BoundPorts) -> Vec<String> {
+    assert!(ports.ip.is_loopback(), "loopback only");
+    [
+        ("--drone", ports.ip.to_string()),
+        ("--at-port", ports.at.to_string()),
+        ("--navdata-port", ports.navdata.to_string()),
+        ("--video-port", ports.video.to_string()),
+    ]
+    .into_iter()
+    .flat_map(|(flag, value)| [flag.to_string(), value])
+    .collect()
+}
+
 /// An emulator on ephemeral 127.0.0.1 ports, without video unless `video`.
 pub fn start(video: bool) -> EmulatorHandle {
     start_with(EmulatorConfig {

@@ -103,13 +103,9 @@ fn q_pressed_in_the_window_of_fly_drone_lands_the_drone() {
     let model = tmp.0.join("model");
     crate::common::sim::tiny_model().save(&model).unwrap();
     let emu = crate::common::emulator::in_open_forest();
-    let p = emu.ports();
-    assert!(p.ip.is_loopback(), "loopback only");
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
-    cmd.args(["fly", "--drone", "127.0.0.1"])
-        .args(["--at-port", &p.at.to_string()])
-        .args(["--navdata-port", &p.navdata.to_string()])
-        .args(["--video-port", &p.video.to_string()])
+    cmd.arg("fly")
+        .args(crate::common::emulator::drone_args(&emu.ports()))
         .arg("--model")
         .arg(&model)
         .args(["--start-now", "--altitude", "0.5", "--pitch", "0.1"])
@@ -199,14 +195,18 @@ fn the_guided_loop_opens_a_window_for_each_flight() {
     let tmp = TempDir::new("guided-window");
     let dir = tmp.0.join("run");
     let emu = crate::common::emulator::in_open_forest();
-    let p = emu.ports();
-    assert!(p.ip.is_loopback(), "loopback only");
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
-    cmd.args(["dagger", "--drone", "127.0.0.1", "--pilot", "keyboard"])
-        .args(["--at-port", &p.at.to_string()])
-        .args(["--navdata-port", &p.navdata.to_string()])
-        .args(["--video-port", &p.video.to_string()])
-        .args(["--altitude", "0.5", "--pitch", "0.2", "--window"])
+    cmd.arg("dagger")
+        .args(crate::common::emulator::drone_args(&emu.ports()))
+        .args([
+            "--pilot",
+            "keyboard",
+            "--altitude",
+            "0.5",
+            "--pitch",
+            "0.2",
+            "--window",
+        ])
         .args([
             "--iterations",
             "1",
