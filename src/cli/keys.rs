@@ -48,7 +48,7 @@ pub fn pump_window() {
 }
 
 /// Queues a key pressed in a window (the oldest is dropped when nobody reads them).
-pub fn push_window_key(key: KeyEvent) {
+fn push_window_key(key: KeyEvent) {
     let mut q = WINDOW_KEYS.lock().unwrap_or_else(|e| e.into_inner());
     if q.len() >= WINDOW_KEYS_MAX {
         q.pop_front();
@@ -57,7 +57,7 @@ pub fn push_window_key(key: KeyEvent) {
 }
 
 /// The oldest key pressed in a window and not yet read.
-pub fn next_window_key() -> Option<KeyEvent> {
+fn next_window_key() -> Option<KeyEvent> {
     WINDOW_KEYS
         .lock()
         .unwrap_or_else(|e| e.into_inner())

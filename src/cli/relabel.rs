@@ -5,17 +5,17 @@
 
 mod view;
 
-use super::keys::{key_event, next_window_key};
+use super::keys::TerminalKeys;
 use super::term::Terminal;
 use crate::cli::out::{outln, warnln};
 use anyhow::{bail, Context};
-use crossterm::event::{self, Event};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use sudav::app::headings::AsFlown;
 use sudav::flight::Ending;
 use sudav::image::GrayFrame;
+use sudav::keys::KeySource;
 use sudav::policy::{ComposedPolicy, Joystick, ModelPolicy, PilotInput};
 use sudav::relabel::{Outcome, RelabelState, DEFAULT_DISAGREEMENT, DEFAULT_FPS};
 use sudav::session::{LabelWriter, Session};
@@ -193,18 +193,10 @@ pub(crate) fn interactive(
 
         let wait = if state.playing() { 10 } else { 200 };
         let mut timeout = Duration::from_millis(wait);
-        // Every pending key (a held arrow's auto-repeats come in bursts), then the stick.
-        while event::poll(timeout)? {
+        // Every pending key of the terminal and the --window view (a held arrow's auto-repeats
+        // come in bursts), then the stick.
+        while let Some(key) = TerminalKeys.next_key(timeout)? {
             timeout = Duration::ZERO;
-            let Event::Key(key) = event::read()? else {
-                continue;
-            };
-            let now = t0.elapsed().as_secs_f64();
-            let mut model = |i: usize| as_flown.command(i).ok();
-            outcomes.extend(state.key_at(&key_event(&key), now, &mut model));
-        }
-        // Keys pressed in the --window view count as the terminal's.
-        while let Some(key) = next_window_key() {
             let now = t0.elapsed().as_secs_f64();
             let mut model = |i: usize| as_flown.command(i).ok();
             outcomes.extend(state.key_at(&key, now, &mut model));

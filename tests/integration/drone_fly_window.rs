@@ -136,28 +136,15 @@ fn q_pressed_in_the_window_of_fly_drone_lands_the_drone() {
 
 #[test]
 fn keys_pressed_in_the_relabel_window_label_frames() {
-    use sudav::flight::Vehicle;
+    use crate::common::sim::{open_forest, sim_session, tiny_model};
     let display = Display::start();
     let tmp = TempDir::new("relabel-window");
     let dir = tmp.0.join("flight");
-    let settings = sudav::sim::SimSettings::default();
-    let forest = std::sync::Arc::new(crate::common::sim::open_forest(&settings));
-    let mut v = sudav::sim::SimVehicle::new(forest, &settings).unwrap();
-    let meta = sudav::app::fly_forests::sim_session_meta(
-        &settings,
-        0,
-        sudav::session::Pilot::Model { path: "m".into() },
-    )
-    .unwrap();
-    let mut w = sudav::session::SessionWriter::create(&dir, meta, false).unwrap();
-    for _ in 0..6 {
-        let obs = v.observe().unwrap();
-        w.write(&obs, 0.0, false).unwrap();
-        v.command(0.0).unwrap();
-    }
-    w.finish(None).unwrap();
     let model = tmp.0.join("model");
-    crate::common::sim::tiny_model().save(&model).unwrap();
+    tiny_model().save(&model).unwrap();
+    let mut pilot = sudav::policy::ModelPolicy::new(tiny_model()).unwrap();
+    let settings = sudav::sim::SimSettings::default();
+    sim_session(&dir, open_forest(&settings), &mut pilot, 6);
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
     cmd.arg("relabel")
         .arg(&dir)
