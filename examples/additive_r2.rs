@@ -28,7 +28,9 @@ use sudav::model::{simd_state, Scaler};
 use sudav::session::Session;
 use sudav::sim::{Forest, OracleExpert};
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
+mod common;
+
+use common::{last_iteration, r2_columns, run_options, BoxError};
 
 /// Frames summed per block.
 const BLOCK: usize = 512;
@@ -288,15 +290,6 @@ impl SumFit {
     }
 }
 
-/// R^2 of `pred` as a prediction of `truth`.
-fn r2(pred: &[f64], truth: &[f64]) -> f64 {
-    let n = truth.len().max(1) as f64;
-    let mean = truth.iter().sum::<f64>() / n;
-    let sse: f64 = pred.iter().zip(truth).map(|(p, t)| (p - t).powi(2)).sum();
-    let sst: f64 = truth.iter().map(|t| (t - mean).powi(2)).sum();
-    1.0 - sse / sst.max(1e-12)
-}
-
 /// The feature columns of the windows in grid columns `cs` (windows are row-major, `per`
 /// values each).
 fn window_columns(grid: usize, per: usize, cs: &[usize]) -> Vec<usize> {
@@ -356,8 +349,7 @@ fn main() -> Result<(), BoxError> {
                  [--gamma-scale X] DESIGN...";
     let run = args.next().ok_or(usage)?;
     let run = Path::new(&run);
-    let opts: DaggerOptions =
-        serde_json::from_str(&std::fs::read_to_string(run.join("options.json"))?)?;
+    let opts = run_options(run)?;
     let (mut upto, mut m, mut designs) = (usize::MAX, opts.landmarks.unwrap_or(2000), Vec::new());
     let (mut weight, mut gamma_scale) = (1.0, opts.gamma_scale);
     while let Some(a) = args.next() {
@@ -374,11 +366,7 @@ fn main() -> Result<(), BoxError> {
         return Err(usage.into());
     }
     let d = opts.spec.len();
-    let last = (0..)
-        .take_while(|k| run.join(format!("iter-{k}")).exists())
-        .last()
-        .unwrap_or(0)
-        .min(upto.saturating_add(1));
+    let last = last_iteration(run, upto);
     let iterations: Vec<Frames> = (0..=last)
         .map(|k| frames_of(run, &opts, k))
         .collect::<Result<_, _>>()?;
@@ -408,13 +396,11 @@ fn main() -> Result<(), BoxError> {
             let inside = f.command(&x, d, &s);
             let next = f.command(&test.x, d, &test.hold);
             println!(
-                "{}\t0..={k}\t{design}\t{m}\t{}\t{}\t{:.3}\t{:.3}\t{:.3}\t{:.0}",
+                "{}\t0..={k}\t{design}\t{m}\t{}\t{}\t{}\t{:.0}",
                 run.display(),
                 y.len(),
                 test.label.len(),
-                r2(&inside, &truth_in),
-                r2(&next, &test.truth),
-                r2(&next, &test.label),
+                r2_columns(&inside, &truth_in, &next, &test.truth, &test.label),
                 t0.elapsed().as_secs_f64()
             );
         }

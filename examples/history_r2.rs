@@ -16,7 +16,9 @@ use sudav::model::JointFit;
 use sudav::session::Session;
 use sudav::sim::{Forest, OracleExpert};
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
+mod common;
+
+use common::{last_iteration, r2_columns, run_options, BoxError};
 
 /// The rows of one iteration: features at `t` and at `t - lag` for each lag, hold, label, truth.
 #[derive(Default)]
@@ -99,23 +101,13 @@ fn input(rows: &Rows, d: usize, lag_index: Option<usize>) -> Vec<f32> {
     }
 }
 
-/// R^2 of `pred` as a prediction of `truth`.
-fn r2(pred: &[f64], truth: &[f64]) -> f64 {
-    let n = truth.len().max(1) as f64;
-    let mean = truth.iter().sum::<f64>() / n;
-    let sse: f64 = pred.iter().zip(truth).map(|(p, t)| (p - t).powi(2)).sum();
-    let sst: f64 = truth.iter().map(|t| (t - mean).powi(2)).sum();
-    1.0 - sse / sst.max(1e-12)
-}
-
 fn main() -> Result<(), BoxError> {
     let mut args = std::env::args().skip(1);
     let run = args
         .next()
         .ok_or("usage: history_r2 RUN_DIR [--grid N] [--gamma-scale X] [--upto K] [LAG...]")?;
     let run = Path::new(&run);
-    let mut opts: DaggerOptions =
-        serde_json::from_str(&std::fs::read_to_string(run.join("options.json"))?)?;
+    let mut opts = run_options(run)?;
     let (mut lags, mut upto) = (Vec::new(), usize::MAX);
     while let Some(a) = args.next() {
         let mut value = || args.next().ok_or(format!("{a} needs a value"));
@@ -127,11 +119,7 @@ fn main() -> Result<(), BoxError> {
         }
     }
     let d = opts.spec.len();
-    let last = (0..)
-        .take_while(|k| run.join(format!("iter-{k}")).exists())
-        .last()
-        .unwrap_or(0)
-        .min(upto.saturating_add(1));
+    let last = last_iteration(run, upto);
     let iterations: Vec<Rows> = (0..=last)
         .map(|k| rows_of(run, &opts, k, &lags))
         .collect::<Result<_, _>>()?;
@@ -172,13 +160,11 @@ fn main() -> Result<(), BoxError> {
                 Some(i) => format!("frame + frame-{}", lags[i]),
             };
             println!(
-                "{}\t0..={k}\t{name}\t{}\t{}\t{:.3}\t{:.3}\t{:.3}",
+                "{}\t0..={k}\t{name}\t{}\t{}\t{}",
                 run.display(),
                 y.len(),
                 test.label.len(),
-                r2(&inside, &truth_in),
-                r2(&next, &test.truth),
-                r2(&next, &test.label),
+                r2_columns(&inside, &truth_in, &next, &test.truth, &test.label),
             );
         }
     }
