@@ -8,6 +8,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use crate::common::emulator::drone_args;
 use crate::common::sim::{open_forest, TempDir};
 use sudav::emulator::state::Major;
 use sudav::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Ports};
@@ -140,12 +141,9 @@ fn tiny_model(dir: &Path) -> PathBuf {
 /// `sudav fly --drone` against `emu` for at most `seconds` of forward flight.
 fn fly_drone(emu: &EmulatorHandle, model: &Path, out: &Path, seconds: &str) -> Command {
     let p = emu.ports();
-    assert!(p.ip.is_loopback(), "loopback only");
     let mut cmd = bin();
-    cmd.args(["fly", "--drone", "127.0.0.1"])
-        .args(["--at-port", &p.at.to_string()])
-        .args(["--navdata-port", &p.navdata.to_string()])
-        .args(["--video-port", &p.video.to_string()])
+    cmd.arg("fly")
+        .args(drone_args(&p))
         .arg("--model")
         .arg(model)
         .arg("-o")

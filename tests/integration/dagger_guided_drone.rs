@@ -4,6 +4,7 @@
 //! relabel terminal opens on its flight, a SIGKILL in the middle of relabelling, and `--resume`
 //! finishes without flying again or losing a label.
 
+use crate::common::emulator::drone_args;
 use expectrl::{Eof, Regex};
 use std::path::Path;
 use std::process::Command;
@@ -25,12 +26,10 @@ fn emulator() -> EmulatorHandle {
 
 fn spawn(emu: &EmulatorHandle, args: &[&str], dir: &Path) -> expectrl::session::Session {
     let p = emu.ports();
-    assert!(p.ip.is_loopback(), "loopback only");
     let mut cmd = Command::new(bin());
-    cmd.args(["dagger", "--drone", "127.0.0.1", "--pilot", "keyboard"])
-        .args(["--at-port", &p.at.to_string()])
-        .args(["--navdata-port", &p.navdata.to_string()])
-        .args(["--video-port", &p.video.to_string()])
+    cmd.arg("dagger")
+        .args(drone_args(&p))
+        .args(["--pilot", "keyboard"])
         .args(["--altitude", "0.5", "--pitch", "0.2"])
         .args(args)
         .arg(dir);

@@ -13,6 +13,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use crate::common::emulator::drone_args;
 use crate::common::sim::{open_forest, TempDir};
 use sudav::emulator::config::FOREIGN_IDS;
 use sudav::emulator::state::Major;
@@ -57,10 +58,8 @@ fn fly(emu: &EmulatorHandle, dir: &Path, extra: &[&str]) -> (Output, f64) {
             max_z
         });
         let mut child = Command::new(env!("CARGO_BIN_EXE_sudav"))
-            .args(["fly", "--drone", "127.0.0.1"])
-            .args(["--at-port", &p.at.to_string()])
-            .args(["--navdata-port", &p.navdata.to_string()])
-            .args(["--video-port", &p.video.to_string()])
+            .arg("fly")
+            .args(drone_args(&p))
             .arg("--model")
             .arg(&model)
             .arg("-o")

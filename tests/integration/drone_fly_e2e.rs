@@ -9,6 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use crate::common::emulator::drone_args;
 use crate::common::sim::{open_forest, TempDir};
 use sudav::emulator::state::Major;
 use sudav::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Ports, Silence};
@@ -44,12 +45,9 @@ fn emulator_silent(
 /// `sudav fly --drone 127.0.0.1 ...` against `emu`; kills it after `limit`.
 fn fly(emu: &EmulatorHandle, model: &Path, out: &Path, extra: &[&str], limit: Duration) -> Output {
     let p = emu.ports();
-    assert!(p.ip.is_loopback(), "loopback only");
     let child = Command::new(env!("CARGO_BIN_EXE_sudav"))
-        .args(["fly", "--drone", "127.0.0.1"])
-        .args(["--at-port", &p.at.to_string()])
-        .args(["--navdata-port", &p.navdata.to_string()])
-        .args(["--video-port", &p.video.to_string()])
+        .arg("fly")
+        .args(drone_args(&p))
         .arg("--model")
         .arg(model)
         .arg("-o")

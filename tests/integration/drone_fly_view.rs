@@ -4,6 +4,7 @@
 //! rate, navdata and video age); q still lands, and the alternate screen is left before the
 //! summary. And `fly --sim --model --view`: the same view of the simulator, in real time.
 
+use crate::common::emulator::drone_args;
 use expectrl::{Eof, Regex};
 use std::process::Command;
 use std::sync::Arc;
@@ -45,12 +46,9 @@ fn fly_drone_shows_the_camera_and_the_drone_status_while_flying_and_q_lands() {
     crate::common::sim::tiny_model().save(&model).unwrap();
     let emu = emulator();
     let p = emu.ports();
-    assert!(p.ip.is_loopback(), "loopback only");
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
-    cmd.args(["fly", "--drone", "127.0.0.1"])
-        .args(["--at-port", &p.at.to_string()])
-        .args(["--navdata-port", &p.navdata.to_string()])
-        .args(["--video-port", &p.video.to_string()])
+    cmd.arg("fly")
+        .args(drone_args(&p))
         .arg("--model")
         .arg(&model)
         .args(["--start-now", "--altitude", "0.5", "--pitch", "0.1"])
@@ -168,13 +166,10 @@ fn fly_drone_window_flies_offscreen_and_without_a_display_is_refused_on_the_grou
     crate::common::sim::tiny_model().save(&model).unwrap();
     let emu = emulator();
     let p = emu.ports();
-    assert!(p.ip.is_loopback(), "loopback only");
     let fly = |env: &[(&str, &str)], unset: &[&str]| {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
-        cmd.args(["fly", "--drone", "127.0.0.1"])
-            .args(["--at-port", &p.at.to_string()])
-            .args(["--navdata-port", &p.navdata.to_string()])
-            .args(["--video-port", &p.video.to_string()])
+        cmd.arg("fly")
+            .args(drone_args(&p))
             .arg("--model")
             .arg(&model)
             .args(["--start-now", "--window", "--max-seconds", "3"])

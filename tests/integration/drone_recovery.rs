@@ -10,6 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use crate::common::emulator::drone_args;
 use crate::common::sim::{open_forest, TempDir};
 use sudav::emulator::state::{EmulatedDroneSettings, Major};
 use sudav::emulator::{Emulator, EmulatorConfig, EmulatorHandle, Impairments, Ports, Silence};
@@ -38,25 +39,11 @@ fn start(config: EmulatorConfig) -> EmulatorHandle {
     .unwrap()
 }
 
-fn port_args(emu: &EmulatorHandle) -> Vec<String> {
-    let p = emu.ports();
-    assert!(p.ip.is_loopback(), "loopback only");
-    [
-        "--at-port".to_string(),
-        p.at.to_string(),
-        "--navdata-port".into(),
-        p.navdata.to_string(),
-        "--video-port".into(),
-        p.video.to_string(),
-    ]
-    .to_vec()
-}
-
 /// `sudav fly --drone 127.0.0.1 --model M -o OUT --start-now EXTRA` against `emu`.
 fn fly(emu: &EmulatorHandle, model: &Path, out: &Path, extra: &[&str]) -> Output {
     let child = Command::new(env!("CARGO_BIN_EXE_sudav"))
-        .args(["fly", "--drone", "127.0.0.1"])
-        .args(port_args(emu))
+        .arg("fly")
+        .args(drone_args(&emu.ports()))
         .arg("--model")
         .arg(model)
         .arg("-o")
@@ -74,8 +61,9 @@ fn fly(emu: &EmulatorHandle, model: &Path, out: &Path, extra: &[&str]) -> Output
 /// `sudav check --drone 127.0.0.1 --seconds S` against `emu`.
 fn check(emu: &EmulatorHandle, seconds: &str) -> Output {
     Command::new(env!("CARGO_BIN_EXE_sudav"))
-        .args(["check", "--drone", "127.0.0.1", "--seconds", seconds])
-        .args(port_args(emu))
+        .arg("check")
+        .args(drone_args(&emu.ports()))
+        .args(["--seconds", seconds])
         .output()
         .unwrap()
 }
@@ -303,8 +291,9 @@ fn check_passes_a_ready_emulator_and_fails_when_navdata_dies_mid_window() {
     // put it before the window).
     let before = emu.status().navdata_to;
     let child = Command::new(env!("CARGO_BIN_EXE_sudav"))
-        .args(["check", "--drone", "127.0.0.1", "--seconds", "2.5"])
-        .args(port_args(&emu))
+        .arg("check")
+        .args(drone_args(&emu.ports()))
+        .args(["--seconds", "2.5"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -469,8 +458,8 @@ fn q_during_the_take_off_lands_and_exits_0() {
         ..EmulatorConfig::default()
     });
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_sudav"));
-    cmd.args(["fly", "--drone", "127.0.0.1"])
-        .args(port_args(&emu))
+    cmd.arg("fly")
+        .args(drone_args(&emu.ports()))
         .arg("--model")
         .arg(&model)
         .args(["--altitude", "1.0"]);

@@ -3,6 +3,7 @@
 //! steering right, q lands; the session's labels are the pilot's yaw. And `--pilot expert` is
 //! refused on a drone.
 
+use crate::common::emulator::drone_args;
 use expectrl::{Eof, Regex};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -23,12 +24,9 @@ fn emulator() -> EmulatorHandle {
 
 fn record_cmd(emu: &EmulatorHandle, pilot: &str, dir: &std::path::Path) -> Command {
     let p = emu.ports();
-    assert!(p.ip.is_loopback(), "loopback only");
     let mut cmd = Command::new(bin());
-    cmd.args(["record", "--drone", "127.0.0.1"])
-        .args(["--at-port", &p.at.to_string()])
-        .args(["--navdata-port", &p.navdata.to_string()])
-        .args(["--video-port", &p.video.to_string()])
+    cmd.arg("record")
+        .args(drone_args(&p))
         .args([
             "--pilot",
             pilot,
