@@ -80,11 +80,11 @@ fn frames_of(run: &Path, opts: &DaggerOptions, iteration: usize) -> Result<Frame
     Ok(all)
 }
 
-/// One kernel of a sum: the feature columns it reads, its landmarks (standardised, row-major)
-/// and its width.
+/// One kernel of a sum: the feature columns it reads, its landmarks (standardised, widened
+/// once for every block of frames) and its width.
 struct Part {
     cols: Vec<usize>,
-    landmarks: Vec<f32>,
+    landmarks: Rows,
     gamma: f64,
     /// The kernel's weight in the sum (its ridge is `lambda / weight`).
     weight: f64,
@@ -92,7 +92,7 @@ struct Part {
 
 impl Part {
     fn m(&self) -> usize {
-        self.landmarks.len() / self.cols.len()
+        self.landmarks.nrows()
     }
 }
 
@@ -120,9 +120,14 @@ fn design_rows(parts: &[Part], z: &[f32], d: usize, s: &[f64], par: Par) -> Vec<
     for part in parts {
         let q = columns_of(z, d, &part.cols);
         let qr = Rows::from_f32(&q, part.cols.len());
-        let lr = Rows::from_f32(&part.landmarks, part.cols.len());
         let mg = part.m();
-        rbf_block(&qr, &lr, part.gamma, &mut e[at * c..(at + mg) * c], par);
+        rbf_block(
+            &qr,
+            &part.landmarks,
+            part.gamma,
+            &mut e[at * c..(at + mg) * c],
+            par,
+        );
         at += mg;
     }
     let (k, rest) = e.split_at_mut(m * c);
@@ -178,7 +183,7 @@ fn fit(
         }
         parts.push(Part {
             cols: cols.clone(),
-            landmarks,
+            landmarks: Rows::from_f32(&landmarks, dg),
             gamma,
             weight: *weight,
         });
@@ -224,12 +229,7 @@ fn fit(
     for part in &parts {
         let mg = part.m();
         let mut kmm = vec![0.0; mg * mg];
-        rbf_gram_lower(
-            &Rows::from_f32(&part.landmarks, part.cols.len()),
-            part.gamma,
-            &mut kmm,
-            par,
-        );
+        rbf_gram_lower(&part.landmarks, part.gamma, &mut kmm, par);
         for o in [at, m + at] {
             for j in 0..mg {
                 for i in j..mg {
