@@ -9,9 +9,15 @@ pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
 
 /// The options a DAgger run in `run` was made with.
 pub fn run_options(run: &Path) -> Result<DaggerOptions, BoxError> {
-    Ok(serde_json::from_str(&std::fs::read_to_string(
-        run.join("options.json"),
-    )?)?)
+    let path = run.join("options.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        format!(
+            "{}: {e} (is {} a dagger run?)",
+            path.display(),
+            run.display()
+        )
+    })?;
+    Ok(serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?)
 }
 
 /// The last iteration directory of `run`, at most `upto + 1` (fits on `0..=upto` are measured
