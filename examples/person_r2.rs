@@ -13,8 +13,9 @@ use sudav::policy::{ComposedPolicy, ModelPolicy};
 use sudav::session::Session;
 use sudav::sim::{Forest, OracleExpert};
 
-/// Per frame: the policy's command as flown, the person's label, the expert's exact command.
-type Triples = Vec<(f64, f64, f64)>;
+/// Per frame: the policy's command as flown, the person's label, the expert's exact command,
+/// and the avoidance model's part of the command (the command without the heading hold).
+type Triples = Vec<(f64, f64, f64, f64)>;
 
 fn frames_of(
     run: &Path,
@@ -52,8 +53,14 @@ fn frames_of(
                         }
                     };
                     let command = pilot.command_of_features(features, Some(pose.heading_rad))?;
+                    let avoid = pilot.command_of_features(features, None)?;
                     let truth = expert.command_at(&pose);
-                    out.push((f64::from(command), f64::from(label.yaw), f64::from(truth)));
+                    out.push((
+                        f64::from(command),
+                        f64::from(label.yaw),
+                        f64::from(truth),
+                        f64::from(avoid),
+                    ));
                 }
                 Ok(out)
             },
@@ -71,9 +78,26 @@ fn fit(pairs: impl Iterator<Item = (f64, f64)> + Clone) -> (f64, f64) {
     ((sse / n).sqrt(), 1.0 - sse / sst.max(1e-12))
 }
 
+/// The least-squares coefficients `(b_avoid, b_hold)` of `truth ~ c + b_avoid * avoid + b_hold *
+/// (command - avoid)`: how much each part of the command would have to be scaled to fit the
+/// expert best (1, 1: calibrated; above 1: the part is too timid).
+fn calibration(t: &Triples) -> (f64, f64) {
+    let n = t.len().max(1) as f64;
+    let rows: Vec<(f64, f64, f64)> = t.iter().map(|&(c, _, e, a)| (a, c - a, e)).collect();
+    let m = |f: &dyn Fn(&(f64, f64, f64)) -> f64| rows.iter().map(f).sum::<f64>() / n;
+    let (ma, mh, me) = (m(&|r| r.0), m(&|r| r.1), m(&|r| r.2));
+    let saa = m(&|r| (r.0 - ma).powi(2));
+    let shh = m(&|r| (r.1 - mh).powi(2));
+    let sah = m(&|r| (r.0 - ma) * (r.1 - mh));
+    let sae = m(&|r| (r.0 - ma) * (r.2 - me));
+    let she = m(&|r| (r.1 - mh) * (r.2 - me));
+    let det = (saa * shh - sah * sah).max(1e-18);
+    ((shh * sae - sah * she) / det, (saa * she - sah * sae) / det)
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     println!(
-        "run\tmodel\tframes of\tn\tRMSE label\tR2 label\tRMSE truth\tR2 truth\tlabel-truth RMSE"
+        "run\tmodel\tframes of\tn\tRMSE label\tR2 label\tRMSE truth\tR2 truth\tlabel-truth RMSE\tb_avoid\tb_hold"
     );
     for run in std::env::args().skip(1) {
         let run = Path::new(&run);
@@ -90,11 +114,12 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
                     continue;
                 }
                 let t = frames_of(run, &opts, &policy, j)?;
-                let (rl, r2l) = fit(t.iter().map(|&(c, l, _)| (c, l)));
-                let (rt, r2t) = fit(t.iter().map(|&(c, _, e)| (c, e)));
-                let (noise, _) = fit(t.iter().map(|&(_, l, e)| (l, e)));
+                let (rl, r2l) = fit(t.iter().map(|&(c, l, _, _)| (c, l)));
+                let (rt, r2t) = fit(t.iter().map(|&(c, _, e, _)| (c, e)));
+                let (noise, _) = fit(t.iter().map(|&(_, l, e, _)| (l, e)));
+                let (ba, bh) = calibration(&t);
                 println!(
-                    "{}\t{k}\titer-{j}{}\t{}\t{rl:.3}\t{r2l:.3}\t{rt:.3}\t{r2t:.3}\t{noise:.3}",
+                    "{}\t{k}\titer-{j}{}\t{}\t{rl:.3}\t{r2l:.3}\t{rt:.3}\t{r2t:.3}\t{noise:.3}\t{ba:.2}\t{bh:.2}",
                     run.display(),
                     if j == k { " (trained on)" } else { " (next)" },
                     t.len()
