@@ -1,6 +1,7 @@
 //! Failure study: flies a model through held-out forests and, for every collision, reports where
 //! the trunk it hit was in the camera's view over the last seconds and what the expert would
-//! have commanded. `cargo run --release --example failures -- MODEL_DIR [FORESTS] [GAIN]`
+//! have commanded. `cargo run --release --example failures -- MODEL_DIR [FORESTS] [GAIN]` (GAIN: the
+//! avoidance gain, default the policy's own)
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -50,8 +51,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let dir = PathBuf::from(&args[0]);
     let n: u64 = args.get(1).map_or(Ok(20), |s| s.parse())?;
-    let gain: f32 = args.get(2).map_or(Ok(1.0), |s| s.parse())?;
     let model = ComposedPolicy::load(&dir)?;
+    let gain: f32 = args
+        .get(2)
+        .map_or(Ok(model.avoid_gain as f32), |s| s.parse())?;
     let settings: SimSettings = match std::env::var("SETTINGS") {
         Ok(p) => serde_json::from_str(&std::fs::read_to_string(p)?)?,
         Err(_) => SimSettings::default(),

@@ -56,6 +56,10 @@ pub struct GuidedOptions {
     pub gamma_scale: f64,
     /// The heading hold the joint policy flies with.
     pub hold: HeadingHold,
+    /// The policy's avoidance prediction is flown times this ([`ComposedPolicy::avoid_gain`]);
+    /// runs saved before the option flew 1.
+    #[serde(default = "dagger::unit_gain")]
+    pub avoid_gain: f64,
     /// Simulator settings.
     pub sim: SimSettings,
     /// Feature spec of the model.
@@ -84,6 +88,7 @@ impl Default for GuidedOptions {
                 gain_per_rad: 2.0,
                 goal_rad: 0.0,
             },
+            avoid_gain: dagger::PERSON_AVOID_GAIN,
             sim: d.sim,
             spec: d.spec,
             threads: 0,
@@ -108,6 +113,7 @@ impl GuidedOptions {
             hold: Some(self.hold),
             lambda: self.lambda,
             gamma_scale: self.gamma_scale,
+            avoid_gain: self.avoid_gain,
             ..DaggerOptions::default()
         }
     }
@@ -459,6 +465,7 @@ pub fn run(
                         &fit_opts,
                     )?;
                     policy_fit::set_provenance(&mut p, Some(0), &[]);
+                    p.avoid_gain = opts.avoid_gain;
                     p
                 }
                 Some(mut p) => {

@@ -91,6 +91,11 @@ pub struct Args {
     /// [default: 0.25].
     #[arg(long, value_parser = positive)]
     pub gamma_scale: Option<f64>,
+    /// Fly every model's avoidance prediction times this (above 1: it undoes part of the
+    /// ridge's shrinkage of the large turns a trunk ahead needs; the heading hold is not
+    /// scaled) [default: 1; 1.3 with --labeller person or --pilot].
+    #[arg(long, value_parser = positive)]
+    pub avoid_gain: Option<f64>,
     /// Who labels the visited frames: `oracle` (the expert's exact command, and with the heading
     /// hold its avoidance and gate apart, which no person can give) or `person` (a scripted
     /// person at the relabel terminal: the visible expert's whole command plus noise, rounded to
@@ -207,6 +212,9 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
     if let Some(g) = args.gamma_scale {
         opts.gamma_scale = g;
     }
+    if let Some(g) = args.avoid_gain {
+        opts.avoid_gain = g;
+    }
     match args.labeller {
         Some(LabellerArg::Oracle) => opts.labeller = Labeller::Oracle,
         Some(LabellerArg::Person) => {
@@ -215,6 +223,9 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
                 Labeller::Oracle => {
                     if args.lambda.is_none() {
                         opts.lambda = Some(dagger::PERSON_LAMBDA);
+                    }
+                    if args.avoid_gain.is_none() {
+                        opts.avoid_gain = dagger::PERSON_AVOID_GAIN;
                     }
                     PersonLabeller::default()
                 }
@@ -328,6 +339,12 @@ fn differences(args: &Args, saved: &DaggerOptions) -> anyhow::Result<Vec<String>
         args.gamma_scale.is_some(),
         json!(asked.gamma_scale),
         json!(saved.gamma_scale),
+    );
+    check(
+        "--avoid-gain",
+        args.avoid_gain.is_some(),
+        json!(asked.avoid_gain),
+        json!(saved.avoid_gain),
     );
     check(
         "--labeller",

@@ -75,6 +75,10 @@ pub struct Args {
     /// drone) for `--design hold|joint`.
     #[arg(long, default_value_t = 2.0, value_name = "GAIN")]
     pub hold_gain: f64,
+    /// Fly the avoidance model's prediction times this (`sudav dagger --labeller person` flies
+    /// 1.3; the heading hold is not scaled) [default: 1; with --update, the model's own].
+    #[arg(long, value_name = "GAIN")]
+    pub avoid_gain: Option<f64>,
     /// Multiple of the median-heuristic gamma (instead of the median heuristic itself).
     #[arg(long, value_name = "SCALE", conflicts_with_all = ["gamma", "gamma_search"])]
     pub gamma_scale: Option<f64>,
@@ -186,6 +190,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             bail!("invalid --gamma-scale {v}: must be finite and positive");
         }
     }
+    if let Some(g) = args.avoid_gain {
+        if !(g.is_finite() && g > 0.0) {
+            bail!("invalid --avoid-gain {g}: must be finite and positive");
+        }
+    }
     let keep_every = args
         .keep_every
         .map(|k| usize::try_from(k).unwrap_or(usize::MAX));
@@ -203,6 +212,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if let Some(base) = &args.update {
         let mut policy = ComposedPolicy::load(base)?;
+        if let Some(g) = args.avoid_gain {
+            policy.avoid_gain = g;
+        }
         if args.gamma.is_some()
             || args.lambda.is_some()
             || args.landmarks.is_some()
@@ -317,6 +329,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &set.sources,
     );
     policy_fit::record_sim_settings(&mut policy, set.sim_settings);
+    policy.avoid_gain = args.avoid_gain.unwrap_or(1.0);
     policy.save(&args.output)?;
     print_report(&args.output, &report, t0.elapsed().as_secs_f64())?;
     Ok(())

@@ -2,7 +2,7 @@
 //! model with its power, and an optional heading hold.
 //!
 //! The command flown for a frame `x` at heading `h` is
-//! `clamp(avoid(x) + gate(x) * hold(h), -1, 1)`, with `gate(x) = clamp(g(x), 0, 1)^power` for a
+//! `clamp(avoid_gain * avoid(x) + gate(x) * hold(h), -1, 1)`, with `gate(x) = clamp(g(x), 0, 1)^power` for a
 //! gate model `g` (1 without one) and `hold(h) = gain * wrap(goal - h)` (0 without a hold or a
 //! known heading). [`ModelPolicy`](super::ModelPolicy) flies it; [`super::store`] keeps it on
 //! disk.
@@ -50,6 +50,10 @@ pub struct ComposedPolicy {
     /// The sums of a joint fit ([`JointFit`]): the avoidance and gate models were fitted
     /// together to plain labels (a person's), and [`ComposedPolicy::update`] adds frames to both.
     pub joint: Option<Arc<NormalEquations>>,
+    /// The avoidance model's prediction is flown times this (1: as fitted). Above 1 it undoes
+    /// part of the ridge's shrinkage of the large turns a trunk ahead needs (BENCHMARKS.md,
+    /// "The avoidance gain").
+    pub avoid_gain: f64,
 }
 
 impl From<Arc<Model>> for ComposedPolicy {
@@ -59,6 +63,7 @@ impl From<Arc<Model>> for ComposedPolicy {
             gate: None,
             hold: None,
             joint: None,
+            avoid_gain: 1.0,
         }
     }
 }
@@ -81,8 +86,18 @@ impl ComposedPolicy {
     }
 
     /// Refuses parts that cannot fly together: a gate model of another feature width, a gate
-    /// power that is not a positive number, a hold with a non-finite gain or goal.
+    /// power or an avoidance gain that is not a positive number, a hold with a non-finite gain
+    /// or goal.
     pub fn check(&self) -> Result<()> {
+        if !(self.avoid_gain.is_finite() && self.avoid_gain > 0.0) {
+            return Err(Error::invalid(
+                "policy",
+                format!(
+                    "avoidance gain must be a positive number, not {}",
+                    self.avoid_gain
+                ),
+            ));
+        }
         if let Some(g) = &self.gate {
             if g.model.dim() != self.avoid.dim() {
                 return Err(Error::invalid(
@@ -115,7 +130,8 @@ impl ComposedPolicy {
         Ok(())
     }
 
-    /// A policy of a joint fit flown with `hold`: `clamp(a(x) + clamp(g(x), 0, 1) * hold)`.
+    /// A policy of a joint fit flown with `hold`: `clamp(a(x) + clamp(g(x), 0, 1) * hold)`
+    /// (avoidance gain 1).
     pub fn from_joint(fit: &JointFit, hold: HeadingHold) -> ComposedPolicy {
         ComposedPolicy {
             avoid: Arc::new(fit.avoid.clone()),
@@ -125,6 +141,7 @@ impl ComposedPolicy {
             }),
             hold: Some(hold),
             joint: Some(Arc::new(fit.normal.clone())),
+            avoid_gain: 1.0,
         }
     }
 
@@ -168,7 +185,9 @@ impl ComposedPolicy {
             .collect();
         let mut report = fit.update(x_new, &s, labels, weights, par)?;
         let provenance = self.avoid.provenance.clone();
+        let avoid_gain = self.avoid_gain;
         *self = ComposedPolicy::from_joint(&fit, hold);
+        self.avoid_gain = avoid_gain;
         Arc::make_mut(&mut self.avoid).provenance = provenance;
         report.n = fit.normal.frames;
         Ok(report)

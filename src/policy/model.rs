@@ -13,6 +13,7 @@ use crate::{Error, Result};
 /// nothing per frame (feature and prediction buffers live here).
 pub struct ModelPolicy {
     model: Arc<Model>,
+    avoid_gain: f32,
     hold: Option<HeadingHold>,
     features: Workspace,
     buffer: Vec<f32>,
@@ -40,6 +41,7 @@ impl ModelPolicy {
             avoid: model,
             gate,
             hold,
+            avoid_gain,
             ..
         } = policy.into();
         model.check_spec(spec)?;
@@ -54,6 +56,7 @@ impl ModelPolicy {
             gate,
             buffer: vec![0.0; spec.len()],
             model,
+            avoid_gain: avoid_gain as f32,
             hold,
             features,
             predict,
@@ -67,15 +70,15 @@ impl ModelPolicy {
         self
     }
 
-    /// The yaw the avoidance model gives a frame.
+    /// The yaw the avoidance model gives a frame (its prediction, before the avoidance gain).
     pub fn yaw_of(&mut self, frame: &GrayFrame) -> Result<f32> {
         self.features.extract(frame, &mut self.buffer)?;
         self.model.try_predict_one(&self.buffer, &mut self.predict)
     }
 
     /// The command flown for `frame` at `heading` (radians; `None` where it is not known, which
-    /// leaves the hold out): the avoidance model's yaw plus the hold (scaled by the gate,
-    /// [`Gate::value`], for a gated policy), clamped to `[-1, 1]`.
+    /// leaves the hold out): the avoidance model's yaw times the avoidance gain plus the hold
+    /// (scaled by the gate, [`Gate::value`], for a gated policy), clamped to `[-1, 1]`.
     pub fn command_of(&mut self, frame: &GrayFrame, heading: Option<f64>) -> Result<f32> {
         self.features.extract(frame, &mut self.buffer)?;
         self.command_of_buffer(heading)
@@ -114,7 +117,7 @@ impl ModelPolicy {
             }
             _ => 1.0,
         };
-        Ok((learned + gate * hold).clamp(-1.0, 1.0))
+        Ok((self.avoid_gain * learned + gate * hold).clamp(-1.0, 1.0))
     }
 
     /// The heading hold flown with, if any.

@@ -8,6 +8,7 @@
 //!                    "gate": {"model": "gate", "power": 3.0},
 //!                    "hold": {"gain_per_rad": 2.0, "goal_rad": 0.0},
 //!                    "joint": {"dir": "joint", "landmarks": 2000, "frames": 27002},
+//!                    "avoid_gain": 1.3,
 //!                    "command": "..."}
 //! DIR/avoid/        the avoidance model (model.json and its arrays, see crate::model::format)
 //! DIR/gate/         the gate model
@@ -45,8 +46,8 @@ pub const JOINT_DIR: &str = "joint";
 
 /// The command formula, written into `policy.json` for whoever reads it without sudav.
 const COMMAND: &str =
-    "clamp(avoid(x) + g * hold(heading), -1, 1), where avoid is the avoidance model's \
-    prediction for the frame's features x, g = clamp(gate(x), 0, 1)^power with a gate (1 without), \
+    "clamp(avoid_gain * avoid(x) + g * hold(heading), -1, 1), where avoid is the avoidance \
+    model's prediction for the frame's features x, avoid_gain is 1 where absent, g = clamp(gate(x), 0, 1)^power with a gate (1 without), \
     hold(heading) = gain_per_rad * wrap(goal_rad - heading) into [-pi, pi) with a hold (0 without, \
     or where the heading is unknown)";
 
@@ -63,9 +64,23 @@ struct PolicyJson {
     hold: Option<HeadingHold>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     joint: Option<JointJson>,
+    /// The avoidance model's prediction is flown times this.
+    #[serde(default = "unit_gain", skip_serializing_if = "is_unit_gain")]
+    avoid_gain: f64,
     /// The command formula (informative; not read).
     #[serde(default)]
     command: String,
+}
+
+/// The avoidance gain of a `policy.json` without one.
+fn unit_gain() -> f64 {
+    1.0
+}
+
+/// Whether `g` is the gain written as no gain (the files of policies flown as fitted stay as
+/// they were).
+fn is_unit_gain(g: &f64) -> bool {
+    *g == 1.0
 }
 
 /// The gate of `policy.json`.
@@ -93,9 +108,9 @@ struct JointJson {
 impl ComposedPolicy {
     /// Writes the policy to `dir` as one unit ([`crate::atomic::replace_dir`]: a reader sees
     /// the old or the new complete policy): the avoidance model's directory alone for a policy
-    /// of that model alone, else `policy.json` beside `avoid/` and `gate/`.
+    /// of that model alone (flown as fitted), else `policy.json` beside `avoid/` and `gate/`.
     pub fn save(&self, dir: &Path) -> Result<()> {
-        if self.gate.is_none() && self.hold.is_none() {
+        if self.gate.is_none() && self.hold.is_none() && self.avoid_gain == 1.0 {
             // The whole directory is replaced: no policy file of an earlier save stays.
             return self.avoid.save(dir);
         }
@@ -135,6 +150,7 @@ impl ComposedPolicy {
                 landmarks: n.landmarks,
                 frames: n.frames,
             }),
+            avoid_gain: self.avoid_gain,
             command: COMMAND.into(),
         };
         write_json(&policy_file, &json)
@@ -200,6 +216,7 @@ fn load_dir(dir: &Path) -> Result<ComposedPolicy> {
         gate,
         hold: j.hold,
         joint,
+        avoid_gain: j.avoid_gain,
     };
     policy
         .check()
@@ -282,6 +299,7 @@ fn load_model_dir(dir: &Path) -> Result<ComposedPolicy> {
             goal_rad: 0.0,
         }),
         joint: None,
+        avoid_gain: 1.0,
     };
     policy
         .check()

@@ -95,6 +95,7 @@ pub fn hold_policy() -> sudav::policy::ComposedPolicy {
             goal_rad: 0.3,
         }),
         joint: None,
+        avoid_gain: 1.0,
     }
 }
 

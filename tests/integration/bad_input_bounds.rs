@@ -99,6 +99,7 @@ fn dagger_flags_out_of_range_are_refused_by_name() {
         ("--gamma-scale", "0"),
         ("--lambda", "-1"),
         ("--hold-gain", "NaN"),
+        ("--avoid-gain", "0"),
         ("--keep-every", "0"),
         ("--train-forests", "0"),
     ] {

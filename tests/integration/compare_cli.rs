@@ -50,6 +50,7 @@ fn each_model_gets_the_numbers_fly_gives_it_and_only_a_mismatch_warns() {
             gate: None,
             hold: None,
             joint: None,
+            avoid_gain: 1.0,
         },
         Some(&settings),
         &a,

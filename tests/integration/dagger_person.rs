@@ -130,6 +130,8 @@ fn person_run_and_train_build_the_same_joint_policy() {
         (lambda / sudav::app::dagger::PERSON_LAMBDA - 1.0).abs() < 1e-6,
         "lambda {lambda}"
     );
+    // ... and the person's avoidance gain.
+    assert_eq!(dagger1.avoid_gain, sudav::app::dagger::PERSON_AVOID_GAIN);
 
     // train on the sessions of iterations 0 and 1 with DAgger's flags and iteration 1's seed.
     let flags = |seed: &str| -> Vec<String> {
@@ -144,6 +146,8 @@ fn person_run_and_train_build_the_same_joint_policy() {
             "0.03",
             "--gamma-scale",
             "0.25",
+            "--avoid-gain",
+            "1.3",
             "--keep-every",
             "3",
             "--seed",
@@ -201,6 +205,10 @@ fn person_run_and_train_build_the_same_joint_policy() {
     let up = ComposedPolicy::load(&updated).unwrap();
     let before = ComposedPolicy::load(&base).unwrap();
     assert_eq!(up.avoid.n_support(), 60);
+    assert_eq!(
+        up.avoid_gain, 1.3,
+        "the update keeps the gain it is flown with"
+    );
     assert!(up.avoid.shares_support(&before.avoid), "same landmarks");
     let n0 = before.joint.as_ref().unwrap().frames;
     let n1 = up.joint.as_ref().unwrap().frames;

@@ -106,6 +106,8 @@ fn an_existing_run_is_refused_overwritten_or_resumed_with_its_own_options() {
             "40",
             "--lambda",
             "0.5",
+            "--avoid-gain",
+            "1.3",
         ])
         .arg("--resume")
         .arg(&run)
@@ -116,6 +118,10 @@ fn an_existing_run_is_refused_overwritten_or_resumed_with_its_own_options() {
     assert!(text.contains("--seed: given 5, the run has 0"), "{text}");
     assert!(
         text.contains("--lambda: given 0.5, the run has 0.01"),
+        "{text}"
+    );
+    assert!(
+        text.contains("--avoid-gain: given 1.3, the run has 1.0"),
         "{text}"
     );
     let keep = sudav()

@@ -254,6 +254,7 @@ fn a_policy_directory_is_replaced_whole_and_an_unrelated_directory_is_not() {
             goal_rad: 0.0,
         }),
         joint: None,
+        avoid_gain: 1.0,
     };
     held.save(&dir).unwrap();
     assert!(dir.join("policy.json").exists() && dir.join("avoid/model.json").exists());

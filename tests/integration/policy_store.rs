@@ -183,6 +183,7 @@ fn gated_policy() -> ComposedPolicy {
             goal_rad: 0.25,
         }),
         joint: None,
+        avoid_gain: 1.0,
     }
 }
 
@@ -243,5 +244,70 @@ fn the_policy_layout_round_trips_and_a_bare_model_stays_a_model_directory() {
     assert_eq!(
         a.command_of(&f, Some(0.3)).unwrap(),
         b.command_of(&f, Some(0.3)).unwrap()
+    );
+}
+
+#[test]
+fn an_avoidance_gain_scales_the_avoidance_alone_and_is_kept_in_policy_json() {
+    let plain = gated_policy();
+    let gained = ComposedPolicy {
+        avoid_gain: 1.5,
+        ..plain.clone()
+    };
+    let (mut a, mut b) = (
+        ModelPolicy::new(plain.clone()).unwrap(),
+        ModelPolicy::new(gained.clone()).unwrap(),
+    );
+    // Where the heading is unknown the hold is out: the command is 1.5 x the avoidance, clamped.
+    // At a known heading the gated hold is added unscaled: the difference is 0.5 x the avoidance.
+    let mut turned = 0;
+    for k in 0..20 {
+        let f = frame(k);
+        let yaw = a.yaw_of(&f).unwrap();
+        let expected = (1.5 * yaw).clamp(-1.0, 1.0);
+        assert!((b.command_of(&f, None).unwrap() - expected).abs() < 1e-6);
+        let (ca, cb) = (
+            a.command_of(&f, Some(0.4)).unwrap(),
+            b.command_of(&f, Some(0.4)).unwrap(),
+        );
+        if ca.abs() < 0.9 && cb.abs() < 0.9 {
+            assert!((cb - ca - 0.5 * yaw).abs() < 1e-5, "{ca} {cb} {yaw}");
+            turned += usize::from(yaw.abs() > 0.01);
+        }
+    }
+    assert!(turned > 5, "the frames must ask for some avoidance");
+
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("p");
+    gained.save(&dir).unwrap();
+    let text = std::fs::read_to_string(dir.join("policy.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["avoid_gain"], 1.5);
+    assert_eq!(ComposedPolicy::load(&dir).unwrap().avoid_gain, 1.5);
+    // A policy flown as fitted writes no gain, and a policy.json without one flies 1.
+    plain.save(&dir).unwrap();
+    let text = std::fs::read_to_string(dir.join("policy.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert!(v.get("avoid_gain").is_none(), "{text}");
+    assert_eq!(ComposedPolicy::load(&dir).unwrap().avoid_gain, 1.0);
+    // A bare avoidance model with a gain needs policy.json to carry it.
+    let bare = ComposedPolicy {
+        avoid_gain: 1.3,
+        ..ComposedPolicy::from(plain.avoid.clone())
+    };
+    bare.save(&dir).unwrap();
+    assert!(dir.join("policy.json").is_file());
+    assert_eq!(ComposedPolicy::load(&dir).unwrap().avoid_gain, 1.3);
+    // A gain that is not a positive number names the file.
+    let text = std::fs::read_to_string(dir.join("policy.json")).unwrap();
+    std::fs::write(
+        dir.join("policy.json"),
+        text.replace("\"avoid_gain\": 1.3", "\"avoid_gain\": -2.0"),
+    )
+    .unwrap();
+    let e = ComposedPolicy::load(&dir).unwrap_err().to_string();
+    assert!(
+        e.contains("avoidance gain") && e.contains("policy.json"),
+        "{e}"
     );
 }

@@ -56,6 +56,11 @@ pub const VALIDATION_SEED_OFFSET: u64 = 2_000_000;
 /// ridge for a person's labels").
 pub const PERSON_LAMBDA: f64 = 0.03;
 
+/// The avoidance gain of runs labelled by a person unless one is given: their joint fit's
+/// avoidance, flown as fitted, turns too little at a trunk ahead (BENCHMARKS.md, "The
+/// avoidance gain").
+pub const PERSON_AVOID_GAIN: f64 = 1.3;
+
 /// The delivered model's directory inside a run: a copy of the validation-chosen iteration's.
 pub const DELIVERED_MODEL: &str = "model";
 
@@ -92,6 +97,10 @@ pub struct DaggerOptions {
     pub lambda: Option<f64>,
     /// Multiple of the median-heuristic kernel width.
     pub gamma_scale: f64,
+    /// Every model's avoidance prediction is flown times this ([`ComposedPolicy::avoid_gain`]);
+    /// runs saved before the option flew 1.
+    #[serde(default = "unit_gain")]
+    pub avoid_gain: f64,
     /// Who labels the visited frames.
     #[serde(default)]
     pub labeller: Labeller,
@@ -105,6 +114,11 @@ pub struct DaggerOptions {
 
 fn kept_before_the_option() -> bool {
     true
+}
+
+/// The avoidance gain of runs saved before the option.
+pub(crate) fn unit_gain() -> f64 {
+    1.0
 }
 
 /// Who labels the frames of a run.
@@ -141,6 +155,7 @@ impl Default for DaggerOptions {
             }),
             lambda: Some(0.01),
             gamma_scale: 0.25,
+            avoid_gain: 1.0,
             labeller: Labeller::Oracle,
             keep_frames: false,
         }
@@ -490,6 +505,7 @@ fn fit(
         let (mut policy, report) =
             policy_fit::fit(design, &data.x, d, &data.y, &headings, &fit_opts)?;
         policy_fit::set_provenance(&mut policy, Some(iteration as u32), &[]);
+        policy.avoid_gain = opts.avoid_gain;
         return Ok((policy, report));
     }
     let (mut model, report, gate) = if is_gated(opts) {
@@ -524,6 +540,7 @@ fn fit(
         gate,
         hold: opts.hold,
         joint: None,
+        avoid_gain: opts.avoid_gain,
     };
     Ok((policy, report))
 }

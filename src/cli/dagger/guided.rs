@@ -148,6 +148,9 @@ fn options(args: &Args, base: &GuidedOptions, kind: PilotKind) -> anyhow::Result
     if let Some(g) = args.gamma_scale {
         o.gamma_scale = g;
     }
+    if let Some(g) = args.avoid_gain {
+        o.avoid_gain = g;
+    }
     o.sim = super::sim_settings(args, o.sim)?;
     if args.threads > 0 {
         o.threads = args.threads;
