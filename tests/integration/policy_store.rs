@@ -128,15 +128,12 @@ fn the_older_layout_names_its_bad_fields() {
     };
     let dir = tmp.path().join("m");
     copy(&dir);
-    let gate_json = dir.join("gate/model.json");
-    let text = std::fs::read_to_string(&gate_json).unwrap();
-    assert!(text.contains("\"gate_power\": 3.0"), "{text}");
-    std::fs::write(
-        &gate_json,
-        text.replace("\"gate_power\": 3.0", "\"gate_power\": -1.0"),
-    )
-    .unwrap();
-    let e = ComposedPolicy::load(&dir).unwrap_err().to_string();
+    let e = load_error_with(
+        &dir.join("gate/model.json"),
+        "\"gate_power\": 3.0",
+        "\"gate_power\": -1.0",
+        &dir,
+    );
     assert!(
         e.contains("gate_power") && e.contains("gate/model.json"),
         "{e}"
@@ -147,6 +144,15 @@ fn the_older_layout_names_its_bad_fields() {
         e.contains("unknown field `gate`") && e.contains("model.json"),
         "{e}"
     );
+}
+
+/// The error loading the policy in `dir` gives after `from` (which `file` must hold) is replaced
+/// by `to` in `file`.
+fn load_error_with(file: &Path, from: &str, to: &str, dir: &Path) -> String {
+    let text = std::fs::read_to_string(file).unwrap();
+    assert!(text.contains(from), "{text}");
+    std::fs::write(file, text.replace(from, to)).unwrap();
+    ComposedPolicy::load(dir).unwrap_err().to_string()
 }
 
 /// A gated policy with a hold on synthetic frames, fitted as `sudav dagger` fits one.
@@ -299,13 +305,12 @@ fn an_avoidance_gain_scales_the_avoidance_alone_and_is_kept_in_policy_json() {
     assert!(dir.join("policy.json").is_file());
     assert_eq!(ComposedPolicy::load(&dir).unwrap().avoid_gain, 1.3);
     // A gain that is not a positive number names the file.
-    let text = std::fs::read_to_string(dir.join("policy.json")).unwrap();
-    std::fs::write(
-        dir.join("policy.json"),
-        text.replace("\"avoid_gain\": 1.3", "\"avoid_gain\": -2.0"),
-    )
-    .unwrap();
-    let e = ComposedPolicy::load(&dir).unwrap_err().to_string();
+    let e = load_error_with(
+        &dir.join("policy.json"),
+        "\"avoid_gain\": 1.3",
+        "\"avoid_gain\": -2.0",
+        &dir,
+    );
     assert!(
         e.contains("avoidance gain") && e.contains("policy.json"),
         "{e}"
