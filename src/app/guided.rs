@@ -58,7 +58,7 @@ pub struct GuidedOptions {
     pub hold: HeadingHold,
     /// The policy's avoidance prediction is flown times this ([`ComposedPolicy::avoid_gain`]);
     /// runs saved before the option flew 1.
-    #[serde(default = "dagger::unit_gain")]
+    #[serde(default = "crate::policy::composed::unit_gain")]
     pub avoid_gain: f64,
     /// Simulator settings.
     pub sim: SimSettings,

@@ -2,9 +2,9 @@
 //! model with its power, and an optional heading hold.
 //!
 //! The command flown for a frame `x` at heading `h` is
-//! `clamp(avoid_gain * avoid(x) + gate(x) * hold(h), -1, 1)`, with `gate(x) = clamp(g(x), 0, 1)^power` for a
-//! gate model `g` (1 without one) and `hold(h) = gain * wrap(goal - h)` (0 without a hold or a
-//! known heading). [`ModelPolicy`](super::ModelPolicy) flies it; [`super::store`] keeps it on
+//! `clamp(avoid_gain * avoid(x) + gate(x) * hold(h), -1, 1)`, with
+//! `gate(x) = clamp(g(x), 0, 1)^power` for a gate model `g` (1 without one) and
+//! `hold(h) = gain * wrap(goal - h)` (0 without a hold or a known heading). [`ModelPolicy`](super::ModelPolicy) flies it; [`super::store`] keeps it on
 //! disk.
 
 use std::sync::Arc;
@@ -54,6 +54,11 @@ pub struct ComposedPolicy {
     /// part of the ridge's shrinkage of the large turns a trunk ahead needs (BENCHMARKS.md,
     /// "The avoidance gain").
     pub avoid_gain: f64,
+}
+
+/// The avoidance gain of a policy flown as fitted (and of files and runs saved before the gain).
+pub(crate) fn unit_gain() -> f64 {
+    1.0
 }
 
 impl From<Arc<Model>> for ComposedPolicy {

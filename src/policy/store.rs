@@ -47,7 +47,8 @@ pub const JOINT_DIR: &str = "joint";
 /// The command formula, written into `policy.json` for whoever reads it without sudav.
 const COMMAND: &str =
     "clamp(avoid_gain * avoid(x) + g * hold(heading), -1, 1), where avoid is the avoidance \
-    model's prediction for the frame's features x, avoid_gain is 1 where absent, g = clamp(gate(x), 0, 1)^power with a gate (1 without), \
+    model's prediction for the frame's features x, avoid_gain is 1 where absent, \
+    g = clamp(gate(x), 0, 1)^power with a gate (1 without), \
     hold(heading) = gain_per_rad * wrap(goal_rad - heading) into [-pi, pi) with a hold (0 without, \
     or where the heading is unknown)";
 
@@ -65,16 +66,14 @@ struct PolicyJson {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     joint: Option<JointJson>,
     /// The avoidance model's prediction is flown times this.
-    #[serde(default = "unit_gain", skip_serializing_if = "is_unit_gain")]
+    #[serde(
+        default = "super::composed::unit_gain",
+        skip_serializing_if = "is_unit_gain"
+    )]
     avoid_gain: f64,
     /// The command formula (informative; not read).
     #[serde(default)]
     command: String,
-}
-
-/// The avoidance gain of a `policy.json` without one.
-fn unit_gain() -> f64 {
-    1.0
 }
 
 /// Whether `g` is the gain written as no gain (the files of policies flown as fitted stay as

@@ -99,7 +99,7 @@ pub struct DaggerOptions {
     pub gamma_scale: f64,
     /// Every model's avoidance prediction is flown times this ([`ComposedPolicy::avoid_gain`]);
     /// runs saved before the option flew 1.
-    #[serde(default = "unit_gain")]
+    #[serde(default = "crate::policy::composed::unit_gain")]
     pub avoid_gain: f64,
     /// Who labels the visited frames.
     #[serde(default)]
@@ -114,11 +114,6 @@ pub struct DaggerOptions {
 
 fn kept_before_the_option() -> bool {
     true
-}
-
-/// The avoidance gain of runs saved before the option.
-pub(crate) fn unit_gain() -> f64 {
-    1.0
 }
 
 /// Who labels the frames of a run.
