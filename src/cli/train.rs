@@ -77,7 +77,7 @@ pub struct Args {
     pub hold_gain: f64,
     /// Fly the avoidance model's prediction times this (`sudav dagger --labeller person` flies
     /// 1.3; the heading hold is not scaled) [default: 1; with --update, the model's own].
-    #[arg(long, value_name = "GAIN")]
+    #[arg(long, value_name = "GAIN", allow_negative_numbers = true)]
     pub avoid_gain: Option<f64>,
     /// Multiple of the median-heuristic gamma (instead of the median heuristic itself).
     #[arg(long, value_name = "SCALE", conflicts_with_all = ["gamma", "gamma_search"])]

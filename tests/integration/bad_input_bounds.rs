@@ -100,6 +100,7 @@ fn dagger_flags_out_of_range_are_refused_by_name() {
         ("--lambda", "-1"),
         ("--hold-gain", "NaN"),
         ("--avoid-gain", "0"),
+        ("--avoid-gain", "-1"),
         ("--keep-every", "0"),
         ("--train-forests", "0"),
     ] {
