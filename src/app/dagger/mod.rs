@@ -986,7 +986,8 @@ fn iterate(
         };
         on_event(Event::Iteration(&row));
         report.iterations.push(row);
-        let chosen = report::choose(&report.iterations);
+        let step_m = opts.sim.vehicle.speed_mps * opts.sim.vehicle.dt_s;
+        let chosen = report::choose(&report.iterations, step_m);
         if chosen.as_ref().map(|c| c.iteration) == Some(iteration)
             || !out.join(DELIVERED_MODEL).exists()
         {

@@ -78,26 +78,36 @@ pub struct Chosen {
 /// The delivered iteration of `rows`: the highest validation success rate, ties broken by the
 /// longer mean validation distance, then by the later iteration (more frames aggregated); the
 /// last iteration when the rows have no validation figures. `None` for no rows.
-pub fn choose(rows: &[IterationReport]) -> Option<Chosen> {
+///
+/// Mean distances within `tie_m` of each other are a tie: every flight that reaches the end of
+/// a forest stops within one step past it, so between two models that fly every validation
+/// forest the distance differs only by that overshoot and must not decide.
+pub fn choose(rows: &[IterationReport], tie_m: f64) -> Option<Chosen> {
     let last = rows.last()?;
-    let scored = rows.iter().filter_map(|r| {
-        Some((
-            r.validation_success_rate?,
-            r.validation_mean_distance_m?,
-            r.iteration,
-        ))
-    });
-    let best = scored.max_by(|a, b| {
-        a.0.total_cmp(&b.0)
-            .then(a.1.total_cmp(&b.1))
-            .then(a.2.cmp(&b.2))
-    });
+    let mut best: Option<(f64, f64, usize)> = None;
+    for r in rows {
+        let (Some(rate), Some(distance_m)) =
+            (r.validation_success_rate, r.validation_mean_distance_m)
+        else {
+            continue;
+        };
+        let better = match best {
+            None => true,
+            Some((b_rate, b_distance_m, _)) => {
+                rate > b_rate || (rate == b_rate && distance_m >= b_distance_m - tie_m)
+            }
+        };
+        if better {
+            best = Some((rate, distance_m, r.iteration));
+        }
+    }
     Some(match best {
         Some((rate, distance_m, iteration)) => Chosen {
             iteration,
             reason: format!(
                 "best on the validation forests: {:.0} % flown, mean {distance_m:.1} m \
-                 (ties go to the longer distance, then the later iteration)",
+                 (ties go to the longer distance, then the later iteration; distances within \
+                 {tie_m:.2} m, one step, are a tie)",
                 100.0 * rate
             ),
         },
@@ -176,18 +186,37 @@ mod tests {
             row(4, Some((0.95, 192.8))),
             row(5, Some((0.85, 180.0))),
         ];
-        assert_eq!(choose(&rows).unwrap().iteration, 4);
-        assert_eq!(choose(&rows[..4]).unwrap().iteration, 2);
-        assert_eq!(choose(&rows[..2]).unwrap().iteration, 1);
-        assert!(choose(&rows).unwrap().reason.contains("95 %"));
+        assert_eq!(choose(&rows, 0.1).unwrap().iteration, 4);
+        assert_eq!(choose(&rows[..4], 0.1).unwrap().iteration, 2);
+        assert_eq!(choose(&rows[..2], 0.1).unwrap().iteration, 1);
+        assert!(choose(&rows, 0.1).unwrap().reason.contains("95 %"));
+    }
+
+    #[test]
+    fn distances_within_one_step_are_a_tie_that_the_later_iteration_wins() {
+        // Figures of a person-labelled run: iterations 1 and 5 fly all 20 validation forests,
+        // 198.045 m and 198.042 m on average (the last step's overshoot).
+        let rows = [
+            row(0, Some((0.0, 76.4))),
+            row(1, Some((1.0, 198.045))),
+            row(2, Some((0.75, 164.2))),
+            row(3, Some((0.95, 189.9))),
+            row(4, Some((0.95, 191.6))),
+            row(5, Some((1.0, 198.042))),
+        ];
+        assert_eq!(choose(&rows, 0.1).unwrap().iteration, 5);
+        assert_eq!(choose(&rows, 0.0).unwrap().iteration, 1);
+        // A shorter mean distance by more than the step still loses.
+        let rows = [row(1, Some((0.95, 195.0))), row(2, Some((0.95, 194.0)))];
+        assert_eq!(choose(&rows, 0.1).unwrap().iteration, 1);
     }
 
     #[test]
     fn without_validation_figures_the_last_iteration_is_delivered() {
         let rows = [row(0, None), row(1, None), row(2, None)];
-        let c = choose(&rows).unwrap();
+        let c = choose(&rows, 0.1).unwrap();
         assert_eq!(c.iteration, 2);
         assert!(c.reason.contains("no validation"), "{}", c.reason);
-        assert_eq!(choose(&[]), None);
+        assert_eq!(choose(&[], 0.1), None);
     }
 }
