@@ -39,18 +39,34 @@ impl Joystick {
     /// The next pending input, without waiting.
     pub fn poll(&mut self) -> Option<PilotInput> {
         while let Some(ev) = self.gilrs.next_event() {
-            match ev.event {
-                EventType::AxisChanged(Axis::LeftStickX, v, _) => {
-                    return Some(PilotInput::SteerTo(dead_zone(v)))
-                }
-                EventType::ButtonPressed(Button::South | Button::Start, _) => {
-                    return Some(PilotInput::ToggleFlight)
-                }
-                EventType::ButtonPressed(Button::Select, _) => return Some(PilotInput::Quit),
-                _ => {}
+            let input = match ev.event {
+                EventType::AxisChanged(axis, v, _) => axis_input(axis, v),
+                EventType::ButtonPressed(button, _) => button_input(button),
+                _ => None,
+            };
+            if input.is_some() {
+                return input;
             }
         }
         None
+    }
+}
+
+/// What a stick moved to `v` means: the left stick's x axis sets the yaw (after the dead zone);
+/// the other axes mean nothing.
+pub fn axis_input(axis: Axis, v: f32) -> Option<PilotInput> {
+    match axis {
+        Axis::LeftStickX => Some(PilotInput::SteerTo(dead_zone(v))),
+        _ => None,
+    }
+}
+
+/// What a pressed button means: A (south) or Start starts / pauses, Select ends the flight.
+pub fn button_input(button: Button) -> Option<PilotInput> {
+    match button {
+        Button::South | Button::Start => Some(PilotInput::ToggleFlight),
+        Button::Select => Some(PilotInput::Quit),
+        _ => None,
     }
 }
 
@@ -75,5 +91,23 @@ mod tests {
         assert_eq!(dead_zone(1.0), 1.0);
         assert!(dead_zone(DEAD_ZONE + 1e-4).abs() < 1e-3);
         assert_eq!(dead_zone(f32::NAN), 0.0);
+    }
+
+    #[test]
+    fn the_left_stick_steers_and_three_buttons_start_pause_and_end() {
+        assert_eq!(
+            axis_input(Axis::LeftStickX, -1.0),
+            Some(PilotInput::SteerTo(-1.0))
+        );
+        assert_eq!(
+            axis_input(Axis::LeftStickX, 0.03),
+            Some(PilotInput::SteerTo(0.0))
+        );
+        assert_eq!(axis_input(Axis::LeftStickY, 1.0), None);
+        assert_eq!(axis_input(Axis::RightStickX, 1.0), None);
+        assert_eq!(button_input(Button::South), Some(PilotInput::ToggleFlight));
+        assert_eq!(button_input(Button::Start), Some(PilotInput::ToggleFlight));
+        assert_eq!(button_input(Button::Select), Some(PilotInput::Quit));
+        assert_eq!(button_input(Button::East), None);
     }
 }
