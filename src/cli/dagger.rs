@@ -93,7 +93,7 @@ pub struct Args {
     pub gamma_scale: Option<f64>,
     /// Fly every model's avoidance prediction times this (above 1: it undoes part of the
     /// ridge's shrinkage of the large turns a trunk ahead needs; the heading hold is not
-    /// scaled) [default: 1; 1.3 with --labeller person or --pilot].
+    /// scaled) [default: 1; 1.6 with --labeller person or --pilot].
     #[arg(long, value_parser = positive, allow_negative_numbers = true)]
     pub avoid_gain: Option<f64>,
     /// Who labels the visited frames: `oracle` (the expert's exact command, and with the heading

@@ -76,7 +76,7 @@ pub struct Args {
     #[arg(long, default_value_t = 2.0, value_name = "GAIN")]
     pub hold_gain: f64,
     /// Fly the avoidance model's prediction times this (`sudav dagger --labeller person` flies
-    /// 1.3; the heading hold is not scaled) [default: 1; with --update, the model's own].
+    /// 1.6; the heading hold is not scaled) [default: 1; with --update, the model's own].
     #[arg(long, value_name = "GAIN", allow_negative_numbers = true)]
     pub avoid_gain: Option<f64>,
     /// Multiple of the median-heuristic gamma (instead of the median heuristic itself).

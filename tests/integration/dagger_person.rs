@@ -147,7 +147,7 @@ fn person_run_and_train_build_the_same_joint_policy() {
             "--gamma-scale",
             "0.25",
             "--avoid-gain",
-            "1.3",
+            "1.6",
             "--keep-every",
             "3",
             "--seed",
@@ -206,7 +206,7 @@ fn person_run_and_train_build_the_same_joint_policy() {
     let before = ComposedPolicy::load(&base).unwrap();
     assert_eq!(up.avoid.n_support(), 60);
     assert_eq!(
-        up.avoid_gain, 1.3,
+        up.avoid_gain, 1.6,
         "the update keeps the gain it is flown with"
     );
     assert!(up.avoid.shares_support(&before.avoid), "same landmarks");

@@ -59,7 +59,7 @@ pub const PERSON_LAMBDA: f64 = 0.03;
 /// The avoidance gain of runs labelled by a person unless one is given: their joint fit's
 /// avoidance, flown as fitted, turns too little at a trunk ahead (BENCHMARKS.md, "The
 /// avoidance gain").
-pub const PERSON_AVOID_GAIN: f64 = 1.3;
+pub const PERSON_AVOID_GAIN: f64 = 1.6;
 
 /// The delivered model's directory inside a run: a copy of the validation-chosen iteration's.
 pub const DELIVERED_MODEL: &str = "model";
