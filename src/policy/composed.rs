@@ -4,8 +4,8 @@
 //! The command flown for a frame `x` at heading `h` is
 //! `clamp(avoid_gain * avoid(x) + gate(x) * hold(h), -1, 1)`, with
 //! `gate(x) = clamp(g(x), 0, 1)^power` for a gate model `g` (1 without one) and
-//! `hold(h) = gain * wrap(goal - h)` (0 without a hold or a known heading). [`ModelPolicy`](super::ModelPolicy) flies it; [`super::store`] keeps it on
-//! disk.
+//! `hold(h) = gain * wrap(goal - h)` (0 without a hold or a known heading).
+//! [`ModelPolicy`](super::ModelPolicy) flies it; [`super::store`] keeps it on disk.
 
 use std::sync::Arc;
 
