@@ -17,6 +17,7 @@ mod integration {
     mod dagger_cli;
     mod dagger_guided;
     mod dagger_guided_drone;
+    mod dagger_oracle_joint;
     mod dagger_person;
     mod dagger_resume_cli;
     mod drone_check_cli;

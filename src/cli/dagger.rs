@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
-use sudav::app::dagger::{self, report, DaggerOptions, Event, Labeller};
+use sudav::app::dagger::{self, report, DaggerOptions, Event, Labeller, OracleFit};
 use sudav::relabel::scripted::PersonLabeller;
 use sudav::sim::SimSettings;
 
@@ -83,8 +83,7 @@ pub struct Args {
     #[arg(long, value_parser = non_negative, allow_negative_numbers = true)]
     pub hold_gain: Option<f64>,
     /// Ridge lambda (0: choose it by leave-one-out, which favours too small a ridge on
-    /// near-duplicate neighbouring frames) [default: 0.01; 0.03 with --labeller person or
-    /// --pilot, whose labels are noisier].
+    /// near-duplicate neighbouring frames) [default: 0.03; 0.01 with --oracle-fit parts].
     #[arg(long, value_parser = non_negative, allow_negative_numbers = true)]
     pub lambda: Option<f64>,
     /// Multiple of the median-heuristic kernel width gamma (below 1: a smoother model)
@@ -93,17 +92,23 @@ pub struct Args {
     pub gamma_scale: Option<f64>,
     /// Fly every model's avoidance prediction times this (above 1: it undoes part of the
     /// ridge's shrinkage of the large turns a trunk ahead needs; the heading hold is not
-    /// scaled) [default: 1; 1.6 with --labeller person or --pilot].
+    /// scaled) [default: 1.6; 1 with --oracle-fit parts].
     #[arg(long, value_parser = positive, allow_negative_numbers = true)]
     pub avoid_gain: Option<f64>,
-    /// Who labels the visited frames: `oracle` (the expert's exact command, and with the heading
-    /// hold its avoidance and gate apart, which no person can give) or `person` (a scripted
+    /// Who labels the visited frames: `oracle` (the expert's exact command; see --oracle-fit)
+    /// or `person` (a scripted
     /// person at the relabel terminal: the visible expert's whole command plus noise, rounded to
     /// the keys' 0.1 steps, some frames skipped, typed through the relabel state machine; the
     /// model is then the joint fit of the labels at the frames' headings, as `sudav train
     /// --design joint` builds it) [default: oracle].
     #[arg(long, value_enum)]
     pub labeller: Option<LabellerArg>,
+    /// How the oracle's labels make the policy when there is a heading hold: `joint` (its
+    /// whole command fitted at the frames' headings, as a person's labels are) or `parts` (the
+    /// visible expert's avoidance and how free the goal direction is, fitted apart: labels no
+    /// person can give) [default: joint].
+    #[arg(long, value_enum)]
+    pub oracle_fit: Option<OracleFitArg>,
     /// The scripted person's error before rounding: standard deviation, command units
     /// [default: 0.1].
     #[arg(long, value_name = "SD", value_parser = non_negative, requires = "labeller")]
@@ -151,6 +156,24 @@ pub enum LabellerArg {
     Oracle,
     /// A scripted person.
     Person,
+}
+
+/// The designs of `--oracle-fit`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum OracleFitArg {
+    /// The expert's whole command, fitted jointly at the frames' headings.
+    Joint,
+    /// The visible expert's avoidance and gate, fitted apart.
+    Parts,
+}
+
+impl From<OracleFitArg> for OracleFit {
+    fn from(a: OracleFitArg) -> OracleFit {
+        match a {
+            OracleFitArg::Joint => OracleFit::Joint,
+            OracleFitArg::Parts => OracleFit::Parts,
+        }
+    }
 }
 
 /// A finite number >= 0 (clap value parser).
@@ -222,10 +245,10 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
                 Labeller::Person(p) => p,
                 Labeller::Oracle => {
                     if args.lambda.is_none() {
-                        opts.lambda = Some(dagger::PERSON_LAMBDA);
+                        opts.lambda = Some(dagger::JOINT_LAMBDA);
                     }
                     if args.avoid_gain.is_none() {
-                        opts.avoid_gain = dagger::PERSON_AVOID_GAIN;
+                        opts.avoid_gain = dagger::JOINT_AVOID_GAIN;
                     }
                     PersonLabeller::default()
                 }
@@ -238,6 +261,23 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
             opts.labeller = Labeller::Person(p);
         }
         None => {}
+    }
+    if let Some(fit) = args.oracle_fit.map(OracleFit::from) {
+        if let Labeller::Person(_) = opts.labeller {
+            bail!(
+                "--oracle-fit is how the oracle's labels are fitted: a person's labels are always \
+                 fitted jointly (drop --oracle-fit, or use --labeller oracle)"
+            );
+        }
+        if fit != opts.oracle_fit {
+            opts.oracle_fit = fit;
+            if args.lambda.is_none() {
+                opts.lambda = Some(fit.default_lambda());
+            }
+            if args.avoid_gain.is_none() {
+                opts.avoid_gain = fit.default_avoid_gain();
+            }
+        }
     }
     opts.sim = sim_settings(args, opts.sim)?;
     if args.threads > 0 {
@@ -351,6 +391,12 @@ fn differences(args: &Args, saved: &DaggerOptions) -> anyhow::Result<Vec<String>
         args.labeller.is_some(),
         serde_json::to_value(asked.labeller)?,
         serde_json::to_value(saved.labeller)?,
+    );
+    check(
+        "--oracle-fit",
+        args.oracle_fit.is_some(),
+        serde_json::to_value(asked.oracle_fit)?,
+        serde_json::to_value(saved.oracle_fit)?,
     );
     check(
         "--variation",

@@ -1,5 +1,6 @@
-//! End-to-end test of `sudav dagger --sim` on short forests: the JSON report, the gated models
-//! on disk (policy.json beside the avoidance and gate models), sessions, plots and `--resume`.
+//! End-to-end test of `sudav dagger --sim --oracle-fit parts` on short forests: the JSON report,
+//! the gated models on disk (policy.json beside the avoidance and gate models), sessions, plots
+//! and `--resume`.
 
 use std::path::Path;
 use std::process::Command;
@@ -84,6 +85,8 @@ fn dagger_runs_resumes_and_saves_gated_models() {
             "1",
             "--json",
             "--keep-frames",
+            "--oracle-fit",
+            "parts",
         ])
         .args(common)
         .arg("--sim-settings")

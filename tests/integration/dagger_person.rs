@@ -127,11 +127,11 @@ fn person_run_and_train_build_the_same_joint_policy() {
     // raise it by a few parts in a billion where the kernel matrix is nearly singular).
     let lambda = dagger1.avoid.lambda();
     assert!(
-        (lambda / sudav::app::dagger::PERSON_LAMBDA - 1.0).abs() < 1e-6,
+        (lambda / sudav::app::dagger::JOINT_LAMBDA - 1.0).abs() < 1e-6,
         "lambda {lambda}"
     );
     // ... and the person's avoidance gain.
-    assert_eq!(dagger1.avoid_gain, sudav::app::dagger::PERSON_AVOID_GAIN);
+    assert_eq!(dagger1.avoid_gain, sudav::app::dagger::JOINT_AVOID_GAIN);
 
     // train on the sessions of iterations 0 and 1 with DAgger's flags and iteration 1's seed.
     let flags = |seed: &str| -> Vec<String> {

@@ -117,11 +117,11 @@ fn an_existing_run_is_refused_overwritten_or_resumed_with_its_own_options() {
     assert!(!differ.status.success(), "{text}");
     assert!(text.contains("--seed: given 5, the run has 0"), "{text}");
     assert!(
-        text.contains("--lambda: given 0.5, the run has 0.01"),
+        text.contains("--lambda: given 0.5, the run has 0.03"),
         "{text}"
     );
     assert!(
-        text.contains("--avoid-gain: given 1.3, the run has 1.0"),
+        text.contains("--avoid-gain: given 1.3, the run has 1.6"),
         "{text}"
     );
     let keep = sudav()

@@ -9,15 +9,18 @@
 //! model, `DIR/model` (DAgger returns the best policy on validation, Ross, Gordon and Bagnell
 //! 2011), so the held-out figure of the delivered model is not chosen on the forests it reports.
 //!
-//! With the visible-only expert (the default) and a heading hold the run is *gated*: the expert's
-//! command is `clamp(gate * hold + avoid)`, where the avoidance and the gate depend on the view
-//! alone and the hold on the heading, so two kernel ridge models are fitted on the same frames
-//! and landmarks, one to the avoidance and one to how free the goal direction is (the gate
-//! model, saved beside it in the policy directory), and the policy flies
-//! `clamp(avoid + clamp(free, 0, 1)^gate_power * hold)`: the free fraction is smoother in the
-//! view than its cube, so a ridge model learns it with less error where the gate is nearly
-//! shut. Learning the command less the hold in one model instead asks the image for the
-//! heading whenever the gate closes (BENCHMARKS.md).
+//! With a heading hold the oracle's labels are fitted one of two ways ([`OracleFit`]). By
+//! default (`joint`) the label is the expert's whole command, fitted as a person's labels are:
+//! `a(x) + g(x) * hold(heading)`, both functions of the view fitted together at the frames'
+//! headings ([`JointFit`]). With `parts` and the visible-only expert, whose command is
+//! `clamp(gate * hold + avoid)` with the avoidance and the gate depending on the view alone,
+//! two kernel ridge models are fitted on the same frames and landmarks, one to the avoidance
+//! and one to how free the goal direction is (the gate model, saved beside it in the policy
+//! directory), and the policy flies `clamp(avoid + clamp(free, 0, 1)^gate_power * hold)`. The
+//! parts are labels no person can give; with the drone's camera the joint fit's delivered
+//! models also fly more held-out forests (BENCHMARKS.md, "DAgger with the drone's camera").
+//! Learning the command less the hold in one model instead asks the image for the heading
+//! whenever the gate closes.
 
 pub mod plot;
 pub mod report;
@@ -51,15 +54,21 @@ pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
 /// and the held-out seeds.
 pub const VALIDATION_SEED_OFFSET: u64 = 2_000_000;
 
-/// The ridge of runs labelled by a person (scripted or at the terminal) unless one is given: their
-/// labels carry noise and 0.1 steps, which the oracle's 0.01 fits (BENCHMARKS.md, "Choosing the
-/// ridge for a person's labels").
-pub const PERSON_LAMBDA: f64 = 0.03;
+/// The ridge of runs that fit the joint design (the oracle's default, and every run labelled by
+/// a person) unless one is given: a person's labels carry noise and 0.1 steps, which 0.01 fits
+/// (BENCHMARKS.md, "Choosing the ridge for a person's labels").
+pub const JOINT_LAMBDA: f64 = 0.03;
 
-/// The avoidance gain of runs labelled by a person unless one is given: their joint fit's
+/// The avoidance gain of runs that fit the joint design unless one is given: the joint fit's
 /// avoidance, flown as fitted, turns too little at a trunk ahead (BENCHMARKS.md, "The
 /// avoidance gain").
-pub const PERSON_AVOID_GAIN: f64 = 1.6;
+pub const JOINT_AVOID_GAIN: f64 = 1.6;
+
+/// The ridge of oracle runs that fit the expert's parts apart ([`OracleFit::Parts`]).
+pub const PARTS_LAMBDA: f64 = 0.01;
+
+/// The avoidance gain of oracle runs that fit the expert's parts apart.
+pub const PARTS_AVOID_GAIN: f64 = 1.0;
 
 /// The delivered model's directory inside a run: a copy of the validation-chosen iteration's.
 pub const DELIVERED_MODEL: &str = "model";
@@ -104,6 +113,10 @@ pub struct DaggerOptions {
     /// Who labels the visited frames.
     #[serde(default)]
     pub labeller: Labeller,
+    /// How the oracle's labels make a policy when there is a heading hold (runs labelled by a
+    /// person always fit the joint design); runs saved before the option fitted the parts.
+    #[serde(default = "parts_before_the_option")]
+    pub oracle_fit: OracleFit,
     /// Keep every visited frame of the training flights as a PNG (for `relabel`, or to study
     /// them). Without it a training session keeps its rows, labels and the features of its kept
     /// frames (`stored-features.npy`): all that resuming and `train` need, at about a thirtieth
@@ -114,6 +127,41 @@ pub struct DaggerOptions {
 
 fn kept_before_the_option() -> bool {
     true
+}
+
+fn parts_before_the_option() -> OracleFit {
+    OracleFit::Parts
+}
+
+/// How an oracle-labelled run with a heading hold fits its policy.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OracleFit {
+    /// The expert's whole command at every frame, fitted jointly at the frames' headings as a
+    /// person's labels are ([`JointFit`]).
+    #[default]
+    Joint,
+    /// The visible expert's avoidance and how free the goal direction is, fitted apart (labels
+    /// no person can give); without the visible-only expert, the command less the hold.
+    Parts,
+}
+
+impl OracleFit {
+    /// The ridge a run of this design gets unless one is given.
+    pub fn default_lambda(self) -> f64 {
+        match self {
+            OracleFit::Joint => JOINT_LAMBDA,
+            OracleFit::Parts => PARTS_LAMBDA,
+        }
+    }
+
+    /// The avoidance gain a run of this design gets unless one is given.
+    pub fn default_avoid_gain(self) -> f64 {
+        match self {
+            OracleFit::Joint => JOINT_AVOID_GAIN,
+            OracleFit::Parts => PARTS_AVOID_GAIN,
+        }
+    }
 }
 
 /// Who labels the frames of a run.
@@ -148,10 +196,11 @@ impl Default for DaggerOptions {
                 gain_per_rad: 2.0,
                 goal_rad: 0.0,
             }),
-            lambda: Some(0.01),
+            lambda: Some(JOINT_LAMBDA),
             gamma_scale: 0.25,
-            avoid_gain: 1.0,
+            avoid_gain: JOINT_AVOID_GAIN,
             labeller: Labeller::Oracle,
+            oracle_fit: OracleFit::Joint,
             keep_frames: false,
         }
     }
@@ -223,7 +272,7 @@ struct Dataset {
     y: Vec<f64>,
     /// Gated runs: how free the goal direction is in each frame (the gate before its power).
     gate: Vec<f64>,
-    /// Person-labelled runs: the heading of each frame.
+    /// Joint runs: the heading of each frame.
     headings: Vec<f64>,
     /// Frames visited by all training flights (every one labelled; only some kept).
     visited: usize,
@@ -244,6 +293,8 @@ struct Collector {
     /// Gated runs: the avoidance is the target and the gate is learned beside it.
     gated: bool,
     gate: Vec<f64>,
+    /// Oracle runs of the joint design: the expert's command is the target, at the heading.
+    joint: bool,
     /// The frame number of each row of `x` (stored in the session beside its rows).
     stored: Vec<usize>,
     /// Person-labelled runs: the expert's command at every frame (what the person steers by),
@@ -251,6 +302,7 @@ struct Collector {
     person: Option<PersonLabeller>,
     truth: Vec<f32>,
     kept: Vec<(usize, f64)>,
+    /// Joint runs: the heading of each row of `x`.
     headings: Vec<f64>,
 }
 
@@ -318,6 +370,20 @@ impl Recorder for Collector {
             return self.record_for_person(obs, &pose, yaw);
         }
         let frame = self.session.write(obs, yaw, false)?;
+        if self.joint {
+            let label = self.expert.command_at(&pose);
+            if let Some(relabels) = &mut self.relabels {
+                relabels.append(frame, label, "expert")?;
+            }
+            if frame.is_multiple_of(self.keep_every) {
+                self.features.extract(&obs.frame, &mut self.buffer)?;
+                self.x.extend_from_slice(&self.buffer);
+                self.stored.push(frame);
+                self.y.push(f64::from(label));
+                self.headings.push(pose.heading_rad);
+            }
+            return Ok(());
+        }
         // One evaluation of the expert: its parts in a gated run, else its command.
         let parts = self.expert.visible_parts(&pose).filter(|_| self.gated);
         let label = match parts {
@@ -359,23 +425,36 @@ pub struct TrainFlight {
     pub y: Vec<f64>,
     /// Gated runs: how free the goal direction is in the kept frames (the gate model's target).
     pub gate: Vec<f64>,
-    /// Person-labelled runs: the kept frames' headings.
+    /// Joint runs: the kept frames' headings.
     pub headings: Vec<f64>,
     /// Person-labelled runs: frames the person labelled (of all visited).
     pub labelled: Option<usize>,
 }
 
-/// Whether a run learns the visible expert's avoidance and gate apart (it has a heading hold and
-/// the expert is the visible-only one): the model flies `avoid + gate * hold`.
+/// Whether a run learns the visible expert's avoidance and gate apart (an oracle run of
+/// [`OracleFit::Parts`] with a heading hold and the visible-only expert): the model flies
+/// `avoid + gate * hold`.
 pub fn is_gated(opts: &DaggerOptions) -> bool {
-    opts.labeller == Labeller::Oracle && opts.hold.is_some() && opts.sim.expert.visible.is_some()
+    opts.labeller == Labeller::Oracle
+        && opts.oracle_fit == OracleFit::Parts
+        && opts.hold.is_some()
+        && opts.sim.expert.visible.is_some()
 }
 
-/// The design a person-labelled run fits (`None` for the oracle's runs): with a heading hold
-/// the joint fit of the labels at the frames' headings ([`JointFit`]), without one the labels
-/// from the image alone. `sudav train --design` builds the same from the run's sessions.
-pub fn person_design(opts: &DaggerOptions) -> Option<Design> {
-    person_of(opts)?;
+/// Whether a run is an oracle run that fits the expert's whole command jointly at the frames'
+/// headings.
+fn is_oracle_joint(opts: &DaggerOptions) -> bool {
+    opts.labeller == Labeller::Oracle && opts.oracle_fit == OracleFit::Joint && opts.hold.is_some()
+}
+
+/// The design a run fits from its labels at the frames' headings (`None` for the oracle's
+/// runs of [`OracleFit::Parts`] and those without a hold): with a heading hold the joint fit
+/// ([`JointFit`]), a person's run without one the labels from the image alone. `sudav train
+/// --design` builds the same from the run's sessions.
+pub fn label_design(opts: &DaggerOptions) -> Option<Design> {
+    if person_of(opts).is_none() && !is_oracle_joint(opts) {
+        return None;
+    }
     Some(match opts.hold {
         Some(h) => Design::Joint(h),
         None => Design::Plain,
@@ -449,6 +528,7 @@ pub fn train_flight(
         y: Vec::new(),
         gated: is_gated(opts),
         gate: Vec::new(),
+        joint: is_oracle_joint(opts),
         stored: Vec::new(),
         person,
         truth: Vec::new(),
@@ -495,7 +575,7 @@ fn fit(
 ) -> Result<(ComposedPolicy, FitReport)> {
     let d = opts.spec.len();
     let fit_opts = fit_options(opts, iteration);
-    if let Some(design) = person_design(opts) {
+    if let Some(design) = label_design(opts) {
         let headings: Vec<Option<f64>> = data.headings.iter().map(|&h| Some(h)).collect();
         let (mut policy, report) =
             policy_fit::fit(design, &data.x, d, &data.y, &headings, &fit_opts)?;
@@ -780,7 +860,8 @@ pub fn resume(
     let mut ws = Workspace::new(&opts.spec)?;
     let mut buffer = vec![0.0; opts.spec.len()];
     let gated = is_gated(&opts);
-    let person = person_of(&opts).is_some();
+    // Person and joint runs fit the saved labels at the frames' headings.
+    let at_headings = label_design(&opts).is_some();
     let sessions = done * opts.train_forests;
     for k in 0..done {
         for (j, seed) in train_seeds(&opts).into_iter().enumerate() {
@@ -827,7 +908,7 @@ pub fn resume(
                         data.x.extend_from_slice(&buffer);
                     }
                 }
-                if person {
+                if at_headings {
                     data.y.push(f64::from(label.yaw));
                     data.headings.push(pose.heading_rad);
                     continue;

@@ -1,0 +1,176 @@
+//! `sudav dagger --sim` with its default `--oracle-fit joint`: the oracle's whole command is the
+//! label of every frame, fitted jointly at the frames' headings as a person's labels are; `sudav
+//! train --design joint` on the run's sessions rebuilds each iteration's policy exactly, also
+//! after `--resume` rebuilt the frames from the sessions.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Arc;
+
+use sudav::policy::ComposedPolicy;
+use sudav::session::Session;
+use sudav::sim::{Forest, OracleExpert, SimSettings};
+
+fn sudav() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_sudav"))
+}
+
+fn ok(out: &std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn sessions(run: &Path, iterations: std::ops::RangeInclusive<usize>) -> Vec<PathBuf> {
+    iterations
+        .flat_map(|k| (0..2).map(move |s| run.join(format!("iter-{k}/train-{s}"))))
+        .collect()
+}
+
+/// `sudav train --design joint` with the run's defaults and the seed of `iteration`.
+fn train(sessions: &[PathBuf], iteration: usize, out: &Path) -> ComposedPolicy {
+    ok(&sudav()
+        .arg("train")
+        .args(sessions)
+        .args(["--design", "joint", "--hold-gain", "2", "--landmarks", "60"])
+        .args([
+            "--lambda",
+            "0.03",
+            "--gamma-scale",
+            "0.25",
+            "--avoid-gain",
+            "1.6",
+        ])
+        .args(["--keep-every", "3", "--seed", &iteration.to_string()])
+        .arg("-o")
+        .arg(out)
+        .output()
+        .unwrap());
+    ComposedPolicy::load(out).unwrap()
+}
+
+const SETTINGS: &str = r#"{"forest": {"length_m": 22.0, "trunks": 110}}"#;
+
+#[test]
+fn oracle_runs_fit_the_experts_command_jointly_by_default() {
+    let tmp = tempfile::tempdir().unwrap();
+    let settings = tmp.path().join("sim.json");
+    std::fs::write(&settings, SETTINGS).unwrap();
+    let run = tmp.path().join("run");
+    let dagger = |extra: &[&str]| {
+        sudav()
+            .args(["dagger", "--sim", "--json"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let mut first = vec![
+        "--iterations",
+        "1",
+        "--train-forests",
+        "2",
+        "--eval-forests",
+        "1",
+        "--validation-forests",
+        "1",
+        "--landmarks",
+        "60",
+        "--sim-settings",
+    ];
+    let settings_arg = settings.to_string_lossy().into_owned();
+    let run_arg = run.to_string_lossy().into_owned();
+    first.extend([settings_arg.as_str(), "-o", run_arg.as_str()]);
+    ok(&dagger(&first));
+    let options: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("options.json")).unwrap()).unwrap();
+    assert_eq!(options["oracle_fit"], "joint");
+
+    // Iteration 1's flights were flown by iteration 0's model; every frame's label is the
+    // oracle's whole command at that frame's pose, recomputed here from the forest.
+    let sim: SimSettings = serde_json::from_str(SETTINGS).unwrap();
+    for (seed, dir) in sessions(&run, 1..=1).iter().enumerate() {
+        let forest = Arc::new(Forest::generate(seed as u64, &sim).unwrap());
+        let mut expert = OracleExpert::new(forest, &sim).unwrap();
+        let s = Session::open(dir).unwrap();
+        assert!(s.frame_count() > 20);
+        assert_eq!(s.labels().len(), s.frame_count());
+        let mut worst = 0.0f32;
+        for (i, row) in s.flown().iter().enumerate() {
+            let label = &s.labels()[&i];
+            assert_eq!(label.labeller, "expert");
+            let want = expert.command_at(&row.pose.unwrap());
+            worst = worst.max((label.yaw - want).abs());
+        }
+        // flown.csv keeps the pose to a millimetre and a milliradian.
+        assert!(
+            worst < 0.02,
+            "{}: labels off the expert by {worst}",
+            dir.display()
+        );
+    }
+
+    // The policy is a joint fit: gate power 1, shared landmarks, the sums beside, the joint
+    // design's ridge and avoidance gain.
+    let dagger1 = ComposedPolicy::load(&run.join("iter-1/model")).unwrap();
+    assert!(dagger1.joint.is_some() && dagger1.is_gated());
+    let gate = dagger1.gate.clone().unwrap();
+    assert_eq!(gate.power, 1.0);
+    assert!(gate.model.shares_support(&dagger1.avoid));
+    let lambda = dagger1.avoid.lambda();
+    assert!((lambda / 0.03 - 1.0).abs() < 1e-6, "lambda {lambda}");
+    assert_eq!(dagger1.avoid_gain, 1.6);
+    let hand = train(&sessions(&run, 0..=1), 1, &tmp.path().join("hand1"));
+    assert_eq!(hand.avoid.alpha(), dagger1.avoid.alpha());
+
+    // A resumed run rebuilds the frames from the sessions: its next fit is train's on them.
+    ok(&dagger(&[
+        "--iterations",
+        "2",
+        "--resume",
+        run_arg.as_str(),
+    ]));
+    let dagger2 = ComposedPolicy::load(&run.join("iter-2/model")).unwrap();
+    let hand = train(&sessions(&run, 0..=2), 2, &tmp.path().join("hand2"));
+    assert_eq!(hand.avoid.alpha(), dagger2.avoid.alpha());
+    assert_eq!(
+        hand.gate.unwrap().model.alpha(),
+        dagger2.gate.unwrap().model.alpha()
+    );
+
+    // The design is part of the run: a resume that asks for the other one is refused.
+    let out = dagger(&["--oracle-fit", "parts", "--resume", run_arg.as_str()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--oracle-fit: given \"parts\", the run has \"joint\""),
+        "{err}"
+    );
+}
+
+#[test]
+fn oracle_fit_is_refused_for_a_persons_labels() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = sudav()
+        .args([
+            "dagger",
+            "--sim",
+            "--labeller",
+            "person",
+            "--oracle-fit",
+            "parts",
+        ])
+        .arg("-o")
+        .arg(tmp.path().join("run"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--oracle-fit") && err.contains("always fitted jointly"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("run").exists(), "nothing written");
+}
