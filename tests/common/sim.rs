@@ -140,3 +140,14 @@ pub fn sim_session(
     w.finish(ending).unwrap();
     ending
 }
+
+/// The training sessions of a DAgger run of two training forests (seeds 0 and 1) in the
+/// iterations given.
+pub fn dagger_sessions(
+    run: &std::path::Path,
+    iterations: std::ops::RangeInclusive<usize>,
+) -> Vec<std::path::PathBuf> {
+    iterations
+        .flat_map(|k| (0..2).map(move |s| run.join(format!("iter-{k}/train-{s}"))))
+        .collect()
+}

@@ -4,51 +4,35 @@
 //! after `--resume` rebuilt the frames from the sessions.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::Arc;
 
+use crate::common::cli::{succeeded, sudav};
+use crate::common::sim::dagger_sessions as sessions;
 use sudav::policy::ComposedPolicy;
 use sudav::session::Session;
 use sudav::sim::{Forest, OracleExpert, SimSettings};
 
-fn sudav() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_sudav"))
-}
-
-fn ok(out: &std::process::Output) -> String {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn sessions(run: &Path, iterations: std::ops::RangeInclusive<usize>) -> Vec<PathBuf> {
-    iterations
-        .flat_map(|k| (0..2).map(move |s| run.join(format!("iter-{k}/train-{s}"))))
-        .collect()
-}
-
 /// `sudav train --design joint` with the run's defaults and the seed of `iteration`.
 fn train(sessions: &[PathBuf], iteration: usize, out: &Path) -> ComposedPolicy {
-    ok(&sudav()
-        .arg("train")
-        .args(sessions)
-        .args(["--design", "joint", "--hold-gain", "2", "--landmarks", "60"])
-        .args([
-            "--lambda",
-            "0.03",
-            "--gamma-scale",
-            "0.25",
-            "--avoid-gain",
-            "1.6",
-        ])
-        .args(["--keep-every", "3", "--seed", &iteration.to_string()])
-        .arg("-o")
-        .arg(out)
-        .output()
-        .unwrap());
+    succeeded(
+        sudav()
+            .arg("train")
+            .args(sessions)
+            .args(["--design", "joint", "--hold-gain", "2", "--landmarks", "60"])
+            .args([
+                "--lambda",
+                "0.03",
+                "--gamma-scale",
+                "0.25",
+                "--avoid-gain",
+                "1.6",
+            ])
+            .args(["--keep-every", "3", "--seed", &iteration.to_string()])
+            .arg("-o")
+            .arg(out)
+            .output()
+            .unwrap(),
+    );
     ComposedPolicy::load(out).unwrap()
 }
 
@@ -83,7 +67,7 @@ fn oracle_runs_fit_the_experts_command_jointly_by_default() {
     let settings_arg = settings.to_string_lossy().into_owned();
     let run_arg = run.to_string_lossy().into_owned();
     first.extend([settings_arg.as_str(), "-o", run_arg.as_str()]);
-    ok(&dagger(&first));
+    succeeded(dagger(&first));
     let options: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("options.json")).unwrap()).unwrap();
     assert_eq!(options["oracle_fit"], "joint");
@@ -126,12 +110,7 @@ fn oracle_runs_fit_the_experts_command_jointly_by_default() {
     assert_eq!(hand.avoid.alpha(), dagger1.avoid.alpha());
 
     // A resumed run rebuilds the frames from the sessions: its next fit is train's on them.
-    ok(&dagger(&[
-        "--iterations",
-        "2",
-        "--resume",
-        run_arg.as_str(),
-    ]));
+    succeeded(dagger(&["--iterations", "2", "--resume", run_arg.as_str()]));
     let dagger2 = ComposedPolicy::load(&run.join("iter-2/model")).unwrap();
     let hand = train(&sessions(&run, 0..=2), 2, &tmp.path().join("hand2"));
     assert_eq!(hand.avoid.alpha(), dagger2.avoid.alpha());

@@ -3,9 +3,10 @@
 //! run's sessions rebuilds each iteration's policy exactly, and `train --update` adds the next
 //! iteration's frames to it incrementally.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
+use crate::common::sim::dagger_sessions as sessions;
 use sudav::app::dagger::PERSON_LABELLER;
 use sudav::policy::{ComposedPolicy, ModelPolicy};
 use sudav::session::Session;
@@ -49,12 +50,6 @@ fn commands(policy: &ComposedPolicy, sessions: &[PathBuf]) -> Vec<f32> {
 fn ok_err(out: &std::process::Output) -> String {
     ok(out);
     String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn sessions(run: &Path, iterations: std::ops::RangeInclusive<usize>) -> Vec<PathBuf> {
-    iterations
-        .flat_map(|k| (0..2).map(move |s| run.join(format!("iter-{k}/train-{s}"))))
-        .collect()
 }
 
 #[test]
