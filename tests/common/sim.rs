@@ -151,3 +151,30 @@ pub fn dagger_sessions(
         .flat_map(|k| (0..2).map(move |s| run.join(format!("iter-{k}/train-{s}"))))
         .collect()
 }
+
+/// `sudav train`'s flags that rebuild a default DAgger run's joint policy of the iteration
+/// seeded `seed`, with the tests' 60 landmarks.
+pub fn joint_train_flags(seed: usize) -> Vec<String> {
+    let seed = seed.to_string();
+    [
+        "--design",
+        "joint",
+        "--hold-gain",
+        "2",
+        "--landmarks",
+        "60",
+        "--lambda",
+        "0.03",
+        "--gamma-scale",
+        "0.25",
+        "--avoid-gain",
+        "1.6",
+        "--keep-every",
+        "3",
+        "--seed",
+        &seed,
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::common::cli::{succeeded, sudav};
-use crate::common::sim::dagger_sessions as sessions;
+use crate::common::sim::{dagger_sessions as sessions, joint_train_flags};
 use sudav::policy::ComposedPolicy;
 use sudav::session::Session;
 use sudav::sim::{Forest, OracleExpert, SimSettings};
@@ -18,16 +18,7 @@ fn train(sessions: &[PathBuf], iteration: usize, out: &Path) -> ComposedPolicy {
         sudav()
             .arg("train")
             .args(sessions)
-            .args(["--design", "joint", "--hold-gain", "2", "--landmarks", "60"])
-            .args([
-                "--lambda",
-                "0.03",
-                "--gamma-scale",
-                "0.25",
-                "--avoid-gain",
-                "1.6",
-            ])
-            .args(["--keep-every", "3", "--seed", &iteration.to_string()])
+            .args(joint_train_flags(iteration))
             .arg("-o")
             .arg(out)
             .output()

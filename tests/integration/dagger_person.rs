@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use crate::common::sim::dagger_sessions as sessions;
+use crate::common::sim::{dagger_sessions as sessions, joint_train_flags};
 use sudav::app::dagger::PERSON_LABELLER;
 use sudav::policy::{ComposedPolicy, ModelPolicy};
 use sudav::session::Session;
@@ -129,34 +129,11 @@ fn person_run_and_train_build_the_same_joint_policy() {
     assert_eq!(dagger1.avoid_gain, sudav::app::dagger::JOINT_AVOID_GAIN);
 
     // train on the sessions of iterations 0 and 1 with DAgger's flags and iteration 1's seed.
-    let flags = |seed: &str| -> Vec<String> {
-        [
-            "--design",
-            "joint",
-            "--hold-gain",
-            "2",
-            "--landmarks",
-            "60",
-            "--lambda",
-            "0.03",
-            "--gamma-scale",
-            "0.25",
-            "--avoid-gain",
-            "1.6",
-            "--keep-every",
-            "3",
-            "--seed",
-            seed,
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect()
-    };
     let trained = tmp.path().join("trained");
     ok(&sudav()
         .arg("train")
         .args(sessions(&run, 0..=1))
-        .args(flags("1"))
+        .args(joint_train_flags(1))
         .arg("-o")
         .arg(&trained)
         .output()
@@ -176,7 +153,7 @@ fn person_run_and_train_build_the_same_joint_policy() {
     ok(&sudav()
         .arg("train")
         .args(sessions(&run, 0..=0))
-        .args(flags("0"))
+        .args(joint_train_flags(0))
         .arg("-o")
         .arg(&base)
         .output()
