@@ -178,3 +178,26 @@ pub fn joint_train_flags(seed: usize) -> Vec<String> {
     .map(|s| s.to_string())
     .collect()
 }
+
+/// Checks that the policy in `dir` is a joint fit with the joint design's defaults: gate power
+/// 1, landmarks shared by its two models, the sums beside them, ridge 0.03 (the factorisation
+/// may raise it by a few parts in a billion where the kernel matrix is nearly singular) and
+/// avoidance gain 1.6. Returns it.
+pub fn joint_policy(dir: &std::path::Path) -> sudav::policy::ComposedPolicy {
+    let policy = sudav::policy::ComposedPolicy::load(dir).unwrap();
+    assert!(
+        policy.joint.is_some() && policy.is_gated(),
+        "{}",
+        dir.display()
+    );
+    let gate = policy.gate.clone().unwrap();
+    assert_eq!(gate.power, 1.0);
+    assert!(gate.model.shares_support(&policy.avoid));
+    let lambda = policy.avoid.lambda();
+    assert!(
+        (lambda / sudav::app::dagger::JOINT_LAMBDA - 1.0).abs() < 1e-6,
+        "lambda {lambda}"
+    );
+    assert_eq!(policy.avoid_gain, sudav::app::dagger::JOINT_AVOID_GAIN);
+    policy
+}

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::common::cli::{succeeded, sudav};
-use crate::common::sim::{dagger_sessions as sessions, joint_train_flags};
+use crate::common::sim::{dagger_sessions as sessions, joint_policy, joint_train_flags};
 use sudav::policy::ComposedPolicy;
 use sudav::session::Session;
 use sudav::sim::{Forest, OracleExpert, SimSettings};
@@ -89,14 +89,7 @@ fn oracle_runs_fit_the_experts_command_jointly_by_default() {
 
     // The policy is a joint fit: gate power 1, shared landmarks, the sums beside, the joint
     // design's ridge and avoidance gain.
-    let dagger1 = ComposedPolicy::load(&run.join("iter-1/model")).unwrap();
-    assert!(dagger1.joint.is_some() && dagger1.is_gated());
-    let gate = dagger1.gate.clone().unwrap();
-    assert_eq!(gate.power, 1.0);
-    assert!(gate.model.shares_support(&dagger1.avoid));
-    let lambda = dagger1.avoid.lambda();
-    assert!((lambda / 0.03 - 1.0).abs() < 1e-6, "lambda {lambda}");
-    assert_eq!(dagger1.avoid_gain, 1.6);
+    let dagger1 = joint_policy(&run.join("iter-1/model"));
     let hand = train(&sessions(&run, 0..=1), 1, &tmp.path().join("hand1"));
     assert_eq!(hand.avoid.alpha(), dagger1.avoid.alpha());
 

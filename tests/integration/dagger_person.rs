@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use crate::common::sim::{dagger_sessions as sessions, joint_train_flags};
+use crate::common::sim::{dagger_sessions as sessions, joint_policy, joint_train_flags};
 use sudav::app::dagger::PERSON_LABELLER;
 use sudav::policy::{ComposedPolicy, ModelPolicy};
 use sudav::session::Session;
@@ -113,20 +113,9 @@ fn person_run_and_train_build_the_same_joint_policy() {
     assert!((0.03..0.2).contains(&skipped), "{labelled} of {frames}");
 
     // The delivered policy is a joint one: gate power 1, shared landmarks, the sums beside.
-    let dagger1 = ComposedPolicy::load(&run.join("iter-1/model")).unwrap();
-    assert!(dagger1.joint.is_some() && dagger1.is_gated());
-    let gate = dagger1.gate.clone().unwrap();
-    assert_eq!(gate.power, 1.0);
-    assert!(gate.model.shares_support(&dagger1.avoid));
-    // A person's labels get the person ridge unless --lambda is given (the factorisation may
-    // raise it by a few parts in a billion where the kernel matrix is nearly singular).
-    let lambda = dagger1.avoid.lambda();
-    assert!(
-        (lambda / sudav::app::dagger::JOINT_LAMBDA - 1.0).abs() < 1e-6,
-        "lambda {lambda}"
-    );
-    // ... and the person's avoidance gain.
-    assert_eq!(dagger1.avoid_gain, sudav::app::dagger::JOINT_AVOID_GAIN);
+    // A person's labels get the joint design's ridge and gain unless --lambda or --avoid-gain
+    // is given.
+    let dagger1 = joint_policy(&run.join("iter-1/model"));
 
     // train on the sessions of iterations 0 and 1 with DAgger's flags and iteration 1's seed.
     let trained = tmp.path().join("trained");
