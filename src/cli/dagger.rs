@@ -96,11 +96,10 @@ pub struct Args {
     #[arg(long, value_parser = positive, allow_negative_numbers = true)]
     pub avoid_gain: Option<f64>,
     /// Who labels the visited frames: `oracle` (the expert's exact command; see --oracle-fit)
-    /// or `person` (a scripted
-    /// person at the relabel terminal: the visible expert's whole command plus noise, rounded to
-    /// the keys' 0.1 steps, some frames skipped, typed through the relabel state machine; the
-    /// model is then the joint fit of the labels at the frames' headings, as `sudav train
-    /// --design joint` builds it) [default: oracle].
+    /// or `person` (a scripted person at the relabel terminal: the visible expert's whole
+    /// command plus noise, rounded to the keys' 0.1 steps, some frames skipped, typed through
+    /// the relabel state machine; the model is then the joint fit of the labels at the frames'
+    /// headings, as `sudav train --design joint` builds it) [default: oracle].
     #[arg(long, value_enum)]
     pub labeller: Option<LabellerArg>,
     /// How the oracle's labels make the policy when there is a heading hold: `joint` (its

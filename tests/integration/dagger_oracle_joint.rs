@@ -137,3 +137,12 @@ fn oracle_fit_is_refused_for_a_persons_labels() {
     );
     assert!(!tmp.path().join("run").exists(), "nothing written");
 }
+
+#[test]
+fn runs_saved_before_the_option_keep_fitting_the_parts() {
+    let mut saved = serde_json::to_value(sudav::app::dagger::DaggerOptions::default()).unwrap();
+    assert_eq!(saved["oracle_fit"], "joint");
+    saved.as_object_mut().unwrap().remove("oracle_fit");
+    let back: sudav::app::dagger::DaggerOptions = serde_json::from_value(saved).unwrap();
+    assert_eq!(back.oracle_fit, sudav::app::dagger::OracleFit::Parts);
+}

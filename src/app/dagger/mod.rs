@@ -370,22 +370,12 @@ impl Recorder for Collector {
             return self.record_for_person(obs, &pose, yaw);
         }
         let frame = self.session.write(obs, yaw, false)?;
-        if self.joint {
-            let label = self.expert.command_at(&pose);
-            if let Some(relabels) = &mut self.relabels {
-                relabels.append(frame, label, "expert")?;
-            }
-            if frame.is_multiple_of(self.keep_every) {
-                self.features.extract(&obs.frame, &mut self.buffer)?;
-                self.x.extend_from_slice(&self.buffer);
-                self.stored.push(frame);
-                self.y.push(f64::from(label));
-                self.headings.push(pose.heading_rad);
-            }
-            return Ok(());
-        }
         // One evaluation of the expert: its parts in a gated run, else its command.
-        let parts = self.expert.visible_parts(&pose).filter(|_| self.gated);
+        let parts = if self.gated {
+            self.expert.visible_parts(&pose)
+        } else {
+            None
+        };
         let label = match parts {
             Some(p) => p.command() as f32,
             None => self.expert.command_at(&pose),
@@ -403,6 +393,10 @@ impl Recorder for Collector {
             Some(parts) => {
                 self.y.push(parts.avoid);
                 self.gate.push(parts.free);
+            }
+            None if self.joint => {
+                self.y.push(f64::from(label));
+                self.headings.push(pose.heading_rad);
             }
             None => self.y.push(training_target(
                 f64::from(label),
@@ -914,7 +908,12 @@ pub fn resume(
                     continue;
                 }
                 // The expert's parts depend on the pose alone, so they are recomputed.
-                match expert.visible_parts(&pose).filter(|_| gated) {
+                let parts = if gated {
+                    expert.visible_parts(&pose)
+                } else {
+                    None
+                };
+                match parts {
                     Some(parts) => {
                         data.y.push(parts.avoid);
                         data.gate.push(parts.free);
