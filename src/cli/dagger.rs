@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
-use sudav::app::dagger::{self, report, DaggerOptions, Event, Labeller, OracleFit};
+use sudav::app::dagger::{self, report, Choice, DaggerOptions, Event, Labeller, OracleFit};
 use sudav::relabel::scripted::PersonLabeller;
 use sudav::sim::SimSettings;
 
@@ -54,8 +54,9 @@ pub struct Args {
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     pub eval_forests: Option<u64>,
     /// Validation forests each model flies (seeds SEED+2000000, ...; never trained on, and
-    /// apart from the held-out ones): the model that flies them best is delivered as
-    /// DIR/model; 0 delivers the last iteration's model [default: 20].
+    /// apart from the held-out ones): the latest model within one standard error of the best
+    /// success rate on them is delivered as DIR/model; 0 delivers the last iteration's model
+    /// [default: 20].
     #[arg(long, value_parser = clap::value_parser!(u64).range(0..=100_000))]
     pub validation_forests: Option<u64>,
     /// The first forest seed [default: 0].
@@ -108,6 +109,14 @@ pub struct Args {
     /// person can give) [default: joint].
     #[arg(long, value_enum)]
     pub oracle_fit: Option<OracleFitArg>,
+    /// How the delivered model is chosen among the iterations' models on the validation
+    /// forests: `within-error` (the latest iteration whose success rate is within one standard
+    /// error of the best: one forest of 20 below the best is a tie, which the later iteration,
+    /// with more frames aggregated, wins) or `best` (the best rate, ties to the longer mean
+    /// distance, then the later iteration; Ross et al.'s rule read literally)
+    /// [default: within-error].
+    #[arg(long, value_enum)]
+    pub choice: Option<ChoiceArg>,
     /// The scripted person's error before rounding: standard deviation, command units
     /// [default: 0.1].
     #[arg(long, value_name = "SD", value_parser = non_negative, requires = "labeller")]
@@ -142,7 +151,8 @@ pub struct Args {
         long,
         value_enum,
         conflicts_with_all = [
-            "labeller", "label_noise", "label_skip", "eval_forests", "validation_forests", "json"
+            "labeller", "label_noise", "label_skip", "eval_forests", "validation_forests", "choice",
+            "json"
         ]
     )]
     pub pilot: Option<crate::cli::record::PilotKind>,
@@ -171,6 +181,24 @@ impl From<OracleFitArg> for OracleFit {
         match a {
             OracleFitArg::Joint => OracleFit::Joint,
             OracleFitArg::Parts => OracleFit::Parts,
+        }
+    }
+}
+
+/// The rules of `--choice`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ChoiceArg {
+    /// The latest iteration within one standard error of the best validation rate.
+    WithinError,
+    /// The best validation rate.
+    Best,
+}
+
+impl From<ChoiceArg> for Choice {
+    fn from(a: ChoiceArg) -> Choice {
+        match a {
+            ChoiceArg::WithinError => Choice::WithinError,
+            ChoiceArg::Best => Choice::Best,
         }
     }
 }
@@ -260,6 +288,9 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
             opts.labeller = Labeller::Person(p);
         }
         None => {}
+    }
+    if let Some(choice) = args.choice {
+        opts.choice = choice.into();
     }
     if let Some(fit) = args.oracle_fit.map(OracleFit::from) {
         if let Labeller::Person(_) = opts.labeller {
@@ -396,6 +427,12 @@ fn differences(args: &Args, saved: &DaggerOptions) -> anyhow::Result<Vec<String>
         args.oracle_fit.is_some(),
         serde_json::to_value(asked.oracle_fit)?,
         serde_json::to_value(saved.oracle_fit)?,
+    );
+    check(
+        "--choice",
+        args.choice.is_some(),
+        serde_json::to_value(asked.choice)?,
+        serde_json::to_value(saved.choice)?,
     );
     check(
         "--variation",

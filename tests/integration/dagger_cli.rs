@@ -102,19 +102,21 @@ fn dagger_runs_resumes_and_saves_gated_models() {
             .unwrap();
     assert_eq!(on_disk["iterations"], v["iterations"]);
     assert!(out_dir.join("learning-curve.svg").is_file());
-    // The delivered model is the iteration the validation forests chose, copied whole.
+    // The delivered model is the iteration the validation forests chose, copied whole: the
+    // latest within one (Agresti-Coull) standard error of the best rate.
     let chosen = v["chosen"]["iteration"].as_u64().unwrap() as usize;
-    let best = v["iterations"]
+    let rates: Vec<f64> = v["iterations"]
         .as_array()
         .unwrap()
         .iter()
         .map(|r| r["validation_success_rate"].as_f64().unwrap())
-        .fold(f64::MIN, f64::max);
-    assert_eq!(
-        v["iterations"][chosen]["validation_success_rate"].as_f64(),
-        Some(best),
-        "{v}"
-    );
+        .collect();
+    let best = rates.iter().copied().fold(f64::MIN, f64::max);
+    let n = v["validation_forests"].as_f64().unwrap();
+    let p = (best * n + 2.0) / (n + 4.0);
+    let se = (p * (1.0 - p) / (n + 4.0)).sqrt();
+    let want = rates.iter().rposition(|&r| r >= best - se - 1e-9).unwrap();
+    assert_eq!(chosen, want, "{v}");
     assert_eq!(
         std::fs::read(out_dir.join("model/avoid/alpha.npy")).unwrap(),
         std::fs::read(out_dir.join(format!("iter-{chosen}/model/avoid/alpha.npy"))).unwrap()

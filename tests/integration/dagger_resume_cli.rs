@@ -201,3 +201,97 @@ fn a_run_killed_in_iteration_zero_resumes() {
     assert!(run.join("report.json").is_file());
     sudav::policy::ComposedPolicy::load(&run.join("iter-0").join("model")).unwrap();
 }
+
+/// The files of a saved policy directory, by relative path.
+fn policy_files(dir: &Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
+    let mut files = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for entry in std::fs::read_dir(&d).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                todo.push(path);
+            } else {
+                let rel = path.strip_prefix(dir).unwrap().to_path_buf();
+                files.push((rel, std::fs::read(&path).unwrap()));
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+#[test]
+fn a_resumed_run_delivers_the_iteration_its_choice_moves_to() {
+    // A run whose saved choice is not the one the rule now makes (a run chosen by an older
+    // rule): the next iteration's choice moves to an earlier iteration than the newest, and the
+    // delivered model must move with it.
+    let tmp = tempfile::tempdir().unwrap();
+    // A forest dense enough that the tiny run's models fail its one validation forest.
+    let sim = tmp.path().join("dense.json");
+    std::fs::write(&sim, r#"{"forest": {"length_m": 14.0, "trunks": 150}}"#).unwrap();
+    let run = tmp.path().join("run");
+    let mut flags = tiny(&sim);
+    flags[3] = "1".into(); // --iterations 1
+    let first = sudav().args(&flags).arg("-o").arg(&run).output().unwrap();
+    assert!(first.status.success(), "{}", log(&first));
+    let path = run.join("report.json");
+    let mut report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    report["iterations"][0]["validation_success_rate"] = 1.0.into();
+    report["iterations"][1]["validation_success_rate"] = 0.0.into();
+    report["chosen"]["iteration"] = 1.into();
+    std::fs::write(&path, serde_json::to_vec_pretty(&report).unwrap()).unwrap();
+    std::fs::remove_dir_all(run.join("model")).unwrap();
+    let iter1 = run.join("iter-1").join("model");
+    sudav::policy::ComposedPolicy::load(&iter1)
+        .unwrap()
+        .save(&run.join("model"))
+        .unwrap();
+
+    // The rule is the run's: another one given on resuming is refused by name.
+    let other = sudav()
+        .args(["dagger", "--sim", "--choice", "best", "--resume"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(!other.status.success(), "{}", log(&other));
+    assert!(
+        err.contains(r#"--choice: given "best", the run has "within_error""#),
+        "{err}"
+    );
+
+    let resumed = sudav()
+        .args(["dagger", "--sim", "--json", "--iterations", "2", "--resume"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(resumed.status.success(), "{}", log(&resumed));
+    let v: serde_json::Value = serde_json::from_slice(&resumed.stdout).unwrap();
+    let rates: Vec<f64> = (0..3)
+        .map(|i| {
+            v["iterations"][i]["validation_success_rate"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    // The dense forest defeats iteration 2's model too, so the rule goes back to iteration 0,
+    // which the run did not deliver before.
+    assert_eq!(rates, [1.0, 0.0, 0.0], "{v}");
+    assert_eq!(v["chosen"]["iteration"], 0, "{v}");
+    assert!(
+        policy_files(&run.join("model")) == policy_files(&run.join("iter-0").join("model")),
+        "DIR/model is not iteration 0's model"
+    );
+}
+
+#[test]
+fn runs_saved_before_the_choice_option_keep_delivering_the_best_rate() {
+    use sudav::app::dagger::{Choice, DaggerOptions};
+    let mut saved = serde_json::to_value(DaggerOptions::default()).unwrap();
+    assert_eq!(saved["choice"], "within_error");
+    saved.as_object_mut().unwrap().remove("choice");
+    let back: DaggerOptions = serde_json::from_value(saved).unwrap();
+    assert_eq!(back.choice, Choice::Best);
+}

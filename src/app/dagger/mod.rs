@@ -7,7 +7,9 @@
 //! held-out forests whose seeds are never used for training, and on validation forests (seeds
 //! disjoint from both): the model that flies the validation forests best is the run's delivered
 //! model, `DIR/model` (DAgger returns the best policy on validation, Ross, Gordon and Bagnell
-//! 2011), so the held-out figure of the delivered model is not chosen on the forests it reports.
+//! 2011; rates within one standard error of the best are a tie that the later iteration wins,
+//! [`report::choose`]), so the held-out figure of the delivered model is not chosen on the
+//! forests it reports.
 //!
 //! With a heading hold the oracle's labels are fitted one of two ways ([`OracleFit`]). By
 //! default (`joint`) the label is the expert's whole command, fitted as a person's labels are:
@@ -45,7 +47,7 @@ use crate::session::{LabelWriter, Pilot, Session, SessionWriter};
 use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings};
 use crate::{Error, Result};
 
-pub use report::{DaggerReport, IterationReport};
+pub use report::{Choice, DaggerReport, IterationReport};
 
 /// Held-out forests use seeds from `seed + EVAL_SEED_OFFSET`, far from any training seed.
 pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
@@ -117,6 +119,10 @@ pub struct DaggerOptions {
     /// person always fit the joint design); runs saved before the option fitted the parts.
     #[serde(default = "parts_before_the_option")]
     pub oracle_fit: OracleFit,
+    /// How the delivered model is chosen among the iterations' models; runs saved before the
+    /// option delivered the best validation rate ([`Choice::Best`]).
+    #[serde(default = "best_before_the_option")]
+    pub choice: Choice,
     /// Keep every visited frame of the training flights as a PNG (for `relabel`, or to study
     /// them). Without it a training session keeps its rows, labels and the features of its kept
     /// frames (`stored-features.npy`): all that resuming and `train` need, at about a thirtieth
@@ -131,6 +137,10 @@ fn kept_before_the_option() -> bool {
 
 fn parts_before_the_option() -> OracleFit {
     OracleFit::Parts
+}
+
+fn best_before_the_option() -> Choice {
+    Choice::Best
 }
 
 /// How an oracle-labelled run with a heading hold fits its policy.
@@ -201,6 +211,7 @@ impl Default for DaggerOptions {
             avoid_gain: JOINT_AVOID_GAIN,
             labeller: Labeller::Oracle,
             oracle_fit: OracleFit::Joint,
+            choice: Choice::WithinError,
             keep_frames: false,
         }
     }
@@ -1067,12 +1078,19 @@ fn iterate(
         on_event(Event::Iteration(&row));
         report.iterations.push(row);
         let step_m = opts.sim.vehicle.speed_mps * opts.sim.vehicle.dt_s;
-        let chosen = report::choose(&report.iterations, step_m);
-        if chosen.as_ref().map(|c| c.iteration) == Some(iteration)
+        let chosen = report::choose(
+            &report.iterations,
+            opts.choice,
+            opts.validation_forests,
+            step_m,
+        );
+        let chosen_iteration = chosen.as_ref().map(|c| c.iteration);
+        if chosen_iteration != report.chosen.as_ref().map(|c| c.iteration)
+            || chosen_iteration == Some(iteration)
             || !out.join(DELIVERED_MODEL).exists()
         {
-            // The newest model is the best so far (or the delivered copy is missing: a run
-            // written before runs delivered one).
+            // The choice moved (to the newest model, or on resuming a run chosen by another
+            // rule), or the delivered copy is missing: a run written before runs delivered one.
             let best = match &chosen {
                 Some(c) if c.iteration != iteration => {
                     ComposedPolicy::load(&out.join(format!("iter-{}", c.iteration)).join("model"))?

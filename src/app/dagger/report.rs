@@ -75,14 +75,91 @@ pub struct Chosen {
     pub reason: String,
 }
 
-/// The delivered iteration of `rows`: the highest validation success rate, ties broken by the
+/// How a run chooses the model it delivers among its iterations' models.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Choice {
+    /// The latest iteration within one standard error of the best validation success rate.
+    #[default]
+    WithinError,
+    /// The best validation success rate, ties to the longer mean distance (within one step),
+    /// then to the later iteration: the rule of runs saved before the option.
+    Best,
+}
+
+/// The iteration of `rows` a run delivers under `choice`: `validation_forests` is how many
+/// forests each rate was measured on, `step_m` the distance of one simulation step (mean
+/// distances closer than it are a tie under [`Choice::Best`]). `None` for no rows.
+pub fn choose(
+    rows: &[IterationReport],
+    choice: Choice,
+    validation_forests: usize,
+    step_m: f64,
+) -> Option<Chosen> {
+    match choice {
+        Choice::WithinError => choose_within_error(rows, validation_forests),
+        Choice::Best => choose_best(rows, step_m),
+    }
+}
+
+/// [`Choice::WithinError`]: the latest iteration whose validation success rate is within one
+/// standard error of the best rate; the last iteration when the rows have no validation
+/// figures. `None` for no rows.
+///
+/// `validation_forests` validation flights resolve a rate only to about one standard error
+/// (one forest of 20 is 5 points, and the later models of a run differ by less), so rates
+/// within it are a tie, and the tie goes to the later iteration: it has aggregated the frames
+/// of every earlier model's flights (the one-standard-error rule of Breiman et al., favouring
+/// more data where it usually favours the simpler model). The error is the binomial one of the
+/// best rate with the Agresti-Coull adjustment (two successes and two failures added), so that
+/// a perfect score still has one: with 20 forests it is 5.6 points at 20 of 20 and 6.8 at 19,
+/// so one forest below the best is a tie and two are not.
+fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> Option<Chosen> {
+    let last = rows.last()?;
+    let rated = || {
+        rows.iter()
+            .filter_map(|r| r.validation_success_rate.map(|rate| (r.iteration, rate)))
+    };
+    let Some(best_rate) = rated().map(|(_, rate)| rate).reduce(f64::max) else {
+        return Some(Chosen {
+            iteration: last.iteration,
+            reason: "the last iteration (the run has no validation forests)".into(),
+        });
+    };
+    let se = standard_error(best_rate, validation_forests);
+    // The rates are counts over the same flights: the margin absorbs their rounding.
+    let tied = |rate: f64| rate >= best_rate - se - 1e-9;
+    let (iteration, rate) = rated()
+        .rfind(|&(_, rate)| tied(rate))
+        .unwrap_or((last.iteration, best_rate));
+    Some(Chosen {
+        iteration,
+        reason: format!(
+            "the latest iteration within one standard error of the best on the {validation_forests} \
+             validation forests: {:.0} % flown, the best {:.0} %, the error {:.1} points",
+            100.0 * rate,
+            100.0 * best_rate,
+            100.0 * se
+        ),
+    })
+}
+
+/// The standard error of a success rate measured on `n` flights, Agresti-Coull adjusted:
+/// `sqrt(p (1 - p) / (n + 4))` with `p = (successes + 2) / (n + 4)`.
+pub fn standard_error(rate: f64, n: usize) -> f64 {
+    let n = n as f64;
+    let p = (rate * n + 2.0) / (n + 4.0);
+    (p * (1.0 - p) / (n + 4.0)).sqrt()
+}
+
+/// [`Choice::Best`]: the highest validation success rate, ties broken by the
 /// longer mean validation distance, then by the later iteration (more frames aggregated); the
 /// last iteration when the rows have no validation figures. `None` for no rows.
 ///
 /// Mean distances within `tie_m` of each other are a tie: every flight that reaches the end of
 /// a forest stops within one step past it, so between two models that fly every validation
 /// forest the distance differs only by that overshoot and must not decide.
-pub fn choose(rows: &[IterationReport], tie_m: f64) -> Option<Chosen> {
+fn choose_best(rows: &[IterationReport], tie_m: f64) -> Option<Chosen> {
     let last = rows.last()?;
     let mut best: Option<(f64, f64, usize)> = None;
     for r in rows {
@@ -176,6 +253,78 @@ mod tests {
         }
     }
 
+    fn within(rows: &[IterationReport], validation_forests: usize) -> Option<Chosen> {
+        choose(rows, Choice::WithinError, validation_forests, 0.1)
+    }
+
+    fn best(rows: &[IterationReport], step_m: f64) -> Option<Chosen> {
+        choose(rows, Choice::Best, 20, step_m)
+    }
+
+    fn rows(validation_percent: &[f64]) -> Vec<IterationReport> {
+        validation_percent
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| row(i, Some((v / 100.0, 190.0))))
+            .collect()
+    }
+
+    #[test]
+    fn the_standard_error_is_agresti_coulls() {
+        // Hand-computed: 19 of 20 gives p = 21/24, sqrt(p (1 - p) / 24) = 0.06751; 20 of 20
+        // gives p = 22/24, 0.05642; 0 of 20 gives p = 2/24, 0.05642 (symmetric).
+        assert!((standard_error(0.95, 20) - 0.067_507).abs() < 1e-6);
+        assert!((standard_error(1.0, 20) - 0.056_417).abs() < 1e-6);
+        assert!((standard_error(0.0, 20) - 0.056_417).abs() < 1e-6);
+        // More flights, a smaller error: 39 of 40 gives p = 41/44, 0.03800.
+        assert!((standard_error(0.975, 40) - 0.038_000).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_latest_iteration_within_one_standard_error_of_the_best_wins() {
+        // Validation figures of the oracle's seed-1 run (joint fit, drone camera): 95 % twice,
+        // then 90 %: one forest below the best is a tie, so the last iteration is delivered.
+        let seed1 = rows(&[30.0, 95.0, 90.0, 95.0, 90.0, 90.0]);
+        let c = within(&seed1, 20).unwrap();
+        assert_eq!(c.iteration, 5);
+        assert!(
+            c.reason.contains("90 % flown, the best 95 %"),
+            "{}",
+            c.reason
+        );
+        // A person-labelled run's: the last iteration is four forests below and loses.
+        assert_eq!(
+            within(&rows(&[20.0, 90.0, 95.0, 95.0, 95.0, 75.0]), 20)
+                .unwrap()
+                .iteration,
+            4
+        );
+        // Two forests below the best is not a tie, at 20 of 20 one forest below is.
+        assert_eq!(
+            within(&rows(&[40.0, 100.0, 90.0]), 20).unwrap().iteration,
+            1
+        );
+        assert_eq!(
+            within(&rows(&[40.0, 100.0, 95.0]), 20).unwrap().iteration,
+            2
+        );
+        // With 40 forests the error is 3.8 points: 95 % is a tie with 97.5 %, 92.5 % is not.
+        assert_eq!(within(&rows(&[97.5, 95.0]), 40).unwrap().iteration, 1);
+        assert_eq!(within(&rows(&[97.5, 92.5]), 40).unwrap().iteration, 0);
+    }
+
+    #[test]
+    fn a_new_row_either_is_chosen_or_leaves_the_choice_as_it_was() {
+        // The run saves the delivered model when its choice moves; the rule must never move it
+        // back to an iteration it passed over, whatever a new row's rate.
+        let figures = [30.0, 95.0, 90.0, 100.0, 85.0, 95.0, 90.0, 100.0, 80.0];
+        for k in 1..figures.len() {
+            let before = within(&rows(&figures[..k]), 20).unwrap().iteration;
+            let after = within(&rows(&figures[..=k]), 20).unwrap().iteration;
+            assert!(after == before || after == k, "{k}: {before} -> {after}");
+        }
+    }
+
     #[test]
     fn the_best_validation_rate_wins_then_the_distance_then_the_later_iteration() {
         let rows = [
@@ -186,10 +335,10 @@ mod tests {
             row(4, Some((0.95, 192.8))),
             row(5, Some((0.85, 180.0))),
         ];
-        assert_eq!(choose(&rows, 0.1).unwrap().iteration, 4);
-        assert_eq!(choose(&rows[..4], 0.1).unwrap().iteration, 2);
-        assert_eq!(choose(&rows[..2], 0.1).unwrap().iteration, 1);
-        assert!(choose(&rows, 0.1).unwrap().reason.contains("95 %"));
+        assert_eq!(best(&rows, 0.1).unwrap().iteration, 4);
+        assert_eq!(best(&rows[..4], 0.1).unwrap().iteration, 2);
+        assert_eq!(best(&rows[..2], 0.1).unwrap().iteration, 1);
+        assert!(best(&rows, 0.1).unwrap().reason.contains("95 %"));
     }
 
     #[test]
@@ -204,19 +353,21 @@ mod tests {
             row(4, Some((0.95, 191.6))),
             row(5, Some((1.0, 198.042))),
         ];
-        assert_eq!(choose(&rows, 0.1).unwrap().iteration, 5);
-        assert_eq!(choose(&rows, 0.0).unwrap().iteration, 1);
+        assert_eq!(best(&rows, 0.1).unwrap().iteration, 5);
+        assert_eq!(best(&rows, 0.0).unwrap().iteration, 1);
         // A shorter mean distance by more than the step still loses.
         let rows = [row(1, Some((0.95, 195.0))), row(2, Some((0.95, 194.0)))];
-        assert_eq!(choose(&rows, 0.1).unwrap().iteration, 1);
+        assert_eq!(best(&rows, 0.1).unwrap().iteration, 1);
     }
 
     #[test]
     fn without_validation_figures_the_last_iteration_is_delivered() {
         let rows = [row(0, None), row(1, None), row(2, None)];
-        let c = choose(&rows, 0.1).unwrap();
+        let c = within(&rows, 20).unwrap();
         assert_eq!(c.iteration, 2);
         assert!(c.reason.contains("no validation"), "{}", c.reason);
-        assert_eq!(choose(&[], 0.1), None);
+        assert_eq!(within(&[], 20), None);
+        assert_eq!(best(&rows, 0.1).unwrap().iteration, 2);
+        assert_eq!(best(&[], 0.1), None);
     }
 }
