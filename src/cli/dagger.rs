@@ -54,11 +54,18 @@ pub struct Args {
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     pub eval_forests: Option<u64>,
     /// Validation forests each model flies (seeds SEED+2000000, ...; never trained on, and
-    /// apart from the held-out ones): the latest model within one standard error of the best
-    /// success rate on them is delivered as DIR/model; 0 delivers the last iteration's model
-    /// [default: 20].
+    /// apart from the held-out ones): the models within one standard error of the best success
+    /// rate on them are tied (see --playoff-forests) and the delivered model, DIR/model, is
+    /// one of them; 0 delivers the last iteration's model [default: 20].
     #[arg(long, value_parser = clap::value_parser!(u64).range(0..=100_000))]
     pub validation_forests: Option<u64>,
+    /// When several iterations tie on the validation forests, each of their models flies this
+    /// many more validation forests (the seeds after the validation ones) once the last
+    /// iteration is done, and the one with the most successes over both is delivered; 0 takes
+    /// the latest tied iteration. With the tied iterations (often 3-5 at the defaults) this
+    /// adds up to a fifth of a run's flights per 20 forests [default: 40].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(0..=100_000))]
+    pub playoff_forests: Option<u64>,
     /// The first forest seed [default: 0].
     #[arg(long)]
     pub seed: Option<u64>,
@@ -152,7 +159,7 @@ pub struct Args {
         value_enum,
         conflicts_with_all = [
             "labeller", "label_noise", "label_skip", "eval_forests", "validation_forests", "choice",
-            "json"
+            "playoff_forests", "json"
         ]
     )]
     pub pilot: Option<crate::cli::record::PilotKind>,
@@ -235,6 +242,9 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
     if let Some(n) = args.eval_forests {
         opts.eval_forests = usize::try_from(n)?;
     }
+    if let Some(n) = args.playoff_forests {
+        opts.playoff_forests = usize::try_from(n)?;
+    }
     if let Some(n) = args.validation_forests {
         opts.validation_forests = usize::try_from(n)?;
     }
@@ -291,6 +301,12 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
     }
     if let Some(choice) = args.choice {
         opts.choice = choice.into();
+    }
+    if opts.choice == Choice::Best && args.playoff_forests.is_some_and(|n| n > 0) {
+        bail!(
+            "--playoff-forests decides ties of --choice within-error: --choice best has no ties \
+             to decide (drop one of them)"
+        );
     }
     if let Some(fit) = args.oracle_fit.map(OracleFit::from) {
         if let Labeller::Person(_) = opts.labeller {
@@ -364,6 +380,12 @@ fn differences(args: &Args, saved: &DaggerOptions) -> anyhow::Result<Vec<String>
         args.validation_forests.is_some(),
         json!(asked.validation_forests),
         json!(saved.validation_forests),
+    );
+    check(
+        "--playoff-forests",
+        args.playoff_forests.is_some(),
+        json!(asked.playoff_forests),
+        json!(saved.playoff_forests),
     );
     check(
         "--seed",
@@ -523,6 +545,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
             }
         }
+        Event::Playoff { iteration, playoff } => {
+            bar.clear();
+            if !json && closed.is_none() {
+                if let Err(e) = out::stdout_line(format_args!(
+                    "playoff: iteration {iteration} flies {:.0} of {} more validation forests \
+                     ({:.0} %, mean {:.1} m)",
+                    playoff.success_rate * playoff.forests as f64,
+                    playoff.forests,
+                    100.0 * playoff.success_rate,
+                    playoff.mean_distance_m
+                )) {
+                    closed = Some(e);
+                }
+            }
+        }
     };
     let (out, report) = match &args.resume {
         Some(dir) => (
@@ -547,12 +584,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(e) = closed {
         return Err(e);
     }
-    let finished_before = saved
+    let saved_rows = saved
         .as_ref()
         .and_then(|s| s.report.as_ref())
-        .map_or(0, |r| r.iterations.len());
+        .map(|r| r.iterations.as_slice())
+        .unwrap_or_default();
+    let finished_before = saved_rows.len();
+    // A resume that only finished the playoff changed rows without adding any.
     let nothing_done =
-        args.resume.is_some() && finished_before > 0 && report.iterations.len() == finished_before;
+        args.resume.is_some() && finished_before > 0 && report.iterations == saved_rows;
     if nothing_done && !json {
         outln!(
             "nothing to do: {} already holds iterations 0 to {} (--iterations {} asks for no more)",

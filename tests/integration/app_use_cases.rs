@@ -210,6 +210,7 @@ enum Heard {
     Progress(usize, usize, usize),
     Fitting(usize, usize, bool),
     Row(usize),
+    Playoff(usize),
 }
 
 fn listener(heard: &mut Vec<Heard>) -> impl FnMut(sudav::app::dagger::Event) + '_ {
@@ -232,6 +233,7 @@ fn listener(heard: &mut Vec<Heard>) -> impl FnMut(sudav::app::dagger::Event) + '
                 Heard::Fitting(iteration, frames, expected_s.is_some())
             }
             Event::Iteration(row) => Heard::Row(row.iteration),
+            Event::Playoff { iteration, .. } => Heard::Playoff(iteration),
         })
     }
 }
@@ -248,6 +250,8 @@ fn dagger_reports_the_progress_of_every_phase_on_the_callers_thread() {
         train_forests: 2,
         eval_forests: 1,
         validation_forests: 1,
+        // The playoff's events are the dagger_cli tests' (whether it runs depends on a tie).
+        playoff_forests: 0,
         landmarks: Some(40),
         sim,
         ..DaggerOptions::default()

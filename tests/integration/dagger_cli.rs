@@ -74,6 +74,8 @@ fn dagger_runs_resumes_and_saves_gated_models() {
         "2",
         "--validation-forests",
         "2",
+        "--playoff-forests",
+        "2",
         "--landmarks",
         "60",
     ];
@@ -102,12 +104,13 @@ fn dagger_runs_resumes_and_saves_gated_models() {
             .unwrap();
     assert_eq!(on_disk["iterations"], v["iterations"]);
     assert!(out_dir.join("learning-curve.svg").is_file());
-    // The delivered model is the iteration the validation forests chose, copied whole: the
-    // latest within one (Agresti-Coull) standard error of the best rate.
+    // The delivered model is the iteration the validation forests chose, copied whole: of the
+    // iterations within one (Agresti-Coull) standard error of the best rate, the one with the
+    // most successes over the validation and playoff forests (the later on equal counts), the
+    // only one when no other ties.
     let chosen = v["chosen"]["iteration"].as_u64().unwrap() as usize;
-    let rates: Vec<f64> = v["iterations"]
-        .as_array()
-        .unwrap()
+    let rows = v["iterations"].as_array().unwrap();
+    let rates: Vec<f64> = rows
         .iter()
         .map(|r| r["validation_success_rate"].as_f64().unwrap())
         .collect();
@@ -115,8 +118,28 @@ fn dagger_runs_resumes_and_saves_gated_models() {
     let n = v["validation_forests"].as_f64().unwrap();
     let p = (best * n + 2.0) / (n + 4.0);
     let se = (p * (1.0 - p) / (n + 4.0)).sqrt();
-    let want = rates.iter().rposition(|&r| r >= best - se - 1e-9).unwrap();
+    let tied: Vec<usize> = (0..rates.len())
+        .filter(|&k| rates[k] >= best - se - 1e-9)
+        .collect();
+    let want = if tied.len() > 1 {
+        let wins = |k: usize| {
+            let playoff = &rows[k]["playoff"];
+            assert_eq!(playoff["forests"], 2, "iteration {k} tied: {v}");
+            (rates[k] * n + playoff["success_rate"].as_f64().unwrap() * 2.0).round() as u64
+        };
+        let most = tied.iter().map(|&k| wins(k)).max().unwrap();
+        *tied.iter().rev().find(|&&k| wins(k) == most).unwrap()
+    } else {
+        tied[0]
+    };
     assert_eq!(chosen, want, "{v}");
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(
+            row["playoff"].is_null(),
+            tied.len() < 2 || !tied.contains(&k),
+            "{v}"
+        );
+    }
     assert_eq!(
         std::fs::read(out_dir.join("model/avoid/alpha.npy")).unwrap(),
         std::fs::read(out_dir.join(format!("iter-{chosen}/model/avoid/alpha.npy"))).unwrap()

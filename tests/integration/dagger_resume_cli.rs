@@ -31,6 +31,8 @@ fn tiny(settings: &Path) -> Vec<String> {
         "1",
         "--validation-forests",
         "1",
+        "--playoff-forests",
+        "1",
         "--landmarks",
         "40",
         "--sim-settings",
@@ -294,4 +296,109 @@ fn runs_saved_before_the_choice_option_keep_delivering_the_best_rate() {
     saved.as_object_mut().unwrap().remove("choice");
     let back: DaggerOptions = serde_json::from_value(saved).unwrap();
     assert_eq!(back.choice, Choice::Best);
+}
+
+#[test]
+fn a_run_stopped_during_its_playoff_resumes_it_and_delivers_by_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A sparse forest that both tiny models fly: their one validation forest ties them.
+    let sim = tmp.path().join("sparse.json");
+    std::fs::write(&sim, r#"{"forest": {"length_m": 14.0, "trunks": 10}}"#).unwrap();
+    let run = tmp.path().join("run");
+    let mut flags = tiny(&sim);
+    flags[3] = "1".into(); // --iterations 1
+    let playoff = flags.iter().position(|f| f == "--playoff-forests").unwrap();
+    flags[playoff + 1] = "2".into();
+    let first = sudav()
+        .args(&flags)
+        .arg("--json")
+        .arg("-o")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(first.status.success(), "{}", log(&first));
+    let v: serde_json::Value = serde_json::from_slice(&first.stdout).unwrap();
+    let rows = v["iterations"].as_array().unwrap();
+    assert_eq!(
+        rows[0]["validation_success_rate"], rows[1]["validation_success_rate"],
+        "the test needs a tie: {v}"
+    );
+    // Both tied iterations flew the two playoff forests (validation seeds 2000001 and 2000002).
+    for row in rows {
+        assert_eq!(row["playoff"]["forests"], 2, "{v}");
+    }
+    let chosen = v["chosen"]["iteration"].as_u64().unwrap() as usize;
+    assert!(
+        v["chosen"]["reason"].as_str().unwrap().contains("playoff"),
+        "{v}"
+    );
+    let delivered = policy_files(&run.join("model"));
+    assert!(delivered == policy_files(&run.join(format!("iter-{chosen}")).join("model")));
+
+    // Stopped after iteration 0's playoff: iteration 1's is missing and the choice is still the
+    // latest tied iteration's.
+    let path = run.join("report.json");
+    let mut stopped = v.clone();
+    stopped["iterations"][1]["playoff"] = serde_json::Value::Null;
+    stopped["chosen"]["iteration"] = 1.into();
+    std::fs::write(&path, serde_json::to_vec_pretty(&stopped).unwrap()).unwrap();
+    std::fs::remove_dir_all(run.join("model")).unwrap();
+    sudav::policy::ComposedPolicy::load(&run.join("iter-1").join("model"))
+        .unwrap()
+        .save(&run.join("model"))
+        .unwrap();
+
+    let resumed = sudav()
+        .args(["dagger", "--sim", "--resume"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(resumed.status.success(), "{}", log(&resumed));
+    let text = String::from_utf8_lossy(&resumed.stdout);
+    assert!(
+        text.contains("playoff: iteration 1 flies") && !text.contains("playoff: iteration 0"),
+        "{}",
+        log(&resumed)
+    );
+    assert!(!text.contains("nothing to do"), "{}", log(&resumed));
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    // The same flights give the same figures, so the same choice and the same delivered model.
+    assert_eq!(again["iterations"], v["iterations"]);
+    assert_eq!(again["chosen"], v["chosen"]);
+    assert!(policy_files(&run.join("model")) == delivered);
+
+    // Nothing is left to do now; a different playoff is refused by name.
+    let idle = sudav()
+        .args(["dagger", "--sim", "--resume"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(
+        String::from_utf8_lossy(&idle.stdout).contains("nothing to do"),
+        "{}",
+        log(&idle)
+    );
+    let other = sudav()
+        .args(["dagger", "--sim", "--playoff-forests", "5", "--resume"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(!other.status.success(), "{}", log(&other));
+    assert!(
+        String::from_utf8_lossy(&other.stderr)
+            .contains("--playoff-forests: given 5, the run has 2"),
+        "{}",
+        log(&other)
+    );
+}
+
+#[test]
+fn runs_saved_before_the_playoff_option_fly_none() {
+    use sudav::app::dagger::DaggerOptions;
+    let mut saved = serde_json::to_value(DaggerOptions::default()).unwrap();
+    assert_eq!(saved["playoff_forests"], 40);
+    saved.as_object_mut().unwrap().remove("playoff_forests");
+    let back: DaggerOptions = serde_json::from_value(saved).unwrap();
+    assert_eq!(back.playoff_forests, 0);
 }

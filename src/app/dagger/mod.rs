@@ -7,9 +7,9 @@
 //! held-out forests whose seeds are never used for training, and on validation forests (seeds
 //! disjoint from both): the model that flies the validation forests best is the run's delivered
 //! model, `DIR/model` (DAgger returns the best policy on validation, Ross, Gordon and Bagnell
-//! 2011; rates within one standard error of the best are a tie that the later iteration wins,
-//! [`report::choose`]), so the held-out figure of the delivered model is not chosen on the
-//! forests it reports.
+//! 2011; rates within one standard error of the best are a tie, which a playoff on more
+//! validation forests decides once the last iteration is done, [`report::choose`]), so the
+//! held-out figure of the delivered model is not chosen on the forests it reports.
 //!
 //! With a heading hold the oracle's labels are fitted one of two ways ([`OracleFit`]). By
 //! default (`joint`) the label is the expert's whole command, fitted as a person's labels are:
@@ -47,7 +47,7 @@ use crate::session::{LabelWriter, Pilot, Session, SessionWriter};
 use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings};
 use crate::{Error, Result};
 
-pub use report::{Choice, DaggerReport, IterationReport};
+pub use report::{Choice, DaggerReport, IterationReport, Playoff};
 
 /// Held-out forests use seeds from `seed + EVAL_SEED_OFFSET`, far from any training seed.
 pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
@@ -123,6 +123,12 @@ pub struct DaggerOptions {
     /// option delivered the best validation rate ([`Choice::Best`]).
     #[serde(default = "best_before_the_option")]
     pub choice: Choice,
+    /// Playoff forests: when validation rates tie under [`Choice::WithinError`], each tied
+    /// iteration's model flies this many more validation forests (seeds after the first
+    /// `validation_forests`) once the last iteration is done, and the most successes over both
+    /// are delivered; 0: no playoff. Runs saved before the option flew none.
+    #[serde(default)]
+    pub playoff_forests: usize,
     /// Keep every visited frame of the training flights as a PNG (for `relabel`, or to study
     /// them). Without it a training session keeps its rows, labels and the features of its kept
     /// frames (`stored-features.npy`): all that resuming and `train` need, at about a thirtieth
@@ -212,6 +218,7 @@ impl Default for DaggerOptions {
             labeller: Labeller::Oracle,
             oracle_fit: OracleFit::Joint,
             choice: Choice::WithinError,
+            playoff_forests: 40,
             keep_frames: false,
         }
     }
@@ -248,6 +255,13 @@ pub enum Event<'a> {
     },
     /// An iteration finished.
     Iteration(&'a IterationReport),
+    /// A tied iteration's model flew the playoff forests.
+    Playoff {
+        /// The iteration.
+        iteration: usize,
+        /// How it flew them.
+        playoff: &'a Playoff,
+    },
 }
 
 /// Runs `work` on a scoped thread while this thread hears its ticks: `on_tick(n)` after the
@@ -855,6 +869,9 @@ pub fn resume(
     }
     let done = report.iterations.len();
     if done > opts.iterations {
+        // The iterations are done, the playoff perhaps not (a run stopped during it).
+        let mut report = report;
+        playoff(&opts, out, &mut report, on_event)?;
         return Ok(report);
     }
     on_event(Event::Phase {
@@ -1073,39 +1090,124 @@ fn iterate(
             train_success_rate: train_ok as f64 / flights.len().max(1) as f64,
             validation_success_rate: validation.as_ref().map(|t| t.success_rate),
             validation_mean_distance_m: validation.as_ref().map(|t| t.mean_distance_m),
+            playoff: None,
             seconds: t0.elapsed().as_secs_f64(),
         };
         on_event(Event::Iteration(&row));
         report.iterations.push(row);
-        let step_m = opts.sim.vehicle.speed_mps * opts.sim.vehicle.dt_s;
-        let chosen = report::choose(
-            &report.iterations,
-            opts.choice,
-            opts.validation_forests,
-            step_m,
-        );
-        let chosen_iteration = chosen.as_ref().map(|c| c.iteration);
-        if chosen_iteration != report.chosen.as_ref().map(|c| c.iteration)
-            || chosen_iteration == Some(iteration)
-            || !out.join(DELIVERED_MODEL).exists()
-        {
-            // The choice moved (to the newest model, or on resuming a run chosen by another
-            // rule), or the delivered copy is missing: a run written before runs delivered one.
-            let best = match &chosen {
-                Some(c) if c.iteration != iteration => {
-                    ComposedPolicy::load(&out.join(format!("iter-{}", c.iteration)).join("model"))?
-                }
-                _ => fitted.clone(),
-            };
-            best.save(&out.join(DELIVERED_MODEL))?;
-        }
-        report.chosen = chosen;
+        deliver(opts, out, &mut report, Some((iteration, &fitted)))?;
         report.total_seconds = earlier + start.elapsed().as_secs_f64();
         write_json(&out.join(REPORT_FILE), &report)?;
         write_plots(&report, &eval, out, opts)?;
         model = Some(fitted);
     }
+    playoff(opts, out, &mut report, on_event)?;
     Ok(report)
+}
+
+/// Sets `report.chosen` by the run's rule and saves the chosen model as `DIR/model` when the
+/// choice moved; `newest` is the iteration just fitted, whose model is still in memory.
+fn deliver(
+    opts: &DaggerOptions,
+    out: &Path,
+    report: &mut DaggerReport,
+    newest: Option<(usize, &ComposedPolicy)>,
+) -> Result<()> {
+    let step_m = opts.sim.vehicle.speed_mps * opts.sim.vehicle.dt_s;
+    let chosen = report::choose(
+        &report.iterations,
+        opts.choice,
+        opts.validation_forests,
+        step_m,
+    );
+    let chosen_iteration = chosen.as_ref().map(|c| c.iteration);
+    let newest_iteration = newest.map(|(k, _)| k);
+    if chosen_iteration != report.chosen.as_ref().map(|c| c.iteration)
+        || (chosen_iteration.is_some() && chosen_iteration == newest_iteration)
+        || !out.join(DELIVERED_MODEL).exists()
+    {
+        // The choice moved (to the newest model, by a playoff, or on resuming a run chosen by
+        // another rule), or the delivered copy is missing: a run written before runs
+        // delivered one.
+        match (&chosen, newest) {
+            (Some(c), Some((k, model))) if c.iteration == k => {
+                model.save(&out.join(DELIVERED_MODEL))?
+            }
+            (Some(c), _) => {
+                ComposedPolicy::load(&out.join(format!("iter-{}", c.iteration)).join("model"))?
+                    .save(&out.join(DELIVERED_MODEL))?
+            }
+            (None, _) => {}
+        }
+    }
+    report.chosen = chosen;
+    Ok(())
+}
+
+/// The playoff of [`DaggerOptions::playoff_forests`]: every iteration tied on the validation
+/// forests that has not flown the playoff forests flies them (each result saved in
+/// `report.json` as it comes, so a stopped run resumes with the rest), then the choice is made
+/// again over both.
+fn playoff(
+    opts: &DaggerOptions,
+    out: &Path,
+    report: &mut DaggerReport,
+    on_event: &mut dyn FnMut(Event),
+) -> Result<()> {
+    if opts.playoff_forests == 0
+        || opts.validation_forests == 0
+        || opts.choice != Choice::WithinError
+    {
+        return Ok(());
+    }
+    let tied = report::tied(&report.iterations, opts.validation_forests);
+    if tied.len() < 2 {
+        return Ok(());
+    }
+    let start = Instant::now();
+    let earlier = report.total_seconds;
+    let names: Vec<String> = tied.iter().map(usize::to_string).collect();
+    let what = format!(
+        "playoff: {} more validation forests for each of the tied iterations {}",
+        opts.playoff_forests,
+        names.join(", ")
+    );
+    for &k in &tied {
+        let Some(index) = report.iterations.iter().position(|r| r.iteration == k) else {
+            continue;
+        };
+        if report.iterations[index].playoff.is_some() {
+            continue;
+        }
+        on_event(Event::Phase {
+            iteration: k,
+            what: &what,
+        });
+        let model = ComposedPolicy::load(&out.join(format!("iter-{k}")).join("model"))?;
+        let flown = evaluate(
+            &model,
+            opts,
+            VALIDATION_SEED_OFFSET + opts.validation_forests as u64,
+            opts.playoff_forests,
+            k,
+            on_event,
+        )?;
+        let result = Playoff {
+            forests: opts.playoff_forests,
+            success_rate: flown.totals.success_rate,
+            mean_distance_m: flown.totals.mean_distance_m,
+        };
+        on_event(Event::Playoff {
+            iteration: k,
+            playoff: &result,
+        });
+        report.iterations[index].playoff = Some(result);
+        report.total_seconds = earlier + start.elapsed().as_secs_f64();
+        write_json(&out.join(REPORT_FILE), &*report)?;
+    }
+    deliver(opts, out, report, None)?;
+    report.total_seconds = earlier + start.elapsed().as_secs_f64();
+    write_json(&out.join(REPORT_FILE), &*report)
 }
 
 /// Writes the learning curve and the top-down paths of the latest evaluation.

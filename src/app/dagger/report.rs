@@ -37,6 +37,10 @@ pub struct IterationReport {
     /// Mean distance flown along x over the validation forests, metres.
     #[serde(default)]
     pub validation_mean_distance_m: Option<f64>,
+    /// More validation forests flown by this iteration's model when its validation rate tied
+    /// others' (`null`: not flown; see [`choose`]).
+    #[serde(default)]
+    pub playoff: Option<Playoff>,
     /// Wall time of the iteration, seconds.
     pub seconds: f64,
 }
@@ -75,6 +79,18 @@ pub struct Chosen {
     pub reason: String,
 }
 
+/// An iteration's flights through the playoff forests: validation seeds after the first
+/// `validation_forests`, flown only by the models whose validation rates tie.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Playoff {
+    /// Forests flown.
+    pub forests: usize,
+    /// Fraction of them flown to the end without a collision.
+    pub success_rate: f64,
+    /// Mean distance flown along x over them, metres.
+    pub mean_distance_m: f64,
+}
+
 /// How a run chooses the model it delivers among its iterations' models.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -102,9 +118,30 @@ pub fn choose(
     }
 }
 
-/// [`Choice::WithinError`]: the latest iteration whose validation success rate is within one
-/// standard error of the best rate; the last iteration when the rows have no validation
-/// figures. `None` for no rows.
+/// The iterations whose validation success rate is within one standard error of the best
+/// rate ([`standard_error`] of the best over `validation_forests`), earliest first: the models
+/// [`Choice::WithinError`] cannot tell apart on the validation forests alone.
+pub fn tied(rows: &[IterationReport], validation_forests: usize) -> Vec<usize> {
+    let rated = || {
+        rows.iter()
+            .filter_map(|r| r.validation_success_rate.map(|rate| (r.iteration, rate)))
+    };
+    let Some(best_rate) = rated().map(|(_, rate)| rate).reduce(f64::max) else {
+        return Vec::new();
+    };
+    let se = standard_error(best_rate, validation_forests);
+    // The rates are counts over the same flights: the margin absorbs their rounding.
+    rated()
+        .filter(|&(_, rate)| rate >= best_rate - se - 1e-9)
+        .map(|(iteration, _)| iteration)
+        .collect()
+}
+
+/// [`Choice::WithinError`]: among the iterations [`tied`] on the validation forests, the one
+/// with the most successes over the validation and playoff forests together when every tied
+/// iteration has flown the playoff, else the latest tied iteration; the last iteration when
+/// the rows have no validation figures. Equal counts go to the later iteration. `None` for
+/// no rows.
 ///
 /// `validation_forests` validation flights resolve a rate only to about one standard error
 /// (one forest of 20 is 5 points, and the later models of a run differ by less), so rates
@@ -116,28 +153,70 @@ pub fn choose(
 /// so one forest below the best is a tie and two are not.
 fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> Option<Chosen> {
     let last = rows.last()?;
-    let rated = || {
-        rows.iter()
-            .filter_map(|r| r.validation_success_rate.map(|rate| (r.iteration, rate)))
-    };
-    let Some(best_rate) = rated().map(|(_, rate)| rate).reduce(f64::max) else {
+    let tied_rows: Vec<&IterationReport> = tied(rows, validation_forests)
+        .into_iter()
+        .filter_map(|k| rows.iter().find(|r| r.iteration == k))
+        .collect();
+    let rate = |r: &IterationReport| r.validation_success_rate.unwrap_or(0.0);
+    let Some(best_rate) = tied_rows.iter().map(|r| rate(r)).reduce(f64::max) else {
         return Some(Chosen {
             iteration: last.iteration,
             reason: "the last iteration (the run has no validation forests)".into(),
         });
     };
     let se = standard_error(best_rate, validation_forests);
-    // The rates are counts over the same flights: the margin absorbs their rounding.
-    let tied = |rate: f64| rate >= best_rate - se - 1e-9;
-    let (iteration, rate) = rated()
-        .rfind(|&(_, rate)| tied(rate))
-        .unwrap_or((last.iteration, best_rate));
+    let playoffs: Option<Vec<(usize, Playoff)>> = tied_rows
+        .iter()
+        .map(|r| r.playoff.map(|p| (r.iteration, p)))
+        .collect();
+    if let (Some(playoffs), true) = (playoffs, tied_rows.len() > 1) {
+        // Successes are counted, not rates averaged: the rows may have flown unequal playoffs.
+        let successes = |r: &IterationReport, p: &Playoff| {
+            (rate(r) * validation_forests as f64 + p.success_rate * p.forests as f64).round()
+        };
+        let mut best: Option<(f64, usize, usize)> = None;
+        for (r, (_, p)) in tied_rows.iter().zip(&playoffs) {
+            let n = validation_forests + p.forests;
+            let wins = successes(r, p);
+            // Compared as fractions, cross-multiplied: exact for counts.
+            let better = best.is_none_or(|(b_wins, b_n, _)| wins * b_n as f64 >= b_wins * n as f64);
+            if better {
+                best = Some((wins, n, r.iteration));
+            }
+        }
+        let (wins, n, iteration) = best?;
+        let others: Vec<String> = tied_rows
+            .iter()
+            .zip(&playoffs)
+            .filter(|(r, _)| r.iteration != iteration)
+            .map(|(r, (_, p))| {
+                format!(
+                    "{}: {:.0} of {}",
+                    r.iteration,
+                    successes(r, p),
+                    validation_forests + p.forests
+                )
+            })
+            .collect();
+        return Some(Chosen {
+            iteration,
+            reason: format!(
+                "the most successes over the validation and playoff forests among the {} \
+                 iterations within one standard error ({:.1} points) of the best on the \
+                 {validation_forests} validation forests: {wins:.0} of {n} (iteration {})",
+                tied_rows.len(),
+                100.0 * se,
+                others.join(", ")
+            ),
+        });
+    }
+    let chosen = tied_rows.last()?;
     Some(Chosen {
-        iteration,
+        iteration: chosen.iteration,
         reason: format!(
             "the latest iteration within one standard error of the best on the {validation_forests} \
              validation forests: {:.0} % flown, the best {:.0} %, the error {:.1} points",
-            100.0 * rate,
+            100.0 * rate(chosen),
             100.0 * best_rate,
             100.0 * se
         ),
@@ -249,6 +328,7 @@ mod tests {
             train_success_rate: 1.0,
             validation_success_rate: validation.map(|v| v.0),
             validation_mean_distance_m: validation.map(|v| v.1),
+            playoff: None,
             seconds: 1.0,
         }
     }
@@ -323,6 +403,76 @@ mod tests {
             let after = within(&rows(&figures[..=k]), 20).unwrap().iteration;
             assert!(after == before || after == k, "{k}: {before} -> {after}");
         }
+    }
+
+    fn with_playoff(
+        mut rows: Vec<IterationReport>,
+        playoffs: &[(usize, usize, usize)],
+    ) -> Vec<IterationReport> {
+        for &(k, wins, forests) in playoffs {
+            rows[k].playoff = Some(Playoff {
+                forests,
+                success_rate: wins as f64 / forests as f64,
+                mean_distance_m: 190.0,
+            });
+        }
+        rows
+    }
+
+    #[test]
+    fn the_tied_iterations_are_those_within_one_error_of_the_best() {
+        // The fresh seed-4 run: iterations 1-5 fly 19 of 20, iteration 0 14 of 20.
+        assert_eq!(
+            tied(&rows(&[70.0, 95.0, 95.0, 95.0, 95.0, 95.0]), 20),
+            [1, 2, 3, 4, 5]
+        );
+        // 5.6 points at 20 of 20: 19 of 20 ties, 18 does not.
+        assert_eq!(
+            tied(&rows(&[20.0, 90.0, 85.0, 100.0, 95.0, 90.0]), 20),
+            [3, 4]
+        );
+        assert!(tied(&[row(0, None)], 20).is_empty());
+    }
+
+    #[test]
+    fn the_playoff_decides_between_tied_iterations_by_successes() {
+        // The fresh seed-3 run: iterations 3-5 all fly 20 of 20 validation forests.
+        let seed3 = rows(&[20.0, 90.0, 85.0, 100.0, 100.0, 100.0]);
+        assert_eq!(within(&seed3, 20).unwrap().iteration, 5);
+        // Until every tied iteration has flown the playoff the latest tied one is delivered.
+        let partial = with_playoff(seed3.clone(), &[(3, 40, 40), (4, 38, 40)]);
+        assert_eq!(within(&partial, 20).unwrap().iteration, 5);
+        let full = with_playoff(seed3.clone(), &[(3, 39, 40), (4, 40, 40), (5, 36, 40)]);
+        let c = within(&full, 20).unwrap();
+        assert_eq!(c.iteration, 4);
+        assert!(c.reason.contains("60 of 60"), "{}", c.reason);
+        assert!(
+            c.reason.contains("3: 59 of 60, 5: 56 of 60"),
+            "{}",
+            c.reason
+        );
+        // Equal counts go to the later iteration.
+        let even = with_playoff(seed3.clone(), &[(3, 39, 40), (4, 39, 40), (5, 38, 40)]);
+        assert_eq!(within(&even, 20).unwrap().iteration, 4);
+        // The validation flights count with the playoff's: 19 + 40 beats 20 + 38.
+        let pooled = with_playoff(rows(&[20.0, 95.0, 100.0]), &[(1, 40, 40), (2, 38, 40)]);
+        assert_eq!(within(&pooled, 20).unwrap().iteration, 1);
+        // Unequal playoffs compare as fractions: 19 + 20 of 40 (97.5 %) beats 20 + 38 of 60.
+        let unequal = with_playoff(rows(&[20.0, 95.0, 100.0]), &[(1, 20, 20), (2, 38, 40)]);
+        assert_eq!(within(&unequal, 20).unwrap().iteration, 1);
+    }
+
+    #[test]
+    fn a_playoff_outside_the_tie_does_not_count() {
+        // Iteration 1's playoff, flown while it tied, no longer counts once iteration 3 beats
+        // it by more than the error; a lone best needs no playoff.
+        let rows = with_playoff(
+            rows(&[20.0, 90.0, 85.0, 100.0]),
+            &[(1, 40, 40), (3, 30, 40)],
+        );
+        let c = within(&rows, 20).unwrap();
+        assert_eq!(c.iteration, 3);
+        assert!(c.reason.contains("the latest iteration"), "{}", c.reason);
     }
 
     #[test]
