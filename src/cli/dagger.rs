@@ -117,11 +117,11 @@ pub struct Args {
     #[arg(long, value_enum)]
     pub oracle_fit: Option<OracleFitArg>,
     /// How the delivered model is chosen among the iterations' models on the validation
-    /// forests: `within-error` (the latest iteration whose success rate is within one standard
-    /// error of the best: one forest of 20 below the best is a tie, which the later iteration,
-    /// with more frames aggregated, wins) or `best` (the best rate, ties to the longer mean
-    /// distance, then the later iteration; Ross et al.'s rule read literally)
-    /// [default: within-error].
+    /// forests: `within-error` (the iterations whose success rate is within one standard error
+    /// of the best are tied, one forest of 20 below the best is a tie, and the playoff of
+    /// --playoff-forests decides; without one the latest tied iteration wins) or `best` (the
+    /// best rate, ties to the longer mean distance, then the later iteration; Ross et al.'s
+    /// rule read literally) [default: within-error].
     #[arg(long, value_enum)]
     pub choice: Option<ChoiceArg>,
     /// The scripted person's error before rounding: standard deviation, command units
