@@ -62,8 +62,9 @@ pub struct Args {
     /// When several iterations tie on the validation forests, each of their models flies this
     /// many more validation forests (the seeds after the validation ones) once the last
     /// iteration is done, and the one with the most successes over both is delivered; 0 takes
-    /// the latest tied iteration. With the tied iterations (often 3-5 at the defaults) this
-    /// adds up to a fifth of a run's flights per 20 forests [default: 40].
+    /// the latest tied iteration. With the tied iterations (often 3-5 at the defaults) 40
+    /// forests add about half to a run's time, and over five seeds they delivered no better
+    /// models than the latest tied iteration (BENCHMARKS.md, "The playoff") [default: 0].
     #[arg(long, value_parser = clap::value_parser!(u64).range(0..=100_000))]
     pub playoff_forests: Option<u64>,
     /// The first forest seed [default: 0].
@@ -118,8 +119,8 @@ pub struct Args {
     pub oracle_fit: Option<OracleFitArg>,
     /// How the delivered model is chosen among the iterations' models on the validation
     /// forests: `within-error` (the iterations whose success rate is within one standard error
-    /// of the best are tied, one forest of 20 below the best is a tie, and the playoff of
-    /// --playoff-forests decides; without one the latest tied iteration wins) or `best` (the
+    /// of the best are tied, one forest of 20 below the best is a tie, and the latest tied
+    /// iteration wins unless --playoff-forests is given) or `best` (the
     /// best rate, ties to the longer mean distance, then the later iteration; Ross et al.'s
     /// rule read literally) [default: within-error].
     #[arg(long, value_enum)]

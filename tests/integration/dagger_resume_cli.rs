@@ -397,7 +397,7 @@ fn a_run_stopped_during_its_playoff_resumes_it_and_delivers_by_it() {
 fn runs_saved_before_the_playoff_option_fly_none() {
     use sudav::app::dagger::DaggerOptions;
     let mut saved = serde_json::to_value(DaggerOptions::default()).unwrap();
-    assert_eq!(saved["playoff_forests"], 40);
+    assert_eq!(saved["playoff_forests"], 0);
     saved.as_object_mut().unwrap().remove("playoff_forests");
     let back: DaggerOptions = serde_json::from_value(saved).unwrap();
     assert_eq!(back.playoff_forests, 0);

@@ -7,8 +7,8 @@
 //! held-out forests whose seeds are never used for training, and on validation forests (seeds
 //! disjoint from both): the model that flies the validation forests best is the run's delivered
 //! model, `DIR/model` (DAgger returns the best policy on validation, Ross, Gordon and Bagnell
-//! 2011; rates within one standard error of the best are a tie, which a playoff on more
-//! validation forests decides once the last iteration is done, [`report::choose`]), so the
+//! 2011; rates within one standard error of the best are a tie, which the later iteration or,
+//! when asked for, a playoff on more validation forests decides, [`report::choose`]), so the
 //! held-out figure of the delivered model is not chosen on the forests it reports.
 //!
 //! With a heading hold the oracle's labels are fitted one of two ways ([`OracleFit`]). By
@@ -126,7 +126,8 @@ pub struct DaggerOptions {
     /// Playoff forests: when validation rates tie under [`Choice::WithinError`], each tied
     /// iteration's model flies this many more validation forests (seeds after the first
     /// `validation_forests`) once the last iteration is done, and the most successes over both
-    /// are delivered; 0: no playoff. Runs saved before the option flew none.
+    /// are delivered; 0 (the default: 40 forests chose no better over five seeds, BENCHMARKS.md
+    /// "The playoff"): no playoff, the latest tied iteration.
     #[serde(default)]
     pub playoff_forests: usize,
     /// Keep every visited frame of the training flights as a PNG (for `relabel`, or to study
@@ -218,7 +219,7 @@ impl Default for DaggerOptions {
             labeller: Labeller::Oracle,
             oracle_fit: OracleFit::Joint,
             choice: Choice::WithinError,
-            playoff_forests: 40,
+            playoff_forests: 0,
             keep_frames: false,
         }
     }
