@@ -43,6 +43,17 @@ fn tiny(settings: &Path) -> Vec<String> {
     .collect()
 }
 
+/// [`tiny`]'s flags for iterations 0 and 1 in a 14 m forest of `trunks` trunks (settings
+/// written in `dir`), and the run directory in `dir`.
+fn two_iterations(dir: &Path, trunks: usize) -> (std::path::PathBuf, Vec<String>) {
+    let sim = dir.join("sim-two.json");
+    let text = format!(r#"{{"forest": {{"length_m": 14.0, "trunks": {trunks}}}}}"#);
+    std::fs::write(&sim, text).unwrap();
+    let mut flags = tiny(&sim);
+    flags[3] = "1".into(); // --iterations 1
+    (dir.join("run"), flags)
+}
+
 fn settings(dir: &Path) -> std::path::PathBuf {
     let path = dir.join("sim.json");
     std::fs::write(&path, r#"{"forest": {"length_m": 14.0, "trunks": 60}}"#).unwrap();
@@ -230,11 +241,7 @@ fn a_resumed_run_delivers_the_iteration_its_choice_moves_to() {
     // delivered model must move with it.
     let tmp = tempfile::tempdir().unwrap();
     // A forest dense enough that the tiny run's models fail its one validation forest.
-    let sim = tmp.path().join("dense.json");
-    std::fs::write(&sim, r#"{"forest": {"length_m": 14.0, "trunks": 150}}"#).unwrap();
-    let run = tmp.path().join("run");
-    let mut flags = tiny(&sim);
-    flags[3] = "1".into(); // --iterations 1
+    let (run, flags) = two_iterations(tmp.path(), 150);
     let first = sudav().args(&flags).arg("-o").arg(&run).output().unwrap();
     assert!(first.status.success(), "{}", log(&first));
     let path = run.join("report.json");
@@ -302,11 +309,7 @@ fn runs_saved_before_the_choice_option_keep_delivering_the_best_rate() {
 fn a_run_stopped_during_its_playoff_resumes_it_and_delivers_by_it() {
     let tmp = tempfile::tempdir().unwrap();
     // A sparse forest that both tiny models fly: their one validation forest ties them.
-    let sim = tmp.path().join("sparse.json");
-    std::fs::write(&sim, r#"{"forest": {"length_m": 14.0, "trunks": 10}}"#).unwrap();
-    let run = tmp.path().join("run");
-    let mut flags = tiny(&sim);
-    flags[3] = "1".into(); // --iterations 1
+    let (run, mut flags) = two_iterations(tmp.path(), 10);
     let playoff = flags.iter().position(|f| f == "--playoff-forests").unwrap();
     flags[playoff + 1] = "2".into();
     let first = sudav()
