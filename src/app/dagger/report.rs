@@ -165,22 +165,20 @@ fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> O
         });
     };
     let se = standard_error(best_rate, validation_forests);
-    let playoffs: Option<Vec<(usize, Playoff)>> = tied_rows
-        .iter()
-        .map(|r| r.playoff.map(|p| (r.iteration, p)))
-        .collect();
+    let playoffs: Option<Vec<Playoff>> = tied_rows.iter().map(|r| r.playoff).collect();
     if let (Some(playoffs), true) = (playoffs, tied_rows.len() > 1) {
         // Successes are counted, not rates averaged: the rows may have flown unequal playoffs.
         let successes = |r: &IterationReport, p: &Playoff| {
             (rate(r) * validation_forests as f64 + p.success_rate * p.forests as f64).round()
         };
         let mut best: Option<(f64, usize, usize)> = None;
-        for (r, (_, p)) in tied_rows.iter().zip(&playoffs) {
+        for (r, p) in tied_rows.iter().zip(&playoffs) {
             let n = validation_forests + p.forests;
             let wins = successes(r, p);
             // Compared as fractions, cross-multiplied: exact for counts.
-            let better = best.is_none_or(|(b_wins, b_n, _)| wins * b_n as f64 >= b_wins * n as f64);
-            if better {
+            let at_least =
+                |(b_wins, b_n, _): (f64, usize, usize)| wins * b_n as f64 >= b_wins * n as f64;
+            if best.is_none_or(at_least) {
                 best = Some((wins, n, r.iteration));
             }
         }
@@ -189,7 +187,7 @@ fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> O
             .iter()
             .zip(&playoffs)
             .filter(|(r, _)| r.iteration != iteration)
-            .map(|(r, (_, p))| {
+            .map(|(r, p)| {
                 format!(
                     "{}: {:.0} of {}",
                     r.iteration,
