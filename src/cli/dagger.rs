@@ -120,9 +120,9 @@ pub struct Args {
     /// How the delivered model is chosen among the iterations' models on the validation
     /// forests: `within-error` (the iterations whose success rate is within one standard error
     /// of the best are tied, one forest of 20 below the best is a tie, and the latest tied
-    /// iteration wins unless --playoff-forests is given) or `best` (the
-    /// best rate, ties to the longer mean distance, then the later iteration; Ross et al.'s
-    /// rule read literally) [default: within-error].
+    /// iteration wins unless --playoff-forests is given) or `best` (the best rate, ties to the
+    /// longer mean distance, then the later iteration; Ross et al.'s rule read literally)
+    /// [default: within-error].
     #[arg(long, value_enum)]
     pub choice: Option<ChoiceArg>,
     /// The scripted person's error before rounding: standard deviation, command units

@@ -122,19 +122,37 @@ pub fn choose(
 /// rate ([`standard_error`] of the best over `validation_forests`), earliest first: the models
 /// [`Choice::WithinError`] cannot tell apart on the validation forests alone.
 pub fn tied(rows: &[IterationReport], validation_forests: usize) -> Vec<usize> {
-    let rated = || {
-        rows.iter()
-            .filter_map(|r| r.validation_success_rate.map(|rate| (r.iteration, rate)))
-    };
-    let Some(best_rate) = rated().map(|(_, rate)| rate).reduce(f64::max) else {
-        return Vec::new();
-    };
+    tie(rows, validation_forests)
+        .map_or_else(Vec::new, |t| t.rows.iter().map(|r| r.iteration).collect())
+}
+
+/// The tied rows of [`tied`] with the best rate and its standard error.
+struct Tie<'a> {
+    rows: Vec<&'a IterationReport>,
+    best_rate: f64,
+    se: f64,
+}
+
+/// [`Tie`] of `rows`; `None` when no row has a validation rate.
+fn tie(rows: &[IterationReport], validation_forests: usize) -> Option<Tie<'_>> {
+    let best_rate = rows
+        .iter()
+        .filter_map(|r| r.validation_success_rate)
+        .reduce(f64::max)?;
     let se = standard_error(best_rate, validation_forests);
     // The rates are counts over the same flights: the margin absorbs their rounding.
-    rated()
-        .filter(|&(_, rate)| rate >= best_rate - se - 1e-9)
-        .map(|(iteration, _)| iteration)
-        .collect()
+    let rows = rows
+        .iter()
+        .filter(|r| {
+            r.validation_success_rate
+                .is_some_and(|rate| rate >= best_rate - se - 1e-9)
+        })
+        .collect();
+    Some(Tie {
+        rows,
+        best_rate,
+        se,
+    })
 }
 
 /// [`Choice::WithinError`]: among the iterations [`tied`] on the validation forests, the one
@@ -153,18 +171,18 @@ pub fn tied(rows: &[IterationReport], validation_forests: usize) -> Vec<usize> {
 /// so one forest below the best is a tie and two are not.
 fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> Option<Chosen> {
     let last = rows.last()?;
-    let tied_rows: Vec<&IterationReport> = tied(rows, validation_forests)
-        .into_iter()
-        .filter_map(|k| rows.iter().find(|r| r.iteration == k))
-        .collect();
-    let rate = |r: &IterationReport| r.validation_success_rate.unwrap_or(0.0);
-    let Some(best_rate) = tied_rows.iter().map(|r| rate(r)).reduce(f64::max) else {
+    let Some(Tie {
+        rows: tied_rows,
+        best_rate,
+        se,
+    }) = tie(rows, validation_forests)
+    else {
         return Some(Chosen {
             iteration: last.iteration,
             reason: "the last iteration (the run has no validation forests)".into(),
         });
     };
-    let se = standard_error(best_rate, validation_forests);
+    let rate = |r: &IterationReport| r.validation_success_rate.unwrap_or(0.0);
     let playoffs: Option<Vec<Playoff>> = tied_rows.iter().map(|r| r.playoff).collect();
     if let (Some(playoffs), true) = (playoffs, tied_rows.len() > 1) {
         // Successes are counted, not rates averaged: the rows may have flown unequal playoffs.
