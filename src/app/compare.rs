@@ -9,7 +9,7 @@ use serde_json::Value;
 
 use crate::app::fly_forests;
 use crate::flight::Policy;
-use crate::policy::{ComposedPolicy, ModelPolicy};
+use crate::policy::{FlightPolicy, ModelPolicy};
 use crate::session::{SessionMeta, Source};
 use crate::sim::{FlightMetrics, Forest, SimSettings};
 use crate::{Error, Result};
@@ -121,20 +121,20 @@ pub fn run(opts: &Options<'_>, on_event: &(dyn Fn(Event<'_>) + Sync)) -> Result<
 }
 
 /// The policy in `dir`, or an error naming `dir`.
-fn load(dir: &Path) -> Result<ComposedPolicy> {
+fn load(dir: &Path) -> Result<FlightPolicy> {
     if !dir.is_dir() {
         return Err(Error::invalid(
             format!("model {}", dir.display()),
             "no such directory",
         ));
     }
-    ComposedPolicy::load(dir)
+    FlightPolicy::load(dir)
         .map_err(|e| Error::invalid(format!("model {}", dir.display()), e.to_string()))
 }
 
 /// The training settings of `policy` against `flown`: those recorded in its `model.json`, else
 /// those of the simulator sessions it lists (`sudav train` from simulator flights).
-pub fn training_of(policy: &ComposedPolicy, flown: &SimSettings) -> Training {
+pub fn training_of(policy: &FlightPolicy, flown: &SimSettings) -> Training {
     let candidates = match training_settings(policy) {
         Ok(c) => c,
         Err(why) => return Training::Unknown(why),
@@ -152,8 +152,9 @@ pub fn training_of(policy: &ComposedPolicy, flown: &SimSettings) -> Training {
 }
 
 /// Every distinct simulator settings the policy's training flights were flown in, normalised.
-fn training_settings(policy: &ComposedPolicy) -> std::result::Result<Vec<Value>, String> {
-    let provenance = &policy.avoid.provenance;
+fn training_settings(policy: &FlightPolicy) -> std::result::Result<Vec<Value>, String> {
+    // An ensemble's members are one run's iterations, flown in the same settings.
+    let provenance = &policy.members()[0].avoid.provenance;
     if let Some(v) = &provenance.sim_settings {
         return Ok(vec![normalised(v)?]);
     }

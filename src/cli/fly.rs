@@ -22,7 +22,7 @@ use super::watch::{Screen, SimView, SIM_HELP};
 use sudav::app::drone_flight::Watched;
 use sudav::app::fly_forests;
 use sudav::flight::Policy;
-use sudav::policy::{ComposedPolicy, ModelPolicy};
+use sudav::policy::{FlightPolicy, ModelPolicy};
 use sudav::session::Pilot;
 use sudav::sim::metrics::ending_name;
 use sudav::sim::{FlightMetrics, Forest, SimSettings, Totals};
@@ -123,7 +123,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let model = match &args.policy.model {
         Some(dir) => Some(
-            ComposedPolicy::load(dir)
+            FlightPolicy::load(dir)
                 .with_context(|| format!("cannot load the model {}", dir.display()))?,
         ),
         None => None,

@@ -11,7 +11,7 @@ use anyhow::bail;
 use sudav::app::headings::AsFlown;
 use sudav::features::cache::cached_features;
 use sudav::npy::read_matrix_f32;
-use sudav::policy::{ComposedPolicy, ModelPolicy};
+use sudav::policy::{FlightPolicy, ModelPolicy};
 use sudav::session::Session;
 
 /// Arguments of `sudav predict`.
@@ -34,7 +34,7 @@ pub struct Args {
 /// Runs `sudav predict`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = Instant::now();
-    let policy = ComposedPolicy::load(&args.model)?;
+    let policy = FlightPolicy::load(&args.model)?;
     let is_npy = args
         .input
         .extension()
@@ -45,8 +45,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         return as_flown(&args, policy, t0);
     }
-    // The avoidance model's raw regression (a gate and a hold need the heading: --as-flown).
-    let model = policy.avoid;
+    // The avoidance model's raw regression (a gate and a hold need the heading: --as-flown);
+    // an ensemble's is its members' mean.
+    let members = policy.members();
+    let model = members[0].avoid.clone();
     let (x, frames): (Vec<f32>, Vec<u64>) = if is_npy {
         let (x, d) = read_matrix_f32(&args.input)?;
         if d != model.dim() {
@@ -82,13 +84,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         pb.finish_and_clear();
         (m.data, (0..paths.len() as u64).collect())
     };
-    let yaw = model.predict_batch_f64(&x)?;
+    let mut yaw = model.predict_batch_f64(&x)?;
+    for m in &members[1..] {
+        for (y, other) in yaw.iter_mut().zip(m.avoid.predict_batch_f64(&x)?) {
+            *y += other;
+        }
+    }
+    for y in &mut yaw {
+        *y /= members.len() as f64;
+    }
     write_csv(&args, frames.iter().copied().zip(yaw.iter().copied()))?;
     warnln!(
         "yaw: the avoidance model's raw regression (no heading hold, no gate; --as-flown gives the policy's command as flown)"
     );
     if !is_npy {
         report_rmse(&Session::open(&args.input)?, &yaw);
+    }
+    if members.len() > 1 {
+        warnln!(
+            "an ensemble of {} policies: the mean of their avoidance models; the figures below are member 0's",
+            members.len()
+        );
     }
     warnln!(
         "{}: {} frames, n {} d {} gamma {:.4e} lambda {:.3e} LOO RMSE {}  time {:.2} s",
@@ -108,13 +124,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 /// `--as-flown`: the policy's command at each frame's heading.
-fn as_flown(args: &Args, policy: ComposedPolicy, t0: Instant) -> anyhow::Result<()> {
+fn as_flown(args: &Args, policy: FlightPolicy, t0: Instant) -> anyhow::Result<()> {
     let session = Session::open(&args.input)?;
     for w in &session.warnings {
         warnln!("warning: {w}");
     }
     session.require_frames("`sudav predict --as-flown`")?;
-    let hold = policy.hold;
+    let hold = policy.members()[0].hold;
     let mut flown = AsFlown::new(&session, ModelPolicy::new(policy)?)?;
     let n = session.frame_count();
     let pb = super::train::progress(n as u64, "frames");

@@ -16,7 +16,7 @@ use sudav::app::headings::AsFlown;
 use sudav::flight::Ending;
 use sudav::image::GrayFrame;
 use sudav::keys::KeySource;
-use sudav::policy::{ComposedPolicy, Joystick, ModelPolicy, PilotInput};
+use sudav::policy::{FlightPolicy, Joystick, ModelPolicy, PilotInput};
 use sudav::relabel::{Outcome, RelabelState, DEFAULT_DISAGREEMENT, DEFAULT_FPS};
 use sudav::session::{LabelWriter, Session};
 use sudav::tui::HalfBlocks;
@@ -97,7 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     {
         bail!("--window needs a display (DISPLAY is not set); leave it out to see frames in the terminal");
     }
-    let model = ComposedPolicy::load(model_dir)
+    let model = FlightPolicy::load(model_dir)
         .with_context(|| format!("cannot load model {}", model_dir.display()))?;
     let ui = Ui {
         fps: args.fps,
@@ -128,7 +128,7 @@ pub(crate) struct Ui {
 /// its labels.csv as they are given; returns the frames labelled when the person quits.
 pub(crate) fn interactive(
     session: &Session,
-    model: ComposedPolicy,
+    model: FlightPolicy,
     ui: &Ui,
     mut joystick: Option<&mut Joystick>,
 ) -> anyhow::Result<usize> {

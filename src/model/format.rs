@@ -75,7 +75,7 @@ pub const MODEL_FILE: &str = "model.json";
 impl Model {
     /// Writes the model directory `dir` as one unit, replacing the model (or policy) there.
     pub fn save(&self, dir: &Path) -> Result<()> {
-        atomic::replace_dir(dir, &[MODEL_FILE, "policy.json"], |tmp| {
+        atomic::replace_dir(dir, &[MODEL_FILE, "policy.json", "ensemble.json"], |tmp| {
             self.write_files(tmp)
         })
     }

@@ -9,11 +9,14 @@
 //! - [`StopSwitch`]: a vehicle wrapper that ends the flight when the pilot quits.
 //! - [`composed`]: how a trained flight policy is composed (avoidance model, gate model and
 //!   its power, heading hold); [`store`] keeps it on disk beside its model directories.
-//! - [`model`]: a composed policy as a pilot.
+//! - [`ensemble`]: the policy as flown, one composed policy or the mean of several
+//!   ([`FlightPolicy`]), and its directory.
+//! - [`model`]: a flight policy as a pilot.
 //! - [`keyboard::DroneSafetyKeys`]: the drone pilot's safety keys.
 
 pub mod cockpit;
 pub mod composed;
+pub mod ensemble;
 pub mod joystick;
 pub mod keyboard;
 pub mod model;
@@ -22,6 +25,7 @@ pub mod store;
 
 pub use cockpit::{Cockpit, CockpitOptions, PilotStatus, PilotView, YawSource};
 pub use composed::{ComposedPolicy, Gate};
+pub use ensemble::FlightPolicy;
 pub use joystick::Joystick;
 pub use keyboard::{key_input, DroneCockpitKeys, DroneSafetyKeys, InputSource, PilotKeys};
 pub use model::{HeadingHold, ModelPolicy};

@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 
 use super::composed::{ComposedPolicy, Gate};
 use super::HeadingHold;
-use crate::model::format::{read_json, write_json, MODEL_FILE};
+use crate::model::format::{read_json, write_json};
 use crate::model::{Model, NormalEquations};
 use crate::npy::{self, Order};
 use crate::{Error, Result};
@@ -114,11 +114,13 @@ impl ComposedPolicy {
             return self.avoid.save(dir);
         }
         self.check()?;
-        crate::atomic::replace_dir(dir, &[MODEL_FILE, POLICY_FILE], |tmp| self.write_files(tmp))
+        crate::atomic::replace_dir(dir, &super::ensemble::policy_markers(), |tmp| {
+            self.write_files(tmp)
+        })
     }
 
     /// Writes `policy.json`, `avoid/` and `gate/` into `dir`.
-    fn write_files(&self, dir: &Path) -> Result<()> {
+    pub(crate) fn write_files(&self, dir: &Path) -> Result<()> {
         let policy_file = dir.join(POLICY_FILE);
         self.avoid.write_files(&dir.join(AVOID_DIR))?;
         if let Some(g) = &self.gate {
@@ -157,14 +159,27 @@ impl ComposedPolicy {
 
     /// Reads the policy in `dir`: a policy directory (`policy.json`), a model directory (the
     /// model alone), or a model directory of an older sudav with its hold and gate in
-    /// `model.json`.
+    /// `model.json`. An ensemble ([`super::FlightPolicy`]) is refused: it flies, but is not
+    /// one policy to update or refit.
     pub fn load(dir: &Path) -> Result<ComposedPolicy> {
-        crate::atomic::read_dir_whole(dir, load_dir)
+        crate::atomic::read_dir_whole(dir, |d| {
+            if super::ensemble::is_ensemble(d) {
+                return Err(Error::invalid(
+                    format!("policy {}", d.display()),
+                    format!(
+                        "it is an ensemble ({}): it flies, but cannot be updated or refitted; \
+                         use one of its member-K directories",
+                        super::ensemble::ENSEMBLE_FILE
+                    ),
+                ));
+            }
+            load_dir(d)
+        })
     }
 }
 
-/// [`ComposedPolicy::load`] of one version of the directory.
-fn load_dir(dir: &Path) -> Result<ComposedPolicy> {
+/// [`ComposedPolicy::load`] of one version of the directory (an ensemble's member too).
+pub(crate) fn load_dir(dir: &Path) -> Result<ComposedPolicy> {
     let path = dir.join(POLICY_FILE);
     if !path.exists() {
         return load_model_dir(dir);

@@ -40,7 +40,7 @@ fn drone_flight_against_the_loopback_emulator_lands_and_saves_the_session() {
         ..DroneConfig::default()
     };
     let mut opts = Options::new(config, Some(0.5), Some(0.1), true, Some(2.0)).unwrap();
-    let mut pilot = ModelPilot::new(tmp.0.join("model"), Arc::new(tiny_model()).into()).unwrap();
+    let mut pilot = ModelPilot::new(tmp.0.join("model"), Arc::new(tiny_model())).unwrap();
     opts.config.frame_size = pilot.frame_size();
     let dir = tmp.0.join("flight");
     opts.output = Some(dir.clone());

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use sudav::features::{FeatureSpec, Workspace};
 use sudav::image::GrayFrame;
 use sudav::model::{FitOptions, KernelRidge, Model};
-use sudav::policy::{ComposedPolicy, Gate, HeadingHold, ModelPolicy};
+use sudav::policy::{ComposedPolicy, FlightPolicy, Gate, HeadingHold, ModelPolicy};
 
 /// The fixture: `model/` exactly as sudav 3edfc58 wrote a gated DAgger model with a heading
 /// hold (its README has the program), and the commands that version flew with it.
@@ -157,6 +157,11 @@ fn load_error_with(file: &Path, from: &str, to: &str, dir: &Path) -> String {
 
 /// A gated policy with a hold on synthetic frames, fitted as `sudav dagger` fits one.
 fn gated_policy() -> ComposedPolicy {
+    gated_policy_of(0.4, 20)
+}
+
+/// [`gated_policy`] fitted to the avoidance `0.3 cos(k * frequency)` with `landmarks`.
+fn gated_policy_of(frequency: f64, landmarks: usize) -> ComposedPolicy {
     let spec = spec();
     let d = spec.len();
     let mut ws = Workspace::new(&spec).unwrap();
@@ -165,12 +170,12 @@ fn gated_policy() -> ComposedPolicy {
     for k in 0..50u64 {
         ws.extract(&frame(k + 100), &mut buf).unwrap();
         x.extend_from_slice(&buf);
-        y.push((k as f64 * 0.4).cos() * 0.3);
+        y.push((k as f64 * frequency).cos() * 0.3);
         free.push(0.4 + 0.8 * (k as f64 * 0.2).sin());
     }
     let opts = FitOptions {
         spec: Some(spec),
-        landmarks: Some(20),
+        landmarks: Some(landmarks),
         lambda: Some(0.02),
         clamp: false,
         ..FitOptions::default()
@@ -315,4 +320,107 @@ fn an_avoidance_gain_scales_the_avoidance_alone_and_is_kept_in_policy_json() {
         e.contains("avoidance gain") && e.contains("policy.json"),
         "{e}"
     );
+}
+
+#[test]
+fn an_ensemble_flies_the_mean_of_its_members_commands_and_round_trips() {
+    let a = gated_policy();
+    let b = ComposedPolicy {
+        avoid_gain: 1.6,
+        hold: Some(HeadingHold {
+            gain_per_rad: 2.0,
+            goal_rad: -0.1,
+        }),
+        ..gated_policy_of(0.7, 15)
+    };
+    let c = ComposedPolicy::from(gated_policy_of(0.2, 25).avoid);
+    let members = vec![a.clone(), b.clone(), c.clone()];
+    let ensemble = FlightPolicy::mean(members.clone()).unwrap();
+    // The truth: each member flown on its own, the three commands averaged by hand.
+    let mut alone: Vec<ModelPolicy> = members
+        .iter()
+        .map(|m| ModelPolicy::new(m.clone()).unwrap())
+        .collect();
+    let mut mean = ModelPolicy::new(ensemble.clone()).unwrap();
+    assert_eq!(mean.members(), 3);
+    let mut spread = 0.0f32;
+    for k in 0..30u64 {
+        let f = frame(k);
+        for heading in [None, Some(0.5), Some(-1.2)] {
+            let each: Vec<f32> = alone
+                .iter_mut()
+                .map(|p| p.command_of(&f, heading).unwrap())
+                .collect();
+            let expected = (each[0] + each[1] + each[2]) / 3.0;
+            let got = mean.command_of(&f, heading).unwrap();
+            assert!((got - expected).abs() < 1e-6, "{got} {expected} {each:?}");
+            spread = spread.max((each[0] - each[1]).abs());
+        }
+    }
+    assert!(
+        spread > 0.05,
+        "the members must disagree for the test to mean something"
+    );
+    // One member flies its own command, bit for bit.
+    let mut one = ModelPolicy::new(FlightPolicy::from(b.clone())).unwrap();
+    for k in 0..10u64 {
+        let f = frame(k);
+        assert_eq!(
+            one.command_of(&f, Some(0.3)).unwrap().to_bits(),
+            alone[1].command_of(&f, Some(0.3)).unwrap().to_bits()
+        );
+    }
+
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("e");
+    // An ensemble replaces a single policy's directory, and a single policy an ensemble's.
+    a.save(&dir).unwrap();
+    ensemble.save(&dir).unwrap();
+    assert!(!dir.join("policy.json").exists());
+    let text = std::fs::read_to_string(dir.join("ensemble.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["format"], "sudav-ensemble/1");
+    assert_eq!(
+        v["members"],
+        serde_json::json!(["member-0", "member-1", "member-2"])
+    );
+    let back = FlightPolicy::load(&dir).unwrap();
+    assert_eq!(back.members().len(), 3);
+    let mut flown = ModelPolicy::new(back).unwrap();
+    for k in 0..10u64 {
+        let f = frame(k);
+        assert_eq!(
+            flown.command_of(&f, Some(0.5)).unwrap().to_bits(),
+            mean.command_of(&f, Some(0.5)).unwrap().to_bits()
+        );
+    }
+    // An ensemble flies; it is not one policy to update.
+    let e = ComposedPolicy::load(&dir).unwrap_err().to_string();
+    assert!(e.contains("ensemble") && e.contains("member-K"), "{e}");
+    // A bad ensemble.json names itself and what is wrong.
+    let edit = |from: &str, to: &str| {
+        assert!(text.contains(from), "{text}");
+        std::fs::write(dir.join("ensemble.json"), text.replace(from, to)).unwrap();
+        FlightPolicy::load(&dir).unwrap_err().to_string()
+    };
+    let e = edit("sudav-ensemble/1", "sudav-ensemble/9");
+    assert!(
+        e.contains("ensemble.json") && e.contains("sudav-ensemble/9"),
+        "{e}"
+    );
+    let e = edit("\"member-2\"", "\"../elsewhere\"");
+    assert!(
+        e.contains("ensemble.json") && e.contains("../elsewhere"),
+        "{e}"
+    );
+    let e = edit("\"member-2\"", "\"member-7\"");
+    assert!(e.contains("member-7"), "{e}");
+    let e = edit("\"members\": [", "\"members\": [\"member-0\"], \"was\": [");
+    assert!(e.contains("ensemble.json") && e.contains("was"), "{e}");
+    std::fs::write(dir.join("ensemble.json"), &text).unwrap();
+    a.save(&dir).unwrap();
+    assert!(!dir.join("ensemble.json").exists());
+    assert_eq!(commands(&ComposedPolicy::load(&dir).unwrap()), commands(&a));
+    // No members make no ensemble.
+    assert!(FlightPolicy::mean(Vec::new()).is_err());
 }

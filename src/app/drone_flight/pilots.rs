@@ -7,7 +7,7 @@ use crate::drone::client::StatusHandle;
 use crate::flight::{self, Ending};
 use crate::keys::KeySource;
 use crate::policy::{
-    Cockpit, CockpitOptions, ComposedPolicy, DroneCockpitKeys, Joystick, ModelPolicy, PilotInput,
+    Cockpit, CockpitOptions, DroneCockpitKeys, FlightPolicy, Joystick, ModelPolicy, PilotInput,
     PilotView, StopSwitch, YawSource,
 };
 use crate::session::Pilot;
@@ -24,7 +24,8 @@ pub struct ModelPilot {
 
 impl ModelPilot {
     /// The pilot of `model`, loaded from `dir` (named in session.json).
-    pub fn new(dir: PathBuf, model: ComposedPolicy) -> Result<ModelPilot> {
+    pub fn new(dir: PathBuf, model: impl Into<FlightPolicy>) -> Result<ModelPilot> {
+        let model = model.into();
         let spec = model
             .spec()
             .cloned()

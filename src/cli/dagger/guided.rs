@@ -47,7 +47,7 @@ impl Person for TerminalPerson {
             PilotKind::Joystick => Some(Joystick::open()?),
             _ => None,
         };
-        relabel::interactive(session, model.clone(), &self.ui, joystick.as_mut())
+        relabel::interactive(session, model.clone().into(), &self.ui, joystick.as_mut())
             .map(|_| ())
             .map_err(terminal_error)
     }

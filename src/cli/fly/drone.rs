@@ -9,7 +9,7 @@ use anyhow::{bail, Context};
 use std::io::IsTerminal;
 use std::net::IpAddr;
 use sudav::app::drone_flight::{ModelPilot, Watcher, WatcherFactory};
-use sudav::policy::ComposedPolicy;
+use sudav::policy::FlightPolicy;
 
 /// Runs the drone flight.
 pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
@@ -17,7 +17,7 @@ pub fn run(ip: IpAddr, args: &Args) -> anyhow::Result<()> {
         bail!("--expert needs the simulator's trunks: with --drone IP pass --model MODEL");
     };
     let mut opts = drone_flight::options(args.ports.config(ip), &args.flight)?;
-    let model = ComposedPolicy::load(model_dir)
+    let model = FlightPolicy::load(model_dir)
         .with_context(|| format!("cannot load the model {}", model_dir.display()))?;
     let mut pilot = ModelPilot::new(model_dir.clone(), model)
         .with_context(|| format!("model {}", model_dir.display()))?;
