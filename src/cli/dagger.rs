@@ -120,7 +120,9 @@ pub struct Args {
     /// How the delivered model is chosen among the iterations' models on the validation
     /// forests: `within-error` (the iterations whose success rate is within one standard error
     /// of the best are tied, one forest of 20 below the best is a tie, and the latest tied
-    /// iteration wins unless --playoff-forests is given) or `best` (the best rate, ties to the
+    /// iteration wins unless --playoff-forests is given), `mean` (DIR/model flies the mean
+    /// command of every tied iteration's model: an ensemble of up to all iterations, each
+    /// member costing about half a millisecond a frame) or `best` (the best rate, ties to the
     /// longer mean distance, then the later iteration; Ross et al.'s rule read literally)
     /// [default: within-error].
     #[arg(long, value_enum)]
@@ -200,6 +202,9 @@ pub enum ChoiceArg {
     WithinError,
     /// The best validation rate.
     Best,
+    /// The mean command of the models of every iteration within one standard error of the
+    /// best validation rate.
+    Mean,
 }
 
 impl From<ChoiceArg> for Choice {
@@ -207,6 +212,7 @@ impl From<ChoiceArg> for Choice {
         match a {
             ChoiceArg::WithinError => Choice::WithinError,
             ChoiceArg::Best => Choice::Best,
+            ChoiceArg::Mean => Choice::Mean,
         }
     }
 }
@@ -303,11 +309,12 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
     if let Some(choice) = args.choice {
         opts.choice = choice.into();
     }
-    if opts.choice == Choice::Best && args.playoff_forests.is_some_and(|n| n > 0) {
-        bail!(
-            "--playoff-forests decides ties of --choice within-error: --choice best has no ties \
-             to decide (drop one of them)"
-        );
+    if opts.choice != Choice::WithinError && args.playoff_forests.is_some_and(|n| n > 0) {
+        let rule = match opts.choice {
+            Choice::Best => "--choice best has no ties to decide",
+            _ => "--choice mean flies the tied models together",
+        };
+        bail!("--playoff-forests decides ties of --choice within-error: {rule} (drop one of them)");
     }
     if let Some(fit) = args.oracle_fit.map(OracleFit::from) {
         if let Labeller::Person(_) = opts.labeller {
@@ -607,10 +614,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         if let Some(c) = &report.chosen {
+            let what = match c.iterations().as_slice() {
+                [one] => format!("iteration {one}'s model"),
+                several => format!(
+                    "the mean command of iterations {}'s models",
+                    several
+                        .iter()
+                        .map(usize::to_string)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            };
             outln!(
-                "delivered: {}/model is iteration {}'s model ({})",
+                "delivered: {}/model is {what} ({})",
                 out.display(),
-                c.iteration,
                 c.reason
             );
         }

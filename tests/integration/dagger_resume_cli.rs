@@ -405,3 +405,120 @@ fn runs_saved_before_the_playoff_option_fly_none() {
     let back: DaggerOptions = serde_json::from_value(saved).unwrap();
     assert_eq!(back.playoff_forests, 0);
 }
+
+#[test]
+fn choice_mean_delivers_the_mean_of_the_tied_iterations_and_moves_with_the_choice() {
+    use sudav::policy::{FlightPolicy, ModelPolicy};
+    let tmp = tempfile::tempdir().unwrap();
+    // A forest so sparse that both tiny models fly the validation forest: a tie.
+    let (run, mut flags) = two_iterations(tmp.path(), 4);
+    let playoff = flags.iter().position(|f| f == "--playoff-forests").unwrap();
+    flags[playoff + 1] = "0".into();
+    // The playoff decides within-error ties only.
+    let mut with_playoff = flags.clone();
+    with_playoff[playoff + 1] = "2".into();
+    let refused = sudav()
+        .args(&with_playoff)
+        .args(["--choice", "mean", "-o"])
+        .arg(tmp.path().join("refused"))
+        .output()
+        .unwrap();
+    assert!(!refused.status.success(), "{}", log(&refused));
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("--choice mean"),
+        "{}",
+        log(&refused)
+    );
+    let first = sudav()
+        .args(&flags)
+        .args(["--choice", "mean", "-o"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(first.status.success(), "{}", log(&first));
+    let text = String::from_utf8_lossy(&first.stdout);
+    assert!(
+        text.contains("is the mean command of iterations 0, 1's models"),
+        "{}",
+        log(&first)
+    );
+    let path = run.join("report.json");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(
+        report["chosen"]["members"],
+        serde_json::json!([0, 1]),
+        "{report}"
+    );
+    assert_eq!(report["chosen"]["iteration"], 1, "{report}");
+    let delivered = run.join("model");
+    assert!(delivered.join("ensemble.json").is_file());
+    // The members are the iterations' models without their joint sums, flown as they fly.
+    for k in 0..2 {
+        let member = delivered.join(format!("member-{k}"));
+        assert!(!member.join("joint").exists());
+        let mut iteration = policy_files(&run.join(format!("iter-{k}")).join("model"));
+        iteration.retain(|(p, _)| !p.starts_with("joint") && !p.ends_with("policy.json"));
+        let mut copied = policy_files(&member);
+        copied.retain(|(p, _)| !p.ends_with("policy.json"));
+        assert!(
+            iteration == copied,
+            "member-{k} is not iteration {k}'s models"
+        );
+    }
+    let ensemble = FlightPolicy::load(&delivered).unwrap();
+    let spec = ensemble.spec().unwrap().clone();
+    let mut mean = ModelPolicy::new(ensemble).unwrap();
+    let mut each: Vec<ModelPolicy> = (0..2)
+        .map(|k| {
+            let dir = run.join(format!("iter-{k}")).join("model");
+            ModelPolicy::new(sudav::policy::ComposedPolicy::load(&dir).unwrap()).unwrap()
+        })
+        .collect();
+    for k in 0..5usize {
+        let frame = sudav::image::GrayFrame {
+            width: spec.width,
+            height: spec.height,
+            data: (0..spec.width * spec.height)
+                .map(|i| ((i * (k + 3) / 7 + (i / spec.width) * 5) % 251) as u8)
+                .collect(),
+        };
+        let a = each[0].command_of(&frame, Some(0.2)).unwrap();
+        let b = each[1].command_of(&frame, Some(0.2)).unwrap();
+        let got = mean.command_of(&frame, Some(0.2)).unwrap();
+        assert!((got - (a + b) / 2.0).abs() < 1e-6, "{got} {a} {b}");
+    }
+    // The ensemble flies where a model flies.
+    let flown = sudav()
+        .args(["fly", "--sim", "--forests", "1", "--json", "--model"])
+        .arg(&delivered)
+        .arg("--sim-settings")
+        .arg(tmp.path().join("sim-two.json"))
+        .output()
+        .unwrap();
+    assert!(flown.status.success(), "{}", log(&flown));
+
+    // When the tie breaks (here: iteration 1's validation figure edited down), resuming the
+    // finished run delivers iteration 0's model alone, as a single policy again.
+    let mut edited = report.clone();
+    edited["iterations"][1]["validation_success_rate"] = 0.0.into();
+    std::fs::write(&path, serde_json::to_vec_pretty(&edited).unwrap()).unwrap();
+    let resumed = sudav()
+        .args(["dagger", "--sim", "--resume"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(resumed.status.success(), "{}", log(&resumed));
+    let after: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(
+        after["chosen"]["members"],
+        serde_json::json!([0]),
+        "{after}"
+    );
+    assert!(!delivered.join("ensemble.json").exists());
+    assert!(
+        policy_files(&delivered) == policy_files(&run.join("iter-0").join("model")),
+        "DIR/model is not iteration 0's model"
+    );
+}

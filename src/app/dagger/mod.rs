@@ -41,13 +41,13 @@ use crate::features::{FeatureSpec, Workspace};
 use crate::flight::SimPose;
 use crate::flight::{Observation, Policy, Recorder};
 use crate::model::{FitOptions, FitReport, KernelRidge};
-use crate::policy::{ComposedPolicy, Gate, HeadingHold, ModelPolicy};
+use crate::policy::{ComposedPolicy, FlightPolicy, Gate, HeadingHold, ModelPolicy};
 use crate::relabel::scripted::PersonLabeller;
 use crate::session::{LabelWriter, Pilot, Session, SessionWriter};
 use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings};
 use crate::{Error, Result};
 
-pub use report::{Choice, DaggerReport, IterationReport, Playoff};
+pub use report::{Choice, Chosen, DaggerReport, IterationReport, Playoff};
 
 /// Held-out forests use seeds from `seed + EVAL_SEED_OFFSET`, far from any training seed.
 pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
@@ -870,9 +870,15 @@ pub fn resume(
     }
     let done = report.iterations.len();
     if done > opts.iterations {
-        // The iterations are done, the playoff perhaps not (a run stopped during it).
+        // The iterations are done, the playoff perhaps not (a run stopped during it), or the
+        // delivered model not (a run stopped while it was written).
         let mut report = report;
         playoff(&opts, out, &mut report, on_event)?;
+        let before = report.chosen.clone();
+        deliver(&opts, out, &mut report, None)?;
+        if report.chosen != before {
+            write_json(&out.join(REPORT_FILE), &report)?;
+        }
         return Ok(report);
     }
     on_event(Event::Phase {
@@ -1106,8 +1112,9 @@ fn iterate(
     Ok(report)
 }
 
-/// Sets `report.chosen` by the run's rule and saves the chosen model as `DIR/model` when the
-/// choice moved; `newest` is the iteration just fitted, whose model is still in memory.
+/// Sets `report.chosen` by the run's rule and saves the chosen model (or the mean of the
+/// chosen models, [`Choice::Mean`]) as `DIR/model` when the choice moved; `newest` is the
+/// iteration just fitted, whose model is still in memory.
 fn deliver(
     opts: &DaggerOptions,
     out: &Path,
@@ -1121,24 +1128,26 @@ fn deliver(
         opts.validation_forests,
         step_m,
     );
-    let chosen_iteration = chosen.as_ref().map(|c| c.iteration);
+    let members = chosen.as_ref().map(Chosen::iterations);
     let newest_iteration = newest.map(|(k, _)| k);
-    if chosen_iteration != report.chosen.as_ref().map(|c| c.iteration)
-        || (chosen_iteration.is_some() && chosen_iteration == newest_iteration)
+    if members != report.chosen.as_ref().map(Chosen::iterations)
+        || members
+            .as_ref()
+            .is_some_and(|m| newest_iteration.is_some_and(|k| m.contains(&k)))
         || !out.join(DELIVERED_MODEL).exists()
     {
         // The choice moved (to the newest model, by a playoff, or on resuming a run chosen by
         // another rule), or the delivered copy is missing: a run written before runs
         // delivered one.
-        match (&chosen, newest) {
-            (Some(c), Some((k, model))) if c.iteration == k => {
-                model.save(&out.join(DELIVERED_MODEL))?
-            }
-            (Some(c), _) => {
-                ComposedPolicy::load(&out.join(format!("iter-{}", c.iteration)).join("model"))?
-                    .save(&out.join(DELIVERED_MODEL))?
-            }
-            (None, _) => {}
+        if let Some(members) = &members {
+            let policies = members
+                .iter()
+                .map(|&k| match newest {
+                    Some((n, model)) if n == k => Ok(model.clone()),
+                    _ => ComposedPolicy::load(&out.join(format!("iter-{k}")).join("model")),
+                })
+                .collect::<Result<Vec<_>>>()?;
+            FlightPolicy::mean(policies)?.save(&out.join(DELIVERED_MODEL))?;
         }
     }
     report.chosen = chosen;

@@ -29,10 +29,13 @@ pub fn learning_curve_svg(report: &DaggerReport, forest_length_m: f64) -> String
         report.eval_forests,
         report.validation_forests,
         report.seed,
-        report.chosen.as_ref().map_or(String::new(), |c| format!(
-            ": delivers iteration {}",
-            c.iteration
-        ))
+        report.chosen.as_ref().map_or(String::new(), |c| {
+            let k: Vec<String> = c.iterations().iter().map(usize::to_string).collect();
+            match k.as_slice() {
+                [one] => format!(": delivers iteration {one}"),
+                several => format!(": delivers the mean of iterations {}", several.join(", ")),
+            }
+        })
     );
     for k in 0..=4 {
         let frac = k as f64 / 4.0;

@@ -73,10 +73,25 @@ pub struct DaggerReport {
 /// The iteration a run delivers, and why.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Chosen {
-    /// The iteration.
+    /// The iteration (under [`Choice::Mean`], the latest of [`Chosen::members`]).
     pub iteration: usize,
     /// Why: its validation figures, or that the run has no validation forests.
     pub reason: String,
+    /// Under [`Choice::Mean`]: the iterations whose models' mean command is delivered, earliest
+    /// first (empty: the model of [`Chosen::iteration`] alone).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub members: Vec<usize>,
+}
+
+impl Chosen {
+    /// The iterations whose models make the delivered policy, earliest first.
+    pub fn iterations(&self) -> Vec<usize> {
+        if self.members.is_empty() {
+            vec![self.iteration]
+        } else {
+            self.members.clone()
+        }
+    }
 }
 
 /// An iteration's flights through the playoff forests: validation seeds after the first
@@ -101,6 +116,9 @@ pub enum Choice {
     /// The best validation success rate, ties to the longer mean distance (within one step),
     /// then to the later iteration: the rule of runs saved before the option.
     Best,
+    /// The mean command of the models of every iteration within one standard error of the best
+    /// validation success rate (an ensemble, [`crate::policy::FlightPolicy`]).
+    Mean,
 }
 
 /// The iteration of `rows` a run delivers under `choice`: `validation_forests` is how many
@@ -115,7 +133,47 @@ pub fn choose(
     match choice {
         Choice::WithinError => choose_within_error(rows, validation_forests),
         Choice::Best => choose_best(rows, step_m),
+        Choice::Mean => choose_mean(rows, validation_forests),
     }
+}
+
+/// [`Choice::Mean`]: the iterations [`tied`] on the validation forests, whose models' mean
+/// command is delivered; the last iteration alone when the rows have no validation figures.
+/// `None` for no rows.
+///
+/// The tied models differ by less than the validation forests resolve, and where they fail
+/// differs: in two runs of BENCHMARKS.md ("The mean of the tied iterations") no two of a
+/// run's tied models failed the same test forests more than twice, so their mean command
+/// steers past what fails one of them.
+fn choose_mean(rows: &[IterationReport], validation_forests: usize) -> Option<Chosen> {
+    let last = rows.last()?;
+    let Some(Tie {
+        rows: tied_rows,
+        best_rate,
+        se,
+    }) = tie(rows, validation_forests)
+    else {
+        return Some(Chosen {
+            iteration: last.iteration,
+            reason: "the last iteration (the run has no validation forests)".into(),
+            members: vec![last.iteration],
+        });
+    };
+    let members: Vec<usize> = tied_rows.iter().map(|r| r.iteration).collect();
+    let names: Vec<String> = members.iter().map(usize::to_string).collect();
+    Some(Chosen {
+        iteration: *members.last()?,
+        reason: format!(
+            "the mean command of the {} iterations within one standard error of the best on the \
+             {validation_forests} validation forests ({}): the best {:.0} %, the error {:.1} \
+             points",
+            members.len(),
+            names.join(", "),
+            100.0 * best_rate,
+            100.0 * se
+        ),
+        members,
+    })
 }
 
 /// The iterations whose validation success rate is within one standard error of the best
@@ -180,6 +238,7 @@ fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> O
         return Some(Chosen {
             iteration: last.iteration,
             reason: "the last iteration (the run has no validation forests)".into(),
+            members: Vec::new(),
         });
     };
     let rate = |r: &IterationReport| r.validation_success_rate.unwrap_or(0.0);
@@ -224,6 +283,7 @@ fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> O
                 100.0 * se,
                 others.join(", ")
             ),
+            members: Vec::new(),
         });
     }
     let chosen = tied_rows.last()?;
@@ -236,6 +296,7 @@ fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> O
             100.0 * best_rate,
             100.0 * se
         ),
+        members: Vec::new(),
     })
 }
 
@@ -282,10 +343,12 @@ fn choose_best(rows: &[IterationReport], tie_m: f64) -> Option<Chosen> {
                  {tie_m:.2} m, one step, are a tie)",
                 100.0 * rate
             ),
+            members: Vec::new(),
         },
         None => Chosen {
             iteration: last.iteration,
             reason: "the last iteration (the run has no validation forests)".into(),
+            members: Vec::new(),
         },
     })
 }
@@ -363,6 +426,29 @@ mod tests {
             .enumerate()
             .map(|(i, &v)| row(i, Some((v / 100.0, 190.0))))
             .collect()
+    }
+
+    #[test]
+    fn the_mean_choice_delivers_every_tied_iteration() {
+        let mean = |r: &[IterationReport]| choose(r, Choice::Mean, 20, 0.1).unwrap();
+        // Seed 2 of the joint oracle runs: 100 % three times, 90 % two forests below (not tied).
+        let c = mean(&rows(&[40.0, 80.0, 90.0, 100.0, 100.0, 100.0]));
+        assert_eq!((c.members.clone(), c.iteration), (vec![3, 4, 5], 5));
+        assert_eq!(c.iterations(), vec![3, 4, 5]);
+        assert!(c.reason.contains("(3, 4, 5)"), "{}", c.reason);
+        // Seed 4 of the fresh seeds: 95 % from iteration 1 on, and 70 % for behaviour cloning.
+        let c = mean(&rows(&[70.0, 95.0, 95.0, 95.0, 95.0, 95.0]));
+        assert_eq!(c.members, vec![1, 2, 3, 4, 5]);
+        // One best, no tie: that iteration alone.
+        let c = mean(&rows(&[40.0, 100.0, 80.0]));
+        assert_eq!(c.iterations(), vec![1]);
+        // Without validation figures the last iteration alone.
+        let c = mean(&[row(0, None), row(1, None)]);
+        assert_eq!(c.iterations(), vec![1]);
+        // The other rules deliver one iteration, which `iterations` names.
+        let c = within(&rows(&[40.0, 100.0, 100.0]), 20).unwrap();
+        assert!(c.members.is_empty());
+        assert_eq!(c.iterations(), vec![2]);
     }
 
     #[test]
