@@ -630,6 +630,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 out.display(),
                 c.reason
             );
+            if let Some(h) = &c.held_out {
+                outln!(
+                    "the delivered model flew {:.0} % of the {} held-out forests (mean {:.1} m, {} collisions)",
+                    100.0 * h.success_rate,
+                    h.forests,
+                    h.mean_distance_m,
+                    h.collisions
+                );
+            }
         }
         outln!(
             "wrote {}/report.json, learning-curve.svg and paths/ ({:.0} s)",

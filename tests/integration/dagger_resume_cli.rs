@@ -488,15 +488,45 @@ fn choice_mean_delivers_the_mean_of_the_tied_iterations_and_moves_with_the_choic
         let got = mean.command_of(&frame, Some(0.2)).unwrap();
         assert!((got - (a + b) / 2.0).abs() < 1e-6, "{got} {a} {b}");
     }
-    // The ensemble flies where a model flies.
+    // The ensemble flies where a model flies, and the run's own figure for it is what
+    // `fly` measures on its held-out forest.
     let flown = sudav()
-        .args(["fly", "--sim", "--forests", "1", "--json", "--model"])
+        .args([
+            "fly",
+            "--sim",
+            "--forests",
+            "1",
+            "--json",
+            "--seed",
+            "1000000",
+            "--model",
+        ])
         .arg(&delivered)
         .arg("--sim-settings")
         .arg(tmp.path().join("sim-two.json"))
         .output()
         .unwrap();
     assert!(flown.status.success(), "{}", log(&flown));
+    let fly: serde_json::Value = serde_json::from_slice(&flown.stdout).unwrap();
+    let held_out = &report["chosen"]["held_out"];
+    assert_eq!(held_out["forests"], 1, "{report}");
+    assert_eq!(held_out["success_rate"], fly["success_rate"], "{fly}");
+    assert_eq!(held_out["mean_distance_m"], fly["mean_distance_m"], "{fly}");
+    assert!(text.contains("the delivered model flew"), "{}", log(&first));
+
+    // A run stopped before its ensemble flew the held-out forests flies them on resuming.
+    let mut stopped = report.clone();
+    stopped["chosen"].as_object_mut().unwrap().remove("held_out");
+    std::fs::write(&path, serde_json::to_vec_pretty(&stopped).unwrap()).unwrap();
+    let resumed = sudav()
+        .args(["dagger", "--sim", "--resume"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(resumed.status.success(), "{}", log(&resumed));
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(again["chosen"]["held_out"], report["chosen"]["held_out"]);
 
     // When the tie breaks (here: iteration 1's validation figure edited down), resuming the
     // finished run delivers iteration 0's model alone, as a single policy again.
@@ -516,6 +546,7 @@ fn choice_mean_delivers_the_mean_of_the_tied_iterations_and_moves_with_the_choic
         serde_json::json!([0]),
         "{after}"
     );
+    assert!(after["chosen"].get("held_out").is_none(), "{after}");
     assert!(!delivered.join("ensemble.json").exists());
     assert!(
         policy_files(&delivered) == policy_files(&run.join("iter-0").join("model")),

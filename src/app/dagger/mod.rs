@@ -47,7 +47,7 @@ use crate::session::{LabelWriter, Pilot, Session, SessionWriter};
 use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings};
 use crate::{Error, Result};
 
-pub use report::{Choice, Chosen, DaggerReport, IterationReport, Playoff};
+pub use report::{Choice, Chosen, DaggerReport, HeldOut, IterationReport, Playoff};
 
 /// Held-out forests use seeds from `seed + EVAL_SEED_OFFSET`, far from any training seed.
 pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
@@ -643,7 +643,7 @@ fn fit(
 /// Flies a policy through `forests` forests from seed `opts.seed + offset` (keeping the paths
 /// for the plots).
 fn evaluate(
-    model: &ComposedPolicy,
+    model: &FlightPolicy,
     opts: &DaggerOptions,
     offset: u64,
     forests: usize,
@@ -879,6 +879,7 @@ pub fn resume(
         if report.chosen != before {
             write_json(&out.join(REPORT_FILE), &report)?;
         }
+        fly_delivered(&opts, out, &mut report, on_event)?;
         return Ok(report);
     }
     on_event(Event::Phase {
@@ -1058,8 +1059,9 @@ fn iterate(
             iteration,
             what: "evaluating on held-out forests",
         });
+        let flown = FlightPolicy::from(fitted.clone());
         let eval = evaluate(
-            &fitted,
+            &flown,
             opts,
             EVAL_SEED_OFFSET,
             opts.eval_forests,
@@ -1072,7 +1074,7 @@ fn iterate(
                 what: "evaluating on validation forests",
             });
             let report = evaluate(
-                &fitted,
+                &flown,
                 opts,
                 VALIDATION_SEED_OFFSET,
                 opts.validation_forests,
@@ -1109,7 +1111,51 @@ fn iterate(
         model = Some(fitted);
     }
     playoff(opts, out, &mut report, on_event)?;
+    fly_delivered(opts, out, &mut report, on_event)?;
     Ok(report)
+}
+
+/// A delivered ensemble ([`Choice::Mean`] with more than one tied model) flies the held-out
+/// forests once the iterations are done, so the run reports the figure of what it delivers;
+/// saved as `chosen.held_out`, so a run stopped during it flies it on `--resume`.
+fn fly_delivered(
+    opts: &DaggerOptions,
+    out: &Path,
+    report: &mut DaggerReport,
+    on_event: &mut dyn FnMut(Event),
+) -> Result<()> {
+    let Some(chosen) = &report.chosen else {
+        return Ok(());
+    };
+    if chosen.members.len() < 2 || chosen.held_out.is_some() || opts.eval_forests == 0 {
+        return Ok(());
+    }
+    let iteration = chosen.iteration;
+    let start = Instant::now();
+    let earlier = report.total_seconds;
+    on_event(Event::Phase {
+        iteration,
+        what: "the delivered mean of the tied models flies the held-out forests",
+    });
+    let policy = FlightPolicy::load(&out.join(DELIVERED_MODEL))?;
+    let flown = evaluate(
+        &policy,
+        opts,
+        EVAL_SEED_OFFSET,
+        opts.eval_forests,
+        iteration,
+        on_event,
+    )?;
+    if let Some(c) = &mut report.chosen {
+        c.held_out = Some(HeldOut {
+            forests: opts.eval_forests,
+            success_rate: flown.totals.success_rate,
+            mean_distance_m: flown.totals.mean_distance_m,
+            collisions: flown.totals.collisions,
+        });
+    }
+    report.total_seconds = earlier + start.elapsed().as_secs_f64();
+    write_json(&out.join(REPORT_FILE), &*report)
 }
 
 /// Sets `report.chosen` by the run's rule and saves the chosen model (or the mean of the
@@ -1128,7 +1174,14 @@ fn deliver(
         opts.validation_forests,
         step_m,
     );
+    let mut chosen = chosen;
     let members = chosen.as_ref().map(Chosen::iterations);
+    if let (Some(new), Some(old)) = (&mut chosen, &report.chosen) {
+        // The same models make the same policy: its held-out flights stand.
+        if Some(old.iterations()) == members {
+            new.held_out = old.held_out;
+        }
+    }
     let newest_iteration = newest.map(|(k, _)| k);
     if members != report.chosen.as_ref().map(Chosen::iterations)
         || members
@@ -1193,7 +1246,9 @@ fn playoff(
             iteration: k,
             what: &what,
         });
-        let model = ComposedPolicy::load(&out.join(format!("iter-{k}")).join("model"))?;
+        let model = FlightPolicy::from(ComposedPolicy::load(
+            &out.join(format!("iter-{k}")).join("model"),
+        )?);
         let flown = evaluate(
             &model,
             opts,

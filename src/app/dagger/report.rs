@@ -81,6 +81,23 @@ pub struct Chosen {
     /// first (empty: the model of [`Chosen::iteration`] alone).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub members: Vec<usize>,
+    /// An ensemble's own flights through the held-out forests (its members' are in their
+    /// rows), flown once the iterations are done; `null`: not flown, or a single model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held_out: Option<HeldOut>,
+}
+
+/// A delivered ensemble's flights through the held-out forests.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+pub struct HeldOut {
+    /// Forests flown.
+    pub forests: usize,
+    /// Fraction of them flown to the end without a collision.
+    pub success_rate: f64,
+    /// Mean distance flown along x over them, metres.
+    pub mean_distance_m: f64,
+    /// Flights that ended in a collision.
+    pub collisions: usize,
 }
 
 impl Chosen {
@@ -157,6 +174,7 @@ fn choose_mean(rows: &[IterationReport], validation_forests: usize) -> Option<Ch
             iteration: last.iteration,
             reason: "the last iteration (the run has no validation forests)".into(),
             members: vec![last.iteration],
+            held_out: None,
         });
     };
     let members: Vec<usize> = tied_rows.iter().map(|r| r.iteration).collect();
@@ -173,6 +191,7 @@ fn choose_mean(rows: &[IterationReport], validation_forests: usize) -> Option<Ch
             100.0 * se
         ),
         members,
+        held_out: None,
     })
 }
 
@@ -239,6 +258,7 @@ fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> O
             iteration: last.iteration,
             reason: "the last iteration (the run has no validation forests)".into(),
             members: Vec::new(),
+            held_out: None,
         });
     };
     let rate = |r: &IterationReport| r.validation_success_rate.unwrap_or(0.0);
@@ -284,6 +304,7 @@ fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> O
                 others.join(", ")
             ),
             members: Vec::new(),
+            held_out: None,
         });
     }
     let chosen = tied_rows.last()?;
@@ -297,6 +318,7 @@ fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> O
             100.0 * se
         ),
         members: Vec::new(),
+            held_out: None,
     })
 }
 
@@ -344,11 +366,13 @@ fn choose_best(rows: &[IterationReport], tie_m: f64) -> Option<Chosen> {
                 100.0 * rate
             ),
             members: Vec::new(),
+            held_out: None,
         },
         None => Chosen {
             iteration: last.iteration,
             reason: "the last iteration (the run has no validation forests)".into(),
             members: Vec::new(),
+            held_out: None,
         },
     })
 }
