@@ -514,9 +514,56 @@ fn choice_mean_delivers_the_mean_of_the_tied_iterations_and_moves_with_the_choic
     assert_eq!(held_out["mean_distance_m"], fly["mean_distance_m"], "{fly}");
     assert!(text.contains("the delivered model flew"), "{}", log(&first));
 
+    // `predict` gives an ensemble's avoidance as its members' mean regression, and `train
+    // --update` refuses it by name (an ensemble is not one model to update).
+    let d = spec.len();
+    let x: Vec<f32> = (0..3 * d).map(|i| ((i * 37) % 101) as f32 / 50.0).collect();
+    let npy = tmp.path().join("x.npy");
+    sudav::npy::write(&npy, &[3, d as u64], &x, sudav::npy::Order::C).unwrap();
+    let csv = tmp.path().join("p.csv");
+    let predicted = sudav()
+        .arg("predict")
+        .arg(&delivered)
+        .arg(&npy)
+        .arg("-o")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(predicted.status.success(), "{}", log(&predicted));
+    let members: Vec<Vec<f64>> = (0..2)
+        .map(|k| {
+            let dir = run.join(format!("iter-{k}")).join("model");
+            let p = sudav::policy::ComposedPolicy::load(&dir).unwrap();
+            p.avoid.predict_batch_f64(&x).unwrap()
+        })
+        .collect();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    for (i, line) in text.lines().skip(1).enumerate() {
+        let y: f64 = line.split_once(',').unwrap().1.parse().unwrap();
+        let expected = (members[0][i] + members[1][i]) / 2.0;
+        assert!((y - expected).abs() < 1e-6, "{y} {expected}");
+    }
+    let update = sudav()
+        .args(["train", "--update"])
+        .arg(&delivered)
+        .arg("-o")
+        .arg(tmp.path().join("updated"))
+        .arg(run.join("iter-0").join("train-0"))
+        .output()
+        .unwrap();
+    assert!(!update.status.success(), "{}", log(&update));
+    assert!(
+        String::from_utf8_lossy(&update.stderr).contains("ensemble"),
+        "{}",
+        log(&update)
+    );
+
     // A run stopped before its ensemble flew the held-out forests flies them on resuming.
     let mut stopped = report.clone();
-    stopped["chosen"].as_object_mut().unwrap().remove("held_out");
+    stopped["chosen"]
+        .as_object_mut()
+        .unwrap()
+        .remove("held_out");
     std::fs::write(&path, serde_json::to_vec_pretty(&stopped).unwrap()).unwrap();
     let resumed = sudav()
         .args(["dagger", "--sim", "--resume"])

@@ -158,10 +158,9 @@ pub fn choose(
 /// command is delivered; the last iteration alone when the rows have no validation figures.
 /// `None` for no rows.
 ///
-/// The tied models differ by less than the validation forests resolve, and where they fail
-/// differs: in two runs of BENCHMARKS.md ("The mean of the tied iterations") no two of a
-/// run's tied models failed the same test forests more than twice, so their mean command
-/// steers past what fails one of them.
+/// The tied models differ by less than the validation forests resolve, and they fail
+/// different forests (BENCHMARKS.md, "The mean of the tied iterations"), so their mean command
+/// steers past much of what defeats one of them alone.
 fn choose_mean(rows: &[IterationReport], validation_forests: usize) -> Option<Chosen> {
     let last = rows.last()?;
     let Some(Tie {
