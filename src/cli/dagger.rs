@@ -707,17 +707,19 @@ fn tell_disk_need(opts: &DaggerOptions, out: &Path) -> anyhow::Result<()> {
     let need = dagger::disk_need(opts)?;
     if opts.keep_frames {
         warnln!(
-            "this run writes about {} frames ({}) into {}",
+            "this run writes about {} frames ({}) and its models ({}) into {}",
             need.frames,
             human_bytes(need.bytes),
+            human_bytes(need.model_bytes),
             out.display()
         );
     } else {
         warnln!(
-            "this run visits about {} frames and writes their features and labels ({}) into {} \
-             (--keep-frames would add {} of frames)",
+            "this run visits about {} frames and writes their features and labels ({}) and its \
+             models ({}) into {} (--keep-frames would add {} of frames)",
             need.frames,
             human_bytes(need.bytes),
+            human_bytes(need.model_bytes),
             out.display(),
             human_bytes(need.frame_bytes)
         );
@@ -730,7 +732,7 @@ fn tell_disk_need(opts: &DaggerOptions, out: &Path) -> anyhow::Result<()> {
         existing
     };
     if let Ok(free) = fs4::available_space(existing) {
-        if free < need.bytes {
+        if free < need.bytes + need.model_bytes {
             warnln!(
                 "warning: only {} free on the disk of {}: the run stops when it fills (the \
                  iterations finished by then are kept, and --resume goes on)",

@@ -317,6 +317,16 @@ fn dagger_reports_the_progress_of_every_phase_on_the_callers_thread() {
         (0.6..1.6).contains(&ratio(need.bytes, bytes)),
         "{need:?} for {bytes} bytes"
     );
+    // The models' estimate against every iteration's model and the delivered one on disk.
+    let need = dagger::disk_need(&opts).unwrap();
+    let mut models = dir_bytes(&out.join("model"));
+    for k in 0..2 {
+        models += dir_bytes(&out.join(format!("iter-{k}")).join("model"));
+    }
+    assert!(
+        (0.7..1.1).contains(&ratio(models, need.model_bytes)),
+        "{need:?} for {models} bytes of models"
+    );
 
     // A resume that adds an iteration counts the saved sessions it reloads (2 iterations x 2).
     let mut heard = Vec::new();

@@ -756,6 +756,10 @@ pub struct DiskNeed {
     pub bytes: u64,
     /// Of `bytes`, the frames' PNGs (what `keep_frames` adds, or would add without it).
     pub frame_bytes: u64,
+    /// Bytes the models take beside the sessions (not in `bytes`): every iteration's model
+    /// (its support vectors, a gate model's, and a joint fit's sums) and the delivered copy,
+    /// under [`Choice::Mean`] as many members as iterations at most.
+    pub model_bytes: u64,
 }
 
 /// A `flown.csv` row of a simulator frame and its `labels.csv` row, bytes (rounded up).
@@ -785,7 +789,35 @@ pub fn disk_need(opts: &DaggerOptions) -> Result<DiskNeed> {
         frames,
         bytes,
         frame_bytes,
+        model_bytes: model_bytes(opts, kept),
     })
+}
+
+/// [`DiskNeed::model_bytes`] of a run whose training sets reach `kept` frames.
+fn model_bytes(opts: &DaggerOptions, kept: u64) -> u64 {
+    let d = opts.spec.len() as u64;
+    let joint = label_design(opts).is_some_and(|design| matches!(design, Design::Joint(_)));
+    let models = if joint || is_gated(opts) { 2 } else { 1 };
+    // An exact fit keeps every frame as support, and its Cholesky factor.
+    let (support, exact) = match opts.landmarks {
+        Some(m) => (m as u64, 0),
+        None => (kept, kept * kept * 8),
+    };
+    // Per model its support, its scaler (means and deviations) and about 4 kB of JSON.
+    let policy = models * (support * d * 4 + exact + 2 * d * 8 + 4096);
+    // The joint sums: the packed lower triangle over both models' coefficients.
+    let sums = if joint {
+        let m = models * support + 2;
+        m * (m + 1) / 2 * 8
+    } else {
+        0
+    };
+    let iterations = opts.iterations as u64 + 1;
+    let delivered = match opts.choice {
+        Choice::Mean => iterations * policy,
+        _ => policy + sums,
+    };
+    iterations * (policy + sums) + delivered
 }
 
 /// Runs the loop, writing models, `report.json` and plots under `out`; `on_event` hears progress.
