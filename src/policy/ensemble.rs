@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use super::composed::ComposedPolicy;
 use crate::features::FeatureSpec;
-use crate::model::format::{read_json, write_json, MODEL_FILE};
+use crate::model::format::{write_json, MODEL_FILE};
 use crate::model::Model;
 use crate::{Error, Result};
 
@@ -170,17 +170,7 @@ pub(crate) fn policy_markers() -> [&'static str; 3] {
 /// [`FlightPolicy::load`] of an ensemble directory.
 fn load_ensemble(dir: &Path) -> Result<FlightPolicy> {
     let path = dir.join(ENSEMBLE_FILE);
-    let value = read_json(&path)?;
-    let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
-    if format != FORMAT {
-        return Err(Error::parse(
-            &path,
-            0,
-            format!("format {format:?}, this sudav reads {FORMAT:?}"),
-        ));
-    }
-    let j: EnsembleJson =
-        serde_json::from_value(value).map_err(|e| Error::parse(&path, 0, e.to_string()))?;
+    let j: EnsembleJson = super::store::read_format_json(&path, FORMAT)?;
     let mut members = Vec::with_capacity(j.members.len());
     for name in &j.members {
         let sub = dir.join(name);

@@ -184,17 +184,7 @@ pub(crate) fn load_dir(dir: &Path) -> Result<ComposedPolicy> {
     if !path.exists() {
         return load_model_dir(dir);
     }
-    let value = read_json(&path)?;
-    let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
-    if format != FORMAT {
-        return Err(Error::parse(
-            &path,
-            0,
-            format!("format {format:?}, this sudav reads {FORMAT:?}"),
-        ));
-    }
-    let j: PolicyJson =
-        serde_json::from_value(value).map_err(|e| Error::parse(&path, 0, e.to_string()))?;
+    let j: PolicyJson = read_format_json(&path, FORMAT)?;
     let avoid = Arc::new(Model::load(&dir.join(&j.avoid))?);
     let gate = match j.gate {
         None => None,
@@ -236,6 +226,24 @@ pub(crate) fn load_dir(dir: &Path) -> Result<ComposedPolicy> {
         .check()
         .map_err(|e| Error::parse(&path, 0, e.to_string()))?;
     Ok(policy)
+}
+
+/// The JSON file `path` of the format `format` (its `format` field), read into `T`; a file of
+/// another format is refused by name before its fields are read.
+pub(crate) fn read_format_json<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    format: &str,
+) -> Result<T> {
+    let value = read_json(path)?;
+    let found = value.get("format").and_then(|f| f.as_str()).unwrap_or("");
+    if found != format {
+        return Err(Error::parse(
+            path,
+            0,
+            format!("format {found:?}, this sudav reads {format:?}"),
+        ));
+    }
+    serde_json::from_value(value).map_err(|e| Error::parse(path, 0, e.to_string()))
 }
 
 /// The fields an older `model.json` held about flying, taken out of it.

@@ -563,30 +563,25 @@ fn choice_mean_delivers_the_mean_of_the_tied_iterations_and_moves_with_the_choic
         .as_object_mut()
         .unwrap()
         .remove("held_out");
-    std::fs::write(&path, serde_json::to_vec_pretty(&stopped).unwrap()).unwrap();
-    let resumed = sudav()
-        .args(["dagger", "--sim", "--resume"])
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(resumed.status.success(), "{}", log(&resumed));
-    let again: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    // Resumes the finished run over `edited` as its report, and reads the report it leaves.
+    let resume_over = |edited: &serde_json::Value| -> serde_json::Value {
+        std::fs::write(&path, serde_json::to_vec_pretty(edited).unwrap()).unwrap();
+        let resumed = sudav()
+            .args(["dagger", "--sim", "--resume"])
+            .arg(&run)
+            .output()
+            .unwrap();
+        assert!(resumed.status.success(), "{}", log(&resumed));
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+    };
+    let again = resume_over(&stopped);
     assert_eq!(again["chosen"]["held_out"], report["chosen"]["held_out"]);
 
     // When the tie breaks (here: iteration 1's validation figure edited down), resuming the
     // finished run delivers iteration 0's model alone, as a single policy again.
     let mut edited = report.clone();
     edited["iterations"][1]["validation_success_rate"] = 0.0.into();
-    std::fs::write(&path, serde_json::to_vec_pretty(&edited).unwrap()).unwrap();
-    let resumed = sudav()
-        .args(["dagger", "--sim", "--resume"])
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(resumed.status.success(), "{}", log(&resumed));
-    let after: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let after = resume_over(&edited);
     assert_eq!(
         after["chosen"]["members"],
         serde_json::json!([0]),

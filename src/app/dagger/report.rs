@@ -154,6 +154,16 @@ pub fn choose(
     }
 }
 
+/// The choice of a run without validation figures: its `last` row, as `members`.
+fn no_validation(last: &IterationReport, members: Vec<usize>) -> Chosen {
+    Chosen {
+        iteration: last.iteration,
+        reason: "the last iteration (the run has no validation forests)".into(),
+        members,
+        held_out: None,
+    }
+}
+
 /// [`Choice::Mean`]: the iterations [`tied`] on the validation forests, whose models' mean
 /// command is delivered; the last iteration alone when the rows have no validation figures.
 /// `None` for no rows.
@@ -169,12 +179,7 @@ fn choose_mean(rows: &[IterationReport], validation_forests: usize) -> Option<Ch
         se,
     }) = tie(rows, validation_forests)
     else {
-        return Some(Chosen {
-            iteration: last.iteration,
-            reason: "the last iteration (the run has no validation forests)".into(),
-            members: vec![last.iteration],
-            held_out: None,
-        });
+        return Some(no_validation(last, vec![last.iteration]));
     };
     let members: Vec<usize> = tied_rows.iter().map(|r| r.iteration).collect();
     let names: Vec<String> = members.iter().map(usize::to_string).collect();
@@ -253,12 +258,7 @@ fn choose_within_error(rows: &[IterationReport], validation_forests: usize) -> O
         se,
     }) = tie(rows, validation_forests)
     else {
-        return Some(Chosen {
-            iteration: last.iteration,
-            reason: "the last iteration (the run has no validation forests)".into(),
-            members: Vec::new(),
-            held_out: None,
-        });
+        return Some(no_validation(last, Vec::new()));
     };
     let rate = |r: &IterationReport| r.validation_success_rate.unwrap_or(0.0);
     let playoffs: Option<Vec<Playoff>> = tied_rows.iter().map(|r| r.playoff).collect();
@@ -367,12 +367,7 @@ fn choose_best(rows: &[IterationReport], tie_m: f64) -> Option<Chosen> {
             members: Vec::new(),
             held_out: None,
         },
-        None => Chosen {
-            iteration: last.iteration,
-            reason: "the last iteration (the run has no validation forests)".into(),
-            members: Vec::new(),
-            held_out: None,
-        },
+        None => no_validation(last, Vec::new()),
     })
 }
 
