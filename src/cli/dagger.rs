@@ -59,10 +59,10 @@ pub struct Args {
     /// one of them; 0 delivers the last iteration's model [default: 20].
     #[arg(long, value_parser = clap::value_parser!(u64).range(0..=100_000))]
     pub validation_forests: Option<u64>,
-    /// With --choice within-error: when several iterations tie on the validation forests, each
-    /// of their models flies this many more validation forests (the seeds after the validation
-    /// ones) once the last iteration is done, and the one with the most successes over both is
-    /// delivered; 0 takes the latest tied iteration. With the tied iterations (often 3-5 at the defaults) 40
+    /// When several iterations tie on the validation forests, each of their models flies this
+    /// many more validation forests (the seeds after the validation ones) once the last
+    /// iteration is done, and the one with the most successes over both is delivered; 0 takes
+    /// the latest tied iteration. With the tied iterations (often 3-5 at the defaults) 40
     /// forests add about half to a run's time, and over five seeds they delivered no better
     /// models than the latest tied iteration (BENCHMARKS.md, "The playoff") [default: 0].
     #[arg(long, value_parser = clap::value_parser!(u64).range(0..=100_000))]
@@ -124,7 +124,7 @@ pub struct Args {
     /// command of every tied iteration's model: an ensemble of up to all iterations, each
     /// member costing about half a millisecond a frame) or `best` (the best rate, ties to the
     /// longer mean distance, then the later iteration; Ross et al.'s rule read literally)
-    /// [default: mean].
+    /// [default: within-error].
     #[arg(long, value_enum)]
     pub choice: Option<ChoiceArg>,
     /// The scripted person's error before rounding: standard deviation, command units
@@ -312,12 +312,9 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
     if opts.choice != Choice::WithinError && args.playoff_forests.is_some_and(|n| n > 0) {
         let rule = match opts.choice {
             Choice::Best => "--choice best has no ties to decide",
-            _ => "--choice mean (the default) flies the tied models together",
+            _ => "--choice mean flies the tied models together",
         };
-        bail!(
-            "--playoff-forests decides ties of --choice within-error: {rule} (give --choice \
-             within-error, or drop --playoff-forests)"
-        );
+        bail!("--playoff-forests decides ties of --choice within-error: {rule} (drop one of them)");
     }
     if let Some(fit) = args.oracle_fit.map(OracleFit::from) {
         if let Labeller::Person(_) = opts.labeller {

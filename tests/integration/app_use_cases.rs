@@ -278,16 +278,6 @@ fn dagger_reports_the_progress_of_every_phase_on_the_callers_thread() {
         expected.push(Heard::Progress(k, 1, 1));
         expected.push(Heard::Row(k));
     }
-    // An ensemble delivered (both iterations tied) flies the held-out forest once more.
-    let chosen = report.chosen.as_ref().unwrap();
-    if chosen.members.len() > 1 {
-        expected.push(Heard::Phase(
-            1,
-            "the delivered mean of the tied models flies the held-out forests".into(),
-        ));
-        expected.push(Heard::Progress(1, 1, 1));
-        assert_eq!(chosen.held_out.map(|h| h.forests), Some(1));
-    }
     assert_eq!(heard, expected);
 
     // The disk estimate made before a run, against what the expert's iteration 0 wrote (its

@@ -74,8 +74,6 @@ fn dagger_runs_resumes_and_saves_gated_models() {
         "2",
         "--validation-forests",
         "2",
-        "--choice",
-        "within-error",
         "--playoff-forests",
         "2",
         "--landmarks",

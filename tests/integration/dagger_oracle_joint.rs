@@ -51,6 +51,8 @@ fn oracle_runs_fit_the_experts_command_jointly_by_default() {
         "1",
         "--validation-forests",
         "1",
+        "--playoff-forests",
+        "1",
         "--landmarks",
         "60",
         "--sim-settings",

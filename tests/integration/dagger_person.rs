@@ -78,6 +78,8 @@ fn person_run_and_train_build_the_same_joint_policy() {
             "2",
             "--validation-forests",
             "1",
+            "--playoff-forests",
+            "1",
             "--landmarks",
             "60",
         ])

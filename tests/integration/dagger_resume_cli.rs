@@ -31,8 +31,6 @@ fn tiny(settings: &Path) -> Vec<String> {
         "1",
         "--validation-forests",
         "1",
-        "--choice",
-        "within-error",
         "--playoff-forests",
         "1",
         "--landmarks",
@@ -301,7 +299,7 @@ fn a_resumed_run_delivers_the_iteration_its_choice_moves_to() {
 fn runs_saved_before_the_choice_option_keep_delivering_the_best_rate() {
     use sudav::app::dagger::{Choice, DaggerOptions};
     let mut saved = serde_json::to_value(DaggerOptions::default()).unwrap();
-    assert_eq!(saved["choice"], "mean");
+    assert_eq!(saved["choice"], "within_error");
     saved.as_object_mut().unwrap().remove("choice");
     let back: DaggerOptions = serde_json::from_value(saved).unwrap();
     assert_eq!(back.choice, Choice::Best);
@@ -416,14 +414,12 @@ fn choice_mean_delivers_the_mean_of_the_tied_iterations_and_moves_with_the_choic
     let (run, mut flags) = two_iterations(tmp.path(), 4);
     let playoff = flags.iter().position(|f| f == "--playoff-forests").unwrap();
     flags[playoff + 1] = "0".into();
-    let choice = flags.iter().position(|f| f == "--choice").unwrap();
-    flags[choice + 1] = "mean".into();
     // The playoff decides within-error ties only.
     let mut with_playoff = flags.clone();
     with_playoff[playoff + 1] = "2".into();
     let refused = sudav()
         .args(&with_playoff)
-        .arg("-o")
+        .args(["--choice", "mean", "-o"])
         .arg(tmp.path().join("refused"))
         .output()
         .unwrap();
@@ -433,7 +429,12 @@ fn choice_mean_delivers_the_mean_of_the_tied_iterations_and_moves_with_the_choic
         "{}",
         log(&refused)
     );
-    let first = sudav().args(&flags).arg("-o").arg(&run).output().unwrap();
+    let first = sudav()
+        .args(&flags)
+        .args(["--choice", "mean", "-o"])
+        .arg(&run)
+        .output()
+        .unwrap();
     assert!(first.status.success(), "{}", log(&first));
     let text = String::from_utf8_lossy(&first.stdout);
     assert!(

@@ -218,7 +218,7 @@ impl Default for DaggerOptions {
             avoid_gain: JOINT_AVOID_GAIN,
             labeller: Labeller::Oracle,
             oracle_fit: OracleFit::Joint,
-            choice: Choice::Mean,
+            choice: Choice::WithinError,
             playoff_forests: 0,
             keep_frames: false,
         }

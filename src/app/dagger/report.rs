@@ -128,13 +128,13 @@ pub struct Playoff {
 #[serde(rename_all = "snake_case")]
 pub enum Choice {
     /// The latest iteration within one standard error of the best validation success rate.
+    #[default]
     WithinError,
     /// The best validation success rate, ties to the longer mean distance (within one step),
     /// then to the later iteration: the rule of runs saved before the option.
     Best,
     /// The mean command of the models of every iteration within one standard error of the best
     /// validation success rate (an ensemble, [`crate::policy::FlightPolicy`]).
-    #[default]
     Mean,
 }
 
