@@ -181,6 +181,13 @@ fn load_ensemble(dir: &Path) -> Result<FlightPolicy> {
                 format!("member {name:?} must name a directory inside the ensemble's"),
             ));
         }
+        if !sub.is_dir() {
+            return Err(Error::parse(
+                &path,
+                0,
+                format!("member {name}: no such directory in {}", dir.display()),
+            ));
+        }
         if is_ensemble(&sub) {
             return Err(Error::parse(
                 &path,

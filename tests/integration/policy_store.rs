@@ -414,7 +414,10 @@ fn an_ensemble_flies_the_mean_of_its_members_commands_and_round_trips() {
         "{e}"
     );
     let e = edit("\"member-2\"", "\"member-7\"");
-    assert!(e.contains("member-7"), "{e}");
+    assert!(
+        e.contains("ensemble.json") && e.contains("member-7: no such directory"),
+        "{e}"
+    );
     let e = edit("\"members\": [", "\"members\": [\"member-0\"], \"was\": [");
     assert!(e.contains("ensemble.json") && e.contains("was"), "{e}");
     std::fs::write(dir.join("ensemble.json"), &text).unwrap();
