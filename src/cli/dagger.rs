@@ -592,15 +592,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(e) = closed {
         return Err(e);
     }
-    let saved_rows = saved
-        .as_ref()
-        .and_then(|s| s.report.as_ref())
+    let saved_report = saved.as_ref().and_then(|s| s.report.as_ref());
+    let saved_rows = saved_report
         .map(|r| r.iterations.as_slice())
         .unwrap_or_default();
     let finished_before = saved_rows.len();
-    // A resume that only finished the playoff changed rows without adding any.
-    let nothing_done =
-        args.resume.is_some() && finished_before > 0 && report.iterations == saved_rows;
+    // A resume that only finished the playoff changed rows without adding any; one that only
+    // re-delivered, or flew the delivered ensemble, changed the choice.
+    let nothing_done = args.resume.is_some()
+        && finished_before > 0
+        && report.iterations == saved_rows
+        && saved_report.is_some_and(|r| r.chosen == report.chosen);
     if nothing_done && !json {
         outln!(
             "nothing to do: {} already holds iterations 0 to {} (--iterations {} asks for no more)",

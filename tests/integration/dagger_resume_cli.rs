@@ -573,6 +573,13 @@ fn choice_mean_delivers_the_mean_of_the_tied_iterations_and_moves_with_the_choic
             .output()
             .unwrap();
         assert!(resumed.status.success(), "{}", log(&resumed));
+        // It did something: it says what it delivers, not that there was nothing to do.
+        let said = String::from_utf8_lossy(&resumed.stdout);
+        assert!(
+            said.contains("delivered:") && !said.contains("nothing to do"),
+            "{}",
+            log(&resumed)
+        );
         serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
     };
     let again = resume_over(&stopped);
