@@ -462,6 +462,7 @@ pub fn run(
                         opts.spec.len(),
                         &y,
                         &h,
+                        None,
                         &fit_opts,
                     )?;
                     policy_fit::set_provenance(&mut p, Some(0), &[]);

@@ -104,6 +104,11 @@ pub struct Args {
     /// scaled) [default: 1.6; 1 with --oracle-fit parts].
     #[arg(long, value_parser = positive, allow_negative_numbers = true)]
     pub avoid_gain: Option<f64>,
+    /// Weigh each training frame `1 + W |label|` in the fit (scaled to mean 1): the large
+    /// turns a trunk ahead needs count more than the small ones of open forest, where turning
+    /// too much costs little [default: 0, every frame alike].
+    #[arg(long, value_name = "W", value_parser = non_negative, allow_negative_numbers = true)]
+    pub turn_weight: Option<f64>,
     /// Who labels the visited frames: `oracle` (the expert's exact command; see --oracle-fit)
     /// or `person` (a scripted person at the relabel terminal: the visible expert's whole
     /// command plus noise, rounded to the keys' 0.1 steps, some frames skipped, typed through
@@ -282,6 +287,9 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
     if let Some(g) = args.avoid_gain {
         opts.avoid_gain = g;
     }
+    if let Some(w) = args.turn_weight {
+        opts.turn_weight = w;
+    }
     match args.labeller {
         Some(LabellerArg::Oracle) => opts.labeller = Labeller::Oracle,
         Some(LabellerArg::Person) => {
@@ -445,6 +453,12 @@ fn differences(args: &Args, saved: &DaggerOptions) -> anyhow::Result<Vec<String>
         args.avoid_gain.is_some(),
         json!(asked.avoid_gain),
         json!(saved.avoid_gain),
+    );
+    check(
+        "--turn-weight",
+        args.turn_weight.is_some(),
+        json!(asked.turn_weight),
+        json!(saved.turn_weight),
     );
     check(
         "--labeller",

@@ -79,6 +79,15 @@ pub struct Args {
     /// 1.6; the heading hold is not scaled) [default: 1; with --update, the model's own].
     #[arg(long, value_name = "GAIN", allow_negative_numbers = true)]
     pub avoid_gain: Option<f64>,
+    /// Weigh each frame `1 + W |label|` in the fit, scaled to mean 1 (`sudav dagger
+    /// --turn-weight`); with --update, the new frames among themselves.
+    #[arg(
+        long,
+        value_name = "W",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    pub turn_weight: f64,
     /// Multiple of the median-heuristic gamma (instead of the median heuristic itself).
     #[arg(long, value_name = "SCALE", conflicts_with_all = ["gamma", "gamma_search"])]
     pub gamma_scale: Option<f64>,
@@ -195,6 +204,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             bail!("invalid --avoid-gain {g}: must be finite and positive");
         }
     }
+    if !(args.turn_weight.is_finite() && args.turn_weight >= 0.0) {
+        bail!(
+            "invalid --turn-weight {}: must be finite and 0 or more",
+            args.turn_weight
+        );
+    }
     let keep_every = args
         .keep_every
         .map(|k| usize::try_from(k).unwrap_or(usize::MAX));
@@ -231,7 +246,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     &set.x,
                     &set.y,
                     &set.headings,
-                    None,
+                    policy_fit::turn_weights(&set.y, args.turn_weight).as_deref(),
                     sudav::model::par_for(args.threads),
                 )
                 .with_context(|| format!("updating {}", base.display()))?;
@@ -258,7 +273,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let y = set.targets(policy.hold, base)?;
         keep_sim_settings(&mut policy, set.sim_settings.as_ref());
         let report = policy
-            .update(&set.x, &y, None)
+            .update(
+                &set.x,
+                &y,
+                policy_fit::turn_weights(&set.y, args.turn_weight).as_deref(),
+            )
             .with_context(|| format!("updating {}", base.display()))?;
         let model = std::sync::Arc::make_mut(&mut policy.avoid);
         model.provenance.sessions.extend(set.sources);
@@ -321,8 +340,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         Design::Plain => opts,
     };
-    let (mut policy, report) = policy_fit::fit(design, &set.x, set.d, &set.y, &set.headings, &opts)
-        .with_context(|| format!("fitting the {design:?} policy"))?;
+    let (mut policy, report) = policy_fit::fit(
+        design,
+        &set.x,
+        set.d,
+        &set.y,
+        &set.headings,
+        policy_fit::turn_weights(&set.y, args.turn_weight).as_deref(),
+        &opts,
+    )
+    .with_context(|| format!("fitting the {design:?} policy"))?;
     policy_fit::set_provenance(
         &mut policy,
         args.dagger_iteration.or(set.dagger_iteration),

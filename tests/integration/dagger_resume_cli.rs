@@ -121,6 +121,8 @@ fn an_existing_run_is_refused_overwritten_or_resumed_with_its_own_options() {
             "0.5",
             "--avoid-gain",
             "1.3",
+            "--turn-weight",
+            "2",
         ])
         .arg("--resume")
         .arg(&run)
@@ -135,6 +137,10 @@ fn an_existing_run_is_refused_overwritten_or_resumed_with_its_own_options() {
     );
     assert!(
         text.contains("--avoid-gain: given 1.3, the run has 1.6"),
+        "{text}"
+    );
+    assert!(
+        text.contains("--turn-weight: given 2.0, the run has 0.0"),
         "{text}"
     );
     let keep = sudav()

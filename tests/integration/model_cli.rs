@@ -277,3 +277,69 @@ fn a_model_with_a_heading_hold_flies_it_and_updates_on_the_label_less_the_hold()
         "{err}"
     );
 }
+
+/// `--turn-weight W` weighs each frame `1 + W |label|`: at one view labelled 0 and 1 equally
+/// often, the fit moves from their mean (1/2) to the weighted mean `(1 + W) / (2 + W)`.
+#[test]
+fn train_turn_weight_moves_the_fit_to_the_weighted_mean() {
+    let tmp = tempfile::tempdir().unwrap();
+    let x_path = tmp.path().join("x.npy");
+    let y_path = tmp.path().join("y.npy");
+    let q_path = tmp.path().join("q.npy");
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    for i in 0..20 {
+        x.extend([0.0f32, 10.0]);
+        y.extend([f64::from(i % 2), 0.0]);
+    }
+    sudav::npy::write_f32_2d(&x_path, y.len(), 1, &x).unwrap();
+    sudav::npy::write(&y_path, &[y.len() as u64], &y, sudav::npy::Order::C).unwrap();
+    sudav::npy::write_f32_2d(&q_path, 1, 1, &[0.0]).unwrap();
+    let at_view = |w: &str| -> f64 {
+        let m = tmp.path().join(format!("m{w}"));
+        let fitted = sudav(&[
+            "train",
+            x_path.to_str().unwrap(),
+            "--labels",
+            y_path.to_str().unwrap(),
+            "--gamma",
+            "1",
+            "--lambda",
+            "1e-6",
+            "--no-standardize",
+            "--no-clamp",
+            "--turn-weight",
+            w,
+            "-o",
+            m.to_str().unwrap(),
+        ]);
+        assert!(
+            fitted.status.success(),
+            "{}",
+            String::from_utf8_lossy(&fitted.stderr)
+        );
+        let p = sudav(&["predict", m.to_str().unwrap(), q_path.to_str().unwrap()]);
+        assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+        let text = String::from_utf8_lossy(&p.stdout).to_string();
+        let line = text.lines().nth(1).unwrap_or_else(|| panic!("{text}"));
+        line.split_once(',').unwrap().1.parse().unwrap()
+    };
+    assert!((at_view("0") - 0.5).abs() < 1e-3);
+    assert!((at_view("2") - 0.75).abs() < 1e-3);
+
+    let bad = sudav(&[
+        "train",
+        x_path.to_str().unwrap(),
+        "--labels",
+        y_path.to_str().unwrap(),
+        "--turn-weight",
+        "-1",
+        "-o",
+        tmp.path().join("bad").to_str().unwrap(),
+    ]);
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("invalid --turn-weight -1"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+}

@@ -112,6 +112,11 @@ pub struct DaggerOptions {
     /// runs saved before the option flew 1.
     #[serde(default = "crate::policy::composed::unit_gain")]
     pub avoid_gain: f64,
+    /// Each training frame weighs `1 + turn_weight * |label|` in the fit, scaled to mean 1
+    /// ([`policy_fit::turn_weights`]); 0 (the default, and runs saved before the option):
+    /// every frame alike.
+    #[serde(default)]
+    pub turn_weight: f64,
     /// Who labels the visited frames.
     #[serde(default)]
     pub labeller: Labeller,
@@ -216,6 +221,7 @@ impl Default for DaggerOptions {
             lambda: Some(JOINT_LAMBDA),
             gamma_scale: 0.25,
             avoid_gain: JOINT_AVOID_GAIN,
+            turn_weight: 0.0,
             labeller: Labeller::Oracle,
             oracle_fit: OracleFit::Joint,
             choice: Choice::WithinError,
@@ -595,10 +601,12 @@ fn fit(
 ) -> Result<(ComposedPolicy, FitReport)> {
     let d = opts.spec.len();
     let fit_opts = fit_options(opts, iteration);
+    let weights = policy_fit::turn_weights(&data.y, opts.turn_weight);
+    let weights = weights.as_deref();
     if let Some(design) = label_design(opts) {
         let headings: Vec<Option<f64>> = data.headings.iter().map(|&h| Some(h)).collect();
         let (mut policy, report) =
-            policy_fit::fit(design, &data.x, d, &data.y, &headings, &fit_opts)?;
+            policy_fit::fit(design, &data.x, d, &data.y, &headings, weights, &fit_opts)?;
         policy_fit::set_provenance(&mut policy, Some(iteration as u32), &[]);
         policy.avoid_gain = opts.avoid_gain;
         return Ok((policy, report));
@@ -607,7 +615,7 @@ fn fit(
         // Same frames, seed and options: the same landmarks, scaler and kernel width, and the
         // kernel blocks computed once for both targets.
         let mut fits =
-            KernelRidge::fit_targets(&data.x, d, &[&data.y, &data.gate], None, &fit_opts)?;
+            KernelRidge::fit_targets(&data.x, d, &[&data.y, &data.gate], weights, &fit_opts)?;
         let (mut gate, _) = fits
             .pop()
             .ok_or_else(|| Error::invalid("fit", "no gate model"))?;
@@ -626,7 +634,7 @@ fn fit(
         };
         (model, report, Some(gate))
     } else {
-        let (model, report) = KernelRidge::fit(&data.x, d, &data.y, None, &fit_opts)?;
+        let (model, report) = KernelRidge::fit(&data.x, d, &data.y, weights, &fit_opts)?;
         (model, report, None)
     };
     model.provenance.dagger_iteration = Some(iteration as u32);
