@@ -147,7 +147,12 @@ fn print_report(out: &Path, r: &FitReport, secs: f64) -> anyhow::Result<()> {
     let loo = r.loo_rmse.map_or("-".to_string(), |v| format!("{v:.4}"));
     let train = r.train_rmse.map_or("-".to_string(), |v| format!("{v:.4}"));
     let raised = if r.lambda != r.lambda_requested {
-        format!(" (raised from {:.3e}: singular system)", r.lambda_requested)
+        // The jitter is often far below the lambda's printed digits: say how much it was.
+        format!(
+            " (raised by {:.1e} from {:.3e}: a numerically singular system)",
+            r.lambda - r.lambda_requested,
+            r.lambda_requested
+        )
     } else {
         String::new()
     };
