@@ -106,7 +106,8 @@ pub struct Args {
     pub avoid_gain: Option<f64>,
     /// Weigh each training frame `1 + W |label|` in the fit (scaled to mean 1): the large
     /// turns a trunk ahead needs count more than the small ones of open forest, where turning
-    /// too much costs little [default: 0, every frame alike].
+    /// too much costs little (the unattended loop; not with --pilot) [default: 0, every frame
+    /// alike].
     #[arg(long, value_name = "W", value_parser = non_negative, allow_negative_numbers = true)]
     pub turn_weight: Option<f64>,
     /// Who labels the visited frames: `oracle` (the expert's exact command; see --oracle-fit)
@@ -167,7 +168,7 @@ pub struct Args {
         value_enum,
         conflicts_with_all = [
             "labeller", "label_noise", "label_skip", "eval_forests", "validation_forests", "choice",
-            "playoff_forests", "json"
+            "playoff_forests", "turn_weight", "json"
         ]
     )]
     pub pilot: Option<crate::cli::record::PilotKind>,

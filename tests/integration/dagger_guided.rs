@@ -103,6 +103,23 @@ fn a_person_flies_relabels_is_killed_and_resumes_without_losing_labels() {
         .output()
         .unwrap();
     assert!(!refused.status.success());
+    // The guided loop's fits weigh every label alike: a turn weight is refused, not ignored.
+    let weighted = Command::new(bin())
+        .args([
+            "dagger",
+            "--sim",
+            "--pilot",
+            "keyboard",
+            "--turn-weight",
+            "2",
+            "-o",
+        ])
+        .arg(dir.join("other"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&weighted.stderr);
+    assert!(!weighted.status.success());
+    assert!(text.contains("--turn-weight"), "{text}");
     let mut p = spawn(&["--resume"], &dir, &settings);
     p.expect("resumed at frame 3").unwrap();
     p.send("-0.5").unwrap();
