@@ -106,8 +106,9 @@ pub struct Args {
     pub avoid_gain: Option<f64>,
     /// Weigh each training frame `1 + W |label|` in the fit (scaled to mean 1): the large
     /// turns a trunk ahead needs count more than the small ones of open forest, where turning
-    /// too much costs little (the unattended loop; not with --pilot) [default: 0, every frame
-    /// alike].
+    /// too much costs little (the unattended loop; not with --pilot) [default: 2 with the
+    /// oracle's joint fit; 0, every frame alike, with --labeller person or --oracle-fit parts,
+    /// where it was not measured].
     #[arg(long, value_name = "W", value_parser = non_negative, allow_negative_numbers = true)]
     pub turn_weight: Option<f64>,
     /// Who labels the visited frames: `oracle` (the expert's exact command; see --oracle-fit)
@@ -303,6 +304,9 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
                     if args.avoid_gain.is_none() {
                         opts.avoid_gain = dagger::JOINT_AVOID_GAIN;
                     }
+                    if args.turn_weight.is_none() {
+                        opts.turn_weight = 0.0;
+                    }
                     PersonLabeller::default()
                 }
             };
@@ -339,6 +343,9 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
             }
             if args.avoid_gain.is_none() {
                 opts.avoid_gain = fit.default_avoid_gain();
+            }
+            if args.turn_weight.is_none() {
+                opts.turn_weight = fit.default_turn_weight();
             }
         }
     }
@@ -779,7 +786,35 @@ fn human_bytes(bytes: u64) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::human_bytes;
+    use super::{human_bytes, options, Args};
+    use clap::Parser;
+    use sudav::app::dagger::DaggerOptions;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    /// The options of a new run given `flags`.
+    fn new_run(flags: &[&str]) -> DaggerOptions {
+        let cli = Cli::try_parse_from(["dagger", "--sim"].iter().chain(flags)).unwrap();
+        options(&cli.args, &DaggerOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn the_turn_weight_defaults_to_2_for_the_oracles_joint_fit_only() {
+        assert_eq!(new_run(&[]).turn_weight, 2.0);
+        assert_eq!(new_run(&["--oracle-fit", "joint"]).turn_weight, 2.0);
+        assert_eq!(new_run(&["--labeller", "person"]).turn_weight, 0.0);
+        assert_eq!(new_run(&["--oracle-fit", "parts"]).turn_weight, 0.0);
+        let given = ["--labeller", "person", "--turn-weight", "1.5"];
+        assert_eq!(new_run(&given).turn_weight, 1.5);
+        assert_eq!(
+            new_run(&["--oracle-fit", "parts", "--turn-weight", "1"]).turn_weight,
+            1.0
+        );
+    }
 
     #[test]
     fn bytes_are_shown_in_the_largest_unit_with_a_leading_digit() {

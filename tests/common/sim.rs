@@ -153,8 +153,9 @@ pub fn dagger_sessions(
 }
 
 /// `sudav train`'s flags that rebuild a default DAgger run's joint policy of the iteration
-/// seeded `seed`, with the tests' 60 landmarks.
-pub fn joint_train_flags(seed: usize) -> Vec<String> {
+/// seeded `seed`, with the tests' 60 landmarks and the run's `turn_weight` (2 for the oracle,
+/// 0 for a person's labels).
+pub fn joint_train_flags(seed: usize, turn_weight: &str) -> Vec<String> {
     let seed = seed.to_string();
     [
         "--design",
@@ -173,6 +174,8 @@ pub fn joint_train_flags(seed: usize) -> Vec<String> {
         "3",
         "--seed",
         &seed,
+        "--turn-weight",
+        turn_weight,
     ]
     .iter()
     .map(|s| s.to_string())

@@ -18,7 +18,7 @@ fn train(sessions: &[PathBuf], iteration: usize, out: &Path) -> ComposedPolicy {
         sudav()
             .arg("train")
             .args(sessions)
-            .args(joint_train_flags(iteration))
+            .args(joint_train_flags(iteration, "2"))
             .arg("-o")
             .arg(out)
             .output()
@@ -64,6 +64,8 @@ fn oracle_runs_fit_the_experts_command_jointly_by_default() {
     let options: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("options.json")).unwrap()).unwrap();
     assert_eq!(options["oracle_fit"], "joint");
+    // The oracle's joint fit weighs the large turns more by default.
+    assert_eq!(options["turn_weight"], 2.0);
 
     // Iteration 1's flights were flown by iteration 0's model; every frame's label is the
     // oracle's whole command at that frame's pose, recomputed here from the forest.
@@ -138,6 +140,15 @@ fn oracle_fit_is_refused_for_a_persons_labels() {
         "{err}"
     );
     assert!(!tmp.path().join("run").exists(), "nothing written");
+}
+
+#[test]
+fn runs_saved_before_the_turn_weight_weigh_every_frame_alike() {
+    let mut saved = serde_json::to_value(sudav::app::dagger::DaggerOptions::default()).unwrap();
+    assert_eq!(saved["turn_weight"], 2.0);
+    saved.as_object_mut().unwrap().remove("turn_weight");
+    let back: sudav::app::dagger::DaggerOptions = serde_json::from_value(saved).unwrap();
+    assert_eq!(back.turn_weight, 0.0);
 }
 
 #[test]

@@ -122,7 +122,7 @@ fn an_existing_run_is_refused_overwritten_or_resumed_with_its_own_options() {
             "--avoid-gain",
             "1.3",
             "--turn-weight",
-            "2",
+            "3",
         ])
         .arg("--resume")
         .arg(&run)
@@ -140,7 +140,7 @@ fn an_existing_run_is_refused_overwritten_or_resumed_with_its_own_options() {
         "{text}"
     );
     assert!(
-        text.contains("--turn-weight: given 2.0, the run has 0.0"),
+        text.contains("--turn-weight: given 3.0, the run has 2.0"),
         "{text}"
     );
     let keep = sudav()

@@ -66,6 +66,12 @@ pub const JOINT_LAMBDA: f64 = 0.03;
 /// avoidance gain").
 pub const JOINT_AVOID_GAIN: f64 = 1.6;
 
+/// The turn weight of oracle runs that fit the joint design unless one is given: frames of
+/// large turns weigh more (BENCHMARKS.md, "Landmarks and turn weights": over five seeds it
+/// delivered 484 of 500 test forests against 475). Runs labelled by a person, and oracle runs
+/// that fit the parts, weigh every frame alike unless one is given (not measured).
+pub const JOINT_TURN_WEIGHT: f64 = 2.0;
+
 /// The ridge of oracle runs that fit the expert's parts apart ([`OracleFit::Parts`]).
 pub const PARTS_LAMBDA: f64 = 0.01;
 
@@ -113,8 +119,7 @@ pub struct DaggerOptions {
     #[serde(default = "crate::policy::composed::unit_gain")]
     pub avoid_gain: f64,
     /// Each training frame weighs `1 + turn_weight * |label|` in the fit, scaled to mean 1
-    /// ([`policy_fit::turn_weights`]); 0 (the default, and runs saved before the option):
-    /// every frame alike.
+    /// ([`policy_fit::turn_weights`]); 0 (runs saved before the option): every frame alike.
     #[serde(default)]
     pub turn_weight: f64,
     /// Who labels the visited frames.
@@ -184,6 +189,14 @@ impl OracleFit {
             OracleFit::Parts => PARTS_AVOID_GAIN,
         }
     }
+
+    /// The turn weight a run of this design gets unless one is given.
+    pub fn default_turn_weight(self) -> f64 {
+        match self {
+            OracleFit::Joint => JOINT_TURN_WEIGHT,
+            OracleFit::Parts => 0.0,
+        }
+    }
 }
 
 /// Who labels the frames of a run.
@@ -221,7 +234,7 @@ impl Default for DaggerOptions {
             lambda: Some(JOINT_LAMBDA),
             gamma_scale: 0.25,
             avoid_gain: JOINT_AVOID_GAIN,
-            turn_weight: 0.0,
+            turn_weight: JOINT_TURN_WEIGHT,
             labeller: Labeller::Oracle,
             oracle_fit: OracleFit::Joint,
             choice: Choice::WithinError,
