@@ -67,7 +67,7 @@ pub const JOINT_LAMBDA: f64 = 0.03;
 pub const JOINT_AVOID_GAIN: f64 = 1.6;
 
 /// The turn weight of oracle runs that fit the joint design unless one is given: frames of
-/// large turns weigh more (BENCHMARKS.md, "Landmarks and turn weights": over five seeds it
+/// large turns weigh more (BENCHMARKS.md, "The turn weight": over five seeds it
 /// delivered 486 of 500 test forests against 475). Runs labelled by a person, and oracle runs
 /// that fit the parts, weigh every frame alike unless one is given (not measured).
 pub const JOINT_TURN_WEIGHT: f64 = 2.0;
