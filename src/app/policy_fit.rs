@@ -56,9 +56,9 @@ pub fn turn_weights(labels: &[f64], w: f64) -> Option<Vec<f64>> {
     if w == 0.0 || labels.is_empty() {
         return None;
     }
-    let raw: Vec<f64> = labels.iter().map(|l| 1.0 + w * l.abs()).collect();
-    let mean = raw.iter().sum::<f64>() / raw.len() as f64;
-    Some(raw.into_iter().map(|v| v / mean).collect())
+    let raw = |l: &f64| 1.0 + w * l.abs();
+    let mean = labels.iter().map(raw).sum::<f64>() / labels.len() as f64;
+    Some(labels.iter().map(|l| raw(l) / mean).collect())
 }
 
 /// Fits the policy of `design` to `labels` of the frames `x` (row-major, `d` per frame) at
