@@ -1,7 +1,9 @@
 //! Failure study: flies a model through held-out forests and, for every collision, reports where
 //! the trunk it hit was in the camera's view over the last seconds and what the expert would
-//! have commanded. `cargo run --release --example failures -- MODEL_DIR [FORESTS] [GAIN]` (GAIN: the
-//! avoidance gain, default the policy's own)
+//! have commanded. `cargo run --release --example failures -- MODEL_DIR [FORESTS] [GAIN]`: FORESTS
+//! is a count (the seeds 1000000, 1000001, ...; default 20) or a comma-separated list of seeds;
+//! GAIN the avoidance gain (default the policy's own, which then flies the policy's command bit
+//! for bit). `SETTINGS=FILE` flies other simulator settings.
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -19,6 +21,9 @@ struct Spy {
     gates: Vec<f32>,
     gate: Option<Gate>,
     gate_ws: sudav::model::PredictWorkspace,
+    /// The policy's own gain: the flown command is then the policy's, not recomputed here.
+    own_gain: bool,
+    features: Vec<f32>,
 }
 
 impl Policy for Spy {
@@ -41,7 +46,15 @@ impl Policy for Spy {
             None => 1.0,
         };
         self.gates.push(g);
-        let m = (learned * self.gain + g * hold).clamp(-1.0, 1.0);
+        let m = if self.own_gain {
+            // The policy's own command, so that the flight is the one `sudav fly` flew.
+            self.features.clear();
+            self.features.extend_from_slice(self.inner.last_features());
+            self.inner
+                .command_of_features(&self.features, obs.heading_rad.or(Some(pose.heading_rad)))?
+        } else {
+            (learned * self.gain + g * hold).clamp(-1.0, 1.0)
+        };
         self.log.push((pose, m, e));
         Ok(m)
     }
@@ -50,20 +63,27 @@ impl Policy for Spy {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let dir = PathBuf::from(&args[0]);
-    let n: u64 = args.get(1).map_or(Ok(20), |s| s.parse())?;
+    let seeds: Vec<u64> = match args.get(1) {
+        None => (1_000_000..1_000_020).collect(),
+        Some(a) if a.contains(',') => a
+            .split(',')
+            .map(|s| s.trim().parse())
+            .collect::<Result<_, _>>()?,
+        Some(a) => (1_000_000..1_000_000 + a.parse::<u64>()?).collect(),
+    };
     let model = ComposedPolicy::load(&dir)?;
     let gain: f32 = args
         .get(2)
         .map_or(Ok(model.avoid_gain as f32), |s| s.parse())?;
+    let own_gain = args.get(2).is_none();
     let settings: SimSettings = match std::env::var("SETTINGS") {
         Ok(p) => serde_json::from_str(&std::fs::read_to_string(p)?)?,
         Err(_) => SimSettings::default(),
     };
     let half_fov = (settings.camera.hfov_deg / 2.0).to_radians();
-    let rows: Vec<String> = (0..n)
+    let rows: Vec<String> = seeds
         .into_par_iter()
-        .map(|i| {
-            let seed = 1_000_000 + i;
+        .map(|seed| {
             let forest = Arc::new(Forest::generate(seed, &settings).unwrap());
             let mut spy = Spy {
                 inner: ModelPolicy::new(model.clone()).unwrap(),
@@ -74,6 +94,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 gates: Vec::new(),
                 gate: model.gate.clone(),
                 gate_ws: model.gate.as_ref().map_or(&model.avoid, |g| &g.model).workspace(),
+                own_gain,
+                features: Vec::new(),
             };
             let flight = sim::fly(forest.clone(), &settings, &mut spy, &mut NoRecorder, true).unwrap();
             let end = flight.metrics.ending;

@@ -26,6 +26,7 @@ enum Command {
     Features(cli::features::Args),
     /// Run the whole DAgger loop in the simulator, the oracle expert labelling every visited frame
     /// (or, with --pilot, a person flying and relabelling at the terminal).
+    #[command(after_long_help = cli::dagger::RUN_TIME)]
     Dagger(cli::dagger::Args),
     /// Connect to an AR.Drone 2.0 (or `sudav emulate`) and report battery, state, navdata and video.
     Check(cli::check::Args),

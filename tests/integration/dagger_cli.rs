@@ -217,3 +217,19 @@ fn dagger_runs_resumes_and_saves_gated_models() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("error:") && err.contains("gated"), "{err}");
 }
+
+#[test]
+fn dagger_help_says_how_long_a_default_run_takes() {
+    let out = sudav().args(["dagger", "--help"]).output().unwrap();
+    assert!(out.status.success());
+    let help = String::from_utf8_lossy(&out.stdout);
+    // The run time is in the long help only (`-h` leaves `after_long_help` out).
+    assert!(
+        help.contains("Run time (--sim, a 2-core machine)"),
+        "{help}"
+    );
+    assert!(
+        help.contains("--eval-forests 10 --validation-forests 10"),
+        "{help}"
+    );
+}
