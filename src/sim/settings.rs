@@ -136,6 +136,10 @@ pub struct VisibleExpertSettings {
     pub peripheral_m: f64,
     /// The hold towards the goal is scaled by (free fraction of the goal direction)^this.
     pub gate_power: f64,
+    /// The free fraction of the goal direction is the mean over directions within +-this of it,
+    /// degrees, every `step_deg` (0: the one ray): a trunk crossing the goal direction then
+    /// moves the gate in steps of a band, not from 1 to 0 at once.
+    pub gate_band_deg: f64,
 }
 
 impl Default for VisibleExpertSettings {
@@ -148,6 +152,7 @@ impl Default for VisibleExpertSettings {
             side_bias: 0.15,
             peripheral_m: 0.0,
             gate_power: 3.0,
+            gate_band_deg: 0.0,
         }
     }
 }
@@ -295,6 +300,10 @@ impl SimSettings {
             ("expert.edge_zone_m", e.edge_zone_m),
             ("expert.edge_heading_deg", e.edge_heading_deg),
         ];
+        let band = e.visible.as_ref().map_or(0.0, |v| v.gate_band_deg);
+        let non_negative = non_negative
+            .into_iter()
+            .chain([("expert.visible.gate_band_deg", band)]);
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(crate::Error::invalid(

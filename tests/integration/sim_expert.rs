@@ -141,6 +141,59 @@ fn visible_expert_judges_only_what_the_camera_sees() {
         .is_none());
 }
 
+/// The free fraction of the goal direction as a trunk 3 m ahead slides across it in 2 cm steps
+/// (from 1.5 m left to 1.5 m right):
+/// the largest change between neighbouring positions, and the values.
+fn free_as_a_trunk_crosses(band_deg: f64) -> (f64, Vec<f64>) {
+    let mut s = SimSettings::default();
+    s.expert.visible.as_mut().unwrap().gate_band_deg = band_deg;
+    let pose = SimPose {
+        x_m: 20.0,
+        y_m: 50.0,
+        heading_rad: 0.0,
+    };
+    let free: Vec<f64> = (-75..=75)
+        .map(|k| {
+            let trunk = Trunk::new(23.0, 50.0 + k as f64 * 0.02, 0.2);
+            let forest = Arc::new(Forest::from_trunks(vec![trunk], &s).unwrap());
+            let mut e = OracleExpert::new(forest, &s).unwrap();
+            e.visible_parts(&pose).unwrap().free
+        })
+        .collect();
+    let jump = free
+        .windows(2)
+        .map(|w| (w[1] - w[0]).abs())
+        .fold(0.0, f64::max);
+    (jump, free)
+}
+
+#[test]
+fn a_gate_band_smooths_the_gate_as_a_trunk_crosses_the_goal_direction() {
+    // One ray (the default): as the trunk enters the ray's swept disc (the vehicle's 0.3 m
+    // radius and the 0.3 m margin) the free distance drops from the 6 m horizon to about the
+    // trunk's 3 m at once, between two positions 2 cm apart.
+    let (ray_jump, ray) = free_as_a_trunk_crosses(0.0);
+    assert!(ray_jump > 0.4, "{ray:?}");
+    // +-9 degrees (7 rays 3 degrees, 16 cm at 3 m, apart): the rays meet the trunk one at a
+    // time, so each jump is about a seventh as large.
+    let (band_jump, band) = free_as_a_trunk_crosses(9.0);
+    assert!(
+        band_jump < ray_jump / 3.0,
+        "{band_jump} vs {ray_jump}: {band:?}"
+    );
+    // Both see the trunk dead ahead and the open forest far to the side alike.
+    for f in [&ray, &band] {
+        assert_eq!(f[0], 1.0, "{f:?}");
+        assert_eq!(f[150], 1.0, "{f:?}");
+        assert!(f[75] < 0.55, "{f:?}");
+    }
+    // A band is a setting like any other: negative is refused by name.
+    let mut s = SimSettings::default();
+    s.expert.visible.as_mut().unwrap().gate_band_deg = -1.0;
+    let err = s.validate().unwrap_err().to_string();
+    assert!(err.contains("expert.visible.gate_band_deg"), "{err}");
+}
+
 #[test]
 fn label_depends_on_the_pose_only() {
     let s = SimSettings::default();
