@@ -21,8 +21,10 @@ and 20 validation forests beside the 8 training forests, so evaluation is about 
 of its frames, and a frame of the drone's 640 x 360 camera costs about 4 ms (render, features, \
 prediction). --eval-forests 10 --validation-forests 10 cuts a run to about 60 % (at 10 points a \
 forest). At 3 m/s ({\"vehicle\": {\"speed_mps\": 3.0}} in --sim-settings) a forest is half the \
-frames, and a run about half the time. Runs at once share the cores: two take about twice as \
-long each.";
+frames, and a run about half the time. --variation takes about as long as the defaults, and \
+--train-forests 16 adds 8 training flights an iteration (a --variation run with it took 1732 s, \
+half of it beside another run). Runs at once share the cores: two take about twice as long \
+each.";
 
 /// Arguments of `sudav dagger`: exactly one of --sim and --drone.
 #[derive(clap::Args)]
