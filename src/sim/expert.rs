@@ -239,19 +239,16 @@ impl OracleExpert {
         let to_goal = wrap_pi(goal - h);
         let span = vis.span_deg.to_radians();
         let goal_dir = to_goal.clamp(-span, span);
+        // Band 0 is the one ray: a sum of one term over 1, the same value bit for bit.
         let band = (vis.gate_band_deg / e.step_deg).floor() as i64;
-        let goal_free = if band > 0 {
-            let step = e.step_deg.to_radians();
-            let sum: f64 = (-band..=band)
-                .map(|i| {
-                    let a = (goal_dir + i as f64 * step).clamp(-span, span);
-                    free_along(&self.points, a, grow, horizon)
-                })
-                .sum();
-            sum / (2 * band + 1) as f64
-        } else {
-            free_along(&self.points, goal_dir, grow, horizon)
-        };
+        let step = e.step_deg.to_radians();
+        let goal_free = (-band..=band)
+            .map(|i| {
+                let a = (goal_dir + i as f64 * step).clamp(-span, span);
+                free_along(&self.points, a, grow, horizon)
+            })
+            .sum::<f64>()
+            / (2 * band + 1) as f64;
         let free = (goal_free / horizon).clamp(0.0, 1.0);
         Some(VisibleParts {
             avoid: e.gain_per_rad * (best - open),

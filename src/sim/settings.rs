@@ -250,6 +250,9 @@ pub const MAX_FOREST_M: f64 = 10_000.0;
 pub const MAX_DT_S: f64 = 1.0;
 /// The longest flight before its timeout, seconds (`vehicle.timeout_s`).
 pub const MAX_TIMEOUT_S: f64 = 86_400.0;
+/// The widest gate band, degrees (`expert.visible.gate_band_deg`): each side of the goal
+/// direction; wider only repeats the clamped edge directions, one ray each per frame.
+pub const MAX_GATE_BAND_DEG: f64 = 180.0;
 /// The most simulator steps of one flight (`vehicle.timeout_s / vehicle.dt_s`).
 pub const MAX_STEPS: f64 = 10_000_000.0;
 /// The largest fraction of the forest's area its trunks may cover (their mean disc area times
@@ -319,6 +322,7 @@ impl SimSettings {
             ("forest.width_m", f.width_m, MAX_FOREST_M),
             ("vehicle.dt_s", v.dt_s, MAX_DT_S),
             ("vehicle.timeout_s", v.timeout_s, MAX_TIMEOUT_S),
+            ("expert.visible.gate_band_deg", band, MAX_GATE_BAND_DEG),
         ];
         for (name, value, max) in at_most {
             if value > max {

@@ -192,6 +192,13 @@ fn a_gate_band_smooths_the_gate_as_a_trunk_crosses_the_goal_direction() {
     s.expert.visible.as_mut().unwrap().gate_band_deg = -1.0;
     let err = s.validate().unwrap_err().to_string();
     assert!(err.contains("expert.visible.gate_band_deg"), "{err}");
+    // So is a mistyped huge one, which would cast a ray a step for every 3 degrees of it.
+    s.expert.visible.as_mut().unwrap().gate_band_deg = 1e12;
+    let err = s.validate().unwrap_err().to_string();
+    assert!(
+        err.contains("expert.visible.gate_band_deg") && err.contains("at most"),
+        "{err}"
+    );
 }
 
 #[test]
