@@ -13,7 +13,20 @@ pub struct AreaResize {
     /// When every output column covers exactly two neighbouring source columns (halving, as
     /// 640 -> 320): the first column and both weights, for a loop without the nested tables.
     pairs: Vec<(usize, f32, f32)>,
+    /// The two weights, when every pair is columns `2k, 2k + 1` with the same ones (halving).
+    halving: Option<(f32, f32)>,
     row: Vec<f32>,
+}
+
+/// `v.round().clamp(0.0, 255.0) as u8`, bit for bit, without the call to `roundf` that `round`
+/// compiles to (a fifth of the resize's time): for `0 <= v < 2^23` the truncation is exact and
+/// `v - trunc(v)` is the exact fraction, so comparing it with one half rounds half away from zero.
+#[inline]
+fn round_to_u8(v: f32) -> u8 {
+    // Rounding commutes with the clamp to [0, 255]; branch-free so the row loop vectorises.
+    let c = v.clamp(0.0, 255.0);
+    let t = c as i32;
+    (t + i32::from(c - t as f32 >= 0.5)) as u8
 }
 
 /// For each output index, the source indices under it and their coverage weights.
@@ -47,8 +60,8 @@ impl AreaResize {
         }
         dst.data.resize(dw * dh, 0);
         self.rows(src, (sw, sh, stride), (dw, dh), |oy, row| {
-            for (p, v) in dst.data[oy * dw..(oy + 1) * dw].iter_mut().zip(row) {
-                *p = v.round().clamp(0.0, 255.0) as u8;
+            for (p, &v) in dst.data[oy * dw..(oy + 1) * dw].iter_mut().zip(row) {
+                *p = round_to_u8(v);
             }
         });
     }
@@ -116,6 +129,10 @@ impl AreaResize {
             } else {
                 Vec::new()
             };
+            let first = self.pairs.first().map(|p| (p.1, p.2));
+            let same =
+                |(k, p): (usize, &(usize, f32, f32))| p.0 == 2 * k && Some((p.1, p.2)) == first;
+            self.halving = first.filter(|_| self.pairs.iter().enumerate().all(same));
         }
         self.row.resize(dw, 0.0);
         for (oy, ys) in self.ys.iter().enumerate() {
@@ -128,6 +145,14 @@ impl AreaResize {
                             .iter()
                             .map(|&(sx, wx)| wx * Into::<f32>::into(line[sx]))
                             .sum();
+                        *acc += wy * s;
+                    }
+                } else if let Some((w0, w1)) = self.halving {
+                    // Columns 2k and 2k + 1 with the same weights everywhere: the pair loop's
+                    // operations on contiguous pairs, which the compiler vectorises.
+                    let (row, line) = (&mut self.row[..dw], &line[..2 * dw]);
+                    for (acc, two) in row.iter_mut().zip(line.chunks_exact(2)) {
+                        let s = w0 * Into::<f32>::into(two[0]) + w1 * Into::<f32>::into(two[1]);
                         *acc += wy * s;
                     }
                 } else {
@@ -187,7 +212,7 @@ mod tests {
         let mut fast = AreaResize::default();
         let mut a = GrayFrame::new(320, 240);
         fast.resize(&src, 640, 360, 640, &mut a);
-        assert!(!fast.pairs.is_empty());
+        assert!(fast.halving.is_some());
         let mut general = AreaResize {
             key: (640, 360, 320, 240),
             xs: spans(640, 320),
@@ -198,5 +223,29 @@ mod tests {
         general.resize(&src, 640, 360, 640, &mut b);
         assert!(general.pairs.is_empty());
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn round_to_u8_is_round_then_clamp_bit_for_bit() {
+        let reference = |v: f32| v.round().clamp(0.0, 255.0) as u8;
+        // Every f32 between -2 and 258 whose fraction is near a half or an integer, and a sweep.
+        let mut cases = vec![
+            -0.0f32, 0.0, 0.5, 254.5, 255.0, 255.49, 300.0, -3.0, 1e30, -1e30,
+        ];
+        for i in -2..258 {
+            let h = i as f32 + 0.5;
+            let n = i as f32;
+            for v in [h, n] {
+                cases.extend([
+                    v,
+                    f32::from_bits(v.to_bits() + 1),
+                    f32::from_bits(v.to_bits().wrapping_sub(1)),
+                ]);
+            }
+        }
+        cases.extend((0..200_000).map(|k| -5.0 + k as f32 * 0.001_31));
+        for v in cases {
+            assert_eq!(round_to_u8(v), reference(v), "{v:e}");
+        }
     }
 }
