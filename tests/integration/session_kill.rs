@@ -93,13 +93,15 @@ fn check(dir: &Path) -> usize {
         })
         .count();
     assert!(pngs == n || pngs == n + 1, "{pngs} PNGs for {n} rows");
-    // The labels can be resumed: append after the kill, then it still opens.
-    LabelWriter::open(dir)
-        .unwrap()
-        .append(0, 0.0, "resume")
-        .unwrap();
-    let s = Session::open(dir).unwrap();
+    // The labels can be resumed: append after the kill, then it still opens. Only with a frame
+    // to label: a kill before the first frame (a loaded machine) leaves none, and a label for a
+    // frame the session lacks is refused on opening, by design.
     if n > 0 {
+        LabelWriter::open(dir)
+            .unwrap()
+            .append(0, 0.0, "resume")
+            .unwrap();
+        let s = Session::open(dir).unwrap();
         assert_eq!(s.labels()[&0].labeller, "resume");
     }
     n
