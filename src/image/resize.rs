@@ -19,8 +19,9 @@ pub struct AreaResize {
 }
 
 /// `v.round().clamp(0.0, 255.0) as u8`, bit for bit, without the call to `roundf` that `round`
-/// compiles to (a fifth of the resize's time): for `0 <= v < 2^23` the truncation is exact and
-/// `v - trunc(v)` is the exact fraction, so comparing it with one half rounds half away from zero.
+/// compiles to (a quarter of the conversion's time): for `0 <= v < 2^23` the truncation is
+/// exact and `v - trunc(v)` is the exact fraction, so comparing it with one half rounds half
+/// away from zero.
 #[inline]
 fn round_to_u8(v: f32) -> u8 {
     // Rounding commutes with the clamp to [0, 255]; branch-free so the row loop vectorises.
