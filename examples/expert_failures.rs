@@ -1,0 +1,132 @@
+//! Failure study of the oracle expert itself: flies it (pose only, no frames) through forests
+//! and, for every collision, reports where the trunk it hit was in the camera's view over the
+//! last seconds, and a count of the failures by kind. `cargo run --release --example
+//! expert_failures -- FIRST_SEED COUNT`; `SETTINGS=FILE` flies other simulator settings.
+use std::sync::Arc;
+
+use rayon::prelude::*;
+use sudav::flight::{Ending, NoRecorder, Observation, Policy, SimPose};
+use sudav::sim::{self, Forest, OracleExpert, SimSettings};
+
+/// The expert, with every pose and command it flew.
+struct Logged {
+    expert: OracleExpert,
+    log: Vec<(SimPose, f32)>,
+}
+
+impl Policy for Logged {
+    fn yaw(&mut self, obs: &Observation) -> sudav::Result<f32> {
+        let yaw = self.expert.yaw(obs)?;
+        if let Some(p) = obs.pose {
+            self.log.push((p, yaw));
+        }
+        Ok(yaw)
+    }
+}
+
+/// How a failed flight failed.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Kind {
+    /// Left the forest by a side.
+    LeftForest,
+    /// Hit a trunk that was out of the camera's view for the last half second.
+    Unseen,
+    /// Hit a trunk it saw until the end.
+    Seen,
+    /// Anything else (timeout).
+    Other,
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let first: u64 = args.first().map_or(Ok(1_000_000), |s| s.parse())?;
+    let count: u64 = args.get(1).map_or(Ok(100), |s| s.parse())?;
+    let settings: SimSettings = match std::env::var("SETTINGS") {
+        Ok(p) => serde_json::from_str(&std::fs::read_to_string(p)?)?,
+        Err(_) => SimSettings::default(),
+    };
+    let half_fov = (settings.camera.view_hfov_deg() / 2.0).to_radians();
+    let fps = 1.0 / settings.vehicle.dt_s;
+    let rows: Vec<(Kind, String)> = (first..first + count)
+        .into_par_iter()
+        .filter_map(|seed| {
+            let forest = Arc::new(Forest::generate(seed, &settings).ok()?);
+            let mut spy = Logged {
+                expert: OracleExpert::new(forest.clone(), &settings).ok()?,
+                log: Vec::new(),
+            };
+            let flight =
+                sim::fly(forest.clone(), &settings, &mut spy, &mut NoRecorder, false).ok()?;
+            let end = flight.metrics.ending;
+            if matches!(end, Some(Ending::ReachedEnd) | None) {
+                return None;
+            }
+            let last = flight.path.last().copied()?;
+            let mut s = format!("seed {seed} {:?} x={:.1} y={:.1}", end?, last.0, last.1);
+            if end != Some(Ending::Collision) {
+                let kind = if end == Some(Ending::LeftForest) {
+                    Kind::LeftForest
+                } else {
+                    Kind::Other
+                };
+                return Some((kind, s));
+            }
+            let (_, ti) = forest.nearest_surface(last.0, last.1, 2.0)?;
+            let t = &forest.trunks[ti];
+            // Seconds before the collision the trunk was last in view, and first in view.
+            let k = spy.log.len();
+            let in_view = |p: &SimPose| {
+                let d = (t.x - p.x_m).hypot(t.y - p.y_m);
+                let bearing =
+                    sudav::geometry::wrap_pi((t.y - p.y_m).atan2(t.x - p.x_m) - p.heading_rad);
+                (
+                    d,
+                    bearing,
+                    bearing.abs() - (t.r / d).min(1.0).asin() < half_fov,
+                )
+            };
+            let last_seen = spy
+                .log
+                .iter()
+                .rposition(|(p, _)| in_view(p).2)
+                .map(|j| (k - 1 - j) as f64 / fps);
+            let kind = match last_seen {
+                Some(ago) if ago < 0.5 => Kind::Seen,
+                _ => Kind::Unseen,
+            };
+            s += &format!(
+                " trunk r={:.2}, last in view {} before\n",
+                t.r,
+                last_seen.map_or("never".into(), |a| format!("{a:.2} s"))
+            );
+            let step = (fps / 4.0).round().max(1.0) as usize;
+            for (j, (p, yaw)) in spy.log.iter().enumerate().skip(k.saturating_sub(12 * step)) {
+                if !(k - 1 - j).is_multiple_of(step) {
+                    continue;
+                }
+                let (d, bearing, vis) = in_view(p);
+                s += &format!(
+                    "   t-{:.2}s d={d:.2} bearing={:+6.1} {} heading={:+6.1} expert={yaw:+.2}\n",
+                    (k - 1 - j) as f64 / fps,
+                    bearing.to_degrees(),
+                    if vis { "in " } else { "OUT" },
+                    p.heading_rad.to_degrees(),
+                );
+            }
+            Some((kind, s))
+        })
+        .collect();
+    for (_, r) in &rows {
+        println!("{r}");
+    }
+    let n = |k: Kind| rows.iter().filter(|(kind, _)| *kind == k).count();
+    println!(
+        "{} failures of {count}: {} left the forest, {} hit a trunk out of view for the last 0.5 s, {} hit a trunk in view, {} other",
+        rows.len(),
+        n(Kind::LeftForest),
+        n(Kind::Unseen),
+        n(Kind::Seen),
+        n(Kind::Other)
+    );
+    Ok(())
+}
