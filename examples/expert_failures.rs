@@ -47,31 +47,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let half_fov = (settings.camera.view_hfov_deg() / 2.0).to_radians();
     let fps = 1.0 / settings.vehicle.dt_s;
-    let rows: Vec<(Kind, String)> = (first..first + count)
+    let flown: Vec<Option<(Kind, String)>> = (first..first + count)
         .into_par_iter()
-        .filter_map(|seed| {
-            let forest = Arc::new(Forest::generate(seed, &settings).ok()?);
+        .map(|seed| -> sudav::Result<Option<(Kind, String)>> {
+            let forest = Arc::new(Forest::generate(seed, &settings)?);
             let mut spy = Logged {
-                expert: OracleExpert::new(forest.clone(), &settings).ok()?,
+                expert: OracleExpert::new(forest.clone(), &settings)?,
                 log: Vec::new(),
             };
-            let flight =
-                sim::fly(forest.clone(), &settings, &mut spy, &mut NoRecorder, false).ok()?;
-            let end = flight.metrics.ending;
-            if matches!(end, Some(Ending::ReachedEnd) | None) {
-                return None;
-            }
-            let last = flight.path.last().copied()?;
-            let mut s = format!("seed {seed} {:?} x={:.1} y={:.1}", end?, last.0, last.1);
-            if end != Some(Ending::Collision) {
-                let kind = if end == Some(Ending::LeftForest) {
+            let flight = sim::fly(forest.clone(), &settings, &mut spy, &mut NoRecorder, false)?;
+            let (end, last) = match (flight.metrics.ending, flight.path.last()) {
+                (Some(Ending::ReachedEnd) | None, _) | (_, None) => return Ok(None),
+                (Some(end), Some(&last)) => (end, last),
+            };
+            let mut s = format!("seed {seed} {end:?} x={:.1} y={:.1}", last.0, last.1);
+            let hit = forest.nearest_surface(last.0, last.1, 2.0);
+            let (Ending::Collision, Some((_, ti))) = (end, hit) else {
+                let kind = if end == Ending::LeftForest {
                     Kind::LeftForest
                 } else {
                     Kind::Other
                 };
-                return Some((kind, s));
-            }
-            let (_, ti) = forest.nearest_surface(last.0, last.1, 2.0)?;
+                return Ok(Some((kind, s)));
+            };
             let t = &forest.trunks[ti];
             // Seconds before the collision the trunk was last in view, and first in view.
             let k = spy.log.len();
@@ -113,9 +111,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     p.heading_rad.to_degrees(),
                 );
             }
-            Some((kind, s))
+            Ok(Some((kind, s)))
         })
-        .collect();
+        .collect::<sudav::Result<_>>()?;
+    let rows: Vec<(Kind, String)> = flown.into_iter().flatten().collect();
     for (_, r) in &rows {
         println!("{r}");
     }
