@@ -71,7 +71,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 return Ok(Some((kind, s)));
             };
             let t = &forest.trunks[ti];
-            // Seconds before the collision the trunk was last in view, and first in view.
+            // How many seconds before the collision the trunk was last in view.
             let k = spy.log.len();
             let in_view = |p: &SimPose| {
                 let d = (t.x - p.x_m).hypot(t.y - p.y_m);

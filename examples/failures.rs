@@ -80,7 +80,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Ok(p) => serde_json::from_str(&std::fs::read_to_string(p)?)?,
         Err(_) => SimSettings::default(),
     };
-    let half_fov = (settings.camera.hfov_deg / 2.0).to_radians();
+    let half_fov = (settings.camera.view_hfov_deg() / 2.0).to_radians();
     let rows: Vec<String> = seeds
         .into_par_iter()
         .map(|seed| {
