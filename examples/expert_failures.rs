@@ -42,7 +42,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let first: u64 = args.first().map_or(Ok(1_000_000), |s| s.parse())?;
     let count: u64 = args.get(1).map_or(Ok(100), |s| s.parse())?;
     let settings: SimSettings = match std::env::var("SETTINGS") {
-        Ok(p) => serde_json::from_str(&std::fs::read_to_string(p)?)?,
+        Ok(p) => {
+            let text = std::fs::read_to_string(&p).map_err(|e| format!("SETTINGS {p}: {e}"))?;
+            serde_json::from_str(&text).map_err(|e| format!("SETTINGS {p}: {e}"))?
+        }
         Err(_) => SimSettings::default(),
     };
     let half_fov = (settings.camera.view_hfov_deg() / 2.0).to_radians();
