@@ -1,0 +1,120 @@
+//! Which learned part limits a gated policy: flies a model through forests with one of its two
+//! learned parts (the avoidance, the gate) replaced by the visible expert's exact value at the
+//! pose, and counts the forests flown through.
+//!
+//! `cargo run --release --example oracle_parts -- MODEL_DIR MODE FIRST_SEED COUNT`, with MODE
+//! `model` (both parts learned: the policy's own command), `gate` (the expert's gate, the
+//! learned avoidance) or `avoid` (the expert's avoidance, the learned gate). `SETTINGS=FILE`
+//! flies other simulator settings. Prints one line per forest, then the count.
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use rayon::prelude::*;
+use sudav::flight::{Ending, NoRecorder, Observation, Policy};
+use sudav::policy::{ComposedPolicy, ModelPolicy};
+use sudav::sim::{self, Forest, OracleExpert, SimSettings};
+
+type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+#[derive(Clone, Copy, PartialEq)]
+enum Mode {
+    Model,
+    Gate,
+    Avoid,
+}
+
+/// The policy with one part swapped for the expert's.
+struct Swapped {
+    inner: ModelPolicy,
+    expert: OracleExpert,
+    policy: ComposedPolicy,
+    gate_ws: sudav::model::PredictWorkspace,
+    mode: Mode,
+}
+
+impl Policy for Swapped {
+    fn yaw(&mut self, obs: &Observation) -> sudav::Result<f32> {
+        let pose = obs.pose.ok_or_else(|| {
+            sudav::Error::invalid(format!("frame {}", obs.index), "a frame without its pose")
+        })?;
+        let heading = obs.heading_rad.or(Some(pose.heading_rad));
+        if self.mode == Mode::Model {
+            return self.inner.command_of(&obs.frame, heading);
+        }
+        let parts = self.expert.visible_parts(&pose).ok_or_else(|| {
+            sudav::Error::invalid("SETTINGS", "the expert is not the visible-only expert")
+        })?;
+        let learned = self.inner.yaw_of(&obs.frame)?;
+        let hold = self
+            .inner
+            .hold()
+            .map_or(0.0, |h| h.command(pose.heading_rad));
+        let gain = self.policy.avoid_gain as f32;
+        let (avoid, gate) = match self.mode {
+            Mode::Gate => (gain * learned, parts.gate as f32),
+            _ => {
+                let g = self.policy.gate.as_ref().ok_or_else(|| {
+                    sudav::Error::invalid("MODEL_DIR", "the policy has no gate model")
+                })?;
+                let p = g
+                    .model
+                    .try_predict_one(self.inner.last_features(), &mut self.gate_ws)?;
+                (parts.avoid as f32, g.value(p))
+            }
+        };
+        Ok((avoid + gate * hold).clamp(-1.0, 1.0))
+    }
+}
+
+fn main() -> Result<(), BoxError> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [dir, mode, first, count] = args.as_slice() else {
+        return Err("usage: oracle_parts MODEL_DIR model|gate|avoid FIRST_SEED COUNT".into());
+    };
+    let mode = match mode.as_str() {
+        "model" => Mode::Model,
+        "gate" => Mode::Gate,
+        "avoid" => Mode::Avoid,
+        m => return Err(format!("MODE is model, gate or avoid, not {m:?}").into()),
+    };
+    let first: u64 = first
+        .parse()
+        .map_err(|e| format!("FIRST_SEED {first:?}: {e}"))?;
+    let count: u64 = count.parse().map_err(|e| format!("COUNT {count:?}: {e}"))?;
+    let policy = ComposedPolicy::load(&PathBuf::from(dir))?;
+    let settings: SimSettings = match std::env::var("SETTINGS") {
+        Ok(p) => {
+            let text = std::fs::read_to_string(&p).map_err(|e| format!("SETTINGS {p}: {e}"))?;
+            serde_json::from_str(&text).map_err(|e| format!("SETTINGS {p}: {e}"))?
+        }
+        Err(_) => SimSettings::default(),
+    };
+    let rows: Vec<(u64, Option<Ending>, f64)> = (first..first + count)
+        .into_par_iter()
+        .map(|seed| -> Result<_, BoxError> {
+            let forest = Arc::new(Forest::generate(seed, &settings)?);
+            let gate_ws = policy
+                .gate
+                .as_ref()
+                .map_or(&policy.avoid, |g| &g.model)
+                .workspace();
+            let mut pilot = Swapped {
+                inner: ModelPolicy::new(policy.clone())?,
+                expert: OracleExpert::new(forest.clone(), &settings)?,
+                policy: policy.clone(),
+                gate_ws,
+                mode,
+            };
+            let flight = sim::fly(forest, &settings, &mut pilot, &mut NoRecorder, true)?;
+            let x = flight.path.last().map_or(0.0, |p| p.0);
+            Ok((seed, flight.metrics.ending, x))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut ok = 0;
+    for (seed, ending, x) in &rows {
+        println!("seed {seed} {ending:?} x={x:.1}");
+        ok += usize::from(*ending == Some(Ending::ReachedEnd));
+    }
+    println!("{ok} of {}", rows.len());
+    Ok(())
+}
