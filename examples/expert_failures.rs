@@ -6,7 +6,9 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 use sudav::flight::{Ending, NoRecorder, Observation, Policy, SimPose};
-use sudav::sim::{self, Forest, OracleExpert, SimSettings};
+use sudav::sim::{self, Forest, OracleExpert};
+
+mod settings_env;
 
 /// The expert, with every pose and command it flew.
 struct Logged {
@@ -41,13 +43,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let first: u64 = args.first().map_or(Ok(1_000_000), |s| s.parse())?;
     let count: u64 = args.get(1).map_or(Ok(100), |s| s.parse())?;
-    let settings: SimSettings = match std::env::var("SETTINGS") {
-        Ok(p) => {
-            let text = std::fs::read_to_string(&p).map_err(|e| format!("SETTINGS {p}: {e}"))?;
-            serde_json::from_str(&text).map_err(|e| format!("SETTINGS {p}: {e}"))?
-        }
-        Err(_) => SimSettings::default(),
-    };
+    let settings = settings_env::settings_from_env()?;
     let half_fov = (settings.camera.view_hfov_deg() / 2.0).to_radians();
     let fps = 1.0 / settings.vehicle.dt_s;
     let flown: Vec<Option<(Kind, String)>> = (first..first + count)

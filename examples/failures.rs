@@ -10,7 +10,9 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use sudav::flight::{Ending, NoRecorder, Observation, Policy};
 use sudav::policy::{ComposedPolicy, Gate, ModelPolicy};
-use sudav::sim::{self, Forest, OracleExpert, SimSettings};
+use sudav::sim::{self, Forest, OracleExpert};
+
+mod settings_env;
 
 struct Spy {
     inner: ModelPolicy,
@@ -76,10 +78,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .get(2)
         .map_or(Ok(model.avoid_gain as f32), |s| s.parse())?;
     let own_gain = args.get(2).is_none();
-    let settings: SimSettings = match std::env::var("SETTINGS") {
-        Ok(p) => serde_json::from_str(&std::fs::read_to_string(p)?)?,
-        Err(_) => SimSettings::default(),
-    };
+    let settings = settings_env::settings_from_env()?;
     let half_fov = (settings.camera.view_hfov_deg() / 2.0).to_radians();
     let rows: Vec<String> = seeds
         .into_par_iter()

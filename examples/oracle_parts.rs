@@ -12,7 +12,9 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use sudav::flight::{Ending, NoRecorder, Observation, Policy};
 use sudav::policy::{ComposedPolicy, ModelPolicy};
-use sudav::sim::{self, Forest, OracleExpert, SimSettings};
+use sudav::sim::{self, Forest, OracleExpert};
+
+mod settings_env;
 
 type BoxError = Box<dyn std::error::Error + Send + Sync>;
 
@@ -81,14 +83,9 @@ fn main() -> Result<(), BoxError> {
         .parse()
         .map_err(|e| format!("FIRST_SEED {first:?}: {e}"))?;
     let count: u64 = count.parse().map_err(|e| format!("COUNT {count:?}: {e}"))?;
-    let policy = ComposedPolicy::load(&PathBuf::from(dir))?;
-    let settings: SimSettings = match std::env::var("SETTINGS") {
-        Ok(p) => {
-            let text = std::fs::read_to_string(&p).map_err(|e| format!("SETTINGS {p}: {e}"))?;
-            serde_json::from_str(&text).map_err(|e| format!("SETTINGS {p}: {e}"))?
-        }
-        Err(_) => SimSettings::default(),
-    };
+    let policy =
+        ComposedPolicy::load(&PathBuf::from(dir)).map_err(|e| format!("MODEL_DIR: {e}"))?;
+    let settings = settings_env::settings_from_env()?;
     let rows: Vec<(u64, Option<Ending>, f64)> = (first..first + count)
         .into_par_iter()
         .map(|seed| -> Result<_, BoxError> {
