@@ -1,6 +1,8 @@
 //! The oracle expert labelling a simulator session (`relabel --expert`): the forest is rebuilt
 //! from the session's seed and settings, and every frame without an expert label gets the
-//! expert's command at its pose, appended to labels.csv at once (a killed run resumes).
+//! expert's command at its pose, appended to labels.csv at once (a killed run resumes). The
+//! expert looks at every frame in flight order, labelled or not, because with `side_memory` its
+//! label depends on the frames before.
 
 use crate::session::{LabelWriter, Session, Source};
 use crate::sim::{Forest, OracleExpert, SimSettings};
@@ -60,14 +62,14 @@ pub fn run(session: &Session, on_event: &mut dyn FnMut(Event)) -> Result<Report>
     let mut added = 0;
     for row in session.flown() {
         on_event(Event::Frame(row.frame));
-        if session
+        let labelled = session
             .labels()
             .get(&row.frame)
-            .is_some_and(|l| l.labeller == "expert")
-        {
-            continue;
-        }
+            .is_some_and(|l| l.labeller == "expert");
         let Some(pose) = row.pose else {
+            if labelled {
+                continue;
+            }
             return Err(Error::parse(
                 dir.join("flown.csv"),
                 0,
@@ -77,7 +79,12 @@ pub fn run(session: &Session, on_event: &mut dyn FnMut(Event)) -> Result<Report>
                 ),
             ));
         };
-        writer.append(row.frame, expert.command_at(&pose), "expert")?;
+        // Every frame, in order: an expert with side memory labels from the flight so far.
+        let yaw = expert.command_at(&pose);
+        if labelled {
+            continue;
+        }
+        writer.append(row.frame, yaw, "expert")?;
         added += 1;
     }
     writer.sync()?;

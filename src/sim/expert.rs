@@ -21,7 +21,10 @@
 //!   uses trunks the camera cannot see, and its choice of side flips on small changes, so models
 //!   learn it badly (BENCHMARKS.md).
 //!
-//! Both depend on the pose only, so they can relabel any recorded simulator frame.
+//! Both depend on the pose only, so they can relabel any recorded simulator frame. The one
+//! exception is the visible-only rule with `side_memory`: it keeps the side it chose until the
+//! way is free again, so its label also depends on the frames before, which must be labelled in
+//! the order they were flown, by one expert per flight.
 
 use std::sync::Arc;
 
@@ -49,6 +52,9 @@ pub struct OracleExpert {
     rel: Vec<f64>,
     /// Workspace of the visible-only rule: candidate costs.
     costs: Vec<f64>,
+    /// The side the visible-only rule chose last while straight ahead was blocked (`-1` left,
+    /// `+1` right, `0` none), kept with `side_memory` until the way is free again.
+    side: f64,
 }
 
 impl OracleExpert {
@@ -73,6 +79,7 @@ impl OracleExpert {
             points: Vec::new(),
             rel: Vec::new(),
             costs: Vec::new(),
+            side: 0.0,
         })
     }
 
@@ -218,10 +225,17 @@ impl OracleExpert {
             .extend((-k..=k).map(|i| (i as f64 * e.step_deg).to_radians()));
         let straight_free = free_along(&self.points, 0.0, grow, horizon);
         let blocked = 1.0 - straight_free / horizon;
+        let kept = vis.side_memory > 0.0 && self.side != 0.0;
         self.costs.clear();
         for &a in &self.rel {
             let free = free_along(&self.points, a, grow, horizon);
-            let side = if a < 0.0 {
+            let side = if kept {
+                if a * self.side < 0.0 {
+                    vis.side_memory * blocked
+                } else {
+                    0.0
+                }
+            } else if a < 0.0 {
                 vis.side_bias * blocked
             } else {
                 0.0
@@ -250,6 +264,13 @@ impl OracleExpert {
             .sum::<f64>()
             / (2 * band + 1) as f64;
         let free = (goal_free / horizon).clamp(0.0, 1.0);
+        if vis.side_memory > 0.0 {
+            if blocked > 0.0 && best.abs() >= step / 2.0 {
+                self.side = best.signum();
+            } else if blocked <= 0.0 && free >= 1.0 {
+                self.side = 0.0;
+            }
+        }
         Some(VisibleParts {
             avoid: e.gain_per_rad * (best - open),
             gate: free.powf(vis.gate_power),

@@ -140,6 +140,12 @@ pub struct VisibleExpertSettings {
     /// degrees, every `step_deg` (0: the one ray): a trunk crossing the goal direction then
     /// moves the gate in steps of a band, not from 1 to 0 at once.
     pub gate_band_deg: f64,
+    /// Cost added to candidates on the other side from the one last chosen, times how blocked
+    /// straight ahead is, in place of `side_bias` (0: none). The chosen side is kept until
+    /// straight ahead and the goal direction are both free, so a trunk is passed on one side
+    /// instead of the label flipping between sides as the view changes; the label then depends
+    /// on the flight so far, and frames must be labelled in the order they were flown.
+    pub side_memory: f64,
 }
 
 impl Default for VisibleExpertSettings {
@@ -153,6 +159,7 @@ impl Default for VisibleExpertSettings {
             peripheral_m: 0.0,
             gate_power: 3.0,
             gate_band_deg: 0.0,
+            side_memory: 0.0,
         }
     }
 }
@@ -304,9 +311,11 @@ impl SimSettings {
             ("expert.edge_heading_deg", e.edge_heading_deg),
         ];
         let band = e.visible.as_ref().map_or(0.0, |v| v.gate_band_deg);
-        let non_negative = non_negative
-            .into_iter()
-            .chain([("expert.visible.gate_band_deg", band)]);
+        let memory = e.visible.as_ref().map_or(0.0, |v| v.side_memory);
+        let non_negative = non_negative.into_iter().chain([
+            ("expert.visible.gate_band_deg", band),
+            ("expert.visible.side_memory", memory),
+        ]);
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(crate::Error::invalid(

@@ -164,3 +164,67 @@ fn expert_labels_every_frame_without_a_person() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("needs a terminal"));
 }
+
+#[test]
+fn an_expert_with_side_memory_relabels_every_frame_in_flight_order() {
+    // The expert keeps the side it chose, so its label at a frame depends on the frames before:
+    // a relabel that resumes after earlier expert labels must still replay them in order.
+    let mut settings = SimSettings::default();
+    settings.expert.visible.as_mut().unwrap().side_memory = 0.15;
+    let forest = Arc::new(Forest::generate(4, &settings).unwrap());
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("flight");
+    let meta =
+        sudav::app::fly_forests::sim_session_meta(&settings, 4, Pilot::Model { path: "m".into() })
+            .unwrap();
+    let mut w = SessionWriter::create(&dir, meta, false).unwrap();
+    let mut v = SimVehicle::new(forest.clone(), &settings).unwrap();
+    let mut pilot = OracleExpert::new(forest.clone(), &settings).unwrap();
+    let mut stateless = settings.clone();
+    stateless.expert.visible.as_mut().unwrap().side_memory = 0.0;
+    let mut fresh = OracleExpert::new(forest.clone(), &stateless).unwrap();
+    // The in-order labels, and the first frame where the memory changes the label.
+    let (mut truth, mut first_kept) = (Vec::new(), None);
+    for i in 0..400 {
+        let obs = v.observe().unwrap();
+        let pose = obs.pose.unwrap();
+        let yaw = pilot.command_at(&pose);
+        if first_kept.is_none() && yaw != fresh.command_at(&pose) {
+            first_kept = Some(i);
+        }
+        truth.push(yaw);
+        w.write(&obs, yaw, false).unwrap();
+        if v.command(yaw).unwrap() != Step::Continue {
+            break;
+        }
+    }
+    w.finish(None).unwrap();
+    let k = first_kept.expect("the memory changed no label in 400 frames");
+    // The frames before it are labelled already (a relabel killed at frame k).
+    let mut labels = sudav::session::LabelWriter::open(&dir).unwrap();
+    for (frame, &yaw) in truth.iter().enumerate().take(k) {
+        labels.append(frame, yaw, "expert").unwrap();
+    }
+    labels.sync().unwrap();
+    let out = Command::new(bin())
+        .arg("relabel")
+        .arg(&dir)
+        .arg("--expert")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = Session::open(&dir).unwrap();
+    assert_eq!(s.labels().len(), truth.len());
+    for (frame, &yaw) in truth.iter().enumerate() {
+        assert_eq!(
+            s.labels()[&frame].yaw,
+            yaw,
+            "frame {frame} (resumed at {k})"
+        );
+    }
+}

@@ -245,3 +245,46 @@ fn expert_flight_is_deterministic_and_reaches_the_end() {
     assert_eq!(a.metrics.ending, Some(Ending::ReachedEnd));
     assert!(a.metrics.min_clearance_m > 0.0);
 }
+
+/// The visible expert's avoidance at each of `poses` in turn, with `side_memory` `memory`,
+/// in a forest of one trunk 3 m ahead of x = 20.
+fn avoid_along(memory: f64, poses: &[SimPose]) -> Vec<f64> {
+    let mut s = SimSettings::default();
+    s.expert.visible.as_mut().unwrap().side_memory = memory;
+    let forest = Arc::new(Forest::from_trunks(vec![Trunk::new(23.0, 50.0, 0.2)], &s).unwrap());
+    let mut e = OracleExpert::new(forest, &s).unwrap();
+    poses
+        .iter()
+        .map(|p| e.visible_parts(p).unwrap().avoid)
+        .collect()
+}
+
+#[test]
+fn side_memory_keeps_the_side_chosen_until_the_way_is_free() {
+    let at = |y_m: f64, x_m: f64| SimPose {
+        x_m,
+        y_m,
+        heading_rad: 0.0,
+    };
+    // The trunk a little right of straight ahead (y grows to the right at heading 0) is passed
+    // on the left, and the trunk dead ahead on the right (the side bias).
+    let (beside, centred, clear) = (at(49.4, 20.0), at(50.0, 20.0), at(50.0, 30.0));
+    let alone = avoid_along(0.0, &[beside, centred]);
+    assert!(alone[0] < -0.1 && alone[1] > 0.1, "{alone:?}");
+    // Without memory the label depends on the pose alone, whatever came before.
+    assert_eq!(avoid_along(0.0, &[centred]), vec![alone[1]]);
+    // With memory, the side chosen beside the trunk is kept when it comes dead ahead.
+    let kept = avoid_along(0.15, &[beside, centred]);
+    assert_eq!(kept[0], alone[0], "the first choice is the same");
+    assert!(kept[1] < -0.1, "{kept:?}");
+    // Until the way is free: past the trunk (straight ahead and the goal direction free), the
+    // memory is gone and dead ahead is passed on the right again.
+    let after = avoid_along(0.15, &[beside, clear, centred]);
+    assert_eq!(after[1], 0.0);
+    assert_eq!(after[2], alone[1], "{after:?}");
+    // Its setting is checked like any other.
+    let mut s = SimSettings::default();
+    s.expert.visible.as_mut().unwrap().side_memory = f64::NAN;
+    let err = s.validate().unwrap_err().to_string();
+    assert!(err.contains("expert.visible.side_memory"), "{err}");
+}

@@ -965,6 +965,12 @@ pub fn resume(
                 }
             }
             for (i, row) in session.flown().iter().enumerate() {
+                // The expert's parts depend on the pose (and, with side memory, on the frames
+                // before), so they are recomputed at every frame, in order.
+                let parts = match row.pose {
+                    Some(pose) if gated => expert.visible_parts(&pose),
+                    _ => None,
+                };
                 if i % opts.keep_every.max(1) != 0 {
                     continue;
                 }
@@ -996,12 +1002,6 @@ pub fn resume(
                     data.headings.push(pose.heading_rad);
                     continue;
                 }
-                // The expert's parts depend on the pose alone, so they are recomputed.
-                let parts = if gated {
-                    expert.visible_parts(&pose)
-                } else {
-                    None
-                };
                 match parts {
                     Some(parts) => {
                         data.y.push(parts.avoid);
