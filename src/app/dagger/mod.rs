@@ -942,78 +942,20 @@ pub fn resume(
     let mut data = Dataset::default();
     let mut ws = Workspace::new(&opts.spec)?;
     let mut buffer = vec![0.0; opts.spec.len()];
-    let gated = is_gated(&opts);
-    // Person and joint runs fit the saved labels at the frames' headings.
-    let at_headings = label_design(&opts).is_some();
     let sessions = done * opts.train_forests;
     for k in 0..done {
         for (j, seed) in train_seeds(&opts).into_iter().enumerate() {
             let mut expert = OracleExpert::new(forest_for(seed, &opts.sim)?, &opts.sim)?;
             let session =
                 Session::open(out.join(format!("iter-{k}")).join(format!("train-{seed}")))?;
-            data.visited += session.frame_count();
-            let stored = session.stored_features()?;
-            if let Some(stored) = &stored {
-                if stored.spec != opts.spec {
-                    return Err(Error::invalid(
-                        "stored features",
-                        format!(
-                            "{} stores features of another spec than the run's options.json",
-                            session.dir().display()
-                        ),
-                    ));
-                }
-            }
-            for (i, row) in session.flown().iter().enumerate() {
-                // The expert's parts depend on the pose (and, with side memory, on the frames
-                // before), so they are recomputed at every frame, in order.
-                let parts = match row.pose {
-                    Some(pose) if gated => expert.visible_parts(&pose),
-                    _ => None,
-                };
-                if i % opts.keep_every.max(1) != 0 {
-                    continue;
-                }
-                let (Some(label), Some(pose)) = (session.labels().get(&i), row.pose) else {
-                    continue;
-                };
-                match &stored {
-                    Some(stored) => {
-                        let features = stored.row(i).ok_or_else(|| {
-                            Error::invalid(
-                                "stored features",
-                                format!(
-                                    "{}: frame {i} is kept for training but its features are \
-                                     not stored",
-                                    session.dir().display()
-                                ),
-                            )
-                        })?;
-                        data.x.extend_from_slice(features);
-                    }
-                    // A run saved before sessions stored their features: from the frames.
-                    None => {
-                        ws.extract(&session.load_frame(i)?, &mut buffer)?;
-                        data.x.extend_from_slice(&buffer);
-                    }
-                }
-                if at_headings {
-                    data.y.push(f64::from(label.yaw));
-                    data.headings.push(pose.heading_rad);
-                    continue;
-                }
-                match parts {
-                    Some(parts) => {
-                        data.y.push(parts.avoid);
-                        data.gate.push(parts.free);
-                    }
-                    None => data.y.push(training_target(
-                        f64::from(label.yaw),
-                        pose.heading_rad,
-                        opts.hold,
-                    )),
-                }
-            }
+            reload_session(
+                &opts,
+                &session,
+                &mut expert,
+                &mut ws,
+                &mut buffer,
+                &mut data,
+            )?;
             on_event(Event::Progress {
                 iteration: done - 1,
                 done: k * opts.train_forests + j + 1,
@@ -1023,6 +965,85 @@ pub fn resume(
     }
     let model = ComposedPolicy::load(&out.join(format!("iter-{}", done - 1)).join("model"))?;
     iterate(&opts, out, report, data, Some(model), on_event)
+}
+
+/// Adds the kept, labelled frames of one saved training session to `data`. `expert` (one per
+/// flight, in the session's forest) sees every frame in flight order.
+fn reload_session(
+    opts: &DaggerOptions,
+    session: &Session,
+    expert: &mut OracleExpert,
+    ws: &mut Workspace,
+    buffer: &mut [f32],
+    data: &mut Dataset,
+) -> Result<()> {
+    let gated = is_gated(opts);
+    // Person and joint runs fit the saved labels at the frames' headings.
+    let at_headings = label_design(opts).is_some();
+    data.visited += session.frame_count();
+    let stored = session.stored_features()?;
+    if let Some(stored) = &stored {
+        if stored.spec != opts.spec {
+            return Err(Error::invalid(
+                "stored features",
+                format!(
+                    "{} stores features of another spec than the run's options.json",
+                    session.dir().display()
+                ),
+            ));
+        }
+    }
+    for (i, row) in session.flown().iter().enumerate() {
+        // The expert's parts depend on the pose (and, with side memory, on the frames
+        // before), so they are recomputed at every frame, in order.
+        let parts = match row.pose {
+            Some(pose) if gated => expert.visible_parts(&pose),
+            _ => None,
+        };
+        if i % opts.keep_every.max(1) != 0 {
+            continue;
+        }
+        let (Some(label), Some(pose)) = (session.labels().get(&i), row.pose) else {
+            continue;
+        };
+        match &stored {
+            Some(stored) => {
+                let features = stored.row(i).ok_or_else(|| {
+                    Error::invalid(
+                        "stored features",
+                        format!(
+                            "{}: frame {i} is kept for training but its features are \
+                             not stored",
+                            session.dir().display()
+                        ),
+                    )
+                })?;
+                data.x.extend_from_slice(features);
+            }
+            // A run saved before sessions stored their features: from the frames.
+            None => {
+                ws.extract(&session.load_frame(i)?, buffer)?;
+                data.x.extend_from_slice(buffer);
+            }
+        }
+        if at_headings {
+            data.y.push(f64::from(label.yaw));
+            data.headings.push(pose.heading_rad);
+            continue;
+        }
+        match parts {
+            Some(parts) => {
+                data.y.push(parts.avoid);
+                data.gate.push(parts.free);
+            }
+            None => data.y.push(training_target(
+                f64::from(label.yaw),
+                pose.heading_rad,
+                opts.hold,
+            )),
+        }
+    }
+    Ok(())
 }
 
 const OPTIONS_FILE: &str = "options.json";
@@ -1368,4 +1389,71 @@ fn write_plots(
         sim::plot::write_svg(&png.with_extension("svg"), &plot)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::flight::{Step, Vehicle};
+    use crate::sim::SimVehicle;
+
+    #[test]
+    fn a_resume_replays_an_expert_with_side_memory_at_every_frame_in_order() {
+        let mut opts = DaggerOptions {
+            oracle_fit: OracleFit::Parts,
+            ..DaggerOptions::default()
+        };
+        opts.sim.expert.visible.as_mut().unwrap().side_memory = 0.15;
+        assert!(is_gated(&opts));
+        // The expert flies forest 4 and labels its frames, as iteration 0 does.
+        let forest = forest_for(4, &opts.sim).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("train-4");
+        let meta = sim_session_meta(&opts.sim, 4, Pilot::Expert).unwrap();
+        let mut w = SessionWriter::create(&dir, meta, false).unwrap();
+        let mut v = SimVehicle::new(forest.clone(), &opts.sim).unwrap();
+        let mut pilot = OracleExpert::new(forest.clone(), &opts.sim).unwrap();
+        for _ in 0..300 {
+            let obs = v.observe().unwrap();
+            let yaw = pilot.command_at(&obs.pose.unwrap());
+            w.write_with_label(&obs, yaw, Some((yaw, "expert")))
+                .unwrap();
+            if v.command(yaw).unwrap() != Step::Continue {
+                break;
+            }
+        }
+        w.finish(None).unwrap();
+        let session = Session::open(&dir).unwrap();
+        let mut data = Dataset::default();
+        let mut ws = Workspace::new(&opts.spec).unwrap();
+        let mut buffer = vec![0.0; opts.spec.len()];
+        let mut expert = OracleExpert::new(forest.clone(), &opts.sim).unwrap();
+        reload_session(
+            &opts,
+            &session,
+            &mut expert,
+            &mut ws,
+            &mut buffer,
+            &mut data,
+        )
+        .unwrap();
+        // The truth: one expert through every saved pose in order, read at the kept frames;
+        // an expert that saw only the kept frames gives other targets.
+        let mut every = OracleExpert::new(forest.clone(), &opts.sim).unwrap();
+        let mut kept_only = OracleExpert::new(forest, &opts.sim).unwrap();
+        let (mut want, mut skipping) = (Vec::new(), Vec::new());
+        for (i, row) in session.flown().iter().enumerate() {
+            let pose = row.pose.unwrap();
+            let parts = every.visible_parts(&pose).unwrap();
+            if i % opts.keep_every == 0 {
+                want.push((parts.avoid, parts.free));
+                let p = kept_only.visible_parts(&pose).unwrap();
+                skipping.push((p.avoid, p.free));
+            }
+        }
+        let got: Vec<(f64, f64)> = data.y.iter().copied().zip(data.gate.clone()).collect();
+        assert_eq!(got, want);
+        assert_ne!(got, skipping, "the memory must matter in this flight");
+        assert_eq!(data.x.len(), want.len() * opts.spec.len());
+    }
 }
