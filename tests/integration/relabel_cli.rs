@@ -51,6 +51,19 @@ fn fixture(root: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
     (dir, mdir)
 }
 
+/// `sudav relabel DIR --expert` without a terminal, which must succeed.
+fn relabel_expert(dir: &Path) -> std::process::Output {
+    crate::common::cli::succeeded(
+        Command::new(bin())
+            .arg("relabel")
+            .arg(dir)
+            .arg("--expert")
+            .stdin(Stdio::null())
+            .output()
+            .unwrap(),
+    )
+}
+
 fn spawn(dir: &Path, model: &Path) -> expectrl::session::Session {
     let mut cmd = Command::new(bin());
     cmd.arg("relabel").arg(dir).arg("--model").arg(model);
@@ -118,18 +131,7 @@ fn an_expert_relabels_in_a_pty_and_resumes_after_a_kill() {
 fn expert_labels_every_frame_without_a_person() {
     let tmp = tempfile::tempdir().unwrap();
     let (dir, _) = fixture(tmp.path());
-    let out = Command::new(bin())
-        .arg("relabel")
-        .arg(&dir)
-        .arg("--expert")
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    relabel_expert(&dir);
     let s = Session::open(&dir).unwrap();
     assert_eq!(s.labels().len(), FRAMES);
     let settings = SimSettings::default();
@@ -146,12 +148,7 @@ fn expert_labels_every_frame_without_a_person() {
         );
     }
     // Again: nothing to add.
-    let out = Command::new(bin())
-        .arg("relabel")
-        .arg(&dir)
-        .arg("--expert")
-        .output()
-        .unwrap();
+    let out = relabel_expert(&dir);
     assert!(String::from_utf8_lossy(&out.stdout).contains("labelled 0 frames"));
     // Without a terminal the interactive relabel refuses clearly.
     let out = Command::new(bin())
@@ -206,18 +203,7 @@ fn an_expert_with_side_memory_relabels_every_frame_in_flight_order() {
         labels.append(frame, yaw, "expert").unwrap();
     }
     labels.sync().unwrap();
-    let out = Command::new(bin())
-        .arg("relabel")
-        .arg(&dir)
-        .arg("--expert")
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    relabel_expert(&dir);
     let s = Session::open(&dir).unwrap();
     assert_eq!(s.labels().len(), truth.len());
     for (frame, &yaw) in truth.iter().enumerate() {
