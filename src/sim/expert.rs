@@ -225,18 +225,17 @@ impl OracleExpert {
             .extend((-k..=k).map(|i| (i as f64 * e.step_deg).to_radians()));
         let straight_free = free_along(&self.points, 0.0, grow, horizon);
         let blocked = 1.0 - straight_free / horizon;
-        let kept = vis.side_memory > 0.0 && self.side != 0.0;
+        // The side that pays, and how much: the one away from a kept choice, else the left.
+        let (against, weight) = if vis.side_memory > 0.0 && self.side != 0.0 {
+            (-self.side, vis.side_memory)
+        } else {
+            (-1.0, vis.side_bias)
+        };
         self.costs.clear();
         for &a in &self.rel {
             let free = free_along(&self.points, a, grow, horizon);
-            let side = if kept {
-                if a * self.side < 0.0 {
-                    vis.side_memory * blocked
-                } else {
-                    0.0
-                }
-            } else if a < 0.0 {
-                vis.side_bias * blocked
+            let side = if a * against > 0.0 {
+                weight * blocked
             } else {
                 0.0
             };

@@ -115,13 +115,23 @@ pub fn sim_session(
     policy: &mut dyn sudav::flight::Policy,
     max_frames: usize,
 ) -> Option<sudav::flight::Ending> {
+    sim_session_with(dir, forest, &SimSettings::default(), policy, max_frames)
+}
+
+/// [`sim_session`] with other simulator settings (recorded in the session's metadata).
+pub fn sim_session_with(
+    dir: &std::path::Path,
+    forest: Forest,
+    settings: &SimSettings,
+    policy: &mut dyn sudav::flight::Policy,
+    max_frames: usize,
+) -> Option<sudav::flight::Ending> {
     use sudav::flight::{Step, Vehicle};
     use sudav::session::{Pilot, SessionWriter};
-    let settings = SimSettings::default();
     let seed = forest.seed;
-    let mut v = sudav::sim::SimVehicle::new(std::sync::Arc::new(forest), &settings).unwrap();
+    let mut v = sudav::sim::SimVehicle::new(std::sync::Arc::new(forest), settings).unwrap();
     let meta = sudav::app::fly_forests::sim_session_meta(
-        &settings,
+        settings,
         seed,
         Pilot::Model { path: "m".into() },
     )

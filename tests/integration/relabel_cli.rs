@@ -1,6 +1,7 @@
 //! `sudav relabel` end to end in a real pseudo-terminal: keys in, screen and labels.csv out;
 //! resuming after a kill; and `--expert` labelling without a person.
 
+use crate::common::sim::sim_session_with;
 use expectrl::{Eof, Regex};
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -168,35 +169,24 @@ fn an_expert_with_side_memory_relabels_every_frame_in_flight_order() {
     // a relabel that resumes after earlier expert labels must still replay them in order.
     let mut settings = SimSettings::default();
     settings.expert.visible.as_mut().unwrap().side_memory = 0.15;
-    let forest = Arc::new(Forest::generate(4, &settings).unwrap());
+    let forest = Forest::generate(4, &settings).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("flight");
-    let meta =
-        sudav::app::fly_forests::sim_session_meta(&settings, 4, Pilot::Model { path: "m".into() })
-            .unwrap();
-    let mut w = SessionWriter::create(&dir, meta, false).unwrap();
-    let mut v = SimVehicle::new(forest.clone(), &settings).unwrap();
-    let mut pilot = OracleExpert::new(forest.clone(), &settings).unwrap();
+    let mut pilot = OracleExpert::new(Arc::new(forest.clone()), &settings).unwrap();
+    sim_session_with(&dir, forest.clone(), &settings, &mut pilot, 400);
+    // The truth: one expert through the saved poses in order; and the first frame where the
+    // memory changes the label (an expert without it).
     let mut stateless = settings.clone();
     stateless.expert.visible.as_mut().unwrap().side_memory = 0.0;
-    let mut fresh = OracleExpert::new(forest.clone(), &stateless).unwrap();
-    // The in-order labels, and the first frame where the memory changes the label.
-    let (mut truth, mut first_kept) = (Vec::new(), None);
-    for i in 0..400 {
-        let obs = v.observe().unwrap();
-        let pose = obs.pose.unwrap();
-        let yaw = pilot.command_at(&pose);
-        if first_kept.is_none() && yaw != fresh.command_at(&pose) {
-            first_kept = Some(i);
-        }
-        truth.push(yaw);
-        w.write(&obs, yaw, false).unwrap();
-        if v.command(yaw).unwrap() != Step::Continue {
-            break;
-        }
-    }
-    w.finish(None).unwrap();
-    let k = first_kept.expect("the memory changed no label in 400 frames");
+    let forest = Arc::new(forest);
+    let mut in_order = OracleExpert::new(forest.clone(), &settings).unwrap();
+    let mut fresh = OracleExpert::new(forest, &stateless).unwrap();
+    let s = Session::open(&dir).unwrap();
+    let poses: Vec<_> = s.flown().iter().map(|r| r.pose.unwrap()).collect();
+    let truth: Vec<f32> = poses.iter().map(|p| in_order.command_at(p)).collect();
+    let k = (0..poses.len())
+        .find(|&i| truth[i] != fresh.command_at(&poses[i]))
+        .expect("the memory changed no label in 400 frames");
     // The frames before it are labelled already (a relabel killed at frame k).
     let mut labels = sudav::session::LabelWriter::open(&dir).unwrap();
     for (frame, &yaw) in truth.iter().enumerate().take(k) {

@@ -940,22 +940,13 @@ pub fn resume(
         what: "reloading the saved sessions",
     });
     let mut data = Dataset::default();
-    let mut ws = Workspace::new(&opts.spec)?;
-    let mut buffer = vec![0.0; opts.spec.len()];
     let sessions = done * opts.train_forests;
     for k in 0..done {
         for (j, seed) in train_seeds(&opts).into_iter().enumerate() {
             let mut expert = OracleExpert::new(forest_for(seed, &opts.sim)?, &opts.sim)?;
             let session =
                 Session::open(out.join(format!("iter-{k}")).join(format!("train-{seed}")))?;
-            reload_session(
-                &opts,
-                &session,
-                &mut expert,
-                &mut ws,
-                &mut buffer,
-                &mut data,
-            )?;
+            reload_session(&opts, &session, &mut expert, &mut data)?;
             on_event(Event::Progress {
                 iteration: done - 1,
                 done: k * opts.train_forests + j + 1,
@@ -973,8 +964,6 @@ fn reload_session(
     opts: &DaggerOptions,
     session: &Session,
     expert: &mut OracleExpert,
-    ws: &mut Workspace,
-    buffer: &mut [f32],
     data: &mut Dataset,
 ) -> Result<()> {
     let gated = is_gated(opts);
@@ -993,6 +982,8 @@ fn reload_session(
             ));
         }
     }
+    // Sessions saved before they stored their features: extracted from the frames.
+    let mut extract: Option<(Workspace, Vec<f32>)> = None;
     for (i, row) in session.flown().iter().enumerate() {
         // The expert's parts depend on the pose (and, with side memory, on the frames
         // before), so they are recomputed at every frame, in order.
@@ -1020,8 +1011,13 @@ fn reload_session(
                 })?;
                 data.x.extend_from_slice(features);
             }
-            // A run saved before sessions stored their features: from the frames.
             None => {
+                let (ws, buffer) = match &mut extract {
+                    Some(e) => e,
+                    None => {
+                        extract.insert((Workspace::new(&opts.spec)?, vec![0.0; opts.spec.len()]))
+                    }
+                };
                 ws.extract(&session.load_frame(i)?, buffer)?;
                 data.x.extend_from_slice(buffer);
             }
@@ -1425,18 +1421,8 @@ mod tests {
         w.finish(None).unwrap();
         let session = Session::open(&dir).unwrap();
         let mut data = Dataset::default();
-        let mut ws = Workspace::new(&opts.spec).unwrap();
-        let mut buffer = vec![0.0; opts.spec.len()];
         let mut expert = OracleExpert::new(forest.clone(), &opts.sim).unwrap();
-        reload_session(
-            &opts,
-            &session,
-            &mut expert,
-            &mut ws,
-            &mut buffer,
-            &mut data,
-        )
-        .unwrap();
+        reload_session(&opts, &session, &mut expert, &mut data).unwrap();
         // The truth: one expert through every saved pose in order, read at the kept frames;
         // an expert that saw only the kept frames gives other targets.
         let mut every = OracleExpert::new(forest.clone(), &opts.sim).unwrap();
@@ -1451,7 +1437,12 @@ mod tests {
                 skipping.push((p.avoid, p.free));
             }
         }
-        let got: Vec<(f64, f64)> = data.y.iter().copied().zip(data.gate.clone()).collect();
+        let got: Vec<(f64, f64)> = data
+            .y
+            .iter()
+            .copied()
+            .zip(data.gate.iter().copied())
+            .collect();
         assert_eq!(got, want);
         assert_ne!(got, skipping, "the memory must matter in this flight");
         assert_eq!(data.x.len(), want.len() * opts.spec.len());
