@@ -56,6 +56,13 @@ pub fn run(session: &Session, on_event: &mut dyn FnMut(Event)) -> Result<Report>
             )
         })?
     };
+    settings.validate().map_err(|e| {
+        Error::parse(
+            &meta_path,
+            0,
+            format!("\"vehicle\" has invalid simulator settings: {e}"),
+        )
+    })?;
     let forest = Arc::new(Forest::generate(seed, &settings)?);
     let mut expert = OracleExpert::new(forest, &settings)?;
     let mut writer = LabelWriter::open(dir)?;

@@ -204,3 +204,28 @@ fn an_expert_with_side_memory_relabels_every_frame_in_flight_order() {
         );
     }
 }
+
+#[test]
+fn invalid_settings_in_a_session_are_an_error_naming_the_file_and_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (dir, _) = fixture(tmp.path());
+    let meta = dir.join("session.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&meta).unwrap()).unwrap();
+    v["vehicle"]["expert"]["visible"]["side_memory"] = serde_json::json!(-2.0);
+    std::fs::write(&meta, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let out = Command::new(bin())
+        .arg("relabel")
+        .arg(&dir)
+        .arg("--expert")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("session.json") && err.contains("expert.visible.side_memory"),
+        "{err}"
+    );
+    assert!(Session::open(&dir).unwrap().labels().is_empty());
+}
