@@ -29,7 +29,8 @@
 use std::sync::Arc;
 
 use super::forest::Forest;
-use super::settings::SimSettings;
+use super::planner::Planner;
+use super::settings::{ExpertSettings, SimSettings};
 use crate::flight::{Observation, Policy, SimPose};
 use crate::geometry::{heading_axes, wrap_pi, Point2, Vector2};
 use crate::{Error, Result};
@@ -55,6 +56,8 @@ pub struct OracleExpert {
     /// The side the visible-only rule chose last while straight ahead was blocked (`-1` left,
     /// `+1` right, `0` none), kept with `side_memory` until the way is free again.
     side: f64,
+    /// The planning rule, when the settings ask for it.
+    planner: Option<Planner>,
 }
 
 impl OracleExpert {
@@ -80,25 +83,13 @@ impl OracleExpert {
             rel: Vec::new(),
             costs: Vec::new(),
             side: 0.0,
+            planner: e.plan.as_ref().map(|p| Planner::new(settings, p)),
         })
     }
 
     /// The goal heading at `pose`: `+x`, turned towards the middle within the edge zones.
     pub fn goal_heading(&self, pose: &SimPose) -> f64 {
-        let e = &self.settings.expert;
-        let w = self.forest.width_m;
-        let zone = e.edge_zone_m.min(w / 2.0);
-        if zone <= 0.0 {
-            return 0.0;
-        }
-        let max = e.edge_heading_deg.to_radians();
-        if pose.y_m < zone {
-            max * ((zone - pose.y_m) / zone).min(1.0)
-        } else if pose.y_m > w - zone {
-            -max * ((pose.y_m - (w - zone)) / zone).min(1.0)
-        } else {
-            0.0
-        }
+        goal_heading_at(&self.settings.expert, self.forest.width_m, pose.y_m)
     }
 
     /// How far the vehicle flies, steering towards heading `theta` with this expert's own turn
@@ -129,6 +120,9 @@ impl OracleExpert {
 
     /// The expert's yaw command in `[-1, 1]` at `pose`.
     pub fn command_at(&mut self, pose: &SimPose) -> f32 {
+        if let Some(planner) = &mut self.planner {
+            return planner.command(&self.forest, pose) as f32;
+        }
         if self.settings.expert.visible.is_some() {
             return self.visible_command(pose);
         }
@@ -183,8 +177,12 @@ impl OracleExpert {
         parts.command() as f32
     }
 
-    /// The visible-only rule's parts at `pose` (`None` for the look-ahead expert).
+    /// The visible-only rule's parts at `pose` (`None` for the look-ahead and the planning
+    /// experts).
     pub fn visible_parts(&mut self, pose: &SimPose) -> Option<VisibleParts> {
+        if self.planner.is_some() {
+            return None;
+        }
         let vis = self.settings.expert.visible.clone()?;
         let e = &self.settings.expert;
         let cam = &self.settings.camera;
@@ -300,6 +298,23 @@ impl VisibleParts {
     }
 }
 
+/// The goal heading at `y_m` across a forest `width_m` wide: `+x`, turned towards the middle
+/// within the edge zones.
+pub(super) fn goal_heading_at(e: &ExpertSettings, width_m: f64, y_m: f64) -> f64 {
+    let zone = e.edge_zone_m.min(width_m / 2.0);
+    if zone <= 0.0 {
+        return 0.0;
+    }
+    let max = e.edge_heading_deg.to_radians();
+    if y_m < zone {
+        max * ((zone - y_m) / zone).min(1.0)
+    } else if y_m > width_m - zone {
+        -max * ((y_m - (width_m - zone)) / zone).min(1.0)
+    } else {
+        0.0
+    }
+}
+
 /// How far the vehicle's grown disc can fly straight along body angle `a` before it touches an
 /// obstacle point, clipped at `horizon`.
 fn free_along(points: &[Vector2<f64>], a: f64, grow: f64, horizon: f64) -> f64 {
@@ -318,7 +333,7 @@ fn free_along(points: &[Vector2<f64>], a: f64, grow: f64, horizon: f64) -> f64 {
 
 /// The cost-weighted mean of `values`: weights `exp(-(cost - min) / t)` (the minimum's value
 /// when `t` is 0).
-fn soft_min(values: &[f64], costs: &[f64], t: f64) -> f64 {
+pub(super) fn soft_min(values: &[f64], costs: &[f64], t: f64) -> f64 {
     let (mut best, mut at) = (f64::INFINITY, 0.0);
     for (&v, &c) in values.iter().zip(costs) {
         if c < best {

@@ -10,6 +10,7 @@ pub mod expert;
 pub mod forest;
 pub mod lens;
 pub mod metrics;
+pub mod planner;
 pub mod plot;
 pub mod render;
 pub mod settings;

@@ -116,6 +116,106 @@ pub struct ExpertSettings {
     /// Judge only what the camera sees (a depth profile across the field of view) and steer
     /// by a smooth rule on it, with the heading hold added; `None`: the look-ahead expert above.
     pub visible: Option<VisibleExpertSettings>,
+    /// Plan two held turns ahead among the known trunks instead (`None`, the default: the rule
+    /// of `visible`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plan: Option<PlanSettings>,
+}
+
+/// The planning expert (`crate::sim::planner`): two held turns and a return to the goal
+/// heading, scored by roll-outs of the vehicle's steps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlanSettings {
+    /// Know only the trunks the camera's depth rays hit (`false`: every trunk near).
+    pub seen_only: bool,
+    /// Depth rays across the field of view, with `seen_only`.
+    pub columns: usize,
+    /// Command levels in `[-1, 1]` for each of the two held turns.
+    pub commands: usize,
+    /// How long the first command is held, seconds.
+    pub first_s: f64,
+    /// How long the second command is held, seconds.
+    pub second_s: f64,
+    /// Added to the vehicle's radius and a trunk's for a plan's end, metres.
+    pub hard_margin_m: f64,
+    /// Cost of passing within the expert's `margin_m` beyond the hard limit (the squared depth
+    /// into that zone, summed over the steps, in horizon units).
+    pub clearance_weight: f64,
+    /// Cost per radian of heading error to the goal, averaged along the plan.
+    pub goal_weight: f64,
+    /// Soft-min temperature over first commands (0: the best plan's first command).
+    pub temperature: f64,
+    /// Cost added to first commands left of straight, times the fraction of the straight plan
+    /// that is blocked: a trunk dead ahead is passed on the right instead of the two sides'
+    /// equal plans averaging to no turn.
+    pub side_bias: f64,
+    /// With `seen_only`: a plan's steps within this distance of the start that lie outside the
+    /// field of view (where trunks are unknown) pay `unseen_weight`, metres.
+    pub unseen_m: f64,
+    /// The cost of a plan's steps in the unseen zone (their fraction of the steps, times this).
+    pub unseen_weight: f64,
+}
+
+/// The most command levels of a plan's turns (`expert.plan.commands`): a frame scores their
+/// square of plans.
+pub const MAX_PLAN_COMMANDS: usize = 64;
+/// The most depth rays of the planning expert (`expert.plan.columns`).
+pub const MAX_PLAN_COLUMNS: usize = 4096;
+
+impl PlanSettings {
+    /// Checks the planner's numbers; names the first field that is wrong.
+    fn validate(&self) -> crate::Result<()> {
+        for (name, value, least, most) in [
+            ("expert.plan.commands", self.commands, 2, MAX_PLAN_COMMANDS),
+            ("expert.plan.columns", self.columns, 2, MAX_PLAN_COLUMNS),
+        ] {
+            if !(least..=most).contains(&value) {
+                return Err(crate::Error::invalid(
+                    name,
+                    format!("must lie in {least}..={most}, not {value}"),
+                ));
+            }
+        }
+        for (name, value) in [
+            ("expert.plan.first_s", self.first_s),
+            ("expert.plan.second_s", self.second_s),
+            ("expert.plan.hard_margin_m", self.hard_margin_m),
+            ("expert.plan.clearance_weight", self.clearance_weight),
+            ("expert.plan.goal_weight", self.goal_weight),
+            ("expert.plan.temperature", self.temperature),
+            ("expert.plan.side_bias", self.side_bias),
+            ("expert.plan.unseen_m", self.unseen_m),
+            ("expert.plan.unseen_weight", self.unseen_weight),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(crate::Error::invalid(
+                    name,
+                    format!("must be a number >= 0, not {value}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Default for PlanSettings {
+    fn default() -> Self {
+        PlanSettings {
+            seen_only: true,
+            columns: 128,
+            commands: 9,
+            first_s: 0.5,
+            second_s: 1.0,
+            hard_margin_m: 0.1,
+            clearance_weight: 1.0,
+            goal_weight: 0.3,
+            temperature: 0.02,
+            side_bias: 0.05,
+            unseen_m: 2.0,
+            unseen_weight: 1.0,
+        }
+    }
 }
 
 /// The visible-only expert: its avoidance depends on the camera's depth profile alone.
@@ -245,6 +345,7 @@ impl Default for ExpertSettings {
             rollout_step_m: 0.2,
             side_bias: 0.15,
             visible: Some(VisibleExpertSettings::default()),
+            plan: None,
         }
     }
 }
@@ -310,6 +411,9 @@ impl SimSettings {
             ("expert.edge_zone_m", e.edge_zone_m),
             ("expert.edge_heading_deg", e.edge_heading_deg),
         ];
+        if let Some(p) = &e.plan {
+            p.validate()?;
+        }
         let band = e.visible.as_ref().map_or(0.0, |v| v.gate_band_deg);
         let memory = e.visible.as_ref().map_or(0.0, |v| v.side_memory);
         let non_negative = non_negative.into_iter().chain([

@@ -4,6 +4,7 @@ use std::sync::Arc;
 
 use sudav::flight::{Ending, NoRecorder, Observation, Policy, SimPose};
 use sudav::image::GrayFrame;
+use sudav::sim::settings::PlanSettings;
 use sudav::sim::{self, Forest, OracleExpert, SimSettings, Trunk};
 
 #[test]
@@ -11,9 +12,19 @@ fn expert_flies_through_the_gap_in_a_wall() {
     let visible = SimSettings::default();
     let mut lookahead = SimSettings::default();
     lookahead.expert.visible = None;
-    for s in [visible, lookahead] {
+    for s in [visible, lookahead, planning(true), planning(false)] {
         through_the_gap(s);
     }
+}
+
+/// The default settings with the planning expert, knowing the trunks seen or every trunk.
+fn planning(seen_only: bool) -> SimSettings {
+    let mut s = SimSettings::default();
+    s.expert.plan = Some(PlanSettings {
+        seen_only,
+        ..PlanSettings::default()
+    });
+    s
 }
 
 fn through_the_gap(mut s: SimSettings) {
@@ -53,7 +64,12 @@ fn mirrored_forest_mirrored_command() {
     let mut lookahead = SimSettings::default();
     lookahead.expert.visible = None;
     lookahead.expert.side_bias = 0.0;
-    for s in [visible, lookahead] {
+    let unbiased = |seen_only| {
+        let mut s = planning(seen_only);
+        s.expert.plan.as_mut().unwrap().side_bias = 0.0;
+        s
+    };
+    for s in [visible, lookahead, unbiased(true), unbiased(false)] {
         mirrored(s);
     }
 }
@@ -287,4 +303,51 @@ fn side_memory_keeps_the_side_chosen_until_the_way_is_free() {
     s.expert.visible.as_mut().unwrap().side_memory = f64::NAN;
     let err = s.validate().unwrap_err().to_string();
     assert!(err.contains("expert.visible.side_memory"), "{err}");
+}
+
+#[test]
+fn the_planner_passes_a_trunk_ahead_and_knows_only_what_it_sees() {
+    let pose = SimPose {
+        x_m: 20.0,
+        y_m: 50.0,
+        heading_rad: 0.0,
+    };
+    let command = |s: &SimSettings, trunks: Vec<Trunk>| {
+        let forest = Arc::new(Forest::from_trunks(trunks, s).unwrap());
+        let mut e = OracleExpert::new(forest, s).unwrap();
+        assert!(e.visible_parts(&pose).is_none(), "a planner has no parts");
+        e.command_at(&pose)
+    };
+    for seen_only in [true, false] {
+        let s = planning(seen_only);
+        // Open space at the goal heading: every plan is free, and the symmetric costs of the
+        // turns either way cancel in the soft-min.
+        let open = command(&s, vec![]);
+        assert!(open.abs() < 1e-6, "{open}");
+        // A trunk 3 m dead ahead: a clear turn to the right (the side bias).
+        let ahead = command(&s, vec![Trunk::new(23.0, 50.0, 0.2)]);
+        assert!(ahead > 0.3, "{ahead}");
+        // A trunk just right of the way is passed on the left (a negative command), and the
+        // trunk just left on the right.
+        let right = command(&s, vec![Trunk::new(23.0, 50.6, 0.2)]);
+        let left = command(&s, vec![Trunk::new(23.0, 49.4, 0.2)]);
+        assert!(right < -0.1 && left > 0.1, "{right} {left}");
+        // A trunk beside the vehicle out of the camera's view, on the side a plan turns to.
+        let beside = vec![Trunk::new(23.0, 50.6, 0.2), Trunk::new(21.0, 48.5, 0.3)];
+        let with_beside = command(&s, beside);
+        if seen_only {
+            assert_eq!(with_beside, right, "an unseen trunk changed the plan");
+        } else {
+            assert!(with_beside > right, "{with_beside} vs {right}");
+        }
+    }
+    // Its numbers are checked like any other setting.
+    let mut s = planning(true);
+    s.expert.plan.as_mut().unwrap().commands = 1;
+    let err = s.validate().unwrap_err().to_string();
+    assert!(err.contains("expert.plan.commands"), "{err}");
+    let mut s = planning(true);
+    s.expert.plan.as_mut().unwrap().goal_weight = f64::NAN;
+    let err = s.validate().unwrap_err().to_string();
+    assert!(err.contains("expert.plan.goal_weight"), "{err}");
 }

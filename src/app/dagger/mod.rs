@@ -478,6 +478,7 @@ pub fn is_gated(opts: &DaggerOptions) -> bool {
         && opts.oracle_fit == OracleFit::Parts
         && opts.hold.is_some()
         && opts.sim.expert.visible.is_some()
+        && opts.sim.expert.plan.is_none()
 }
 
 /// Whether a run is an oracle run that fits the expert's whole command jointly at the frames'
@@ -869,6 +870,16 @@ fn start(
 ) -> Result<DaggerReport> {
     opts.sim.validate()?;
     opts.spec.validate()?;
+    if opts.labeller == Labeller::Oracle
+        && opts.oracle_fit == OracleFit::Parts
+        && opts.sim.expert.plan.is_some()
+    {
+        return Err(Error::invalid(
+            "--oracle-fit parts",
+            "fits the visible expert's parts, which the planning expert (expert.plan in the \
+             simulator settings) has none of: use --oracle-fit joint",
+        ));
+    }
     if opts.train_forests == 0 || opts.eval_forests == 0 {
         return Err(Error::invalid(
             "forests",
@@ -1392,6 +1403,25 @@ mod tests {
     use super::*;
     use crate::flight::{Step, Vehicle};
     use crate::sim::SimVehicle;
+
+    #[test]
+    fn the_planning_expert_has_no_parts_to_fit() {
+        let mut opts = DaggerOptions {
+            oracle_fit: OracleFit::Parts,
+            ..DaggerOptions::default()
+        };
+        opts.sim.expert.plan = Some(Default::default());
+        assert!(!is_gated(&opts));
+        let tmp = tempfile::tempdir().unwrap();
+        let err = run(&opts, &tmp.path().join("run"), &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("--oracle-fit parts") && err.contains("joint"),
+            "{err}"
+        );
+        assert!(!tmp.path().join("run").exists(), "nothing written");
+    }
 
     #[test]
     fn a_resume_replays_an_expert_with_side_memory_at_every_frame_in_order() {

@@ -1,0 +1,195 @@
+//! The planning expert: a search over two held turns and a return to the goal heading, judged
+//! by roll-outs of the vehicle's own steps among the trunks it knows.
+//!
+//! Each plan holds a first command for `first_s`, a second for `second_s`, then steers back to
+//! the goal heading with the expert's gain, to `horizon_m` of path. A plan is scored by how far
+//! it flies before its disc, grown by `hard_margin_m`, touches a known trunk or leaves the forest
+//! (in horizon units), less a penalty for passing within the expert's `margin_m` of that, and the
+//! mean heading error to the goal along it. The command is the soft-min over first commands of the
+//! best plan each starts, the left ones paying `side_bias` times how blocked going straight is
+//! (so a trunk dead ahead is passed on the right, not averaged into no turn). With `seen_only` the known trunks are those the camera's depth rays
+//! hit, so the command depends on the view (and the heading, through the goal), and the steps
+//! of a plan within `unseen_m` that lie outside the field of view of the start pay `unseen_weight`
+//! (the trunks there are unknown, not absent).
+
+use super::expert::{goal_heading_at, soft_min};
+use super::forest::Forest;
+use super::settings::{PlanSettings, SimSettings};
+use crate::flight::SimPose;
+use crate::geometry::{heading_axes, wrap_pi, Point2};
+
+/// Workspace and settings of the planning expert.
+pub struct Planner {
+    settings: SimSettings,
+    plan: PlanSettings,
+    /// The first and second commands of the plans.
+    levels: Vec<f64>,
+    /// Known trunks near the vehicle: `(x, y, hard limit, soft limit)` of the centre distance.
+    near: Vec<(f64, f64, f64, f64)>,
+    /// Indices of the trunks the rays hit this frame.
+    seen: Vec<usize>,
+    /// Best cost of the plans starting with each first command.
+    first_costs: Vec<f64>,
+    /// Half the camera's horizontal field of view, radians.
+    half_fov: f64,
+}
+
+impl Planner {
+    /// The planner with `plan`'s numbers and the vehicle and expert settings of `settings`.
+    pub fn new(settings: &SimSettings, plan: &PlanSettings) -> Planner {
+        let n = plan.commands.max(2);
+        let levels = (0..n)
+            .map(|i| -1.0 + 2.0 * i as f64 / (n - 1) as f64)
+            .collect();
+        Planner {
+            settings: settings.clone(),
+            plan: plan.clone(),
+            levels,
+            near: Vec::new(),
+            seen: Vec::new(),
+            first_costs: Vec::new(),
+            half_fov: settings.camera.view_hfov_deg().to_radians() / 2.0,
+        }
+    }
+
+    /// The planned yaw command in `[-1, 1]` at `pose` in `forest`.
+    pub fn command(&mut self, forest: &Forest, pose: &SimPose) -> f64 {
+        self.gather(forest, pose);
+        let v = &self.settings.vehicle;
+        let turn = v.yaw_rate_max_radps * v.dt_s;
+        let step = v.speed_mps * v.dt_s;
+        let steps = (self.settings.expert.horizon_m / step).ceil().max(1.0) as usize;
+        let first = (self.plan.first_s / v.dt_s).round() as usize;
+        let second = first + (self.plan.second_s / v.dt_s).round() as usize;
+        // How blocked going straight is: the left side pays the side bias times this.
+        let (_, straight) = self.cost(forest, pose, [0.0, 0.0], [first, second], steps, turn);
+        let left_pays = self.plan.side_bias * (1.0 - straight);
+        self.first_costs.clear();
+        for &u1 in &self.levels {
+            let mut best = f64::INFINITY;
+            for &u2 in &self.levels {
+                let (cost, _) = self.cost(forest, pose, [u1, u2], [first, second], steps, turn);
+                best = best.min(cost);
+            }
+            self.first_costs
+                .push(best + if u1 < 0.0 { left_pays } else { 0.0 });
+        }
+        soft_min(&self.levels, &self.first_costs, self.plan.temperature).clamp(-1.0, 1.0)
+    }
+
+    /// The known trunks near `pose`, with their limits.
+    fn gather(&mut self, forest: &Forest, pose: &SimPose) {
+        let e = &self.settings.expert;
+        let radius = self.settings.vehicle.radius_m;
+        let hard = radius + self.plan.hard_margin_m;
+        let soft = hard + e.margin_m;
+        let reach = e.horizon_m + soft + self.settings.forest.radius_max_m;
+        let origin = Point2::new(pose.x_m, pose.y_m);
+        self.near.clear();
+        let near = &mut self.near;
+        // A trunk already inside its hard limit counts only once the vehicle comes closer to it
+        // than it starts (never below contact), so a graze in progress does not block every plan.
+        let mut push = |t: &super::forest::Trunk| {
+            let d = (t.x - pose.x_m).hypot(t.y - pose.y_m);
+            let lim = (t.r + hard).min((d - 0.02).max(t.r + radius));
+            near.push((t.x, t.y, lim, t.r + soft));
+        };
+        if self.plan.seen_only {
+            self.seen.clear();
+            let cam = &self.settings.camera;
+            let tan_half = (cam.view_hfov_deg().to_radians() / 2.0).tan();
+            let columns = self.plan.columns.max(2);
+            for c in 0..columns {
+                let px = (c as f64 + 0.5) / columns as f64 * 2.0 - 1.0;
+                let (dir, _) = heading_axes(pose.heading_rad + (px * tan_half).atan());
+                if let Some(hit) = forest.cast_ray(origin, dir, reach) {
+                    self.seen.push(hit.trunk);
+                }
+            }
+            self.seen.sort_unstable();
+            self.seen.dedup();
+            for &i in &self.seen {
+                push(&forest.trunks[i]);
+            }
+        } else {
+            let mut seen = std::mem::take(&mut self.seen);
+            seen.clear();
+            forest.for_each_near(pose.x_m, pose.y_m, reach, |i, _| seen.push(i));
+            seen.sort_unstable();
+            seen.dedup();
+            for &i in &seen {
+                push(&forest.trunks[i]);
+            }
+            self.seen = seen;
+        }
+    }
+
+    /// The cost of the plan holding `u[0]` to step `until[0]`, `u[1]` to step `until[1]`, then
+    /// steering to the goal heading, over `steps` steps of `turn` radians at full command, and
+    /// the fraction of the steps it flies.
+    fn cost(
+        &self,
+        forest: &Forest,
+        pose: &SimPose,
+        u: [f64; 2],
+        until: [usize; 2],
+        steps: usize,
+        turn: f64,
+    ) -> (f64, f64) {
+        let v = &self.settings.vehicle;
+        let e = &self.settings.expert;
+        let step = v.speed_mps * v.dt_s;
+        let width = forest.width_m;
+        let (mut x, mut y, mut h) = (pose.x_m, pose.y_m, pose.heading_rad);
+        let mut close = 0.0;
+        let mut off_goal = 0.0;
+        let mut unseen = 0.0;
+        let (x0, y0, h0) = (pose.x_m, pose.y_m, pose.heading_rad);
+        let unseen_m2 = if self.plan.seen_only {
+            self.plan.unseen_m * self.plan.unseen_m
+        } else {
+            0.0
+        };
+        let mut flown = steps;
+        'path: for i in 1..=steps {
+            let cmd = if i <= until[0] {
+                u[0]
+            } else if i <= until[1] {
+                u[1]
+            } else {
+                let goal = goal_heading_at(e, width, y);
+                (e.gain_per_rad * wrap_pi(goal - h)).clamp(-1.0, 1.0)
+            };
+            h += cmd * turn;
+            x += step * h.cos();
+            y += step * h.sin();
+            off_goal += wrap_pi(goal_heading_at(e, width, y) - h).abs();
+            let (dx, dy) = (x - x0, y - y0);
+            if dx * dx + dy * dy < unseen_m2 && wrap_pi(dy.atan2(dx) - h0).abs() > self.half_fov {
+                unseen += 1.0;
+            }
+            if !(0.0..=width).contains(&y) {
+                flown = i - 1;
+                break;
+            }
+            for &(cx, cy, hard, soft) in &self.near {
+                let d2 = (cx - x) * (cx - x) + (cy - y) * (cy - y);
+                if d2 < soft * soft {
+                    let d = d2.sqrt();
+                    if d < hard {
+                        flown = i - 1;
+                        break 'path;
+                    }
+                    let c = (soft - d) / (soft - hard).max(1e-9);
+                    close += c * c;
+                }
+            }
+        }
+        let survived = flown as f64 / steps as f64;
+        let cost = -survived
+            + self.plan.clearance_weight * close / steps as f64
+            + self.plan.goal_weight * off_goal / steps as f64
+            + self.plan.unseen_weight * unseen / steps as f64;
+        (cost, survived)
+    }
+}
