@@ -5,12 +5,14 @@
 //! the goal heading with the expert's gain, to `horizon_m` of path. A plan is scored by how far
 //! it flies before its disc, grown by `hard_margin_m`, touches a known trunk or leaves the forest
 //! (in horizon units), less a penalty for passing within the expert's `margin_m` of that, and the
-//! mean heading error to the goal along it. The command is the soft-min over first commands of the
-//! best plan each starts, the left ones paying `side_bias` times how blocked going straight is
-//! (so a trunk dead ahead is passed on the right, not averaged into no turn). With `seen_only` the known trunks are those the camera's depth rays
-//! hit, so the command depends on the view (and the heading, through the goal), and the steps
-//! of a plan within `unseen_m` that lie outside the field of view of the start pay `unseen_weight`
-//! (the trunks there are unknown, not absent).
+//! mean heading error to the goal along it. The command is the soft-min over first commands of
+//! the best plan each starts, the left ones paying `side_bias` times how blocked holding the
+//! heading is (so a trunk dead ahead is passed on the right, not averaged into no turn).
+//!
+//! With `seen_only` the known trunks are those the camera's depth rays hit, so the command
+//! depends on the view (and the heading, through the goal), and the steps of a plan within
+//! `unseen_m` that lie outside the start's field of view pay `unseen_weight`: the trunks there
+//! are unknown, not absent.
 
 use super::expert::{goal_heading_at, soft_min};
 use super::forest::Forest;
@@ -61,7 +63,7 @@ impl Planner {
         let steps = (self.settings.expert.horizon_m / step).ceil().max(1.0) as usize;
         let first = (self.plan.first_s / v.dt_s).round() as usize;
         let second = first + (self.plan.second_s / v.dt_s).round() as usize;
-        // How blocked going straight is: the left side pays the side bias times this.
+        // How blocked holding the heading is: the left side pays the side bias times this.
         let (_, straight) = self.cost(forest, pose, [0.0, 0.0], [first, second], steps, turn);
         let left_pays = self.plan.side_bias * (1.0 - straight);
         self.first_costs.clear();

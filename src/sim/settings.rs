@@ -160,6 +160,8 @@ pub struct PlanSettings {
 /// The most command levels of a plan's turns (`expert.plan.commands`): a frame scores their
 /// square of plans.
 pub const MAX_PLAN_COMMANDS: usize = 64;
+/// The most vehicle steps in one plan of the planning expert (`expert.horizon_m` over a step).
+pub const MAX_PLAN_STEPS: f64 = 2_000.0;
 /// The most depth rays of the planning expert (`expert.plan.columns`).
 pub const MAX_PLAN_COLUMNS: usize = 4096;
 
@@ -413,6 +415,20 @@ impl SimSettings {
         ];
         if let Some(p) = &e.plan {
             p.validate()?;
+            // Every plan is flown step by step to the horizon: a mistyped speed or horizon must
+            // not ask for millions of steps a plan.
+            let steps = e.horizon_m / (v.speed_mps * v.dt_s);
+            if steps > MAX_PLAN_STEPS {
+                return Err(crate::Error::invalid(
+                    "expert.plan",
+                    format!(
+                        "expert.horizon_m {} at {} m a step (vehicle.speed_mps x vehicle.dt_s) \
+                         makes {steps:.0} steps a plan, more than {MAX_PLAN_STEPS}",
+                        e.horizon_m,
+                        v.speed_mps * v.dt_s
+                    ),
+                ));
+            }
         }
         let band = e.visible.as_ref().map_or(0.0, |v| v.gate_band_deg);
         let memory = e.visible.as_ref().map_or(0.0, |v| v.side_memory);

@@ -350,4 +350,14 @@ fn the_planner_passes_a_trunk_ahead_and_knows_only_what_it_sees() {
     s.expert.plan.as_mut().unwrap().goal_weight = f64::NAN;
     let err = s.validate().unwrap_err().to_string();
     assert!(err.contains("expert.plan.goal_weight"), "{err}");
+    // A crawl that would fly a million steps a plan is refused too (6 m at 6 mm a step is 1000).
+    let mut s = planning(true);
+    s.vehicle.speed_mps = 0.09;
+    assert!(s.validate().is_ok());
+    s.vehicle.speed_mps = 0.0001;
+    let err = s.validate().unwrap_err().to_string();
+    assert!(
+        err.contains("expert.plan") && err.contains("steps a plan"),
+        "{err}"
+    );
 }
