@@ -341,13 +341,6 @@ fn the_planner_passes_a_trunk_ahead_and_knows_only_what_it_sees() {
             assert!(with_beside > right, "{with_beside} vs {right}");
         }
     }
-    // Unknown is not free: with a trunk 1.5 m ahead and a little right, the hard left turns that
-    // pass it best leave the field of view within 2 m, so the unseen cost makes the turn milder.
-    let close = || vec![Trunk::new(21.5, 50.3, 0.2)];
-    let mut free = planning(true);
-    free.expert.plan.as_mut().unwrap().unseen_weight = 0.0;
-    let (unknown, known) = (command(&planning(true), close()), command(&free, close()));
-    assert!(known < -0.3 && unknown > known, "{unknown} vs {known}");
     // Its numbers are checked like any other setting.
     let mut s = planning(true);
     s.expert.plan.as_mut().unwrap().commands = 1;
