@@ -34,6 +34,8 @@ pub struct Planner {
     first_costs: Vec<f64>,
     /// Half the camera's horizontal field of view, radians.
     half_fov: f64,
+    /// The depth rays' angles from straight ahead, radians (with `seen_only`).
+    ray_angles: Vec<f64>,
 }
 
 impl Planner {
@@ -43,6 +45,17 @@ impl Planner {
         let levels = (0..n)
             .map(|i| -1.0 + 2.0 * i as f64 / (n - 1) as f64)
             .collect();
+        // The view's numbers are fixed: a calibrated lens's field of view is found once here,
+        // not every frame.
+        let half_fov = settings.camera.view_hfov_deg().to_radians() / 2.0;
+        let tan_half = half_fov.tan();
+        let columns = plan.columns.max(2);
+        let ray_angles = (0..columns)
+            .map(|c| {
+                let px = (c as f64 + 0.5) / columns as f64 * 2.0 - 1.0;
+                (px * tan_half).atan()
+            })
+            .collect();
         Planner {
             settings: settings.clone(),
             plan: plan.clone(),
@@ -50,7 +63,8 @@ impl Planner {
             near: Vec::new(),
             seen: Vec::new(),
             first_costs: Vec::new(),
-            half_fov: settings.camera.view_hfov_deg().to_radians() / 2.0,
+            half_fov,
+            ray_angles,
         }
     }
 
@@ -86,43 +100,29 @@ impl Planner {
         let hard = radius + self.plan.hard_margin_m;
         let soft = hard + e.margin_m;
         let reach = e.horizon_m + soft + self.settings.forest.radius_max_m;
-        let origin = Point2::new(pose.x_m, pose.y_m);
-        self.near.clear();
-        let near = &mut self.near;
-        // A trunk already inside its hard limit counts only once the vehicle comes closer to it
-        // than it starts (never below contact), so a graze in progress does not block every plan.
-        let mut push = |t: &super::forest::Trunk| {
-            let d = (t.x - pose.x_m).hypot(t.y - pose.y_m);
-            let lim = (t.r + hard).min((d - 0.02).max(t.r + radius));
-            near.push((t.x, t.y, lim, t.r + soft));
-        };
+        self.seen.clear();
         if self.plan.seen_only {
-            self.seen.clear();
-            let cam = &self.settings.camera;
-            let tan_half = (cam.view_hfov_deg().to_radians() / 2.0).tan();
-            let columns = self.plan.columns.max(2);
-            for c in 0..columns {
-                let px = (c as f64 + 0.5) / columns as f64 * 2.0 - 1.0;
-                let (dir, _) = heading_axes(pose.heading_rad + (px * tan_half).atan());
+            let origin = Point2::new(pose.x_m, pose.y_m);
+            for &a in &self.ray_angles {
+                let (dir, _) = heading_axes(pose.heading_rad + a);
                 if let Some(hit) = forest.cast_ray(origin, dir, reach) {
                     self.seen.push(hit.trunk);
                 }
             }
-            self.seen.sort_unstable();
-            self.seen.dedup();
-            for &i in &self.seen {
-                push(&forest.trunks[i]);
-            }
         } else {
-            let mut seen = std::mem::take(&mut self.seen);
-            seen.clear();
+            let seen = &mut self.seen;
             forest.for_each_near(pose.x_m, pose.y_m, reach, |i, _| seen.push(i));
-            seen.sort_unstable();
-            seen.dedup();
-            for &i in &seen {
-                push(&forest.trunks[i]);
-            }
-            self.seen = seen;
+        }
+        self.seen.sort_unstable();
+        self.seen.dedup();
+        self.near.clear();
+        for t in self.seen.iter().map(|&i| &forest.trunks[i]) {
+            // A trunk already inside its hard limit counts only once the vehicle comes closer
+            // to it than it starts (never below contact), so a graze in progress does not block
+            // every plan.
+            let d = (t.x - pose.x_m).hypot(t.y - pose.y_m);
+            let lim = (t.r + hard).min((d - 0.02).max(t.r + radius));
+            self.near.push((t.x, t.y, lim, t.r + soft));
         }
     }
 
