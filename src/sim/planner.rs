@@ -195,3 +195,86 @@ impl Planner {
         (cost, survived)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A planner in an empty forest with the default settings, and the plan's defaults but for
+    /// `seen_only`, `unseen_m` and `unseen_weight`.
+    fn planner(seen_only: bool, unseen_m: f64, unseen_weight: f64) -> (Planner, Forest) {
+        let settings = SimSettings::default();
+        let plan = PlanSettings {
+            seen_only,
+            unseen_m,
+            unseen_weight,
+            ..PlanSettings::default()
+        };
+        let forest = Forest::from_trunks(Vec::new(), &settings).unwrap();
+        (Planner::new(&settings, &plan), forest)
+    }
+
+    #[test]
+    fn the_unseen_cost_counts_the_steps_near_and_out_of_view() {
+        // A full turn held for the whole horizon, in open space: 0.1 m and 0.1 rad a step
+        // (1.5 m/s, 1.5 rad/s, 15 steps a second), 60 steps to 6 m. After i steps at heading
+        // k * 0.1 (k = 1..i) the vehicle is at 0.1 * sum(e^(i k 0.1)) from the start: at a
+        // bearing of (i + 1) * 0.05 rad and a distance of 0.1 * sin(0.05 i) / sin(0.05) m. With
+        // `unseen_m` 1.2, the distance is under 1.2 m for i <= 12 (bearing at most 0.65 rad,
+        // inside the 81 degree view's 0.707) and for i >= 50 (bearing 2.55-3.05 rad, outside).
+        // So 11 of the 60 steps are unseen, and nothing else in the cost depends on the weight.
+        let s = SimSettings::default();
+        let turn = s.vehicle.yaw_rate_max_radps * s.vehicle.dt_s;
+        assert!((s.vehicle.speed_mps * s.vehicle.dt_s - 0.1).abs() < 1e-12);
+        assert!((turn - 0.1).abs() < 1e-12);
+        assert_eq!(s.expert.horizon_m, 6.0);
+        assert!((s.camera.view_hfov_deg() - 81.0).abs() < 1e-9);
+        let pose = SimPose {
+            x_m: 20.0,
+            y_m: 50.0,
+            heading_rad: 0.0,
+        };
+        let cost = |seen_only: bool, weight: f64, u: f64| {
+            let (p, forest) = planner(seen_only, 1.2, weight);
+            p.cost(&forest, &pose, [u, u], [60, 60], 60, turn)
+        };
+        for u in [1.0, -1.0] {
+            let (free, survived) = cost(true, 0.0, u);
+            assert_eq!(survived, 1.0);
+            let (paid, _) = cost(true, 3.0, u);
+            assert!(
+                (paid - free - 3.0 * 11.0 / 60.0).abs() < 1e-12,
+                "{paid} {free}"
+            );
+            // Knowing every trunk, nothing is unknown: the weight costs nothing.
+            assert_eq!(cost(false, 3.0, u).0, cost(false, 0.0, u).0);
+        }
+        // Straight ahead every step stays in view.
+        assert_eq!(cost(true, 3.0, 0.0).0, cost(true, 0.0, 0.0).0);
+    }
+
+    #[test]
+    fn far_off_the_goal_the_unseen_cost_softens_the_turn_back() {
+        // Open space: only the goal and the unseen side pull on the plans.
+        let command = |seen_only: bool, weight: f64, heading_rad: f64| {
+            let (mut p, forest) = planner(seen_only, 2.0, weight);
+            let pose = SimPose {
+                x_m: 20.0,
+                y_m: 50.0,
+                heading_rad,
+            };
+            p.command(&forest, &pose)
+        };
+        // 0.6 rad off, the turn back stays in view: the cost changes nothing.
+        let near = command(true, 1.0, 0.6);
+        assert!(near < -0.3, "{near}");
+        assert_eq!(near, command(true, 0.0, 0.6));
+        // 1.5 rad off, a hard turn back sweeps through ground the camera has not seen within
+        // 2 m: the cost makes it gentler, and without it (or knowing every trunk) it is hard.
+        let free = command(true, 0.0, 1.5);
+        let paid = command(true, 1.0, 1.5);
+        assert!(free < -0.6 && paid < -0.3, "{free} {paid}");
+        assert!(paid - free > 0.2, "{free} {paid}");
+        assert_eq!(command(false, 1.0, 1.5), free);
+    }
+}
