@@ -19,12 +19,12 @@ Run time (--sim, a 2-core machine): with the defaults a run takes about 11-25 mi
 as fast as the machine's cores and memory (662-1495 s measured). Each of its 6 models flies 20 \
 held-out and 20 validation forests beside the 8 training forests, so evaluation is about 83 % \
 of its frames, and a frame of the drone's 640 x 360 camera costs about 4 ms (render, features, \
-prediction). --eval-forests 10 --validation-forests 10 cuts a run to about 60 % (at 10 points \
-a forest). At 3 m/s ({\"vehicle\": {\"speed_mps\": 3.0}} in --sim-settings) a forest is half \
-the frames, and a run about half the time. --variation takes about as long as the defaults, and \
---train-forests 16 adds 8 training flights an iteration (a --variation run with it took 1732 \
-s, half of it beside another run). Runs at once share the cores: two take about twice as \
-long each.";
+prediction). --eval-forests 10 --validation-forests 10 cuts a run to about 60-70 % (455 s \
+against 662 measured; at 10 points a forest). At 3 m/s ({\"vehicle\": {\"speed_mps\": 3.0}} \
+in --sim-settings) a forest is half the frames, and a run about half the time. --variation \
+takes about as long as the defaults, and --train-forests 16 adds 8 training flights an \
+iteration (a --variation run with it took 1732 s, half of it beside another run). Runs at once \
+share the cores: two take about twice as long each.";
 
 /// Arguments of `sudav dagger`: exactly one of --sim and --drone.
 #[derive(clap::Args)]
