@@ -8,10 +8,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let hold: f64 = args.first().map_or(Ok(2.0), |s| s.parse())?;
     let opts = DaggerOptions {
-        hold: (hold > 0.0).then_some(sudav::policy::HeadingHold {
-            gain_per_rad: hold,
-            goal_rad: 0.0,
-        }),
+        hold: (hold > 0.0).then_some(sudav::policy::HeadingHold::towards_zero(hold)),
         ..DaggerOptions::default()
     };
     let d = opts.spec.len();

@@ -84,10 +84,7 @@ impl Default for GuidedOptions {
             landmarks: d.landmarks,
             lambda: Some(dagger::JOINT_LAMBDA),
             gamma_scale: d.gamma_scale,
-            hold: HeadingHold {
-                gain_per_rad: 2.0,
-                goal_rad: 0.0,
-            },
+            hold: HeadingHold::towards_zero(2.0),
             avoid_gain: dagger::JOINT_AVOID_GAIN,
             sim: d.sim,
             spec: d.spec,

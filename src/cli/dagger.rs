@@ -289,10 +289,7 @@ fn options(args: &Args, base: &DaggerOptions) -> anyhow::Result<DaggerOptions> {
         opts.keep_frames = true;
     }
     if let Some(g) = args.hold_gain {
-        opts.hold = (g > 0.0).then_some(sudav::policy::HeadingHold {
-            gain_per_rad: g,
-            goal_rad: 0.0,
-        });
+        opts.hold = (g > 0.0).then_some(sudav::policy::HeadingHold::towards_zero(g));
     }
     if let Some(l) = args.lambda {
         opts.lambda = (l > 0.0).then_some(l);

@@ -75,6 +75,11 @@ pub struct Args {
     /// drone) for `--design hold|joint`.
     #[arg(long, default_value_t = 2.0, value_name = "GAIN")]
     pub hold_gain: f64,
+    /// Clamp the heading hold to +-this (command units) for `--design hold|joint`, as the
+    /// simulator's `expert.visible.hold_max` clamps the expert's (a `dagger` run with it gives
+    /// its models the same clamp) [default: no clamp].
+    #[arg(long, value_name = "MAX")]
+    pub hold_max: Option<f64>,
     /// Fly the avoidance model's prediction times this (`sudav dagger --labeller person` flies
     /// 1.6; the heading hold is not scaled) [default: 1; with --update, the model's own].
     #[arg(long, value_name = "GAIN", allow_negative_numbers = true)]
@@ -198,6 +203,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "invalid --hold-gain {}: must be finite and positive",
             args.hold_gain
         );
+    }
+    if let Some(m) = args.hold_max {
+        if !(m.is_finite() && m > 0.0) {
+            bail!("invalid --hold-max {m}: must be finite and positive");
+        }
     }
     if let Some(v) = args.gamma_scale {
         if !(v.is_finite() && v > 0.0) {
@@ -324,8 +334,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..FitOptions::default()
     };
     let hold = HeadingHold {
-        gain_per_rad: args.hold_gain,
-        goal_rad: 0.0,
+        max: args.hold_max,
+        ..HeadingHold::towards_zero(args.hold_gain)
     };
     let design = match args.design {
         DesignArg::Plain => Design::Plain,

@@ -4,7 +4,8 @@
 //! The command flown for a frame `x` at heading `h` is
 //! `clamp(avoid_gain * avoid(x) + gate(x) * hold(h), -1, 1)`, with
 //! `gate(x) = clamp(g(x), 0, 1)^power` for a gate model `g` (1 without one) and
-//! `hold(h) = gain * wrap(goal - h)` (0 without a hold or a known heading).
+//! `hold(h) = gain * wrap(goal - h)`, clamped to `+-max` where the hold has one (0 without a
+//! hold or a known heading).
 //! [`ModelPolicy`](super::ModelPolicy) flies it; [`super::store`] keeps it on disk.
 
 use std::sync::Arc;
@@ -92,7 +93,7 @@ impl ComposedPolicy {
 
     /// Refuses parts that cannot fly together: a gate model of another feature width, a gate
     /// power or an avoidance gain that is not a positive number, a hold with a non-finite gain
-    /// or goal.
+    /// or goal or a maximum that is not a positive number.
     pub fn check(&self) -> Result<()> {
         if !(self.avoid_gain.is_finite() && self.avoid_gain > 0.0) {
             return Err(Error::invalid(
@@ -129,6 +130,12 @@ impl ComposedPolicy {
                         "heading hold gain {} and goal {} must be finite",
                         h.gain_per_rad, h.goal_rad
                     ),
+                ));
+            }
+            if let Some(m) = h.max.filter(|m| !(m.is_finite() && *m > 0.0)) {
+                return Err(Error::invalid(
+                    "policy",
+                    format!("heading hold max must be a positive number, not {m}"),
                 ));
             }
         }

@@ -182,7 +182,8 @@ impl Policy for ModelPolicy {
     }
 }
 
-/// A proportional heading hold towards a goal heading: `gain * wrap(goal - heading)`.
+/// A proportional heading hold towards a goal heading: `gain * wrap(goal - heading)`, clamped
+/// to `+-max` where a maximum is given.
 ///
 /// A uniform forest shows no cue of the goal direction, so an image-only model cannot learn
 /// the part of the expert's command that turns back towards the goal; with a hold the model
@@ -194,12 +195,29 @@ pub struct HeadingHold {
     pub gain_per_rad: f64,
     /// The goal heading, radians.
     pub goal_rad: f64,
+    /// The hold is clamped to `+-max` (command units); `None`: unclamped (the command's own
+    /// clamp to `[-1, 1]` still applies).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<f64>,
 }
 
 impl HeadingHold {
-    /// The hold's share of the command at `heading` (radians), unclamped.
+    /// The hold's share of the command at `heading` (radians), clamped to `+-max` only.
     pub fn command(&self, heading: f64) -> f32 {
         let e = crate::geometry::wrap_pi_keep_minus_pi(self.goal_rad - heading);
-        (self.gain_per_rad * e) as f32
+        let hold = self.gain_per_rad * e;
+        match self.max {
+            Some(m) => hold.clamp(-m, m) as f32,
+            None => hold as f32,
+        }
+    }
+
+    /// A hold of `gain_per_rad` towards heading 0, unclamped.
+    pub fn towards_zero(gain_per_rad: f64) -> HeadingHold {
+        HeadingHold {
+            gain_per_rad,
+            goal_rad: 0.0,
+            max: None,
+        }
     }
 }

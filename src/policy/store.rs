@@ -6,7 +6,7 @@
 //! ```text
 //! DIR/policy.json   {"format": "sudav-policy/1", "avoid": "avoid",
 //!                    "gate": {"model": "gate", "power": 3.0},
-//!                    "hold": {"gain_per_rad": 2.0, "goal_rad": 0.0},
+//!                    "hold": {"gain_per_rad": 2.0, "goal_rad": 0.0, "max": 0.6},
 //!                    "joint": {"dir": "joint", "landmarks": 2000, "frames": 27002},
 //!                    "avoid_gain": 1.3,
 //!                    "command": "..."}
@@ -49,8 +49,8 @@ const COMMAND: &str =
     "clamp(avoid_gain * avoid(x) + g * hold(heading), -1, 1), where avoid is the avoidance \
     model's prediction for the frame's features x, avoid_gain is 1 where absent, \
     g = clamp(gate(x), 0, 1)^power with a gate (1 without), \
-    hold(heading) = gain_per_rad * wrap(goal_rad - heading) into [-pi, pi) with a hold (0 without, \
-    or where the heading is unknown)";
+    hold(heading) = gain_per_rad * wrap(goal_rad - heading) into [-pi, pi), clamped to +-max where \
+    the hold has a max, with a hold (0 without, or where the heading is unknown)";
 
 /// `policy.json`.
 #[derive(Serialize, Deserialize)]
@@ -316,10 +316,7 @@ fn load_model_dir(dir: &Path) -> Result<ComposedPolicy> {
     let policy = ComposedPolicy {
         avoid: Arc::new(avoid),
         gate,
-        hold: legacy.heading_hold_gain.map(|gain_per_rad| HeadingHold {
-            gain_per_rad,
-            goal_rad: 0.0,
-        }),
+        hold: legacy.heading_hold_gain.map(HeadingHold::towards_zero),
         joint: None,
         avoid_gain: 1.0,
     };

@@ -272,8 +272,17 @@ impl OracleExpert {
             avoid: e.gain_per_rad * (best - open),
             gate: free.powf(vis.gate_power),
             free,
-            hold: e.gain_per_rad * to_goal,
+            hold: clamp_hold(e.gain_per_rad * to_goal, vis.hold_max),
         })
+    }
+}
+
+/// `hold` clamped to `+-max` (0: as it is).
+pub fn clamp_hold(hold: f64, max: f64) -> f64 {
+    if max > 0.0 {
+        hold.clamp(-max, max)
+    } else {
+        hold
     }
 }
 

@@ -248,6 +248,10 @@ pub struct VisibleExpertSettings {
     /// instead of the label flipping between sides as the view changes; the label then depends
     /// on the flight so far, and frames must be labelled in the order they were flown.
     pub side_memory: f64,
+    /// The hold towards the goal is clamped to +-this, command units (0: no clamp beyond the
+    /// command's own `[-1, 1]`). Far off the goal heading the unclamped hold is 1-2, so a gate
+    /// jumping between 0 and 1 swings the label by that much; a clamp bounds the swing.
+    pub hold_max: f64,
 }
 
 impl Default for VisibleExpertSettings {
@@ -262,6 +266,7 @@ impl Default for VisibleExpertSettings {
             gate_power: 3.0,
             gate_band_deg: 0.0,
             side_memory: 0.0,
+            hold_max: 0.0,
         }
     }
 }
@@ -432,9 +437,11 @@ impl SimSettings {
         }
         let band = e.visible.as_ref().map_or(0.0, |v| v.gate_band_deg);
         let memory = e.visible.as_ref().map_or(0.0, |v| v.side_memory);
+        let hold_max = e.visible.as_ref().map_or(0.0, |v| v.hold_max);
         let non_negative = non_negative.into_iter().chain([
             ("expert.visible.gate_band_deg", band),
             ("expert.visible.side_memory", memory),
+            ("expert.visible.hold_max", hold_max),
         ]);
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {

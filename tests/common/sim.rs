@@ -93,6 +93,7 @@ pub fn hold_policy() -> sudav::policy::ComposedPolicy {
         hold: Some(sudav::policy::HeadingHold {
             gain_per_rad: 0.8,
             goal_rad: 0.3,
+            max: None,
         }),
         joint: None,
         avoid_gain: 1.0,

@@ -127,10 +127,7 @@ fn video_import_writes_every_frame_with_its_label() {
 
 #[test]
 fn a_held_model_learns_the_label_less_the_hold() {
-    let hold = HeadingHold {
-        gain_per_rad: 2.0,
-        goal_rad: 0.0,
-    };
+    let hold = HeadingHold::towards_zero(2.0);
     // Heading 0.1 rad right of the goal: the hold steers 2 * -0.1 = -0.2 (as f32), so the
     // model learns 0.5 - (-0.2) = 0.7.
     let t = training_target(0.5, 0.1, Some(hold));
@@ -344,4 +341,36 @@ fn dir_bytes(dir: &Path) -> u64 {
             }
         })
         .sum()
+}
+
+#[test]
+fn a_dagger_run_gives_its_models_the_experts_hold_clamp() {
+    use sudav::app::dagger::{self, DaggerOptions};
+    use sudav::policy::ComposedPolicy;
+    let tmp = TempDir::new("dagger-hold-max");
+    let mut sim = SimSettings::default();
+    sim.forest.length_m = 15.0;
+    sim.forest.trunks = 75;
+    sim.expert.visible.as_mut().unwrap().hold_max = 0.5;
+    let opts = DaggerOptions {
+        iterations: 0,
+        train_forests: 2,
+        eval_forests: 1,
+        validation_forests: 1,
+        playoff_forests: 0,
+        landmarks: Some(40),
+        sim,
+        ..DaggerOptions::default()
+    };
+    let out = tmp.0.join("run");
+    dagger::run(&opts, &out, &mut |_| {}).unwrap();
+    // The labels were made with the hold clamped to 0.5, so the models learn and fly that hold.
+    let policy = ComposedPolicy::load(&out.join("model")).unwrap();
+    let hold = policy.hold.unwrap();
+    assert_eq!(hold.max, Some(0.5));
+    assert_eq!(hold.command(1.0), -0.5);
+    // The run's options record it, so a resume keeps it.
+    let saved: DaggerOptions =
+        serde_json::from_str(&std::fs::read_to_string(out.join("options.json")).unwrap()).unwrap();
+    assert_eq!(saved.hold.and_then(|h| h.max), Some(0.5));
 }

@@ -145,3 +145,31 @@ fn a_label_outside_the_yaw_range_in_a_npy_is_refused() {
     );
     assert!(!m.exists());
 }
+
+#[test]
+fn a_hold_max_that_is_not_a_positive_number_is_refused_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let x = tmp.path().join("x.npy");
+    let y = tmp.path().join("y.npy");
+    let rows: Vec<f32> = (0..12).map(|i| i as f32 * 0.1).collect();
+    sudav::npy::write(&x, &[3, 4], &rows, sudav::npy::Order::C).unwrap();
+    sudav::npy::write(&y, &[3], &[0.5f64, 0.1, -0.2], sudav::npy::Order::C).unwrap();
+    let m = tmp.path().join("m");
+    for value in ["0", "NaN"] {
+        let err = refused(&sudav(&[
+            "train",
+            x.to_str().unwrap(),
+            "--labels",
+            y.to_str().unwrap(),
+            "--hold-max",
+            value,
+            "-o",
+            m.to_str().unwrap(),
+        ]));
+        assert!(
+            err.contains("--hold-max") && err.contains(value),
+            "{value}: {err}"
+        );
+        assert!(!m.exists());
+    }
+}

@@ -182,10 +182,7 @@ fn a_model_with_a_heading_hold_flies_it_and_updates_on_the_label_less_the_hold()
     let (s, m, _) = trained_session(tmp.path());
     // Make it a policy flown with a hold of 2.0 per radian, as `sudav dagger` does.
     let mut policy = ComposedPolicy::from(Model::load(&m).unwrap());
-    policy.hold = Some(HeadingHold {
-        gain_per_rad: 2.0,
-        goal_rad: 0.0,
-    });
+    policy.hold = Some(HeadingHold::towards_zero(2.0));
     policy.save(&m).unwrap();
 
     // Flying: the command is the model's yaw plus the hold at the pose's heading.

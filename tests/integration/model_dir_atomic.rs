@@ -249,10 +249,7 @@ fn a_policy_directory_is_replaced_whole_and_an_unrelated_directory_is_not() {
     let held = ComposedPolicy {
         avoid: Arc::clone(&model),
         gate: None,
-        hold: Some(HeadingHold {
-            gain_per_rad: 2.0,
-            goal_rad: 0.0,
-        }),
+        hold: Some(HeadingHold::towards_zero(2.0)),
         joint: None,
         avoid_gain: 1.0,
     };

@@ -192,6 +192,7 @@ fn gated_policy_of(frequency: f64, landmarks: usize) -> ComposedPolicy {
         hold: Some(HeadingHold {
             gain_per_rad: 1.5,
             goal_rad: 0.25,
+            max: Some(0.6),
         }),
         joint: None,
         avoid_gain: 1.0,
@@ -211,6 +212,7 @@ fn the_policy_layout_round_trips_and_a_bare_model_stays_a_model_directory() {
     assert_eq!(v["gate"]["model"], "gate");
     assert_eq!(v["gate"]["power"], 2.5);
     assert_eq!(v["hold"]["goal_rad"], 0.25);
+    assert_eq!(v["hold"]["max"], 0.6);
     let names: Vec<String> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -240,6 +242,8 @@ fn the_policy_layout_round_trips_and_a_bare_model_stays_a_model_directory() {
     );
     let e = edit("\"power\": 2.5", "\"power\": 0.0");
     assert!(e.contains("power") && e.contains("policy.json"), "{e}");
+    let e = edit("\"max\": 0.6", "\"max\": -0.6");
+    assert!(e.contains("max") && e.contains("policy.json"), "{e}");
     std::fs::write(dir.join("policy.json"), &text).unwrap();
 
     // The avoidance model alone is saved as its bare model directory (over an earlier policy).
@@ -330,6 +334,7 @@ fn an_ensemble_flies_the_mean_of_its_members_commands_and_round_trips() {
         hold: Some(HeadingHold {
             gain_per_rad: 2.0,
             goal_rad: -0.1,
+            max: None,
         }),
         ..gated_policy_of(0.7, 15)
     };

@@ -227,10 +227,7 @@ impl Default for DaggerOptions {
             sim: SimSettings::default(),
             spec: FeatureSpec::default(),
             threads: 0,
-            hold: Some(HeadingHold {
-                gain_per_rad: 2.0,
-                goal_rad: 0.0,
-            }),
+            hold: Some(HeadingHold::towards_zero(2.0)),
             lambda: Some(JOINT_LAMBDA),
             gamma_scale: 0.25,
             avoid_gain: JOINT_AVOID_GAIN,
@@ -862,6 +859,20 @@ pub fn run(
     start(opts, out, on_event)
 }
 
+/// `opts` with the heading hold clamped as the oracle's visible expert clamps its own
+/// (`expert.visible.hold_max`), so that the models learn against the hold the labels were made
+/// with. The run's `options.json` records the clamp, so a resume keeps it.
+fn with_expert_hold_max(opts: &DaggerOptions) -> DaggerOptions {
+    let mut o = opts.clone();
+    let max = o.sim.expert.visible.as_ref().map_or(0.0, |v| v.hold_max);
+    if o.labeller == Labeller::Oracle && max > 0.0 {
+        if let Some(h) = &mut o.hold {
+            h.max = Some(max);
+        }
+    }
+    o
+}
+
 /// [`run`] without the check for an earlier run (a resume of a run stopped in iteration 0).
 fn start(
     opts: &DaggerOptions,
@@ -870,6 +881,7 @@ fn start(
 ) -> Result<DaggerReport> {
     opts.sim.validate()?;
     opts.spec.validate()?;
+    let opts = &with_expert_hold_max(opts);
     if opts.labeller == Labeller::Oracle
         && opts.oracle_fit == OracleFit::Parts
         && opts.sim.expert.plan.is_some()
