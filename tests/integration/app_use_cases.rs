@@ -235,15 +235,12 @@ fn listener(heard: &mut Vec<Heard>) -> impl FnMut(sudav::app::dagger::Event) + '
     }
 }
 
-#[test]
-fn dagger_reports_the_progress_of_every_phase_on_the_callers_thread() {
-    use sudav::app::dagger::{self, DaggerOptions};
-    let tmp = TempDir::new("dagger-progress");
-    let mut sim = SimSettings::default();
+/// A DAgger run of two 15 m training forests of 75 trunks, one held-out and one validation
+/// forest, 40 landmarks, with `sim`'s other settings.
+fn tiny_dagger(mut sim: SimSettings) -> sudav::app::dagger::DaggerOptions {
     sim.forest.length_m = 15.0;
     sim.forest.trunks = 75;
-    let opts = DaggerOptions {
-        iterations: 1,
+    sudav::app::dagger::DaggerOptions {
         train_forests: 2,
         eval_forests: 1,
         validation_forests: 1,
@@ -251,7 +248,17 @@ fn dagger_reports_the_progress_of_every_phase_on_the_callers_thread() {
         playoff_forests: 0,
         landmarks: Some(40),
         sim,
-        ..DaggerOptions::default()
+        ..Default::default()
+    }
+}
+
+#[test]
+fn dagger_reports_the_progress_of_every_phase_on_the_callers_thread() {
+    use sudav::app::dagger::{self, DaggerOptions};
+    let tmp = TempDir::new("dagger-progress");
+    let opts = DaggerOptions {
+        iterations: 1,
+        ..tiny_dagger(SimSettings::default())
     };
     let out = tmp.0.join("run");
     let mut heard = Vec::new();
@@ -349,18 +356,10 @@ fn a_dagger_run_gives_its_models_the_experts_hold_clamp() {
     use sudav::policy::ComposedPolicy;
     let tmp = TempDir::new("dagger-hold-max");
     let mut sim = SimSettings::default();
-    sim.forest.length_m = 15.0;
-    sim.forest.trunks = 75;
     sim.expert.visible.as_mut().unwrap().hold_max = 0.5;
     let opts = DaggerOptions {
         iterations: 0,
-        train_forests: 2,
-        eval_forests: 1,
-        validation_forests: 1,
-        playoff_forests: 0,
-        landmarks: Some(40),
-        sim,
-        ..DaggerOptions::default()
+        ..tiny_dagger(sim)
     };
     let out = tmp.0.join("run");
     dagger::run(&opts, &out, &mut |_| {}).unwrap();

@@ -122,23 +122,43 @@ fn dagger_flags_out_of_range_are_refused_by_name() {
     }
 }
 
+/// `x.npy` (three frames of four features) and `y.npy` (their `labels`) in `dir`.
+fn three_frames(
+    dir: &std::path::Path,
+    labels: [f64; 3],
+) -> (std::path::PathBuf, std::path::PathBuf) {
+    let x = dir.join("x.npy");
+    let y = dir.join("y.npy");
+    let rows: Vec<f32> = (0..12).map(|i| i as f32 * 0.1).collect();
+    sudav::npy::write(&x, &[3, 4], &rows, sudav::npy::Order::C).unwrap();
+    sudav::npy::write(&y, &[3], &labels, sudav::npy::Order::C).unwrap();
+    (x, y)
+}
+
+/// The error of `sudav train X --labels Y EXTRA... -o M`, which must fail.
+fn train_refused(
+    x: &std::path::Path,
+    y: &std::path::Path,
+    extra: &[&str],
+    m: &std::path::Path,
+) -> String {
+    let (x, y, m) = (
+        x.to_str().unwrap(),
+        y.to_str().unwrap(),
+        m.to_str().unwrap(),
+    );
+    let mut args = vec!["train", x, "--labels", y];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(&["-o", m]);
+    refused(&sudav(&args))
+}
+
 #[test]
 fn a_label_outside_the_yaw_range_in_a_npy_is_refused() {
     let tmp = tempfile::tempdir().unwrap();
-    let x = tmp.path().join("x.npy");
-    let y = tmp.path().join("y.npy");
-    let rows: Vec<f32> = (0..12).map(|i| i as f32 * 0.1).collect();
-    sudav::npy::write(&x, &[3, 4], &rows, sudav::npy::Order::C).unwrap();
-    sudav::npy::write(&y, &[3], &[0.5f64, 5.0, -0.2], sudav::npy::Order::C).unwrap();
+    let (x, y) = three_frames(tmp.path(), [0.5, 5.0, -0.2]);
     let m = tmp.path().join("m");
-    let err = refused(&sudav(&[
-        "train",
-        x.to_str().unwrap(),
-        "--labels",
-        y.to_str().unwrap(),
-        "-o",
-        m.to_str().unwrap(),
-    ]));
+    let err = train_refused(&x, &y, &[], &m);
     assert!(
         err.contains("y.npy") && err.contains("label 1: 5 is outside [-1, 1]"),
         "{err}"
@@ -149,23 +169,10 @@ fn a_label_outside_the_yaw_range_in_a_npy_is_refused() {
 #[test]
 fn a_hold_max_that_is_not_a_positive_number_is_refused_by_name() {
     let tmp = tempfile::tempdir().unwrap();
-    let x = tmp.path().join("x.npy");
-    let y = tmp.path().join("y.npy");
-    let rows: Vec<f32> = (0..12).map(|i| i as f32 * 0.1).collect();
-    sudav::npy::write(&x, &[3, 4], &rows, sudav::npy::Order::C).unwrap();
-    sudav::npy::write(&y, &[3], &[0.5f64, 0.1, -0.2], sudav::npy::Order::C).unwrap();
+    let (x, y) = three_frames(tmp.path(), [0.5, 0.1, -0.2]);
     let m = tmp.path().join("m");
     for value in ["0", "NaN"] {
-        let err = refused(&sudav(&[
-            "train",
-            x.to_str().unwrap(),
-            "--labels",
-            y.to_str().unwrap(),
-            "--hold-max",
-            value,
-            "-o",
-            m.to_str().unwrap(),
-        ]));
+        let err = train_refused(&x, &y, &["--hold-max", value], &m);
         assert!(
             err.contains("--hold-max") && err.contains(value),
             "{value}: {err}"
