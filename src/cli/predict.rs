@@ -144,8 +144,9 @@ fn as_flown(args: &Args, policy: FlightPolicy, t0: Instant) -> anyhow::Result<()
     let with_heading = flown.frames_with_heading();
     match hold {
         Some(h) => warnln!(
-            "yaw: the policy's command as flown (avoidance model + heading hold, gain {} per rad, at the session's headings: {with_heading} of {n} frames have one)",
-            h.gain_per_rad
+            "yaw: the policy's command as flown (avoidance model + heading hold, gain {} per rad{}, at the session's headings: {with_heading} of {n} frames have one)",
+            h.gain_per_rad,
+            h.max.map_or(String::new(), |m| format!(" clamped to +-{m}"))
         ),
         None => warnln!(
             "yaw: the policy's command as flown (it has no heading hold, so the avoidance model's regression, clamped to [-1, 1])"

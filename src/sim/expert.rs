@@ -277,8 +277,8 @@ impl OracleExpert {
     }
 }
 
-/// `hold` clamped to `+-max` (0: as it is).
-pub fn clamp_hold(hold: f64, max: f64) -> f64 {
+/// `hold` clamped to `+-max` (0: as it is; `expert.visible.hold_max`).
+fn clamp_hold(hold: f64, max: f64) -> f64 {
     if max > 0.0 {
         hold.clamp(-max, max)
     } else {

@@ -225,32 +225,25 @@ fn a_hold_max_clamps_the_hold_and_the_policy_clamps_it_alike() {
         y_m: 50.0,
         heading_rad: 0.6,
     };
-    let hold_with = |max: f64| {
+    let parts_with = |max: f64, heading_rad: f64| {
         let mut s = SimSettings::default();
         s.expert.visible.as_mut().unwrap().hold_max = max;
         let forest = Arc::new(Forest::from_trunks(vec![], &s).unwrap());
         OracleExpert::new(forest, &s)
             .unwrap()
-            .visible_parts(&pose)
+            .visible_parts(&SimPose {
+                heading_rad,
+                ..pose
+            })
             .unwrap()
     };
-    let free = hold_with(0.0);
+    let free = parts_with(0.0, 0.6);
     assert!((free.hold + 1.2).abs() < 1e-12, "{free:?}");
-    let capped = hold_with(0.5);
+    let capped = parts_with(0.5, 0.6);
     assert_eq!(capped.hold, -0.5, "{capped:?}");
     assert_eq!((capped.avoid, capped.gate), (free.avoid, free.gate));
     // Near the goal heading the cap changes nothing: 0.1 rad gives -0.2 either way.
-    let near = SimPose {
-        heading_rad: 0.1,
-        ..pose
-    };
-    let mut s = SimSettings::default();
-    s.expert.visible.as_mut().unwrap().hold_max = 0.5;
-    let forest = Arc::new(Forest::from_trunks(vec![], &s).unwrap());
-    let p = OracleExpert::new(forest, &s)
-        .unwrap()
-        .visible_parts(&near)
-        .unwrap();
+    let p = parts_with(0.5, 0.1);
     assert!((p.hold + 0.2).abs() < 1e-12, "{p:?}");
     // The policy's hold of the same gain and maximum gives the same values.
     let hold = sudav::policy::HeadingHold {
@@ -262,6 +255,7 @@ fn a_hold_max_clamps_the_hold_and_the_policy_clamps_it_alike() {
     assert!((hold.command(0.1) + 0.2).abs() < 1e-6);
     assert!((sudav::policy::HeadingHold::towards_zero(2.0).command(0.6) + 1.2).abs() < 1e-6);
     // A negative maximum is refused by name.
+    let mut s = SimSettings::default();
     s.expert.visible.as_mut().unwrap().hold_max = -0.5;
     let err = s.validate().unwrap_err().to_string();
     assert!(err.contains("expert.visible.hold_max"), "{err}");
