@@ -15,8 +15,8 @@ use sudav::sim::SimSettings;
 /// How long an unattended run takes, for `sudav dagger --help`: the figures are BENCHMARKS.md's
 /// ("Where a default run's time goes with the drone's camera").
 pub const RUN_TIME: &str = "\
-Run time (--sim, a 2-core machine): with the defaults a run takes about 11-25 minutes alone, \
-as fast as the machine's cores and memory (662-1495 s measured). Each of its 6 models flies 20 \
+Run time (--sim, a 2-core machine): with the defaults a run takes about 9.5-25 minutes alone, \
+as fast as the machine's cores and memory (567-1495 s measured). Each of its 6 models flies 20 \
 held-out and 20 validation forests beside the 8 training forests, so evaluation is about 83 % \
 of its frames, and a frame of the drone's 640 x 360 camera costs about 4 ms (render, features, \
 prediction). --eval-forests 10 --validation-forests 10 cuts a run to about 60-70 % (455 s \
