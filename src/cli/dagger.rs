@@ -13,7 +13,7 @@ use sudav::relabel::scripted::PersonLabeller;
 use sudav::sim::SimSettings;
 
 /// How long an unattended run takes, for `sudav dagger --help`: the figures are BENCHMARKS.md's
-/// ("Where a default run's time goes with the drone's camera").
+/// (the sections on where a default run's time goes and on the harder settings).
 pub const RUN_TIME: &str = "\
 Run time (--sim, a 2-core machine): with the defaults a run takes about 9.5-25 minutes alone, \
 as fast as the machine's cores and memory (567-1495 s measured). Each of its 6 models flies 20 \
@@ -23,8 +23,10 @@ prediction). --eval-forests 10 --validation-forests 10 cuts a run to about 60-70
 against 662 measured; at 10 points a forest). At 3 m/s ({\"vehicle\": {\"speed_mps\": 3.0}} \
 in --sim-settings) a forest is half the frames, and a run about half the time. --variation \
 takes about as long as the defaults, and --train-forests 16 adds 8 training flights an \
-iteration (a --variation run with it took 1732 s, half of it beside another run). Runs at once \
-share the cores: two take about twice as long each.";
+iteration (a --variation run with it took 1732 s, half of it beside another run). Twice the \
+density ({\"forest\": {\"trunks\": 2000}}) takes longer: a run with the 8 training forests \
+took 1623 s beside one other run, one with --train-forests 32 about 86 minutes beside four \
+other jobs. Runs at once share the cores: two take about twice as long each.";
 
 /// Arguments of `sudav dagger`: exactly one of --sim and --drone.
 #[derive(clap::Args)]
