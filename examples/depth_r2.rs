@@ -25,10 +25,9 @@ use sudav::model::JointFit;
 use sudav::session::Session;
 use sudav::sim::Forest;
 
-#[allow(dead_code)] // the studies share `common`; this one needs only part of it
 mod common;
 
-use common::{last_iteration, r2, run_options, BoxError};
+use common::{joint_command, last_iteration, r2, run_options, BoxError};
 
 /// Depth rays reach this far (m); a ray that hits nothing reads this.
 const RANGE_M: f64 = 12.0;
@@ -181,15 +180,7 @@ fn main() -> Result<(), BoxError> {
             }
             let weights = turn_weights(&y, opts.turn_weight);
             let fit = JointFit::fit(&x, d, &s, &y, weights.as_deref(), &fo)?;
-            let command = |x: &[f32], s: &[f64]| -> Result<Vec<f64>, BoxError> {
-                let a = fit.avoid.predict_batch_f64(x)?;
-                let g = fit.gate.predict_batch_f64(x)?;
-                Ok(a.iter()
-                    .zip(&g)
-                    .zip(s)
-                    .map(|((a, g), s)| (a + g.clamp(0.0, 1.0) * s).clamp(-1.0, 1.0))
-                    .collect())
-            };
+            let command = |x: &[f32], s: &[f64]| joint_command(&fit, x, s);
             let inside = command(&x, &s)?;
             let next = command(&pick(test), &test.hold)?;
             let (agree, hard) = hard_agreement(&next, &test.label);

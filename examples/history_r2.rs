@@ -18,7 +18,7 @@ use sudav::sim::{Forest, OracleExpert};
 
 mod common;
 
-use common::{last_iteration, r2_columns, run_options, BoxError};
+use common::{joint_command, last_iteration, r2_columns, run_options, BoxError};
 
 /// The rows of one iteration: features at `t` and at `t - lag` for each lag, hold, label, truth.
 #[derive(Default)]
@@ -143,15 +143,7 @@ fn main() -> Result<(), BoxError> {
             let mut fo = fit_options(&opts, k);
             fo.spec = None;
             let fit = JointFit::fit(&x, dim, &s, &y, None, &fo)?;
-            let command = |x: &[f32], s: &[f64]| -> Result<Vec<f64>, BoxError> {
-                let a = fit.avoid.predict_batch_f64(x)?;
-                let g = fit.gate.predict_batch_f64(x)?;
-                Ok(a.iter()
-                    .zip(&g)
-                    .zip(s)
-                    .map(|((a, g), s)| (a + g.clamp(0.0, 1.0) * s).clamp(-1.0, 1.0))
-                    .collect())
-            };
+            let command = |x: &[f32], s: &[f64]| joint_command(&fit, x, s);
             let inside = command(&x, &s)?;
             let xt = input(test, d, v);
             let next = command(&xt, &test.hold)?;

@@ -1,8 +1,11 @@
-//! What the offline refit studies (`history_r2`, `additive_r2`) share: a run's options, its
-//! last iteration, and the R^2 columns of their rows.
+//! What the offline refit studies (`history_r2`, `additive_r2`, `depth_r2`) share: a run's
+//! options, its last iteration, the R^2 columns of their rows and a joint fit's command.
+// Each study uses part of this module.
+#![allow(dead_code)]
 use std::path::Path;
 
 use sudav::app::dagger::DaggerOptions;
+use sudav::model::JointFit;
 
 /// The error type of the studies.
 pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
@@ -54,4 +57,15 @@ pub fn r2_columns(
         r2(next, truth_next),
         r2(next, label_next)
     )
+}
+
+/// The command a joint fit flies at rows `x` with heading holds `s`: `clamp(a + clamp(g, 0, 1) s)`.
+pub fn joint_command(fit: &JointFit, x: &[f32], s: &[f64]) -> Result<Vec<f64>, BoxError> {
+    let a = fit.avoid.predict_batch_f64(x)?;
+    let g = fit.gate.predict_batch_f64(x)?;
+    Ok(a.iter()
+        .zip(&g)
+        .zip(s)
+        .map(|((a, g), s)| (a + g.clamp(0.0, 1.0) * s).clamp(-1.0, 1.0))
+        .collect())
 }
