@@ -125,14 +125,33 @@ fn main() -> Result<(), BoxError> {
     let mut opts = run_options(run)?;
     let (mut columns, mut upto, mut only, mut exact) = (64, usize::MAX, false, None);
     while let Some(a) = args.next() {
-        let mut value = || args.next().ok_or(format!("{a} needs a value"));
+        let mut value = || {
+            let v = args.next().ok_or(format!("{a} needs a value"))?;
+            Ok::<_, String>((v.clone(), format!("{a} {v}: not a number")))
+        };
         match a.as_str() {
-            "--upto" => upto = value()?.parse()?,
-            "--gamma-scale" => opts.gamma_scale = value()?.parse()?,
+            "--upto" => {
+                let (v, bad) = value()?;
+                upto = v.parse().map_err(|_| bad)?;
+            }
+            "--gamma-scale" => {
+                let (v, bad) = value()?;
+                opts.gamma_scale = v.parse().map_err(|_| bad)?;
+            }
             "--only" => only = true,
-            "--exact" => exact = Some(value()?.parse::<usize>()?.max(1)),
-            c => columns = c.parse()?,
+            "--exact" => {
+                let (v, bad) = value()?;
+                exact = Some(v.parse::<usize>().map_err(|_| bad)?.max(1));
+            }
+            c => {
+                columns = c.parse().map_err(|_| {
+                    format!("COLUMNS {c}: not a count of rays (or an unknown flag)")
+                })?;
+            }
         }
+    }
+    if columns == 0 {
+        return Err("COLUMNS 0: the depth profile needs at least one ray".into());
     }
     let last = last_iteration(run, upto);
     let iterations: Vec<Rows> = (0..=last)
