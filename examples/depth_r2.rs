@@ -10,12 +10,14 @@
 //! not a function of one view.
 //!
 //! `cargo run --release --example depth_r2 -- RUN_DIR [COLUMNS] [--upto K] [--only]
-//! [--gamma-scale X] [--exact N]` (default 64 columns; fits on 0..=K for every K up to the run's last
-//! iteration but one, or `--only` the last; the run's kernel width unless `--gamma-scale`; `--exact N`: an exact fit, no
-//! landmarks, on every k-th training frame, at most N of them) prints
-//! a row per fit and input: R^2 in sample and on the next iteration's frames, and of the next
-//! frames where the expert turns harder than 0.3, how many the fit turns its way.
+//! [--gamma-scale X] [--exact N]` (default 64 columns) fits on 0..=K for every K up to the run's
+//! last iteration but one (`--only`: the last K alone), with the run's kernel width unless
+//! `--gamma-scale` (`--exact N`: an exact fit, no landmarks, on every k-th training frame, at
+//! most N of them). It prints a row per fit and input: R^2 in sample and on the next
+//! iteration's frames, and of the next frames where the expert turns harder than 0.3, how many
+//! the fit turns its way.
 use std::path::Path;
+use std::str::FromStr;
 
 use rayon::prelude::*;
 use sudav::app::dagger::{fit_options, DaggerOptions};
@@ -105,44 +107,46 @@ fn rows_of(
     Ok(all)
 }
 
-/// Of the frames where `truth` turns harder than [`HARD`], the share where `pred` turns its way.
+/// The rows of `r` of the input called `name`.
+fn input<'a>(r: &'a Rows, name: &str) -> &'a [f32] {
+    match name {
+        "image" => &r.image,
+        "depth" => &r.depth,
+        _ => &r.depth_pose,
+    }
+}
+
+/// Of the frames where `truth` turns harder than [`HARD`]: how many `pred` turns its way, of how
+/// many.
 fn hard_agreement(pred: &[f64], truth: &[f64]) -> (usize, usize) {
-    let hard: Vec<(f64, f64)> = pred
-        .iter()
+    pred.iter()
         .zip(truth)
         .filter(|(_, t)| t.abs() > HARD)
-        .map(|(p, t)| (*p, *t))
-        .collect();
-    (hard.iter().filter(|(p, t)| p * t > 0.0).count(), hard.len())
+        .fold((0, 0), |(agree, n), (p, t)| {
+            (agree + usize::from(p * t > 0.0), n + 1)
+        })
+}
+
+/// The value after `flag`, parsed; the error names the flag and the value.
+fn value_of<T: FromStr>(flag: &str, args: &mut impl Iterator<Item = String>) -> Result<T, String> {
+    let v = args.next().ok_or(format!("{flag} needs a value"))?;
+    v.parse().map_err(|_| format!("{flag} {v}: not a number"))
 }
 
 fn main() -> Result<(), BoxError> {
     let mut args = std::env::args().skip(1);
-    let run = args
-        .next()
-        .ok_or("usage: depth_r2 RUN_DIR [COLUMNS] [--upto K]")?;
+    let run = args.next().ok_or(
+        "usage: depth_r2 RUN_DIR [COLUMNS] [--upto K] [--only] [--gamma-scale X] [--exact N]",
+    )?;
     let run = Path::new(&run);
     let mut opts = run_options(run)?;
     let (mut columns, mut upto, mut only, mut exact) = (64, usize::MAX, false, None);
     while let Some(a) = args.next() {
-        let mut value = || {
-            let v = args.next().ok_or(format!("{a} needs a value"))?;
-            Ok::<_, String>((v.clone(), format!("{a} {v}: not a number")))
-        };
         match a.as_str() {
-            "--upto" => {
-                let (v, bad) = value()?;
-                upto = v.parse().map_err(|_| bad)?;
-            }
-            "--gamma-scale" => {
-                let (v, bad) = value()?;
-                opts.gamma_scale = v.parse().map_err(|_| bad)?;
-            }
+            "--upto" => upto = value_of(&a, &mut args)?,
+            "--gamma-scale" => opts.gamma_scale = value_of(&a, &mut args)?,
             "--only" => only = true,
-            "--exact" => {
-                let (v, bad) = value()?;
-                exact = Some(v.parse::<usize>().map_err(|_| bad)?.max(1));
-            }
+            "--exact" => exact = Some(value_of::<usize>(&a, &mut args)?.max(1)),
             c => {
                 columns = c.parse().map_err(|_| {
                     format!("COLUMNS {c}: not a count of rays (or an unknown flag)")
@@ -172,17 +176,10 @@ fn main() -> Result<(), BoxError> {
             ("depth+pose", columns + 2),
         ];
         for (name, d) in inputs {
-            let pick = |r: &Rows| -> Vec<f32> {
-                match name {
-                    "image" => r.image.clone(),
-                    "depth" => r.depth.clone(),
-                    _ => r.depth_pose.clone(),
-                }
-            };
             let mut x = Vec::new();
             let (mut s, mut y) = (Vec::new(), Vec::new());
             for it in &iterations[..=k] {
-                x.extend(pick(it));
+                x.extend_from_slice(input(it, name));
                 s.extend_from_slice(&it.hold);
                 y.extend_from_slice(&it.label);
             }
@@ -201,7 +198,7 @@ fn main() -> Result<(), BoxError> {
             let fit = JointFit::fit(&x, d, &s, &y, weights.as_deref(), &fo)?;
             let command = |x: &[f32], s: &[f64]| joint_command(&fit, x, s);
             let inside = command(&x, &s)?;
-            let next = command(&pick(test), &test.hold)?;
+            let next = command(input(test, name), &test.hold)?;
             let (agree, hard) = hard_agreement(&next, &test.label);
             println!(
                 "{}\t0..={k}\t{name}\t{}\t{}\t{:.3}\t{:.3}\t{agree} of {hard}",
