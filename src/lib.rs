@@ -8,6 +8,7 @@
 
 pub mod app;
 pub mod atomic;
+pub mod cpu;
 pub mod drone;
 pub mod emulator;
 pub mod error;

@@ -22,7 +22,7 @@ pub struct AreaResize {
 /// compiles to (a quarter of the conversion's time): for `0 <= v < 2^23` the truncation is
 /// exact and `v - trunc(v)` is the exact fraction, so comparing it with one half rounds half
 /// away from zero.
-#[inline]
+#[inline(always)]
 fn round_to_u8(v: f32) -> u8 {
     // Rounding commutes with the clamp to [0, 255]; branch-free so the row loop vectorises.
     let c = v.clamp(0.0, 255.0);
@@ -54,6 +54,38 @@ impl AreaResize {
     /// Resizes the `sw` x `sh` image `src` (rows `stride` bytes apart) into `dst` (its size is the
     /// target size), rounding to 8 bits. A source too small for its size gives a black frame.
     pub fn resize(&mut self, src: &[u8], sw: usize, sh: usize, stride: usize, dst: &mut GrayFrame) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::cpu::has_x86_64_v3() {
+            // SAFETY: the CPU has every feature `resize_v3` enables, checked just above.
+            unsafe { self.resize_v3(src, sw, sh, stride, dst) };
+            return;
+        }
+        self.resize_body(src, sw, sh, stride, dst);
+    }
+
+    /// [`AreaResize::resize_body`] compiled for x86-64-v3 (the same values, bit for bit).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,f16c,movbe")]
+    unsafe fn resize_v3(
+        &mut self,
+        src: &[u8],
+        sw: usize,
+        sh: usize,
+        stride: usize,
+        dst: &mut GrayFrame,
+    ) {
+        self.resize_body(src, sw, sh, stride, dst);
+    }
+
+    #[inline(always)]
+    fn resize_body(
+        &mut self,
+        src: &[u8],
+        sw: usize,
+        sh: usize,
+        stride: usize,
+        dst: &mut GrayFrame,
+    ) {
         let (dw, dh) = (dst.width, dst.height);
         if sw == 0 || sh == 0 || dw == 0 || dh == 0 || src.len() < (sh - 1) * stride + sw {
             dst.data.iter_mut().for_each(|p| *p = 0);
@@ -113,6 +145,7 @@ impl AreaResize {
     }
 
     /// Computes the output rows in order and hands each to `emit` (row index, values).
+    #[inline(always)]
     fn rows<T: Copy + Into<f32>>(
         &mut self,
         src: &[T],
@@ -189,6 +222,40 @@ mod tests {
         assert!((f[0] - 18.333_334).abs() < 1e-4, "{f:?}");
         let rounded: Vec<u8> = f.iter().map(|v| v.round() as u8).collect();
         assert_eq!(rounded, out.data);
+    }
+
+    #[test]
+    fn the_v3_build_gives_the_baseline_values_bit_for_bit() {
+        if !crate::cpu::has_x86_64_v3() {
+            eprintln!("skipped: this CPU is not x86-64-v3");
+            return;
+        }
+        let mut x: u32 = 11;
+        let src: Vec<u8> = (0..641 * 361)
+            .map(|_| {
+                x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                (x >> 24) as u8
+            })
+            .collect();
+        // The drone's frame (the halving loop), odd sizes (the general and the pair loops).
+        for (sw, sh, stride, dw, dh) in [
+            (640, 360, 640, 320, 240),
+            (641, 361, 641, 320, 240),
+            (640, 360, 641, 213, 170),
+            (320, 240, 320, 320, 240),
+        ] {
+            let (mut plain, mut wide) = (GrayFrame::new(dw, dh), GrayFrame::new(dw, dh));
+            AreaResize::default().resize_body(&src, sw, sh, stride, &mut plain);
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the CPU is x86-64-v3, checked above.
+            unsafe {
+                AreaResize::default().resize_v3(&src, sw, sh, stride, &mut wide)
+            };
+            assert!(
+                plain.data == wide.data,
+                "{sw} x {sh} -> {dw} x {dh} differs"
+            );
+        }
     }
 
     #[test]

@@ -290,6 +290,24 @@ impl Renderer {
 
     /// Renders the pinhole view (the whole frame for a pinhole lens) into `out`.
     fn render_pinhole(&mut self, forest: &Forest, pose: &SimPose, out: &mut GrayFrame) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::cpu::has_x86_64_v3() {
+            // SAFETY: the CPU has every feature `render_pinhole_v3` enables, checked just above.
+            unsafe { self.render_pinhole_v3(forest, pose, out) };
+            return;
+        }
+        self.render_pinhole_body(forest, pose, out);
+    }
+
+    /// [`Renderer::render_pinhole_body`] compiled for x86-64-v3 (the same frame, bit for bit).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt,f16c,movbe")]
+    unsafe fn render_pinhole_v3(&mut self, forest: &Forest, pose: &SimPose, out: &mut GrayFrame) {
+        self.render_pinhole_body(forest, pose, out);
+    }
+
+    #[inline(always)]
+    fn render_pinhole_body(&mut self, forest: &Forest, pose: &SimPose, out: &mut GrayFrame) {
         let (w, h) = (self.width, self.height);
         if out.width != w || out.height != h || out.data.len() != w * h {
             *out = GrayFrame::new(w, h);
@@ -317,6 +335,7 @@ impl Renderer {
         &self.trunk
     }
 
+    #[inline(always)]
     fn cast(&mut self, forest: &Forest, pose: &SimPose, fwd: Vector2<f64>, right: Vector2<f64>) {
         let origin = Point2::new(pose.x_m, pose.y_m);
         let inv_focal = 1.0 / self.focal;
@@ -375,6 +394,7 @@ impl Renderer {
         }
     }
 
+    #[inline(always)]
     fn draw_background(
         &self,
         pose: &SimPose,
@@ -426,6 +446,7 @@ impl Renderer {
         }
     }
 
+    #[inline(always)]
     fn draw_trunks(&self, data: &mut [u8]) {
         let w = self.width;
         if self.antialias {
@@ -477,13 +498,13 @@ fn bark_array(bark: &[u8]) -> Box<[u8; BARK_U * BARK_V]> {
 }
 
 /// The shaded, fogged bark value of span `s` at bark row `v` (16.16).
-#[inline]
+#[inline(always)]
 fn texel(bark: &[u8; BARK_U * BARK_V], s: &Span, v: u32) -> u32 {
     let t = bark[(s.ubase + ((v >> 16) as usize & (BARK_V - 1))) & (BARK_U * BARK_V - 1)] as u32;
     ((t * s.a + s.b) >> 8).min(255)
 }
 
-#[inline]
+#[inline(always)]
 fn draw_span(bark: &[u8; BARK_U * BARK_V], s: &Span, data: &mut [u8], c: usize, w: usize) {
     let mut v = s.v0;
     for r in 0..s.rows {
@@ -512,4 +533,49 @@ fn fog_factor(z: f64, half: f64, max_range: f64) -> f64 {
     let f = 1.0 - (-z / half).exp2();
     let at_max = 1.0 - (-max_range / half).exp2();
     (f / at_max).clamp(0.0, 1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::SimSettings;
+
+    #[test]
+    fn the_v3_build_draws_the_baseline_frame_bit_for_bit() {
+        if !crate::cpu::has_x86_64_v3() {
+            eprintln!("skipped: this CPU is not x86-64-v3");
+            return;
+        }
+        for variation in [false, true] {
+            let settings = SimSettings {
+                variation,
+                ..SimSettings::default()
+            };
+            let forest = Forest::generate(7, &settings).unwrap();
+            let mut r = Renderer::new(
+                &settings.camera,
+                settings.vehicle.altitude_m,
+                &forest.appearance,
+            )
+            .unwrap();
+            let (w, h) = (settings.camera.width, settings.camera.height);
+            let (mut plain, mut wide) = (GrayFrame::new(w, h), GrayFrame::new(w, h));
+            for i in 0..40 {
+                // Along the forest and across it, turned both ways: near and far trunks.
+                let pose = SimPose {
+                    x_m: settings.forest.start_x_m + 1.3 * i as f64,
+                    y_m: settings.forest.start_y_m + 3.0 * (i as f64 * 0.7).sin(),
+                    heading_rad: (i as f64 * 0.45).sin() * 1.2,
+                };
+                r.render_pinhole_body(&forest, &pose, &mut plain);
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: the CPU is x86-64-v3, checked above.
+                unsafe {
+                    r.render_pinhole_v3(&forest, &pose, &mut wide)
+                };
+                assert!(plain.data == wide.data, "frame {i} differs");
+                assert!(plain.data.iter().any(|&p| p != plain.data[0]));
+            }
+        }
+    }
 }
