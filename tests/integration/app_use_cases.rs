@@ -265,7 +265,7 @@ fn dagger_reports_the_progress_of_every_phase_on_the_callers_thread() {
     let report = dagger::run(&opts, &out, &mut listener(&mut heard)).unwrap();
     assert_eq!(report.iterations.len(), 2);
     // Each iteration: the flights' count 1..=2, the fit (its expected time known from the second
-    // fit on), the held-out and validation flights' counts, then the row.
+    // fit on), the held-out and validation flights' count (one batch), then the row.
     let mut expected = Vec::new();
     for k in 0..2 {
         let flier = if k == 0 { "expert" } else { "model" };
@@ -276,10 +276,11 @@ fn dagger_reports_the_progress_of_every_phase_on_the_callers_thread() {
         expected.extend((1..=2).map(|n| Heard::Progress(k, n, 2)));
         expected.push(Heard::Phase(k, "fitting".into()));
         expected.push(Heard::Fitting(k, report.iterations[k].train_frames, k > 0));
-        expected.push(Heard::Phase(k, "evaluating on held-out forests".into()));
-        expected.push(Heard::Progress(k, 1, 1));
-        expected.push(Heard::Phase(k, "evaluating on validation forests".into()));
-        expected.push(Heard::Progress(k, 1, 1));
+        expected.push(Heard::Phase(
+            k,
+            "evaluating on held-out and validation forests".into(),
+        ));
+        expected.extend((1..=2).map(|n| Heard::Progress(k, n, 2)));
         expected.push(Heard::Row(k));
     }
     assert_eq!(heard, expected);

@@ -44,7 +44,7 @@ use crate::model::{FitOptions, FitReport, KernelRidge};
 use crate::policy::{ComposedPolicy, FlightPolicy, Gate, HeadingHold, ModelPolicy};
 use crate::relabel::scripted::PersonLabeller;
 use crate::session::{LabelWriter, Pilot, Session, SessionWriter};
-use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings};
+use crate::sim::{self, Flight, Forest, OracleExpert, SimSettings, Totals};
 use crate::{Error, Result};
 
 pub use report::{Choice, Chosen, DaggerReport, HeldOut, IterationReport, Playoff};
@@ -669,32 +669,72 @@ fn evaluate(
     iteration: usize,
     on_event: &mut dyn FnMut(Event),
 ) -> Result<fly_forests::Report> {
-    let seeds: Vec<u64> = (0..forests as u64)
-        .map(|j| opts.seed + offset + j)
+    let mut reports = evaluate_groups(model, opts, &[(offset, forests)], iteration, on_event)?;
+    reports
+        .pop()
+        .ok_or_else(|| Error::invalid("evaluation", "no report of its forests".to_string()))
+}
+
+/// Flies a policy through each group `(offset, forests)` of forests from seed `opts.seed +
+/// offset` in one batch, a report per group (the held-out group keeps its paths for the
+/// plots). One batch keeps every core busy until its last flight, where a batch per group
+/// would leave one core idle at the end of each.
+fn evaluate_groups(
+    model: &FlightPolicy,
+    opts: &DaggerOptions,
+    groups: &[(u64, usize)],
+    iteration: usize,
+    on_event: &mut dyn FnMut(Event),
+) -> Result<Vec<fly_forests::Report>> {
+    let seeds: Vec<u64> = groups
+        .iter()
+        .flat_map(|&(offset, forests)| (0..forests as u64).map(move |j| opts.seed + offset + j))
         .collect();
+    let total = seeds.len();
+    let keep_paths = groups.iter().any(|&(offset, _)| offset == EVAL_SEED_OFFSET);
     let flights = fly_forests::Options {
         settings: &opts.sim,
         seeds,
         render_frames: true,
         sessions: None,
         threads: None,
-        keep_paths: offset == EVAL_SEED_OFFSET,
+        keep_paths,
         stop: None,
     };
     let policy = |_: &Arc<Forest>| -> Result<Box<dyn Policy>> {
         let pilot = ModelPolicy::with_spec(model.clone(), &opts.spec)?.with_hold(opts.hold);
         Ok(Box::new(pilot))
     };
-    counting(
+    let all = counting(
         |tick| fly_forests::run(&flights, Some(&policy), &|_| tick()),
         |done| {
             on_event(Event::Progress {
                 iteration,
                 done,
-                total: forests,
+                total,
             })
         },
-    )
+    )?;
+    let (mut flown, mut kept) = (all.flights.into_iter(), all.kept.into_iter());
+    Ok(groups
+        .iter()
+        .map(|&(offset, forests)| {
+            let flights: Vec<_> = flown.by_ref().take(forests).collect();
+            let kept = if !keep_paths {
+                Vec::new()
+            } else if offset == EVAL_SEED_OFFSET {
+                kept.by_ref().take(forests).collect()
+            } else {
+                kept.by_ref().take(forests).for_each(drop);
+                Vec::new()
+            };
+            fly_forests::Report {
+                totals: Totals::of(&flights),
+                flights,
+                kept,
+            }
+        })
+        .collect())
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
@@ -1148,36 +1188,24 @@ fn iterate(
         last_fit = Some((fit_start.elapsed().as_secs_f64(), frames));
         policy_fit::set_sim_settings(&mut fitted, &opts.sim)?;
         fitted.save(&iter_dir.join("model"))?;
+        let flown = FlightPolicy::from(fitted.clone());
+        let mut groups = vec![(EVAL_SEED_OFFSET, opts.eval_forests)];
+        if opts.validation_forests > 0 {
+            groups.push((VALIDATION_SEED_OFFSET, opts.validation_forests));
+        }
         on_event(Event::Phase {
             iteration,
-            what: "evaluating on held-out forests",
+            what: if opts.validation_forests > 0 {
+                "evaluating on held-out and validation forests"
+            } else {
+                "evaluating on held-out forests"
+            },
         });
-        let flown = FlightPolicy::from(fitted.clone());
-        let eval = evaluate(
-            &flown,
-            opts,
-            EVAL_SEED_OFFSET,
-            opts.eval_forests,
-            iteration,
-            on_event,
-        )?;
-        let validation = if opts.validation_forests > 0 {
-            on_event(Event::Phase {
-                iteration,
-                what: "evaluating on validation forests",
-            });
-            let report = evaluate(
-                &flown,
-                opts,
-                VALIDATION_SEED_OFFSET,
-                opts.validation_forests,
-                iteration,
-                on_event,
-            )?;
-            Some(report.totals)
-        } else {
-            None
-        };
+        let mut flown = evaluate_groups(&flown, opts, &groups, iteration, on_event)?.into_iter();
+        let eval = flown
+            .next()
+            .ok_or_else(|| Error::invalid("evaluation", "no held-out report".to_string()))?;
+        let validation = flown.next().map(|r| r.totals);
         let row = IterationReport {
             iteration,
             frames: data.visited,
