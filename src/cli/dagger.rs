@@ -15,12 +15,15 @@ use sudav::sim::SimSettings;
 /// How long an unattended run takes, for `sudav dagger --help`: the figures are BENCHMARKS.md's
 /// (the sections on where a default run's time goes and on the harder settings).
 pub const RUN_TIME: &str = "\
-Run time (--sim, a 2-core machine): with the defaults a run takes about 9.5-25 minutes alone, \
-as fast as the machine's cores and memory (567-1495 s measured). Each of its 6 models flies 20 \
-held-out and 20 validation forests beside the 8 training forests, so evaluation is about 83 % \
-of its frames, and a frame of the drone's 640 x 360 camera costs about 4 ms (render, features, \
-prediction). --eval-forests 10 --validation-forests 10 cuts a run to about 60-70 % (455 s \
-against 662 measured; at 10 points a forest). At 3 m/s ({\"vehicle\": {\"speed_mps\": 3.0}} \
+Run time (--sim, a 2-core machine): with the defaults a run takes about 7.7-25 minutes alone, \
+as fast as the machine's cores and memory (464-1495 s measured; the renderer, the conversion \
+and the prediction use AVX2 or AVX-512 where the CPU has them). Each of its 6 models flies 20 \
+held-out and 20 validation forests beside the 8 training forests, so evaluation is about 80 % \
+of its frames, and a frame of the drone's 640 x 360 camera costs about 2 ms of CPU (render, \
+features, prediction). --eval-forests 10 delivers the same model (the held-out forests only \
+draw the learning curve) in about 87 % of the time (404 s against 464 measured; at 10 points \
+a forest on the curve); --eval-forests 10 --validation-forests 10 cuts a run to about 60-70 % \
+(455 s against 662 measured), but chooses the model on 10 forests. At 3 m/s ({\"vehicle\": {\"speed_mps\": 3.0}} \
 in --sim-settings) a forest is half the frames, and a run about half the time. --variation \
 takes about as long as the defaults, and --train-forests 16 adds 8 training flights an \
 iteration (a --variation run with it took 1732 s, half of it beside another run). Twice the \
