@@ -68,8 +68,10 @@ pub struct Args {
     /// Training forests flown each iteration (seeds SEED, SEED+1, ...) [default: 8].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     pub train_forests: Option<u64>,
-    /// Held-out forests each model is evaluated on (seeds SEED+1000000, ...; never trained on)
-    /// [default: 20].
+    /// Held-out forests each model is evaluated on (seeds SEED+1000000, ...; never trained on):
+    /// they draw the learning curve and give the run's test figure but do not choose the
+    /// delivered model, so fewer of them deliver the same model sooner (10: about 13 % less
+    /// time) [default: 20].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     pub eval_forests: Option<u64>,
     /// Validation forests each model flies (seeds SEED+2000000, ...; never trained on, and
