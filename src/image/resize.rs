@@ -77,6 +77,7 @@ impl AreaResize {
         self.resize_body(src, sw, sh, stride, dst);
     }
 
+    /// The resize itself, inlined into each build of it.
     #[inline(always)]
     fn resize_body(
         &mut self,
@@ -224,19 +225,24 @@ mod tests {
         assert_eq!(rounded, out.data);
     }
 
+    /// `len` pseudo-random bytes from `seed` (a linear congruential generator's top bits).
+    fn noise(len: usize, seed: u32) -> Vec<u8> {
+        let mut x = seed;
+        (0..len)
+            .map(|_| {
+                x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                (x >> 24) as u8
+            })
+            .collect()
+    }
+
     #[test]
     fn the_v3_build_gives_the_baseline_values_bit_for_bit() {
         if !crate::cpu::has_x86_64_v3() {
             eprintln!("skipped: this CPU is not x86-64-v3");
             return;
         }
-        let mut x: u32 = 11;
-        let src: Vec<u8> = (0..641 * 361)
-            .map(|_| {
-                x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                (x >> 24) as u8
-            })
-            .collect();
+        let src = noise(641 * 361, 11);
         // The drone's frame (the halving loop), odd sizes (the general and the pair loops).
         for (sw, sh, stride, dw, dh) in [
             (640, 360, 640, 320, 240),
@@ -270,13 +276,7 @@ mod tests {
     fn the_two_column_loop_gives_the_general_loops_values() {
         // 640 x 360 -> 320 x 240 takes the two-column loop; the same weights through the
         // general loop (a copy whose pair table is cleared after each table build) must agree.
-        let mut x: u32 = 7;
-        let src: Vec<u8> = (0..640 * 360)
-            .map(|_| {
-                x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                (x >> 24) as u8
-            })
-            .collect();
+        let src = noise(640 * 360, 7);
         let mut fast = AreaResize::default();
         let mut a = GrayFrame::new(320, 240);
         fast.resize(&src, 640, 360, 640, &mut a);

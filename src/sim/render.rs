@@ -306,6 +306,7 @@ impl Renderer {
         self.render_pinhole_body(forest, pose, out);
     }
 
+    /// The pinhole render itself, inlined into each build of it.
     #[inline(always)]
     fn render_pinhole_body(&mut self, forest: &Forest, pose: &SimPose, out: &mut GrayFrame) {
         let (w, h) = (self.width, self.height);
