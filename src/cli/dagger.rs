@@ -22,9 +22,10 @@ held-out and 20 validation forests beside the 8 training forests, so evaluation 
 of its frames, and a frame of the drone's 640 x 360 camera costs about 2 ms of CPU (render, \
 features, prediction). --eval-forests 10 delivers the same model (the held-out forests only \
 draw the learning curve) in about 87 % of the time (404 s against 464 measured; at 10 points \
-a forest on the curve); --eval-forests 10 --validation-forests 10 cuts a run to about 60-70 % \
-(455 s against 662 measured), but chooses the model on 10 forests. At 3 m/s ({\"vehicle\": {\"speed_mps\": 3.0}} \
-in --sim-settings) a forest is half the frames, and a run about half the time. --variation \
+a forest on the curve); --eval-forests 10 --validation-forests 10 cuts a run to about \
+60-70 % (455 s against 662 measured), but chooses the model on 10 forests. At 3 m/s \
+({\"vehicle\": {\"speed_mps\": 3.0}} in --sim-settings) a forest is half the frames, and a \
+run about half the time. --variation \
 takes about as long as the defaults, and --train-forests 16 adds 8 training flights an \
 iteration (a --variation run with it took 1732 s, half of it beside another run). Twice the \
 density ({\"forest\": {\"trunks\": 2000}}) takes longer: a run with the 8 training forests \

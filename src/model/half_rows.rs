@@ -106,18 +106,13 @@ type DotFn = fn(&[f16], &[f32]) -> f32;
 /// but the portable one give the same value, bit for bit.
 fn dot_kernel() -> DotFn {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f")
-        && std::arch::is_x86_feature_detected!("avx2")
-        && std::arch::is_x86_feature_detected!("fma")
-        && std::arch::is_x86_feature_detected!("f16c")
-    {
-        return dot_avx512;
-    }
-    #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2")
         && std::arch::is_x86_feature_detected!("fma")
         && std::arch::is_x86_feature_detected!("f16c")
     {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return dot_avx512;
+        }
         return dot_avx2;
     }
     dot_portable
@@ -262,15 +257,12 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_wide_kernels_give_the_same_bits() {
-        let has = |f: &str| match f {
-            "avx512f" => std::arch::is_x86_feature_detected!("avx512f"),
-            _ => {
-                std::arch::is_x86_feature_detected!("avx2")
-                    && std::arch::is_x86_feature_detected!("fma")
-                    && std::arch::is_x86_feature_detected!("f16c")
-            }
-        };
-        if !(has("avx2") && has("avx512f")) {
+        // The features `dot_kernel` checks before choosing the AVX-512 kernel.
+        let wide = std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+            && std::arch::is_x86_feature_detected!("f16c")
+            && std::arch::is_x86_feature_detected!("avx512f");
+        if !wide {
             eprintln!("skipped: this CPU has no AVX-512");
             return;
         }

@@ -720,18 +720,17 @@ fn evaluate_groups(
         .iter()
         .map(|&(offset, forests)| {
             let flights: Vec<_> = flown.by_ref().take(forests).collect();
-            let kept = if !keep_paths {
-                Vec::new()
-            } else if offset == EVAL_SEED_OFFSET {
-                kept.by_ref().take(forests).collect()
-            } else {
-                kept.by_ref().take(forests).for_each(drop);
-                Vec::new()
-            };
+            // Every group's paths are kept (or none, when no group is held out): take this
+            // group's, and hand them on only for the held-out forests.
+            let paths: Vec<_> = kept.by_ref().take(forests).collect();
             fly_forests::Report {
                 totals: Totals::of(&flights),
                 flights,
-                kept,
+                kept: if offset == EVAL_SEED_OFFSET {
+                    paths
+                } else {
+                    Vec::new()
+                },
             }
         })
         .collect())
@@ -1188,7 +1187,7 @@ fn iterate(
         last_fit = Some((fit_start.elapsed().as_secs_f64(), frames));
         policy_fit::set_sim_settings(&mut fitted, &opts.sim)?;
         fitted.save(&iter_dir.join("model"))?;
-        let flown = FlightPolicy::from(fitted.clone());
+        let policy = FlightPolicy::from(fitted.clone());
         let mut groups = vec![(EVAL_SEED_OFFSET, opts.eval_forests)];
         if opts.validation_forests > 0 {
             groups.push((VALIDATION_SEED_OFFSET, opts.validation_forests));
@@ -1201,11 +1200,11 @@ fn iterate(
                 "evaluating on held-out forests"
             },
         });
-        let mut flown = evaluate_groups(&flown, opts, &groups, iteration, on_event)?.into_iter();
-        let eval = flown
+        let mut reports = evaluate_groups(&policy, opts, &groups, iteration, on_event)?.into_iter();
+        let eval = reports
             .next()
             .ok_or_else(|| Error::invalid("evaluation", "no held-out report".to_string()))?;
-        let validation = flown.next().map(|r| r.totals);
+        let validation = reports.next().map(|r| r.totals);
         let row = IterationReport {
             iteration,
             frames: data.visited,
