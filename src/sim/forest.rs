@@ -319,16 +319,36 @@ impl Forest {
 
     /// Calls `f` for every trunk whose grid cell meets the square of half-side `reach` around
     /// `(x, y)` (a trunk may be visited more than once).
-    pub fn for_each_near(&self, x: f64, y: f64, reach: f64, mut f: impl FnMut(usize, &Trunk)) {
+    pub fn for_each_near(&self, x: f64, y: f64, reach: f64, f: impl FnMut(usize, &Trunk)) {
+        self.for_each_in_box(x - reach, x + reach, y - reach, y + reach, f);
+    }
+
+    /// The extent of the grid the ray casts walk, `(x, y)` metres from the origin: the forest
+    /// rounded up to whole cells.
+    pub fn grid_extent(&self) -> (f64, f64) {
         let g = &self.grid;
-        if x + reach < 0.0 || y + reach < 0.0 {
+        (g.nx as f64 * g.cell, g.ny as f64 * g.cell)
+    }
+
+    /// Calls `f` for every trunk whose grid cell meets the box `[x0, x1] x [y0, y1]` (a trunk
+    /// may be visited more than once).
+    pub fn for_each_in_box(
+        &self,
+        x0: f64,
+        x1: f64,
+        y0: f64,
+        y1: f64,
+        mut f: impl FnMut(usize, &Trunk),
+    ) {
+        let g = &self.grid;
+        if x1 < 0.0 || y1 < 0.0 {
             return;
         }
-        if x - reach > g.nx as f64 * g.cell || y - reach > g.ny as f64 * g.cell {
+        if x0 > g.nx as f64 * g.cell || y0 > g.ny as f64 * g.cell {
             return;
         }
-        let (x0, x1) = Grid::span(x - reach, x + reach, g.cell, g.nx);
-        let (y0, y1) = Grid::span(y - reach, y + reach, g.cell, g.ny);
+        let (x0, x1) = Grid::span(x0, x1, g.cell, g.nx);
+        let (y0, y1) = Grid::span(y0, y1, g.cell, g.ny);
         for iy in y0..=y1 {
             for ix in x0..=x1 {
                 for &i in g.cell_items(ix, iy) {

@@ -7,6 +7,7 @@
 //! turns right; at heading 0 the camera's right-hand image side looks towards `+y`.
 
 pub mod expert;
+pub mod fan;
 pub mod forest;
 pub mod lens;
 pub mod metrics;

@@ -4,7 +4,8 @@
 //! All tables (textures, per-row ground depth and fog, per-column ray directions) are built in
 //! [`Renderer::new`]; [`Renderer::render`] allocates nothing.
 
-use super::forest::{Appearance, Forest};
+use super::fan::{cast_fan, Fan};
+use super::forest::{Appearance, Forest, RayHit};
 use super::lens::{Lens, LensRemap};
 use super::settings::CameraSettings;
 use super::texture::{texture_rng, tileable_noise, to_gray, Mip, PADDED};
@@ -77,6 +78,11 @@ pub struct Renderer {
     /// Horizontal tangent of each sub-ray, and its cosine factor `1 / sqrt(1 + t^2)`.
     ray_tan: Vec<f64>,
     ray_cos: Vec<f64>,
+    /// Each sub-ray's length, `max_range / cos`.
+    ray_max_t: Vec<f64>,
+    /// Workspace: each sub-ray's world direction this frame, and its nearest trunk hit.
+    ray_dir: Vec<Vector2<f64>>,
+    hits: Vec<Option<RayHit>>,
     /// First ground row.
     horizon_row: usize,
     sky: Vec<u8>,
@@ -146,7 +152,7 @@ impl Renderer {
                 ray_tan.push((c as f64 + s - cx) / focal);
             }
         }
-        let ray_cos = ray_tan.iter().map(|t| 1.0 / (1.0 + t * t).sqrt()).collect();
+        let ray_cos: Vec<f64> = ray_tan.iter().map(|t| 1.0 / (1.0 + t * t).sqrt()).collect();
         let fog_half = camera.fog_half_m * look.fog_scale as f64;
         let max_range = camera.max_range_m;
         let fog_level = look.fog_level;
@@ -255,6 +261,9 @@ impl Renderer {
             ambient: look.ambient,
             diffuse: look.diffuse,
             antialias: camera.antialias,
+            ray_max_t: ray_cos.iter().map(|cs| max_range / cs).collect(),
+            ray_dir: vec![Vector2::zeros(); n],
+            hits: vec![None; n],
             ray_tan,
             ray_cos,
             horizon_row,
@@ -340,15 +349,31 @@ impl Renderer {
     fn cast(&mut self, forest: &Forest, pose: &SimPose, fwd: Vector2<f64>, right: Vector2<f64>) {
         let origin = Point2::new(pose.x_m, pose.y_m);
         let inv_focal = 1.0 / self.focal;
+        for ((d, &t), &cs) in self
+            .ray_dir
+            .iter_mut()
+            .zip(&self.ray_tan)
+            .zip(&self.ray_cos)
+        {
+            *d = (fwd + right * t) * cs;
+        }
+        let fan = Fan {
+            origin,
+            fwd,
+            right,
+            tans: &self.ray_tan,
+            dirs: &self.ray_dir,
+            max_t: &self.ray_max_t,
+        };
+        cast_fan(forest, &fan, &mut self.hits);
         for k in 0..self.ray_tan.len() {
-            let (t, cs) = (self.ray_tan[k], self.ray_cos[k]);
-            let dir = (fwd + right * t) * cs;
+            let (dir, cs) = (self.ray_dir[k], self.ray_cos[k]);
             let mut span = Span {
                 trunk: usize::MAX,
                 depth: f32::INFINITY,
                 ..Span::default()
             };
-            if let Some(hit) = forest.cast_ray(origin, dir, self.max_range / cs) {
+            if let Some(hit) = self.hits[k] {
                 let tr = &forest.trunks[hit.trunk];
                 let depth = (hit.t * cs).max(MIN_DEPTH_M);
                 if depth < self.max_range {
