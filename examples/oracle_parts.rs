@@ -4,8 +4,10 @@
 //!
 //! `cargo run --release --example oracle_parts -- MODEL_DIR MODE FIRST_SEED COUNT`, with MODE
 //! `model` (both parts learned: the policy's own command), `gate` (the expert's gate, the
-//! learned avoidance) or `avoid` (the expert's avoidance, the learned gate). `SETTINGS=FILE`
-//! flies other simulator settings. Prints one line per forest, then the count.
+//! learned avoidance), `avoid` (the expert's avoidance, the learned gate) or `power:P` (both
+//! learned, the gained avoidance `a` flown as `sign(a) |a|^P`, which lifts weak turns when P is
+//! below 1). `SETTINGS=FILE` flies other simulator settings. Prints one line per forest, then
+//! the count.
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -23,6 +25,7 @@ enum Mode {
     Model,
     Gate,
     Avoid,
+    Power(f32),
 }
 
 /// The policy with one part swapped for the expert's.
@@ -54,6 +57,17 @@ impl Policy for Swapped {
         let gain = self.policy.avoid_gain as f32;
         let (avoid, gate) = match self.mode {
             Mode::Gate => (gain * learned, parts.gate as f32),
+            Mode::Power(p) => {
+                let a = gain * learned;
+                let gate = match self.policy.gate.as_ref() {
+                    Some(g) => g.value(
+                        g.model
+                            .try_predict_one(self.inner.last_features(), &mut self.gate_ws)?,
+                    ),
+                    None => 1.0,
+                };
+                (a.signum() * a.abs().powf(p), gate)
+            }
             _ => {
                 let g = self.policy.gate.as_ref().ok_or_else(|| {
                     sudav::Error::invalid("MODEL_DIR", "the policy has no gate model")
@@ -71,13 +85,18 @@ impl Policy for Swapped {
 fn main() -> Result<(), BoxError> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [dir, mode, first, count] = args.as_slice() else {
-        return Err("usage: oracle_parts MODEL_DIR model|gate|avoid FIRST_SEED COUNT".into());
+        return Err(
+            "usage: oracle_parts MODEL_DIR model|gate|avoid|power:P FIRST_SEED COUNT".into(),
+        );
     };
     let mode = match mode.as_str() {
         "model" => Mode::Model,
         "gate" => Mode::Gate,
         "avoid" => Mode::Avoid,
-        m => return Err(format!("MODE is model, gate or avoid, not {m:?}").into()),
+        m => match m.strip_prefix("power:").map(str::parse::<f32>) {
+            Some(Ok(p)) if p > 0.0 => Mode::Power(p),
+            _ => return Err(format!("MODE is model, gate, avoid or power:P, not {m:?}").into()),
+        },
     };
     let first: u64 = first
         .parse()
@@ -109,7 +128,7 @@ fn main() -> Result<(), BoxError> {
         .collect::<Result<_, _>>()?;
     let mut ok = 0;
     for (seed, ending, x) in &rows {
-        println!("seed {seed} {ending:?} x={x:.1}");
+        println!("seed {seed} {ending:?} x={x:.6}");
         ok += usize::from(*ending == Some(Ending::ReachedEnd));
     }
     println!("{ok} of {}", rows.len());
