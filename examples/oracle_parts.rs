@@ -14,6 +14,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use sudav::flight::{Ending, NoRecorder, Observation, Policy};
 use sudav::policy::{ComposedPolicy, ModelPolicy};
+use sudav::sim::expert::VisibleParts;
 use sudav::sim::{self, Forest, OracleExpert};
 
 mod settings_env;
@@ -37,6 +38,26 @@ struct Swapped {
     mode: Mode,
 }
 
+impl Swapped {
+    /// The visible expert's parts at `pose`.
+    fn expert_parts(&mut self, pose: &sudav::flight::SimPose) -> sudav::Result<VisibleParts> {
+        self.expert.visible_parts(pose).ok_or_else(|| {
+            sudav::Error::invalid("SETTINGS", "the expert is not the visible-only expert")
+        })
+    }
+
+    /// The policy's learned gate for the frame just predicted (`None`: the policy has none).
+    fn learned_gate(&mut self) -> sudav::Result<Option<f32>> {
+        let Some(g) = self.policy.gate.as_ref() else {
+            return Ok(None);
+        };
+        let p = g
+            .model
+            .try_predict_one(self.inner.last_features(), &mut self.gate_ws)?;
+        Ok(Some(g.value(p)))
+    }
+}
+
 impl Policy for Swapped {
     fn yaw(&mut self, obs: &Observation) -> sudav::Result<f32> {
         let pose = obs.pose.ok_or_else(|| {
@@ -46,9 +67,6 @@ impl Policy for Swapped {
         if self.mode == Mode::Model {
             return self.inner.command_of(&obs.frame, heading);
         }
-        let parts = self.expert.visible_parts(&pose).ok_or_else(|| {
-            sudav::Error::invalid("SETTINGS", "the expert is not the visible-only expert")
-        })?;
         let learned = self.inner.yaw_of(&obs.frame)?;
         let hold = self
             .inner
@@ -56,26 +74,19 @@ impl Policy for Swapped {
             .map_or(0.0, |h| h.command(pose.heading_rad));
         let gain = self.policy.avoid_gain as f32;
         let (avoid, gate) = match self.mode {
-            Mode::Gate => (gain * learned, parts.gate as f32),
+            Mode::Gate => (gain * learned, self.expert_parts(&pose)?.gate as f32),
             Mode::Power(p) => {
                 let a = gain * learned;
-                let gate = match self.policy.gate.as_ref() {
-                    Some(g) => g.value(
-                        g.model
-                            .try_predict_one(self.inner.last_features(), &mut self.gate_ws)?,
-                    ),
-                    None => 1.0,
-                };
-                (a.signum() * a.abs().powf(p), gate)
+                (
+                    a.signum() * a.abs().powf(p),
+                    self.learned_gate()?.unwrap_or(1.0),
+                )
             }
             _ => {
-                let g = self.policy.gate.as_ref().ok_or_else(|| {
+                let gate = self.learned_gate()?.ok_or_else(|| {
                     sudav::Error::invalid("MODEL_DIR", "the policy has no gate model")
                 })?;
-                let p = g
-                    .model
-                    .try_predict_one(self.inner.last_features(), &mut self.gate_ws)?;
-                (parts.avoid as f32, g.value(p))
+                (self.expert_parts(&pose)?.avoid as f32, gate)
             }
         };
         Ok((avoid + gate * hold).clamp(-1.0, 1.0))
